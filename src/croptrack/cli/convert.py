@@ -1,7 +1,40 @@
-"""Placeholder: replaced by the module's owner."""
+"""`croptrack convert <kind>`: turn other annotation layouts into MOTChallenge sequences."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
 
 import typer
 
+from croptrack.cli._common import user_errors
+from croptrack.io import convert_named_class_gt
+
+convert_app = typer.Typer(
+    help="Convert annotations to MOTChallenge sequences.", no_args_is_help=True
+)
+
+
+@convert_app.command("strawberry")
+@user_errors
+def strawberry(
+    src_gt: Annotated[Path, typer.Argument(help="gt.txt with frame,class-name,id,x,y,w,h,...")],
+    out: Annotated[Path, typer.Option("--out", help="Sequence folder to write.")],
+    width: Annotated[int, typer.Option(min=1, help="Image width in pixels.")] = 1280,
+    height: Annotated[int, typer.Option(min=1, help="Image height in pixels.")] = 720,
+    fps: Annotated[
+        float, typer.Option(min=0.001, help="Frame rate (unknown in the source).")
+    ] = 30.0,
+    name: Annotated[str | None, typer.Option(help="Sequence name (default: folder name).")] = None,
+) -> None:
+    """Strawberry gt (named classes) -> gt/gt.txt, seqinfo.ini and classes.json."""
+    classes = convert_named_class_gt(
+        src_gt, out, width=width, height=height, frame_rate=fps, name=name
+    )
+    mapping = ", ".join(f"{k}={v}" for k, v in classes.items())
+    typer.echo(f"wrote {out}: gt/gt.txt, seqinfo.ini, classes.json ({mapping})")
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    """Add `croptrack convert ...` to the app."""
+    app.add_typer(convert_app, name="convert")

@@ -1,7 +1,73 @@
-"""Placeholder: replaced by the module's owner."""
+"""`croptrack eval`: score MOTChallenge result files against ground truth with TrackEval."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Annotated
 
 import typer
+from rich import box
+from rich.console import Console
+from rich.measure import Measurement
+from rich.table import Table
+
+from croptrack.cli._common import user_errors
+from croptrack.eval import COMBINED, METRIC_KEYS, evaluate
+from croptrack.io import atomic_write_text
+
+
+def _table(scores: dict[str, dict[str, float | int]]) -> Table:
+    table = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+    table.add_column("seq", no_wrap=True)
+    for key in METRIC_KEYS:
+        table.add_column(key, justify="right", no_wrap=True)
+    for seq, row in scores.items():
+        cells = [str(v) if isinstance(v, int) else f"{v:.2f}" for v in row.values()]
+        table.add_row(seq, *cells, style="bold" if seq == COMBINED else None)
+    return table
+
+
+def _csv_text(scores: dict[str, dict[str, float | int]]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["seq", *METRIC_KEYS])
+    for seq, row in scores.items():
+        writer.writerow([seq, *(row[k] for k in METRIC_KEYS)])
+    return buf.getvalue()
+
+
+@user_errors
+def eval_command(
+    gt: Annotated[Path, typer.Option("--gt", help="Folder of <seq>/gt/gt.txt (+ seqinfo.ini).")],
+    results: Annotated[Path, typer.Option("--results", help="Folder of <seq>.txt result files.")],
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write the scores as JSON here.")
+    ] = None,
+    csv_out: Annotated[
+        Path | None, typer.Option("--csv", help="Write one row per sequence (and COMBINED).")
+    ] = None,
+    seqs: Annotated[
+        str | None, typer.Option("--seqs", help="Comma-separated sequences (default: all).")
+    ] = None,
+) -> None:
+    """Score tracker output with TrackEval: HOTA, DetA, AssA, MOTA, IDF1, IDP, IDR, IDsw, Frag."""
+    names = [s.strip() for s in seqs.split(",") if s.strip()] if seqs else None
+    scores = evaluate(gt, results, names)
+    console, table = Console(), _table(scores)
+    # never squeeze numbers into ellipses: let a wide table overflow a narrow terminal
+    natural = Measurement.get(console, console.options.update_width(10_000), table).maximum
+    if natural > console.width:
+        console = Console(width=natural)
+    console.print(table)
+    if json_out is not None:
+        atomic_write_text(json_out, json.dumps(scores, indent=2) + "\n")
+    if csv_out is not None:
+        atomic_write_text(csv_out, _csv_text(scores))
 
 
 def register(app: typer.Typer) -> None:
-    pass
+    """Add `croptrack eval` to the app."""
+    app.command("eval")(eval_command)

@@ -1,0 +1,53 @@
+"""Data in and out: MOTChallenge files, frame sources, dataset converters."""
+
+from croptrack.io.convert import convert_named_class_gt
+from croptrack.io.frames import BlankFrames, FrameSource, open_frames
+from croptrack.io.mot import (
+    MotSequence,
+    SeqInfo,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_frames,
+    clip_boxes,
+    find_duplicate_ids,
+    frame_index,
+    load_sequence,
+    read_det,
+    read_features,
+    read_gt,
+    read_results,
+    read_seqinfo,
+    tlwh_to_xyxy,
+    write_det,
+    write_gt,
+    write_results,
+    write_seqinfo,
+    xyxy_to_tlwh,
+)
+
+__all__ = [
+    "BlankFrames",
+    "FrameSource",
+    "MotSequence",
+    "SeqInfo",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "check_frames",
+    "clip_boxes",
+    "convert_named_class_gt",
+    "find_duplicate_ids",
+    "frame_index",
+    "load_sequence",
+    "open_frames",
+    "read_det",
+    "read_features",
+    "read_gt",
+    "read_results",
+    "read_seqinfo",
+    "tlwh_to_xyxy",
+    "write_det",
+    "write_gt",
+    "write_results",
+    "write_seqinfo",
+    "xyxy_to_tlwh",
+]

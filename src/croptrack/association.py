@@ -1,0 +1,93 @@
+"""Association: IoU distance, cost fusion, greedy one-to-many resolution, linear assignment.
+
+Cost matrices are (tracks, detections). `inf` marks a pair that may not match (outside a gate);
+`nan` in an appearance matrix marks a pair whose appearance is unknown or uninformative, which
+the fusion replaces by the motion cost alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+Matches = tuple[np.ndarray, np.ndarray]  # (track indices, detection indices), int arrays
+
+
+def _empty_matches() -> Matches:
+    return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
+
+
+def iou_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """1 - IoU between (N, 4) and (M, 4) x1y1x2y2 boxes, as an (N, M) matrix."""
+    if len(a) == 0 or len(b) == 0:
+        return np.ones((len(a), len(b)))
+    lt = np.maximum(a[:, None, :2], b[None, :, :2])
+    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
+    wh = np.clip(rb - lt, 0.0, None)
+    inter = wh[..., 0] * wh[..., 1]
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    union = area_a[:, None] + area_b[None, :] - inter
+    return 1.0 - inter / np.maximum(union, 1e-12)
+
+
+def fuse_score(cost: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """ByteTrack's score fusion: similarity (1 - cost) multiplied by the detection score."""
+    return 1.0 - (1.0 - cost) * scores[None, :]
+
+
+def fuse_costs(appearance: np.ndarray, motion: np.ndarray, weight: float) -> np.ndarray:
+    """Paper eq. 8, C = lambda C_a + (1 - lambda) C_m; where C_a is nan, C = C_m."""
+    fused = weight * appearance + (1.0 - weight) * motion
+    return np.where(np.isnan(appearance), motion, fused)
+
+
+def greedy_match(cost: np.ndarray, valid: np.ndarray) -> Matches:
+    """Greedy conflict resolution: accept the cheapest valid pair, drop its row and column, repeat.
+
+    Vectorised as rounds of mutual minima: a pair that is the cheapest of both its row and its
+    column is exactly one the sequential greedy would accept, and removing those rows and columns
+    leaves the greedy problem of what remains. Ties are broken by (cost, track, detection).
+    """
+    rows, cols = np.nonzero(valid)
+    if len(rows) == 0:
+        return _empty_matches()
+    order = np.lexsort((cols, rows, cost[rows, cols]))
+    rank = np.full(cost.shape, np.iinfo(np.int64).max, dtype=np.int64)
+    rank[rows[order], cols[order]] = np.arange(len(order))
+    unset = np.iinfo(np.int64).max
+    out_r, out_c = [], []
+    while True:
+        best_c = rank.argmin(axis=1)
+        best_r = rank.argmin(axis=0)
+        live = rank[np.arange(len(rank)), best_c] != unset
+        r = np.flatnonzero(live & (best_r[best_c] == np.arange(len(rank))))
+        if len(r) == 0:
+            break
+        c = best_c[r]
+        out_r.append(r)
+        out_c.append(c)
+        rank[r, :] = unset
+        rank[:, c] = unset
+    return np.concatenate(out_r), np.concatenate(out_c)
+
+
+def linear_assignment(cost: np.ndarray, thresh: float) -> Matches:
+    """Minimum-cost matching where leaving a track and a detection unmatched costs `thresh`.
+
+    Same semantics as ByteTrack's `lapjv(extend_cost=True, cost_limit=thresh)`: a pair is taken
+    only when it costs less than leaving both sides unmatched. Solved with SciPy on the extended
+    (n + m) square matrix; infinite (gated) pairs can never be taken.
+    """
+    n, m = cost.shape
+    if n == 0 or m == 0:
+        return _empty_matches()
+    big = 2.0 * thresh + 1.0
+    ext = np.full((n + m, n + m), thresh / 2.0)
+    ext[n:, m:] = 0.0
+    ext[:n, :m] = np.where(np.isfinite(cost), np.minimum(cost, big), big)
+    r, c = linear_sum_assignment(ext)
+    keep = (r < n) & (c < m)
+    r, c = r[keep], c[keep]
+    ok = cost[r, c] <= thresh
+    return r[ok].astype(np.intp), c[ok].astype(np.intp)

@@ -1,0 +1,200 @@
+"""Detection-noise protocol: turn ground truth into detector-like boxes (paper, "noise levels").
+
+The paper measures trackers on ground-truth boxes degraded in three ways: localisation noise
+(a box is jittered with probability `ln_prob`: its centre moves by a Gaussian fraction of its
+width/height and its width and height are scaled by log-normal factors), false negatives (a
+fraction `fn_rate` of the boxes is dropped) and false positives (`fp_rate` times the number of
+ground-truth boxes are added at random). Levels A-D are the paper's table.
+
+Scores matter to the tracker (ByteTrack splits detections at tau = 0.6 and CropTrack's NSA
+Kalman filter trusts a box by its score), so the protocol also gives scores: clean boxes score
+high, jittered boxes lower and false boxes lowest, with ranges that straddle 0.6 so that
+some noisy boxes reach the low-score association only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from numbers import Real
+from pathlib import Path
+
+import numpy as np
+
+from croptrack.errors import ConfigError
+from croptrack.io.mot import read_gt, read_seqinfo, write_det, write_seqinfo
+
+__all__ = [
+    "NoiseParams",
+    "NOISE_LEVELS",
+    "noise_params",
+    "override",
+    "perturb",
+    "perturb_sequence",
+]
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_range(name: str, value: tuple[float, float]) -> None:
+    """Score ranges are (low, high) with 0 <= low <= high <= 1."""
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a (low, high) pair, got {value!r}") from None
+    if not (0.0 <= low <= high <= 1.0):
+        raise ConfigError(f"{name} must satisfy 0 <= low <= high <= 1, got ({low:g}, {high:g})")
+
+
+@dataclass(frozen=True)
+class NoiseParams:
+    """How ground-truth boxes are degraded into detections.
+
+    ln_prob: probability that a kept box is jittered (localisation noise).
+    fn_rate: fraction of ground-truth boxes dropped (false negatives).
+    fp_rate: false boxes added, as a fraction of the number of ground-truth boxes.
+    centre_sigma: std of the centre shift as a fraction of the box width / height (0.1 moves
+        a jittered box by a tenth of its size, about IoU 0.8 with the original on average).
+    scale_sigma: sigma of the log-normal factors applied to width and height (0.1 is about
+        +-10 %).
+    clean_score, jitter_score, false_score: uniform score ranges of untouched, jittered and
+        false boxes.
+    """
+
+    ln_prob: float = 0.0
+    fn_rate: float = 0.0
+    fp_rate: float = 0.0
+    centre_sigma: float = 0.1
+    scale_sigma: float = 0.1
+    clean_score: tuple[float, float] = (0.75, 1.0)
+    jitter_score: tuple[float, float] = (0.45, 0.9)
+    false_score: tuple[float, float] = (0.1, 0.7)
+
+    def __post_init__(self) -> None:
+        for name in ("ln_prob", "fn_rate"):
+            value = getattr(self, name)
+            if not (_is_number(value) and 0.0 <= value <= 1.0):
+                raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
+        for name in ("fp_rate", "centre_sigma", "scale_sigma"):
+            value = getattr(self, name)
+            if not (_is_number(value) and value >= 0):
+                raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name in ("clean_score", "jitter_score", "false_score"):
+            _check_range(name, getattr(self, name))
+
+
+NOISE_LEVELS: dict[str, NoiseParams] = {
+    "A": NoiseParams(ln_prob=0.4, fn_rate=0.2, fp_rate=0.2),
+    "B": NoiseParams(ln_prob=0.4, fn_rate=0.0, fp_rate=0.0),
+    "C": NoiseParams(ln_prob=0.2, fn_rate=0.0, fp_rate=0.0),
+    "D": NoiseParams(ln_prob=0.0, fn_rate=0.0, fp_rate=0.0),
+}
+
+
+def noise_params(level_or_params: str | NoiseParams) -> NoiseParams:
+    """A level name (A-D, any case) or NoiseParams -> NoiseParams; ConfigError if unknown."""
+    if isinstance(level_or_params, NoiseParams):
+        return level_or_params
+    key = str(level_or_params).strip().upper()
+    if key not in NOISE_LEVELS:
+        raise ConfigError(
+            f"unknown noise level {level_or_params!r} (choose one of {', '.join(NOISE_LEVELS)})"
+        )
+    return NOISE_LEVELS[key]
+
+
+def _uniform(rng: np.random.Generator, bounds: tuple[float, float], n: int) -> np.ndarray:
+    return rng.uniform(bounds[0], bounds[1], n)
+
+
+def perturb(
+    gt: np.ndarray, params: NoiseParams | str, *, width: int, height: int, seed: int
+) -> np.ndarray:
+    """Ground truth (N, 9) -> detections (M, 10) frame,-1,x,y,w,h,score,-1,-1,-1 by frame.
+
+    Rows with conf == 0 (MOT's "ignore" boxes) are not used. Exactly round(fn_rate * N) boxes
+    are dropped and round(fp_rate * N) false boxes added, N being the number of usable gt
+    boxes; each false box copies the frame and size of a randomly chosen gt box (so false
+    boxes follow the boxes-per-frame and size distributions) and is placed uniformly in the
+    image. Boxes are clipped to the image, rounded to 0.01 px, and dropped when a side falls
+    under one pixel; detections within a frame are shuffled so row order carries no identity.
+    """
+    p = noise_params(params)
+    if int(width) < 1 or int(height) < 1:
+        raise ConfigError(f"image size must be positive, got {width}x{height}")
+    gt = np.asarray(gt, dtype=np.float64)
+    if gt.ndim != 2 or gt.shape[1] < 7:
+        raise ValueError(f"gt must be an (N, 9) array, got shape {gt.shape}")
+    rng = np.random.default_rng(seed)
+    gt = gt[gt[:, 6] != 0]
+    n = len(gt)
+
+    keep = np.ones(n, dtype=bool)
+    keep[rng.permutation(n)[: round(p.fn_rate * n)]] = False
+    frames = gt[keep, 0]
+    boxes = gt[keep, 2:6].copy()
+    jitter = rng.random(len(boxes)) < p.ln_prob
+    k = int(jitter.sum())
+    size = boxes[jitter, 2:4]
+    centre = boxes[jitter, 0:2] + size / 2 + rng.normal(0.0, p.centre_sigma, (k, 2)) * size
+    size = size * np.exp(rng.normal(0.0, p.scale_sigma, (k, 2)))
+    boxes[jitter] = np.hstack([centre - size / 2, size])
+    scores = np.where(
+        jitter,
+        _uniform(rng, p.jitter_score, len(boxes)),
+        _uniform(rng, p.clean_score, len(boxes)),
+    )
+
+    n_fp = round(p.fp_rate * n) if n else 0
+    source = rng.integers(0, max(n, 1), n_fp)
+    fp_size = gt[source, 4:6]
+    room = np.maximum(np.array([width, height]) - fp_size, 0.0)
+    fp_boxes = np.hstack([rng.random((n_fp, 2)) * room, fp_size])
+    frames = np.concatenate([frames, gt[source, 0]])
+    boxes = np.vstack([boxes, fp_boxes])
+    scores = np.concatenate([scores, _uniform(rng, p.false_score, n_fp)])
+
+    lo = np.round(np.clip(boxes[:, 0:2], 0, [width, height]), 2)
+    hi = np.round(np.clip(boxes[:, 0:2] + boxes[:, 2:4], 0, [width, height]), 2)
+    wh = hi - lo
+    ok = (wh >= 1.0).all(axis=1)
+    order = np.lexsort((rng.random(int(ok.sum())), frames[ok]))
+    out = np.full((len(order), 10), -1.0)
+    out[:, 0] = frames[ok][order]
+    out[:, 2:4] = lo[ok][order]
+    out[:, 4:6] = wh[ok][order]
+    out[:, 6] = np.round(scores[ok][order], 4)
+    return out
+
+
+def perturb_sequence(
+    seq_dir: str | Path,
+    level: str | NoiseParams,
+    *,
+    seed: int = 0,
+    out: str | Path | None = None,
+) -> Path:
+    """Write `<out or seq_dir>/det/det.txt` from `<seq_dir>/gt/gt.txt`; returns the det path.
+
+    When `out` is another folder without a seqinfo.ini, the sequence's seqinfo.ini is written
+    there too, so that the output folder is a readable sequence.
+    """
+    seq_dir = Path(seq_dir)
+    params = noise_params(level)
+    info = read_seqinfo(seq_dir)
+    gt = read_gt(seq_dir / "gt" / "gt.txt")
+    det = perturb(gt, params, width=info.width, height=info.height, seed=seed)
+    target = Path(out) if out is not None else seq_dir
+    det_path = target / "det" / "det.txt"
+    write_det(det_path, det)
+    if not (target / "seqinfo.ini").is_file():
+        write_seqinfo(target, info)
+    return det_path
+
+
+def override(params: NoiseParams, **changes: float | None) -> NoiseParams:
+    """`params` with the given non-None fields replaced (validated again)."""
+    return dataclasses.replace(params, **{k: v for k, v in changes.items() if v is not None})

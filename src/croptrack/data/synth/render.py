@@ -1,0 +1,194 @@
+"""Render a scene frame by frame and write it as a MOTChallenge sequence.
+
+Per frame: crop (or warp) the background canvas, paste the sprites far to near while a label
+image records which object owns each pixel, then apply the lighting, sensor noise and motion
+blur. Ground truth comes from the label image: a box is the object's full body box clipped to
+the image, its visibility the fraction of its body pixels that are in the image and not covered
+by a nearer leaf or object. JPEG encoding runs on worker threads while the next frame renders.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from croptrack.data.perturb import perturb
+from croptrack.data.synth.config import SynthConfig
+from croptrack.data.synth.scene import BUILDERS, Scene
+from croptrack.data.synth.sprites import Sprite
+from croptrack.io.mot import SeqInfo, write_det, write_gt, write_seqinfo
+
+_SCALE_STEP = np.log(1.015)  # sprites are re-sized when their scale drifts by 1.5 %
+_EXPOSURE = 1 / 120  # seconds; motion blur length = image speed * exposure
+
+
+class _SpriteCache:
+    """The current resized copy of each sprite, redone only when its scale step changes."""
+
+    def __init__(self, sprites: list[Sprite]) -> None:
+        self._base = sprites
+        self._cache: dict[int, tuple[int, Sprite]] = {}
+
+    def get(self, i: int, ratio: float) -> Sprite:
+        step = int(round(np.log(ratio) / _SCALE_STEP))
+        if step == 0:
+            return self._base[i]
+        hit = self._cache.get(i)
+        if hit is None or hit[0] != step:
+            hit = (step, self._base[i].scaled(float(np.exp(step * _SCALE_STEP))))
+            self._cache[i] = hit
+        return hit[1]
+
+
+def _background(scene: Scene, t: int) -> np.ndarray:
+    """(H, W, 3) float32 background of frame t: a crop for pure translations, else a warp."""
+    cam = scene.camera
+    w, h = cam.width, cam.height
+    if cam.is_translation():
+        x0 = int(cam.x[t] - w / 2 - scene.origin[0])
+        y0 = int(cam.y[t] - h / 2 - scene.origin[1])
+        return scene.canvas[y0 : y0 + h, x0 : x0 + w].astype(np.float32)
+    m = cam.homography(t, scene.origin)
+    out = cv2.warpPerspective(scene.canvas, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                              borderMode=cv2.BORDER_REFLECT)
+    return out.astype(np.float32)
+
+
+class _Renderer:
+    """Frame-by-frame compositing of one scene."""
+
+    def __init__(self, scene: Scene, cfg: SynthConfig, noise_rng: np.random.Generator) -> None:
+        self.scene, self.cfg = scene, cfg
+        self.u, self.v, self.s = scene.positions()
+        n = len(scene.sprites)
+        sizes = np.array([sp.shape for sp in scene.sprites], np.float64).reshape(n, 2)
+        ratio = self.s / scene.drawn_scale[None, :]
+        half_h, half_w = sizes[:, 0] * ratio / 2, sizes[:, 1] * ratio / 2
+        self.ratio = np.where(ratio > 0, ratio, 1.0)
+        self.onscreen = (
+            (self.s > 0)
+            & (self.u + half_w > 0)
+            & (self.u - half_w < cfg.width)
+            & (self.v + half_h > 0)
+            & (self.v - half_h < cfg.height)
+        )
+        self.order = np.lexsort((np.arange(n), -scene.pos[:, 2]))  # far to near
+        self.cache = _SpriteCache(scene.sprites)
+        pad = 16
+        self.noise = noise_rng.normal(0, scene.sensor_noise, (cfg.height + pad, cfg.width + pad, 1))
+        self.noise = (self.noise + noise_rng.normal(0, scene.sensor_noise / 2, self.noise.shape[:2] + (3,))).astype(np.float32)
+        self.offsets = noise_rng.integers(0, pad, (cfg.n_frames, 2))
+        speed = np.abs(np.diff(scene.camera.x, prepend=scene.camera.x[:1]))
+        self.blur = np.round(speed * cfg.fps * _EXPOSURE).astype(int)
+
+    def frame(self, t: int, images: bool) -> tuple[np.ndarray | None, np.ndarray]:
+        """Image (uint8, or None) and gt rows (k, 9) of frame t (0-based), ids = object index + 1."""
+        cfg, scene = self.cfg, self.scene
+        w, h = cfg.width, cfg.height
+        img = _background(scene, t) if images else None
+        labels = np.zeros((h, w), np.int32)
+        boxes, ids, areas = [], [], []
+        for i in self.order[self.onscreen[t, self.order]]:
+            sp = self.cache.get(int(i), float(self.ratio[t, i]))
+            x0 = int(round(self.u[t, i] - sp.anchor[0]))
+            y0 = int(round(self.v[t, i] - sp.anchor[1]))
+            sh, sw = sp.shape
+            cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x0 + sw, w), min(y0 + sh, h)
+            if cx1 <= cx0 or cy1 <= cy0:
+                continue
+            src = (slice(cy0 - y0, cy1 - y0), slice(cx0 - x0, cx1 - x0))
+            dst = (slice(cy0, cy1), slice(cx0, cx1))
+            if img is not None:
+                region = img[dst]
+                region *= 1 - sp.alpha[src]
+                region += sp.premult[src]
+            is_object = i < scene.n_objects
+            labels[dst][sp.body[src]] = i + 1 if is_object else 0
+            if is_object:
+                bx0, by0, bx1, by1 = sp.box
+                boxes.append((x0 + bx0, y0 + by0, x0 + bx1, y0 + by1))
+                ids.append(i + 1)
+                areas.append(sp.area)
+        gt = self._ground_truth(labels, boxes, ids, areas, t)
+        if img is None:
+            return None, gt
+        img *= scene.lighting.gain_map(t, w, h)
+        oy, ox = self.offsets[t]
+        img += self.noise[oy : oy + h, ox : ox + w]
+        if self.blur[t] >= 2:
+            img = cv2.blur(img, (int(self.blur[t]), 1))
+        return cv2.convertScaleAbs(np.maximum(img, 0)), gt
+
+    def _ground_truth(self, labels: np.ndarray, boxes: list, ids: list, areas: list,
+                      t: int) -> np.ndarray:
+        """Rows frame,id,x,y,w,h,1,1,visibility for objects at least min_visibility visible."""
+        if not ids:
+            return np.empty((0, 9))
+        counts = np.bincount(labels.ravel(), minlength=self.scene.n_objects + 1)
+        ids_a = np.asarray(ids)
+        vis = counts[ids_a] / np.maximum(np.asarray(areas), 1)
+        b = np.asarray(boxes, np.float64)
+        b[:, 0::2] = np.clip(b[:, 0::2], 0, self.cfg.width)
+        b[:, 1::2] = np.clip(b[:, 1::2], 0, self.cfg.height)
+        keep = (vis >= self.cfg.min_visibility) & (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
+        rows = np.column_stack([
+            np.full(len(ids_a), t + 1), ids_a, b[:, :2], b[:, 2:] - b[:, :2],
+            np.ones(len(ids_a)), np.ones(len(ids_a)), np.round(np.minimum(vis, 1.0), 4),
+        ])
+        return rows[keep]
+
+
+def _renumber(gt: np.ndarray) -> np.ndarray:
+    """Ids 1..K in order of first appearance (then old id), rows sorted by frame then id."""
+    if len(gt) == 0:
+        return gt
+    ids, first = np.unique(gt[:, 1], return_index=True)
+    order = np.lexsort((ids, gt[first, 0]))
+    new = np.empty(len(ids))
+    new[order] = np.arange(1, len(ids) + 1)
+    gt = gt.copy()
+    gt[:, 1] = new[np.searchsorted(ids, gt[:, 1])]
+    return gt[np.lexsort((gt[:, 1], gt[:, 0]))]
+
+
+def _write_image(path: Path, img: np.ndarray, quality: int) -> None:
+    if not cv2.imwrite(str(path), img, [cv2.IMWRITE_JPEG_QUALITY, quality]):
+        raise OSError(f"{path}: could not write image")
+
+
+def render(cfg: SynthConfig, out_dir: str | Path, *, name: str, seed: int,
+           images: bool = True) -> Path:
+    """Render `cfg` with `seed` into `out_dir/name` (img1/, gt/gt.txt, det/det.txt, seqinfo.ini)."""
+    seq = Path(out_dir) / name
+    streams = np.random.SeedSequence(seed).spawn(7)
+    rngs = [np.random.default_rng(s) for s in streams]
+    scene = BUILDERS[cfg.preset](cfg, rngs[:5])
+    renderer = _Renderer(scene, cfg, rngs[5])
+    img_dir = seq / "img1"
+    if images:
+        img_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    pending: list[Future] = []
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for t in tqdm(range(cfg.n_frames), desc=name, unit="frame", disable=None, leave=False):
+            img, gt = renderer.frame(t, images)
+            rows.append(gt)
+            if img is not None:
+                path = img_dir / f"{t + 1:06d}.jpg"
+                pending.append(pool.submit(_write_image, path, img, cfg.jpeg_quality))
+            if len(pending) > 8:
+                pending.pop(0).result()
+        for job in pending:
+            job.result()
+    gt = _renumber(np.vstack(rows))
+    write_gt(seq / "gt" / "gt.txt", gt)
+    det_seed = int(streams[6].generate_state(1)[0])
+    write_det(seq / "det" / "det.txt",
+              perturb(gt, cfg.noise, width=cfg.width, height=cfg.height, seed=det_seed))
+    write_seqinfo(seq, SeqInfo(name=name, frame_rate=float(cfg.fps), seq_length=cfg.n_frames,
+                               width=cfg.width, height=cfg.height))
+    return seq

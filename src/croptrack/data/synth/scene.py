@@ -1,0 +1,222 @@
+"""The two presets as scenes: background canvas, camera path, lighting, objects and occluders.
+
+cotton: overhead along a cotton row (TexCot22-like). Dense look-alike bolls on the canopy plane,
+foreground leaves nearer the camera that move faster (parallax) and flap in the wind, so bolls
+are partly or fully hidden for tens of frames; integer-pixel camera path.
+
+grapes: side view along a vine row (AgriSORT-Grapes-like). Bunches of one variety (purple or
+green) hang at different depths below the cordon; the camera is yawed so the row recedes and
+its distance to the row changes, so bunch sizes vary with depth, image position and time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from croptrack.data.synth.camera import Camera, Lighting, camera_path, lighting
+from croptrack.data.synth.config import SynthConfig
+from croptrack.data.synth.sprites import Sprite, cotton_boll, grape_bunch, grape_palette, leaf
+from croptrack.data.synth.textures import cotton_canvas, jitter_colors, vineyard_canvas
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything a frame is rendered from. Sprites 0..n_objects-1 are objects, the rest leaves."""
+
+    canvas: np.ndarray  # (Hc, Wc, 3) uint8 background plane
+    origin: tuple[float, float]  # world coordinates of canvas pixel (0, 0)
+    camera: Camera
+    lighting: Lighting
+    sprites: list[Sprite]
+    n_objects: int
+    pos: np.ndarray  # (n, 3) world x, y and depth (negative: nearer the camera)
+    drawn_scale: np.ndarray  # (n,) image pixels per world unit each sprite was drawn at
+    sway_amp: np.ndarray  # (n, 2) world units
+    sway_freq: np.ndarray  # (n,) radians per frame
+    sway_phase: np.ndarray  # (n, 2)
+    sensor_noise: float  # std of per-frame pixel noise
+
+    def positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Image u, v and scale (T, n) of every sprite's anchor in every frame."""
+        t = np.arange(len(self.camera.x), dtype=np.float64)[:, None]
+        px = self.pos[:, 0] + self.sway_amp[:, 0] * np.sin(self.sway_freq * t + self.sway_phase[:, 0])
+        py = self.pos[:, 1] + self.sway_amp[:, 1] * np.sin(self.sway_freq * t + self.sway_phase[:, 1])
+        return self.camera.project(px, py, self.pos[:, 2])
+
+
+def _canvas_box(camera: Camera, margin: float) -> tuple[tuple[float, float], tuple[int, int]]:
+    """Canvas origin (world) and (height, width) covering the camera's whole footprint."""
+    x0, y0, x1, y1 = camera.footprint(0.0)
+    ox, oy = np.floor(x0 - margin), np.floor(y0 - margin)
+    return (float(ox), float(oy)), (int(np.ceil(y1 + margin - oy)), int(np.ceil(x1 + margin - ox)))
+
+
+def _jittered_grid(
+    rng: np.random.Generator, box: tuple[float, float, float, float], n: int
+) -> np.ndarray:
+    """About n points in box, one per grid cell with jitter: even spacing without a visible grid."""
+    x0, y0, x1, y1 = box
+    cell = np.sqrt(max((x1 - x0) * (y1 - y0), 1e-9) / max(n, 1))
+    nx, ny = max(1, round((x1 - x0) / cell)), max(1, round((y1 - y0) / cell))
+    gx, gy = np.meshgrid((np.arange(nx) + 0.5) * (x1 - x0) / nx, (np.arange(ny) + 0.5) * (y1 - y0) / ny)
+    pts = np.column_stack([gx.ravel() + x0, gy.ravel() + y0])
+    return pts + rng.uniform(-0.42, 0.42, pts.shape) * [(x1 - x0) / nx, (y1 - y0) / ny]
+
+
+def _sway(rng: np.random.Generator, n: int, amp: np.ndarray, period: tuple[float, float],
+          fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Wind sway: per-sprite amplitude (n, 2), angular frequency per frame and phases."""
+    freq = 2 * np.pi / (rng.uniform(*period, n) * fps)
+    return amp, freq, rng.uniform(0, 2 * np.pi, (n, 2))
+
+
+def _leaves(
+    rng: np.random.Generator,
+    camera: Camera,
+    *,
+    depth: tuple[float, float],
+    radius: tuple[float, float],
+    coverage: float,
+    kind: str,
+    base: tuple[float, float, float],
+    y_range: tuple[float, float] | None,
+    oversample: float,
+) -> tuple[list[Sprite], np.ndarray, np.ndarray, np.ndarray]:
+    """Foreground leaves covering about `coverage` of the frame: sprites, (n, 3) pos, scales, radii.
+
+    `depth` is relative to the camera distance (e.g. -0.35 .. -0.12: a third nearer).
+    """
+    d0 = float(camera.dist[0])
+    x0, y0, x1, y1 = camera.footprint(depth[1] * d0)
+    if y_range is not None:
+        y0, y1 = max(y0, y_range[0]), min(y1, y_range[1])
+    area = (x1 - x0) * (y1 - y0)
+    n = int(round(coverage * area / (0.8 * np.pi * np.mean(radius) ** 2)))
+    r_world = rng.uniform(*radius, n)
+    pts = np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n)])
+    dep = rng.uniform(*depth, n) * d0
+    scale = _centre_scale(camera, dep) * oversample
+    colors = jitter_colors(rng, base, n, 0.08, (0.8, 1.15))
+    dry = rng.random(n) < 0.1
+    colors[dry] = jitter_colors(rng, (60, 150, 160), int(dry.sum()), 0.1, (0.8, 1.1))
+    sprites = [leaf(rng, float(r * s), kind, c) for r, s, c in zip(r_world, scale, colors, strict=True)]
+    return sprites, np.column_stack([pts, dep]), scale, r_world
+
+
+def _centre_scale(camera: Camera, depth: np.ndarray) -> np.ndarray:
+    """Image scale at the frame centre of points at `depth`, at the starting camera distance."""
+    c = np.cos(camera.yaw)
+    return camera.focal * c / (float(camera.dist[0]) + np.asarray(depth, np.float64))
+
+
+def build_cotton(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
+    """Overhead cotton row scene (see module docstring)."""
+    cam_rng, bg_rng, obj_rng, occ_rng, light_rng = rngs
+    ref, d = cfg.ref, cfg.difficulty
+    camera = camera_path(cam_rng, width=cfg.width, height=cfg.height, n_frames=cfg.n_frames,
+                         fps=cfg.fps, speed=150 * ref, difficulty=d, ref=ref, integer=True)
+    origin, shape = _canvas_box(camera, 4)
+    canvas = cotton_canvas(bg_rng, shape, origin, ref)
+
+    x0, _, x1, _ = camera.footprint(0.0)
+    band = 0.42 * cfg.height
+    r_max = 24 * ref
+    n = max(1, round(cfg.density * (x1 - x0 + 2 * r_max) / cfg.width))
+    pts = _jittered_grid(obj_rng, (x0 - r_max, -band, x1 + r_max, band), n)
+    radii = obj_rng.uniform(13, 24, len(pts)) * ref
+    bolls = [cotton_boll(obj_rng, float(r)) for r in radii]
+    amp = np.full((len(pts), 2), 1.0 * ref * d)
+    b_amp, b_freq, b_phase = _sway(obj_rng, len(pts), amp, (2, 4), cfg.fps)
+
+    leaves, l_pos, l_scale, l_r = _leaves(
+        occ_rng, camera, depth=(-0.35, -0.12), radius=(24 * ref, 48 * ref),
+        coverage=0.04 + 0.3 * d, kind="cotton", base=(50, 145, 85), y_range=None, oversample=1.0,
+    )
+    l_amp = l_r[:, None] * occ_rng.uniform(0.1, 0.6, (len(leaves), 2)) * (0.3 + d)
+    l_amp, l_freq, l_phase = _sway(occ_rng, len(leaves), l_amp, (0.8, 2.5), cfg.fps)
+
+    pos = np.vstack([np.column_stack([pts, np.zeros(len(pts))]), l_pos])
+    return Scene(
+        canvas=canvas,
+        origin=origin,
+        camera=camera,
+        lighting=lighting(light_rng, cfg.n_frames, cfg.fps, d),
+        sprites=bolls + leaves,
+        n_objects=len(bolls),
+        pos=pos,
+        drawn_scale=np.concatenate([_centre_scale(camera, np.zeros(len(pts))), l_scale]),
+        sway_amp=np.vstack([b_amp, l_amp]),
+        sway_freq=np.concatenate([b_freq, l_freq]),
+        sway_phase=np.vstack([b_phase, l_phase]),
+        sensor_noise=2.5 + 2.5 * d,
+    )
+
+
+def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
+    """Side-view vineyard scene (see module docstring)."""
+    cam_rng, bg_rng, obj_rng, occ_rng, light_rng = rngs
+    ref, d = cfg.ref, cfg.difficulty
+    yaw = float(cam_rng.choice([-1.0, 1.0]) * cam_rng.uniform(0.1, 0.28))
+    camera = camera_path(cam_rng, width=cfg.width, height=cfg.height, n_frames=cfg.n_frames,
+                         fps=cfg.fps, speed=170 * ref, difficulty=d, ref=ref, yaw=yaw,
+                         zoom=0.04 + 0.1 * d)
+    origin, shape = _canvas_box(camera, 8)
+    canvas = vineyard_canvas(bg_rng, shape, origin, ref)
+
+    unit = 540 * ref
+    d0 = float(camera.dist[0])
+    depth = (-0.18 * d0, 0.06 * d0)
+    x0, _, x1, _ = camera.footprint(depth[1])
+    frame_w = _frame_width(camera)
+    h_max = 130 * ref
+    n = max(1, round(cfg.density * (x1 - x0 + 2 * h_max) / frame_w))
+    xs = np.sort(obj_rng.uniform(x0 - h_max, x1 + h_max, n))
+    ys = obj_rng.uniform(-0.1, 0.28, n) * unit
+    dep = obj_rng.uniform(*depth, n)
+    heights = obj_rng.uniform(70, 130, n) * ref
+    widths = heights * obj_rng.uniform(0.5, 0.75, n)
+    purple = bool(obj_rng.random() < 0.5)
+    scale = _centre_scale(camera, dep) * 1.25
+    bunches = [
+        grape_bunch(obj_rng, float(h * s), float(w * s), grape_palette(obj_rng, purple))
+        for h, w, s in zip(heights, widths, scale, strict=True)
+    ]
+    amp = np.column_stack([obj_rng.uniform(1, 4, n), obj_rng.uniform(0, 1, n)]) * ref * (0.2 + d)
+    b_amp, b_freq, b_phase = _sway(obj_rng, n, amp, (1.5, 3), cfg.fps)
+
+    leaves, l_pos, l_scale, l_r = _leaves(
+        occ_rng, camera, depth=(-0.5, -0.25), radius=(35 * ref, 75 * ref),
+        coverage=0.05 + 0.25 * d, kind="vine", base=(45, 135, 85),
+        y_range=(-0.7 * unit, 0.35 * unit), oversample=1.25,
+    )
+    l_amp = l_r[:, None] * occ_rng.uniform(0.05, 0.35, (len(leaves), 2)) * (0.3 + d)
+    l_amp, l_freq, l_phase = _sway(occ_rng, len(leaves), l_amp, (1.0, 3.0), cfg.fps)
+
+    pos = np.vstack([np.column_stack([xs, ys, dep]), l_pos])
+    return Scene(
+        canvas=canvas,
+        origin=origin,
+        camera=camera,
+        lighting=lighting(light_rng, cfg.n_frames, cfg.fps, d),
+        sprites=bunches + leaves,
+        n_objects=n,
+        pos=pos,
+        drawn_scale=np.concatenate([scale, l_scale]),
+        sway_amp=np.vstack([b_amp, l_amp]),
+        sway_freq=np.concatenate([b_freq, l_freq]),
+        sway_phase=np.vstack([b_phase, l_phase]),
+        sensor_noise=2.0 + 2.5 * d,
+    )
+
+
+def _frame_width(camera: Camera) -> float:
+    """World width one frame shows on the row plane (first frame)."""
+    h = camera.homography(0, (0.0, 0.0))
+    ends = h @ np.array([[0.0, camera.width], [camera.height / 2] * 2, [1.0, 1.0]])
+    xs = ends[0] / ends[2]
+    return float(abs(xs[1] - xs[0]))
+
+
+BUILDERS = {"cotton": build_cotton, "grapes": build_grapes}

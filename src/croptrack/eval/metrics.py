@@ -1,0 +1,199 @@
+"""HOTA, CLEAR and Identity metrics computed by TrackEval on class-agnostic boxes.
+
+TrackEval's MotChallenge2DBox dataset is not used: its pedestrian class and distractor logic
+would drop agricultural classes. Instead the per-sequence data dict that TrackEval's metrics
+expect is built here, with MOTChallenge's preprocessing for ignored regions (gt rows whose
+conf flag is 0 are removed, and so are tracker boxes that they match at IoU >= 0.5), and
+TrackEval's own IoU, per-sequence metrics and combination over sequences do the rest.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from trackeval.datasets._base_dataset import _BaseDataset
+from trackeval.metrics import CLEAR, HOTA, Identity
+
+from croptrack.errors import InputError
+from croptrack.io.mot import (
+    check_frames,
+    find_duplicate_ids,
+    frame_index,
+    read_gt,
+    read_results,
+    read_seqinfo,
+)
+
+__all__ = ["METRIC_KEYS", "COMBINED", "evaluate", "evaluate_arrays"]
+
+log = logging.getLogger(__name__)
+
+METRIC_KEYS = ("HOTA", "DetA", "AssA", "MOTA", "IDF1", "IDP", "IDR", "IDsw", "Frag")
+COMBINED = "COMBINED"
+_MATCH_IOU = 0.5  # MOTChallenge's threshold, for CLEAR, Identity and ignored regions
+
+Metrics = dict[str, float | int]
+
+
+def _metric_objects() -> tuple[HOTA, CLEAR, Identity]:
+    quiet = {"THRESHOLD": _MATCH_IOU, "PRINT_CONFIG": False}
+    return HOTA(), CLEAR(dict(quiet)), Identity(dict(quiet))
+
+
+def _as_table(a: np.ndarray, min_cols: int, what: str) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    if a.size == 0:
+        return np.empty((0, max(min_cols, a.shape[-1] if a.ndim == 2 else 0)))
+    if a.ndim != 2 or a.shape[1] < min_cols:
+        raise ValueError(f"{what} must be (N, >={min_cols}), got shape {a.shape}")
+    return a
+
+
+def _sequence_data(gt: np.ndarray, res: np.ndarray, num_timesteps: int, name: str) -> dict:
+    """TrackEval's per-sequence data dict (see _BaseDataset.get_preprocessed_seq_data)."""
+    gt_by_frame, res_by_frame = frame_index(gt[:, 0]), frame_index(res[:, 0])
+    none = np.empty(0, dtype=np.int64)
+    gt_rows: list[np.ndarray] = []
+    res_rows: list[np.ndarray] = []
+    similarity: list[np.ndarray] = []
+    for t in range(1, num_timesteps + 1):
+        g, r = gt_by_frame.get(t, none), res_by_frame.get(t, none)
+        ious = _BaseDataset._calculate_box_ious(gt[g, 2:6], res[r, 2:6], box_format="xywh")
+        ignored = gt[g, 6] == 0
+        keep_r = np.ones(len(r), dtype=bool)
+        if ignored.any() and len(r):
+            scores = np.where(ious >= _MATCH_IOU - np.finfo(float).eps, ious, 0.0)
+            rows, cols = linear_sum_assignment(-scores)
+            matched = scores[rows, cols] > np.finfo(float).eps
+            keep_r[cols[matched & ignored[rows]]] = False
+        gt_rows.append(g[~ignored])
+        res_rows.append(r[keep_r])
+        similarity.append(ious[~ignored][:, keep_r])
+    gt_ids = _relabel([gt[rows, 1] for rows in gt_rows])
+    res_ids = _relabel([res[rows, 1] for rows in res_rows])
+    return {
+        "seq": name,
+        "num_timesteps": num_timesteps,
+        "num_gt_ids": int(max((ids.max() + 1 for ids in gt_ids if len(ids)), default=0)),
+        "num_tracker_ids": int(max((ids.max() + 1 for ids in res_ids if len(ids)), default=0)),
+        "num_gt_dets": sum(len(ids) for ids in gt_ids),
+        "num_tracker_dets": sum(len(ids) for ids in res_ids),
+        "gt_ids": gt_ids,
+        "tracker_ids": res_ids,
+        "similarity_scores": similarity,
+    }
+
+
+def _relabel(ids_per_frame: list[np.ndarray]) -> list[np.ndarray]:
+    """Ids -> contiguous 0..n-1 over the whole sequence, as TrackEval's metrics index by id."""
+    if not ids_per_frame:
+        return []
+    sizes = [len(ids) for ids in ids_per_frame]
+    flat = np.concatenate(ids_per_frame)
+    labels = np.unique(flat, return_inverse=True)[1].astype(np.int64).reshape(-1)
+    return np.split(labels, np.cumsum(sizes)[:-1])
+
+
+def _summary(raw: dict[str, dict[str, Any]]) -> Metrics:
+    """TrackEval's raw fields -> our METRIC_KEYS (HOTA family averaged over the 19 alphas)."""
+    hota, clear, ident = raw["HOTA"], raw["CLEAR"], raw["Identity"]
+    return {
+        "HOTA": float(np.mean(hota["HOTA"]) * 100),
+        "DetA": float(np.mean(hota["DetA"]) * 100),
+        "AssA": float(np.mean(hota["AssA"]) * 100),
+        "MOTA": float(clear["MOTA"] * 100),
+        "IDF1": float(ident["IDF1"] * 100),
+        "IDP": float(ident["IDP"] * 100),
+        "IDR": float(ident["IDR"] * 100),
+        "IDsw": int(clear["IDSW"]),
+        "Frag": int(clear["Frag"]),
+    }
+
+
+def _evaluate_data(data: dict[str, dict]) -> dict[str, Metrics]:
+    """Per-sequence data dicts -> {seq: metrics, ..., COMBINED: metrics}."""
+    metrics = _metric_objects()
+    raw = {seq: {m.get_name(): m.eval_sequence(d) for m in metrics} for seq, d in data.items()}
+    combined = {
+        m.get_name(): m.combine_sequences({seq: r[m.get_name()] for seq, r in raw.items()})
+        for m in metrics
+    }
+    out = {seq: _summary(r) for seq, r in raw.items()}
+    out[COMBINED] = _summary(combined)
+    return out
+
+
+def _prepare(gt: np.ndarray, results: np.ndarray, name: str, num_frames: int | None) -> dict:
+    gt = _as_table(gt, 7, "gt")
+    results = _as_table(results, 6, "results")
+    for what, rows in (("gt", gt), ("results", results)):
+        dup = find_duplicate_ids(rows[:, 0], rows[:, 1])
+        if dup is not None:
+            f, i = rows[dup[1], 0], rows[dup[1], 1]
+            raise ValueError(f"{name}: {what} has id {i:g} twice in frame {f:g}")
+    last = int(max(gt[:, 0].max(initial=0), results[:, 0].max(initial=0)))
+    if num_frames is not None and last > num_frames:
+        raise ValueError(f"{name}: frame {last} is beyond num_frames={num_frames}")
+    return _sequence_data(gt, results, num_frames or last, name)
+
+
+def evaluate_arrays(
+    gt: np.ndarray, results: np.ndarray, name: str = "seq", *, num_frames: int | None = None
+) -> dict[str, Metrics]:
+    """Score in-memory arrays: gt (N, 9) as from read_gt, results (M, >=6) as from read_results.
+
+    Returns `{name: metrics, "COMBINED": metrics}` like `evaluate`. Frames run from 1 to
+    `num_frames` (default: the largest frame in either array).
+    """
+    return _evaluate_data({name: _prepare(gt, results, name, num_frames)})
+
+
+def _natural_key(name: str) -> list[int | str]:
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
+
+
+def evaluate(
+    gt_dir: str | Path, results_dir: str | Path, seqs: list[str] | None = None
+) -> dict[str, Metrics]:
+    """Score `results_dir/<seq>.txt` against `gt_dir/<seq>/gt/gt.txt` for every sequence.
+
+    `seqs` defaults to every folder of gt_dir holding gt/gt.txt. A missing result file counts as
+    an empty result (with a warning); missing ground truth is an InputError. The number of
+    frames comes from `<seq>/seqinfo.ini` when present, else from the largest frame number.
+    """
+    gt_dir, results_dir = Path(gt_dir), Path(results_dir)
+    for folder, what in ((gt_dir, "ground-truth"), (results_dir, "results")):
+        if not folder.is_dir():
+            raise InputError(folder, f"{what} folder not found")
+    if seqs is None:
+        seqs = sorted(
+            (p.name for p in gt_dir.iterdir() if (p / "gt" / "gt.txt").is_file()),
+            key=_natural_key,
+        )
+        if not seqs:
+            raise InputError(gt_dir, "no sequences found (expected <seq>/gt/gt.txt)")
+    data: dict[str, dict] = {}
+    for seq in seqs:
+        gt_file = gt_dir / seq / "gt" / "gt.txt"
+        if not gt_file.is_file():
+            raise InputError(gt_file, f"ground truth of sequence {seq!r} not found")
+        gt = read_gt(gt_file)
+        res_file = results_dir / f"{seq}.txt"
+        if res_file.is_file():
+            results = read_results(res_file)
+        else:
+            log.warning("%s: no result file, sequence %s scored as an empty result", res_file, seq)
+            results = np.empty((0, 10))
+        ini = gt_dir / seq / "seqinfo.ini"
+        num_frames = None
+        if ini.is_file():
+            num_frames = read_seqinfo(ini).seq_length
+            check_frames(gt_file, gt[:, 0], num_frames, ini)
+            check_frames(res_file, results[:, 0], num_frames, ini)
+        data[seq] = _prepare(gt, results, seq, num_frames)
+    return _evaluate_data(data)

@@ -1,0 +1,542 @@
+"""MOTChallenge files (seqinfo.ini, det.txt, gt.txt, results) as numpy arrays.
+
+Readers parse the whole text with numpy and only scan line by line when that fails, so that
+~100k-line files load in well under a second while bad input still gets `file:line: problem`.
+Writers are atomic (temporary file in the same folder, then `os.replace`), so an interrupted run
+never leaves a half-written file that a later run would read as valid.
+"""
+
+from __future__ import annotations
+
+import configparser
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from croptrack.errors import InputError
+
+__all__ = [
+    "SeqInfo",
+    "MotSequence",
+    "read_seqinfo",
+    "write_seqinfo",
+    "read_det",
+    "write_det",
+    "read_gt",
+    "write_gt",
+    "read_results",
+    "write_results",
+    "read_features",
+    "load_sequence",
+    "check_frames",
+    "find_duplicate_ids",
+    "tlwh_to_xyxy",
+    "xyxy_to_tlwh",
+    "clip_boxes",
+    "frame_index",
+    "atomic_write_text",
+    "atomic_write_bytes",
+]
+
+
+# --------------------------------------------------------------------------- atomic writes
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write `data` to `path` via a temporary file in the same folder and `os.replace`.
+
+    The parent folder is created if needed. Readers see either the old or the new file.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """UTF-8 text version of `atomic_write_bytes`."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+# --------------------------------------------------------------------------- seqinfo.ini
+
+
+@dataclass(frozen=True)
+class SeqInfo:
+    """The [Sequence] section of a MOTChallenge seqinfo.ini."""
+
+    name: str
+    frame_rate: float
+    seq_length: int
+    width: int
+    height: int
+    im_dir: str = "img1"
+    im_ext: str = ".jpg"
+
+
+# (ini key, SeqInfo field, type); configparser lower-cases keys, so matching is case-insensitive.
+_SEQINFO_KEYS = (
+    ("name", "name", str),
+    ("frameRate", "frame_rate", float),
+    ("seqLength", "seq_length", int),
+    ("imWidth", "width", int),
+    ("imHeight", "height", int),
+)
+_SEQINFO_OPTIONAL = (("imDir", "im_dir", "img1"), ("imExt", "im_ext", ".jpg"))
+
+
+def _seqinfo_file(path: str | Path) -> Path:
+    """A seqinfo path may name the file itself or the sequence folder holding it."""
+    path = Path(path)
+    if path.suffix.lower() == ".ini" and not path.is_dir():
+        return path
+    return path / "seqinfo.ini"
+
+
+def _seqinfo_problem(info: SeqInfo) -> tuple[str, str] | None:
+    """First (ini key, problem) that makes `info` invalid, or None."""
+    if not info.name.strip():
+        return "name", "name is empty"
+    if not (np.isfinite(info.frame_rate) and info.frame_rate > 0):
+        return "frameRate", f"frameRate must be > 0, got {info.frame_rate:g}"
+    if info.seq_length < 1:
+        return "seqLength", f"seqLength must be >= 1, got {info.seq_length}"
+    if info.width < 1:
+        return "imWidth", f"imWidth must be > 0, got {info.width}"
+    if info.height < 1:
+        return "imHeight", f"imHeight must be > 0, got {info.height}"
+    return None
+
+
+def _key_line(text: str, key: str) -> int | None:
+    """1-based line of `key=` in an ini text (configparser does not keep value line numbers)."""
+    pattern = re.compile(rf"^\s*{re.escape(key)}\s*[=:]", re.IGNORECASE)
+    for number, line in enumerate(text.splitlines(), start=1):
+        if pattern.match(line):
+            return number
+    return None
+
+
+def read_seqinfo(path: str | Path) -> SeqInfo:
+    """Read seqinfo.ini (`path` is the file or the sequence folder); InputError if invalid."""
+    file = _seqinfo_file(path)
+    text = _read_text(file, "seqinfo.ini")
+    parser = configparser.ConfigParser(interpolation=None)
+    try:
+        parser.read_string(text, source=str(file))
+    except configparser.MissingSectionHeaderError as exc:
+        raise InputError(file, "no [Sequence] section header", line=exc.lineno) from None
+    except configparser.DuplicateOptionError as exc:
+        raise InputError(file, f"key {exc.option!r} appears twice", line=exc.lineno) from None
+    except configparser.ParsingError as exc:
+        lineno = exc.errors[0][0] if exc.errors else None
+        raise InputError(file, "not an ini line (expected key=value)", line=lineno) from None
+    except configparser.Error as exc:
+        raise InputError(file, f"not a valid ini file ({exc.message})") from None
+    if not parser.has_section("Sequence"):
+        raise InputError(file, "missing [Sequence] section")
+    section = parser["Sequence"]
+    values: dict[str, object] = {}
+    for key, field, kind in _SEQINFO_KEYS:
+        if key not in section:
+            raise InputError(file, f"missing key {key!r} in [Sequence]")
+        raw = section[key].strip()
+        try:
+            values[field] = kind(raw)
+        except ValueError:
+            expected = "a number" if kind is float else "an integer"  # str() cannot fail
+            raise InputError(
+                file, f"{key}={raw!r} is not {expected}", line=_key_line(text, key)
+            ) from None
+    for key, field, default in _SEQINFO_OPTIONAL:
+        values[field] = section.get(key, default).strip() or default
+    info = SeqInfo(**values)  # type: ignore[arg-type]
+    problem = _seqinfo_problem(info)
+    if problem is not None:
+        raise InputError(file, problem[1], line=_key_line(text, problem[0]))
+    return info
+
+
+def write_seqinfo(path: str | Path, info: SeqInfo) -> None:
+    """Write seqinfo.ini atomically (`path` is the file or the sequence folder)."""
+    problem = _seqinfo_problem(info)
+    if problem is not None:
+        raise ValueError(f"invalid SeqInfo: {problem[1]}")
+    text = (
+        "[Sequence]\n"
+        f"name={info.name}\n"
+        f"imDir={info.im_dir}\n"
+        f"frameRate={info.frame_rate:.10g}\n"
+        f"seqLength={info.seq_length}\n"
+        f"imWidth={info.width}\n"
+        f"imHeight={info.height}\n"
+        f"imExt={info.im_ext}\n"
+    )
+    atomic_write_text(_seqinfo_file(path), text)
+
+
+# --------------------------------------------------------------------------- text tables
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """How one kind of MOT text table is read: column range and defaults for short lines."""
+
+    kind: str
+    columns: str  # for error messages
+    min_cols: int
+    pad: tuple[float, ...]  # values of the optional trailing columns, up to the full width
+    unique_ids: bool  # gt and results may not repeat an id within a frame
+
+    @property
+    def max_cols(self) -> int:
+        return self.min_cols + len(self.pad)
+
+
+_DET = _Layout(
+    "detection", "frame,id,x,y,w,h,score[,x,y,z]", 7, (-1.0, -1.0, -1.0), unique_ids=False
+)
+_GT = _Layout(
+    "ground truth", "frame,id,x,y,w,h[,conf,class,visibility]", 6, (1.0, 1.0, 1.0), unique_ids=True
+)
+_RESULTS = _Layout(
+    "results", "frame,id,x,y,w,h,score[,-1,-1,-1]", 7, (-1.0, -1.0, -1.0), unique_ids=True
+)
+
+
+def _read_text(path: Path, what: str) -> str:
+    """File text, with a missing or non-text file reported as InputError."""
+    if not path.is_file():
+        raise InputError(path, f"{what} file not found")
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(path, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+
+def _data_lines(path: Path, what: str) -> tuple[list[str], list[int]]:
+    """Non-blank lines with trailing commas/whitespace removed, and their 1-based line numbers."""
+    cleaned = [s.rstrip(" \t\r,").lstrip(" \t") for s in _read_text(path, what).split("\n")]
+    numbers = [i + 1 for i, s in enumerate(cleaned) if s]
+    return [cleaned[i - 1] for i in numbers], numbers
+
+
+def _first_bad_field(path: Path, lines: list[str], numbers: list[int], skip: int = -1) -> None:
+    """Slow path: InputError at the first field that is not a number (column `skip` is text)."""
+    for line, number in zip(lines, numbers, strict=True):
+        for column, field in enumerate(line.split(","), start=1):
+            if column - 1 == skip:
+                continue
+            field = field.strip()
+            if not field:
+                raise InputError(path, f"column {column} is empty", line=number)
+            try:
+                float(field)
+            except ValueError:
+                raise InputError(
+                    path, f"column {column} ({field!r}) is not a number", line=number
+                ) from None
+
+
+def _parse_numbers(
+    path: Path, lines: list[str], numbers: list[int], ncols: np.ndarray, fill: np.ndarray
+) -> np.ndarray:
+    """Lines -> float64 rows, columns a short line lacks taken from `fill`; InputError if bad.
+
+    numpy parses each group of equal column count in one call; only when that fails are the
+    lines scanned one by one, in file order, to name the first bad field.
+    """
+    out = np.tile(fill, (len(lines), 1))
+    try:
+        for c in np.unique(ncols):
+            sel = ncols == c
+            block = lines if sel.all() else [line for line, k in zip(lines, sel, strict=True) if k]
+            out[sel, :c] = np.loadtxt(block, delimiter=",", comments=None, ndmin=2)
+    except ValueError as exc:
+        _first_bad_field(path, lines, numbers)
+        # numpy refused a field that Python's float() accepts: pass on numpy's reason
+        raise InputError(path, f"cannot parse numbers ({exc})") from None
+    return out
+
+
+# (column, test of a bad value, problem); checked after finiteness, first failing check wins.
+_VALUE_CHECKS = (
+    (0, lambda v: v != np.round(v), "frame {:g} is not an integer"),
+    (0, lambda v: v < 1, "frame {:g} is < 1 (MOTChallenge frames start at 1)"),
+    (1, lambda v: v != np.round(v), "id {:g} is not an integer"),
+    (4, lambda v: v <= 0, "width {:g} is not positive"),
+    (5, lambda v: v <= 0, "height {:g} is not positive"),
+)
+
+
+def _check_values(
+    path: Path, rows: np.ndarray, numbers: list[int], file_cols: tuple[int, ...] | None = None
+) -> None:
+    """Validate parsed rows: all finite, integer frames >= 1, integer ids, positive w and h.
+
+    `file_cols` gives the file's 1-based column of each row column when they differ.
+    """
+    finite = np.isfinite(rows)
+    if not finite.all():
+        row, col = (int(k) for k in np.argwhere(~finite)[0])
+        column = file_cols[col] if file_cols is not None else col + 1
+        raise InputError(
+            path, f"column {column} is {rows[row, col]} (must be finite)", line=numbers[row]
+        )
+    for col, is_bad, problem in _VALUE_CHECKS:
+        bad = is_bad(rows[:, col])
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise InputError(path, problem.format(rows[row, col]), line=numbers[row])
+
+
+def find_duplicate_ids(frames: np.ndarray, ids: np.ndarray) -> tuple[int, int] | None:
+    """(first row, repeated row) of the earliest repeated (frame, id) pair, or None.
+
+    Ground truth and tracker output must not use one id twice in a frame (TrackEval rejects it).
+    """
+    if len(frames) < 2:
+        return None
+    order = np.lexsort((ids, frames))  # stable: equal keys stay in row order
+    f, i = frames[order], ids[order]
+    dup = (f[1:] == f[:-1]) & (i[1:] == i[:-1])
+    if not dup.any():
+        return None
+    later = order[1:][dup]
+    k = int(np.argmin(later))
+    return int(order[:-1][dup][k]), int(later[k])
+
+
+def _read_table(path: str | Path, layout: _Layout) -> np.ndarray:
+    """Parse a MOT table -> rows (N, max_cols) float64 in file order."""
+    path = Path(path)
+    lines, numbers = _data_lines(path, layout.kind)
+    if not lines:
+        return np.empty((0, layout.max_cols))
+    ncols = np.fromiter((s.count(",") for s in lines), np.int64, len(lines)) + 1
+    bad = (ncols < layout.min_cols) | (ncols > layout.max_cols)
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise InputError(
+            path,
+            f"found {ncols[j]} columns, expected {layout.min_cols} to {layout.max_cols} "
+            f"({layout.kind}: {layout.columns})",
+            line=numbers[j],
+        )
+    fill = np.concatenate([np.zeros(layout.min_cols), layout.pad])
+    out = _parse_numbers(path, lines, numbers, ncols, fill)
+    _check_values(path, out, numbers)
+    if layout.unique_ids:
+        dup = find_duplicate_ids(out[:, 0], out[:, 1])
+        if dup is not None:
+            first, again = dup
+            raise InputError(
+                path,
+                f"id {out[again, 1]:g} appears twice in frame {out[again, 0]:g} "
+                f"(first at line {numbers[first]})",
+                line=numbers[again],
+            )
+    return out
+
+
+def read_det(path: str | Path) -> np.ndarray:
+    """Detections (N, 10) frame,id,x,y,w,h,score,x,y,z in file order (row i = data line i).
+
+    File order is kept so that row i of a features .npy stays aligned; 7..9-column lines are
+    padded with -1.
+    """
+    return _read_table(path, _DET)
+
+
+def read_gt(path: str | Path) -> np.ndarray:
+    """Ground truth (N, 9) frame,id,x,y,w,h,conf,cls,vis; 6..8-column lines get conf=cls=vis=1."""
+    return _read_table(path, _GT)
+
+
+def read_results(path: str | Path) -> np.ndarray:
+    """Tracker output (N, 10) frame,id,x,y,w,h,score,-1,-1,-1 (7..9-column lines padded with -1)."""
+    return _read_table(path, _RESULTS)
+
+
+def _format_rows(rows: np.ndarray, int_cols: tuple[int, ...]) -> str:
+    """CSV text: `int_cols` as integers, the other columns with up to 10 significant digits."""
+    if len(rows) == 0:
+        return ""
+    rows = rows.copy()
+    rows[:, int_cols] = np.rint(rows[:, int_cols])
+    fmt = ",".join("%d" if j in int_cols else "%.10g" for j in range(rows.shape[1]))
+    return "\n".join(fmt % tuple(r) for r in rows.tolist()) + "\n"
+
+
+def _check_rows(rows: np.ndarray, min_cols: int, max_cols: int | None, what: str) -> np.ndarray:
+    """Rows to write as a finite (N, C) float array, min_cols <= C <= max_cols; else ValueError."""
+    rows = np.asarray(rows, dtype=np.float64)
+    if rows.size == 0:
+        return np.empty((0, max_cols or min_cols))
+    too_wide = max_cols is not None and rows.shape[-1] > max_cols
+    if rows.ndim != 2 or rows.shape[1] < min_cols or too_wide:
+        limit = f"{min_cols}..{max_cols}" if max_cols else f">={min_cols}"
+        raise ValueError(f"{what} rows must be (N, {limit}), got shape {rows.shape}")
+    if not np.isfinite(rows).all():
+        raise ValueError(f"{what} rows contain NaN or inf")
+    return rows
+
+
+def write_det(path: str | Path, rows: np.ndarray) -> None:
+    """Write detections (N, 7..10) as 10-column det.txt (missing columns -1), atomically."""
+    rows = _check_rows(rows, 7, 10, "detection")
+    full = np.full((len(rows), 10), -1.0)
+    full[:, : rows.shape[1]] = rows
+    atomic_write_text(path, _format_rows(full, (0, 1)))
+
+
+def write_gt(path: str | Path, rows: np.ndarray) -> None:
+    """Write ground truth (N, 9) frame,id,x,y,w,h,conf,cls,vis, atomically."""
+    rows = _check_rows(rows, 9, 9, "ground-truth")
+    atomic_write_text(path, _format_rows(rows, (0, 1, 6, 7)))
+
+
+def write_results(path: str | Path, rows: np.ndarray) -> None:
+    """Write tracker output frame,id,x,y,w,h,score,-1,-1,-1 sorted by frame then id, atomically.
+
+    Only the first 7 columns of `rows` (N, >=7) are written; the rest are MOT's -1 placeholders.
+    """
+    rows = _check_rows(rows, 7, None, "results")
+    rows = rows[np.lexsort((rows[:, 1], rows[:, 0]))]
+    full = np.full((len(rows), 10), -1.0)
+    full[:, :7] = rows[:, :7]
+    atomic_write_text(path, _format_rows(full, (0, 1)))
+
+
+# --------------------------------------------------------------------------- features
+
+
+def read_features(path: str | Path, n_rows: int, det_path: str | Path | None = None) -> np.ndarray:
+    """Appearance features (n_rows, D) float32 from .npy, row i belonging to detection row i."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "features file not found")
+    try:
+        feats = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise InputError(path, f"not a readable .npy array ({exc})") from None
+    if not isinstance(feats, np.ndarray):  # an .npz archive
+        raise InputError(path, "expected one .npy array, found an .npz archive")
+    if feats.ndim != 2:
+        raise InputError(
+            path, f"features must be a 2-D array (rows, dims), got shape {feats.shape}"
+        )
+    if not np.issubdtype(feats.dtype, np.number) or np.issubdtype(feats.dtype, np.complexfloating):
+        raise InputError(path, f"features must be real numbers, got dtype {feats.dtype}")
+    if feats.shape[0] != n_rows:
+        source = f"{det_path}" if det_path is not None else "the detections"
+        raise InputError(
+            path, f"{feats.shape[0]} feature rows but {source} has {n_rows} detection rows"
+        )
+    bad = ~np.isfinite(feats).all(axis=1)
+    if bad.any():
+        row = int(np.argmax(bad))
+        raise InputError(path, f"feature row {row} (0-based) has NaN or inf")
+    return np.ascontiguousarray(feats, dtype=np.float32)
+
+
+# --------------------------------------------------------------------------- sequences
+
+
+@dataclass(frozen=True)
+class MotSequence:
+    """What a MOTChallenge sequence folder holds; absent parts are None."""
+
+    info: SeqInfo | None
+    det: np.ndarray | None
+    gt: np.ndarray | None
+    path: Path
+
+
+def check_frames(
+    path: str | Path, frames: np.ndarray, seq_length: int, seqinfo_path: str | Path
+) -> None:
+    """InputError at the line of `path` whose frame exceeds seqinfo's seqLength, if any.
+
+    `frames` is column 0 of what a reader returned for `path` (row i = data line i).
+    """
+    frames = np.asarray(frames)
+    if len(frames) == 0 or frames.max() <= seq_length:
+        return
+    row = int(np.argmax(frames > seq_length))
+    line = _data_lines(Path(path), "data")[1][row]  # error path only: find the line again
+    raise InputError(
+        path, f"frame {frames[row]:g} is beyond seqLength={seq_length} of {seqinfo_path}", line=line
+    )
+
+
+def load_sequence(seq_dir: str | Path) -> MotSequence:
+    """Read seqinfo.ini, det/det.txt and gt/gt.txt of a sequence folder where present.
+
+    Frames beyond seqinfo's seqLength are an InputError naming the det or gt file.
+    """
+    seq_dir = Path(seq_dir)
+    if not seq_dir.is_dir():
+        raise InputError(seq_dir, "sequence folder not found")
+    ini = seq_dir / "seqinfo.ini"
+    info = read_seqinfo(ini) if ini.is_file() else None
+    tables: dict[str, np.ndarray | None] = {}
+    for key, rel, reader in (("det", "det/det.txt", read_det), ("gt", "gt/gt.txt", read_gt)):
+        file = seq_dir / rel
+        if not file.is_file():
+            tables[key] = None
+            continue
+        rows = reader(file)
+        if info is not None:
+            check_frames(file, rows[:, 0], info.seq_length, ini)
+        tables[key] = rows
+    return MotSequence(info=info, det=tables["det"], gt=tables["gt"], path=seq_dir)
+
+
+# --------------------------------------------------------------------------- boxes and frames
+
+
+def tlwh_to_xyxy(b: np.ndarray) -> np.ndarray:
+    """(N, 4) top-left x, y, width, height -> (N, 4) x1, y1, x2, y2."""
+    b = np.asarray(b, dtype=np.float64)
+    out = b.copy()
+    out[..., 2:4] = b[..., 0:2] + b[..., 2:4]
+    return out
+
+
+def xyxy_to_tlwh(b: np.ndarray) -> np.ndarray:
+    """(N, 4) x1, y1, x2, y2 -> (N, 4) top-left x, y, width, height."""
+    b = np.asarray(b, dtype=np.float64)
+    out = b.copy()
+    out[..., 2:4] = b[..., 2:4] - b[..., 0:2]
+    return out
+
+
+def clip_boxes(xyxy: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Boxes (N, 4) x1,y1,x2,y2 clipped to the image; readers never clip, callers opt in."""
+    out = np.asarray(xyxy, dtype=np.float64).copy()
+    out[..., 0::2] = np.clip(out[..., 0::2], 0, width)
+    out[..., 1::2] = np.clip(out[..., 1::2], 0, height)
+    return out
+
+
+def frame_index(frames: np.ndarray) -> dict[int, np.ndarray]:
+    """Frame number -> row indices (in file order) for fast per-frame slicing."""
+    frames = np.asarray(frames)
+    if len(frames) == 0:
+        return {}
+    order = np.argsort(frames, kind="stable")
+    values, starts = np.unique(frames[order], return_index=True)
+    return {int(f): rows for f, rows in zip(values, np.split(order, starts[1:]), strict=True)}

@@ -1,0 +1,4 @@
+# Ablation step "+Reranking": the cosine distance of "+Re-ID" replaced by the
+# k-reciprocal re-ranking distance.
+inherit: reid
+appearance_metric: {default: reranking}

@@ -1,0 +1,62 @@
+"""EMA multi-prototype feature bank (paper eq. 7).
+
+Each track keeps P prototypes e_p, updated with different momenta alpha_p:
+e_p <- alpha_p e_p + (1 - alpha_p) f. Low momentum follows the newest crop, high momentum
+remembers the track's long-run look; matching takes the nearest prototype, so one of them can
+fit whether the object was just occluded or has slowly changed under new light.
+
+Banks are stacked over tracks: (T, P, D) with a count of updates per track (T,).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def l2_normalise(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Unit vectors along `axis`; zero vectors stay zero (they carry no appearance)."""
+    norm = np.sqrt(np.sum(x * x, axis=axis, keepdims=True))
+    return np.divide(x, norm, out=np.zeros_like(x), where=norm > 1e-12)
+
+
+def new_banks(features: np.ndarray, n_prototypes: int) -> np.ndarray:
+    """Banks for new tracks: every prototype starts as the first (N, D) feature."""
+    return np.repeat(features[:, None, :], n_prototypes, axis=1)
+
+
+def update_banks(
+    banks: np.ndarray, features: np.ndarray, alphas: np.ndarray, renormalise: bool = True
+) -> np.ndarray:
+    """Eq. 7 for T tracks at once; re-normalised so cosine distances stay comparable."""
+    a = alphas[None, :, None]
+    out = a * banks + (1.0 - a) * features[:, None, :]
+    return l2_normalise(out) if renormalise else out
+
+
+def gallery(
+    counts: np.ndarray, n_prototypes: int, distinct_only: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gallery entries of T banks as (track position, prototype) index pairs, grouped by track.
+
+    Tracks with no feature yet contribute nothing. With `distinct_only`, a track seen once
+    contributes one entry rather than P identical copies, which would otherwise fill the
+    k-nearest-neighbour lists of re-ranking with duplicates.
+    """
+    p = n_prototypes
+    n_entries = np.where(counts <= 0, 0, np.where((counts == 1) & distinct_only, 1, p))
+    mask = np.arange(p)[None, :] < n_entries[:, None]
+    rows, protos = np.nonzero(mask)
+    return rows, protos
+
+
+def min_over_prototypes(distance: np.ndarray, owner: np.ndarray, n_tracks: int) -> np.ndarray:
+    """(Nq, G) query-to-entry distances to (n_tracks, Nq) track-to-query: min over prototypes.
+
+    Tracks without entries get nan (appearance unknown).
+    """
+    out = np.full((n_tracks, distance.shape[0]), np.nan)
+    if distance.shape[1] == 0:
+        return out
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    out[owner[starts]] = np.minimum.reduceat(distance, starts, axis=1).T
+    return out

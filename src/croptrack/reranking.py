@@ -1,0 +1,121 @@
+"""k-reciprocal re-ranking of appearance distances (Zhong et al., CVPR 2017) and the spatial gate.
+
+CropTrack treats the current detections as the query set and the tracks' prototypes as the
+gallery. Look-alike crops make raw cosine distances nearly flat; re-ranking asks whether two
+samples are in each other's neighbourhoods, which separates identities that raw distances do not.
+
+The whole computation is matrix algebra on the joint set of n = Nq + Ng samples: no loop over
+samples. It follows Zhong's algorithm step by step with two documented changes. The original
+distance is normalised by a fixed constant instead of by each column's maximum, so that the
+result does not depend on which other samples happen to be in the set (with Zhong's column-max
+normalisation a set of one query and one gallery entry always gets the same distance whatever
+the features, and identical features divide by zero). And samples tied at the k-th distance are
+all neighbours, where Zhong's sort keeps whichever comes first.
+
+Degenerate inputs (all finite):
+- identical features: d_original = 0 and, since ties at the k-th distance all count as
+  neighbours, every sample is in every reciprocal set, so d* = 0;
+- one query and one gallery entry, d = ||q - g||^2 / 4: both are each other's neighbours; with
+  k2 >= 2 query expansion averages the two encodings, so d_Jaccard = 0 and d* = lambda_ * d;
+  with k2 = 1, d* = (1 - lambda_) * (1 - exp(-d)) + lambda_ * d. Either way d* grows with d;
+- k1 or k2 larger than the set: neighbourhoods are the whole set (as Zhong's slicing gives);
+- an empty query or gallery: an empty (Nq, Ng) matrix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+
+def original_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared Euclidean distance of unit vectors divided by 4: (1 - cos) / 2, in [0, 1]."""
+    d = 0.5 - 0.5 * (a @ b.T)
+    return np.clip(d, 0.0, 1.0, out=d)
+
+
+def _neighbour_sets(dist: np.ndarray, ks: tuple[int, ...]) -> list[np.ndarray]:
+    """For each k, boolean (n, n): j is among the k + 1 nearest of i (self included).
+
+    Ties at the k-th distance (equal to within rounding) are all neighbours, so the sets never
+    depend on sample order: identical features are each other's neighbours wherever they stand.
+    """
+    n = dist.shape[1]
+    k_max = min(max(ks), n - 1)
+    nearest = np.partition(dist, k_max, axis=1)[:, : k_max + 1]
+    nearest.sort(axis=1)
+    tol = 10 * np.finfo(dist.dtype).resolution
+    return [dist <= nearest[:, min(k, n - 1), None] + tol for k in ks]
+
+
+def k_reciprocal_distance(
+    query: np.ndarray,
+    gallery: np.ndarray,
+    k1: int = 20,
+    k2: int = 6,
+    lambda_: float = 0.3,
+) -> np.ndarray:
+    """Re-ranked distance d* (Nq, Ng) between L2-normalised query and gallery features.
+
+    d* = (1 - lambda_) * d_Jaccard + lambda_ * d_original, where d_Jaccard compares the
+    Gaussian-weighted, query-expanded k-reciprocal encodings of the two samples. Computed in
+    float64 for float64 input and in float32 otherwise.
+    """
+    query = np.asarray(query)
+    gallery = np.asarray(gallery)
+    if query.ndim != 2 or gallery.ndim != 2 or query.shape[1] != gallery.shape[1]:
+        raise ValueError(
+            f"query and gallery must be 2-D with the same width, got {query.shape} and "
+            f"{gallery.shape}"
+        )
+    dtype = np.result_type(query.dtype, gallery.dtype, np.float32)
+    feats = np.concatenate([query, gallery]).astype(dtype, copy=False)
+    return rerank(original_distance(feats, feats), len(query), k1, k2, lambda_)
+
+
+def rerank(
+    dist: np.ndarray, n_query: int, k1: int = 20, k2: int = 6, lambda_: float = 0.3
+) -> np.ndarray:
+    """d* from the joint (n, n) original distances of [query; gallery], n_query rows first.
+
+    The tracker calls this directly: it already has the joint distances for its appearance gate.
+    """
+    if k1 < 1 or k2 < 1 or not 0.0 <= lambda_ <= 1.0:
+        raise ValueError(f"need k1 >= 1, k2 >= 1 and 0 <= lambda_ <= 1, got {k1}, {k2}, {lambda_}")
+    n = dist.shape[0]
+    nq = n_query
+    if nq == 0 or nq == n:
+        return np.empty((nq, n - nq), dtype=dist.dtype)
+    nn_k1, nn_half, nn_k2 = _neighbour_sets(dist, (k1, int(np.around(k1 / 2)), k2 - 1))
+
+    # k-reciprocal sets R(i, k1), expanded by every member c whose R(c, k1/2) overlaps R(i, k1)
+    # by more than two thirds of R(c, k1/2).
+    recip = nn_k1 & nn_k1.T
+    half = nn_half & nn_half.T
+    recip_f = recip.astype(dist.dtype)
+    half_f = half.astype(dist.dtype)
+    overlap = recip_f @ half_f.T  # [i, c] = |R(i) & R_half(c)|
+    take = recip & (overlap > (2.0 / 3.0) * half_f.sum(axis=1)[None, :])
+    expanded = recip | ((take.astype(dist.dtype) @ half_f) > 0)
+
+    # Gaussian-weighted encoding V, rows summing to one, then local query expansion over the
+    # k2 nearest neighbours.
+    weights = np.where(expanded, np.exp(-dist), 0.0).astype(dist.dtype, copy=False)
+    v = weights / weights.sum(axis=1, keepdims=True)
+    if k2 > 1:
+        k2_nn = nn_k2.astype(dist.dtype)
+        v = (k2_nn @ v) / k2_nn.sum(axis=1, keepdims=True)
+
+    # Jaccard distance of encodings: sum(min) = 1 - L1 / 2 since every row sums to one.
+    shared = 1.0 - 0.5 * cdist(v[:nq], v[nq:], "cityblock")
+    jaccard = 1.0 - shared / (2.0 - shared)
+    final = (1.0 - lambda_) * jaccard + lambda_ * dist[:nq, nq:]
+    return np.clip(final, 0.0, 1.0).astype(dist.dtype, copy=False)
+
+
+def spatial_gate(
+    distance: np.ndarray, query_centres: np.ndarray, gallery_centres: np.ndarray, delta: float
+) -> np.ndarray:
+    """Paper eq. 5: keep d where the box centres are closer than delta pixels, else +inf."""
+    gap = np.linalg.norm(query_centres[:, None, :] - gallery_centres[None, :, :], axis=2)
+    return np.where(gap < delta, distance, np.inf)

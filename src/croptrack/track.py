@@ -1,0 +1,101 @@
+"""Track lifecycle: new -> tracked <-> lost -> removed, held for all tracks as arrays.
+
+A track is a row of `Tracks`. Keeping the tracks as columns (struct of arrays) rather than one
+object per track lets every step of a frame (predict, cost matrices, updates) run as a few
+numpy calls over all tracks at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from enum import IntEnum
+
+import numpy as np
+
+
+class TrackState(IntEnum):
+    """ByteTrack's states. A new track is TRACKED but not yet `activated` (unconfirmed)."""
+
+    TRACKED = 1
+    LOST = 2
+    REMOVED = 3
+
+
+@dataclass
+class Tracks:
+    """Columns of per-track state; row i of every array is track i."""
+
+    ids: np.ndarray  # (T,) int64, from 1 per tracker instance
+    state: np.ndarray  # (T,) int8 TrackState
+    activated: np.ndarray  # (T,) bool: confirmed (matched in two frames, or born in frame 1)
+    mean: np.ndarray  # (T, 8) Kalman state x, y, a, h and velocities
+    cov: np.ndarray  # (T, 8, 8)
+    box: np.ndarray  # (T, 4) x1y1x2y2 of the last matched detection
+    score: np.ndarray  # (T,) score of the last matched detection
+    cls: np.ndarray  # (T,) class of the last matched detection
+    det_index: np.ndarray  # (T,) input row matched in the current frame, -1 if none
+    start_frame: np.ndarray  # (T,) frame of birth
+    last_frame: np.ndarray  # (T,) frame of the last match
+    length: np.ndarray  # (T,) frames matched since (re)activation
+    banks: np.ndarray  # (T, P, D) float32 EMA prototypes (D = 0 until features arrive)
+    n_features: np.ndarray  # (T,) bank updates so far
+
+    @classmethod
+    def empty(cls, n_prototypes: int, dim: int = 0) -> Tracks:
+        """No tracks."""
+        return cls(
+            ids=np.empty(0, np.int64),
+            state=np.empty(0, np.int8),
+            activated=np.empty(0, bool),
+            mean=np.empty((0, 8)),
+            cov=np.empty((0, 8, 8)),
+            box=np.empty((0, 4)),
+            score=np.empty(0),
+            cls=np.empty(0),
+            det_index=np.empty(0, np.int64),
+            start_frame=np.empty(0, np.int64),
+            last_frame=np.empty(0, np.int64),
+            length=np.empty(0, np.int64),
+            banks=np.empty((0, n_prototypes, dim), np.float32),
+            n_features=np.empty(0, np.int64),
+        )
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def take(self, index: np.ndarray) -> Tracks:
+        """The rows `index` (integer or boolean), as a new Tracks."""
+        return Tracks(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+    def extend(self, other: Tracks) -> Tracks:
+        """These rows followed by `other`'s."""
+        if len(other) == 0:
+            return self
+        if self.banks.shape[2] != other.banks.shape[2]:
+            dim = max(self.banks.shape[2], other.banks.shape[2])
+            a, b = _widen(self.banks, dim), _widen(other.banks, dim)
+        else:
+            a, b = self.banks, other.banks
+        merged = {
+            f.name: np.concatenate([getattr(self, f.name), getattr(other, f.name)])
+            for f in fields(self)
+            if f.name != "banks"
+        }
+        return Tracks(**merged, banks=np.concatenate([a, b]))
+
+    def with_feature_dim(self, dim: int) -> None:
+        """Give feature-less banks their width the first time features arrive."""
+        if self.banks.shape[2] == 0:
+            self.banks = _widen(self.banks, dim)
+        elif self.banks.shape[2] != dim:
+            raise ValueError(
+                f"features have {dim} dimensions but earlier frames had {self.banks.shape[2]}"
+            )
+
+
+def _widen(banks: np.ndarray, dim: int) -> np.ndarray:
+    if banks.shape[2] == dim:
+        return banks
+    if banks.shape[2] != 0:
+        raise ValueError(f"features have {dim} dimensions but earlier frames had {banks.shape[2]}")
+    return np.zeros((banks.shape[0], banks.shape[1], dim), np.float32)

@@ -1,0 +1,402 @@
+"""CropTrack.update(): Algorithm 1 of the paper, top to bottom.
+
+Every preset of the ablation ladder (bytetrack -> reid -> reranking -> greedy -> croptrack) is
+this one class with different `TrackerConfig` switches.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Protocol
+
+import numpy as np
+
+from croptrack import kalman
+from croptrack.association import (
+    Matches,
+    fuse_costs,
+    fuse_score,
+    greedy_match,
+    iou_distance,
+    linear_assignment,
+)
+from croptrack.config import TrackerConfig
+from croptrack.prototypes import gallery, l2_normalise, min_over_prototypes, new_banks, update_banks
+from croptrack.reranking import original_distance, rerank, spatial_gate
+from croptrack.track import Tracks, TrackState
+
+log = logging.getLogger(__name__)
+
+# Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
+TRACKED, LOST, REMOVED = int(TrackState.TRACKED), int(TrackState.LOST), int(TrackState.REMOVED)
+
+
+class Embedder(Protocol):
+    """Anything that turns a frame and its boxes into one feature row per box."""
+
+    def embed(self, frame: np.ndarray, boxes: np.ndarray) -> np.ndarray: ...
+
+
+class CropTrack:
+    """Multiple-object tracker with re-identification for self-similar crops.
+
+    `update(dets, features=None, frame=None)` takes one frame's detections, (N, 5) or (N, 6)
+    x1, y1, x2, y2, score[, cls], and returns the confirmed tracks of that frame as (M, 8)
+    x1, y1, x2, y2, id, score, cls, det_index (det_index = the input row that updated the track).
+    Features (N, D), one per detection row, drive the appearance steps; without them (and without
+    an embedder and a frame) every appearance step falls back to IoU.
+    """
+
+    def __init__(self, config: TrackerConfig | None = None, embedder: Embedder | None = None):
+        self.config = config if config is not None else TrackerConfig()
+        self.embedder = embedder
+        self._alphas = np.asarray(self.config.alphas, dtype=np.float32)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all tracks; ids start again from 1."""
+        self.tracks = Tracks.empty(len(self._alphas))
+        self.frame_id = 0
+        self._next_id = 1
+        self._said_motion_only = False
+        self._frame_gram: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    # ------------------------------------------------------------------ Algorithm 1
+    def update(
+        self,
+        dets: np.ndarray,
+        features: np.ndarray | None = None,
+        frame: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Track one frame (Algorithm 1, one iteration of the outer loop)."""
+        cfg = self.config
+        dets, feats = self._check_inputs(dets, features, frame)
+        self.frame_id += 1
+        scores = dets[:, 4]
+
+        # Lines 3-10: split by the score threshold tau (below the floor: dropped, as ByteTrack).
+        d_high = np.flatnonzero(scores > cfg.track_high_thresh)
+        d_low = np.flatnonzero((scores > cfg.track_low_thresh) & (scores <= cfg.track_high_thresh))
+
+        # Lines 11-13: predict new locations of all tracks, tracked and lost.
+        self._predict()
+        t = self.tracks
+        t.det_index[:] = -1
+        pool = np.flatnonzero(t.activated)
+        unconfirmed = np.flatnonzero(~t.activated)
+
+        # IoU distance of every predicted track box to every detection, sliced by each step.
+        self._iou = iou_distance(kalman.xyah_to_xyxy(t.mean), dets[:, :4])
+        if cfg.class_aware:
+            self._iou[t.cls[:, None] != dets[None, :, 5]] = np.inf
+        free_t = np.ones(len(t), bool)
+        free_d = np.ones(len(dets), bool)
+
+        # Line 14: first association, one-to-many candidates + greedy appearance resolution.
+        t_match, d_match = self._first_association(pool, d_high, dets, feats)
+        free_t[t_match], free_d[d_match] = False, False
+        d_remain, t_remain = d_high[free_d[d_high]], pool[free_t[pool]]
+
+        # Line 17: second association, fused appearance + motion cost, Hungarian.
+        t_rematch, d_rematch = self._second_association(t_remain, d_remain, dets, feats)
+        free_t[t_rematch], free_d[d_rematch] = False, False
+        d_remain, t_re_remain = d_remain[free_d[d_remain]], t_remain[free_t[t_remain]]
+
+        # Line 20: third association, remaining tracked (not lost) tracks vs D_low, IoU only.
+        t_re_remain = t_re_remain[t.state[t_re_remain] == TRACKED]
+        t_low, d_low_match = self._iou_association(t_re_remain, d_low, dets, cfg.third_thresh)
+
+        # ByteTrack: unconfirmed tracks get one chance at the high detections still unmatched.
+        t_unc, d_unc = self._iou_association(
+            unconfirmed, d_remain, dets, cfg.unconfirmed_thresh, cfg.fuse_score_first
+        )
+        free_d[d_unc] = False
+        d_remain = d_remain[free_d[d_remain]]
+
+        # Track management: update matched tracks (NSA Kalman filter, appearance prototypes).
+        matched_t = np.concatenate([t_match, t_rematch, t_low, t_unc])
+        matched_d = np.concatenate([d_match, d_rematch, d_low_match, d_unc])
+        self._update_matched(
+            matched_t, matched_d, dets, feats, is_high=scores > cfg.track_high_thresh
+        )
+
+        # Lines 22-23: unmatched tracks go lost; unconfirmed ones and expired lost ones are removed.
+        unmatched = np.ones(len(t), bool)
+        unmatched[matched_t] = False
+        t.state[unmatched & (t.state == TRACKED) & t.activated] = LOST
+        t.state[unmatched & ~t.activated] = REMOVED
+        expired = (t.state == LOST) & (self.frame_id - t.last_frame > cfg.max_time_lost)
+        t.state[expired] = REMOVED
+
+        # Lines 25-27: initialise new tracks from the remaining high-score detections.
+        d_new = d_remain[scores[d_remain] >= cfg.new_track_thresh]
+        self._start_tracks(d_new, dets, feats)
+        self._remove_duplicates()
+        self.tracks = self.tracks.take(self.tracks.state != REMOVED)
+        return self._output()
+
+    # ------------------------------------------------------------------ associations
+    def _first_association(
+        self, tracks: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, feats: np.ndarray | None
+    ) -> Matches:
+        cfg = self.config
+        motion = self._motion_cost(tracks, det_idx, dets)
+        if cfg.first_association == "iou":
+            if cfg.fuse_score_first:
+                motion = fuse_score(motion, dets[det_idx, 4])
+            return _lift(linear_assignment(motion, cfg.first_iou_thresh), tracks, det_idx)
+        # One-to-many candidates: every pair under the IoU gate; cost fused with appearance.
+        appearance = self._appearance_cost(tracks, det_idx, dets, feats, cfg.delta_first)
+        cost = fuse_costs(appearance, motion, cfg.appearance_weight)
+        valid = (motion < cfg.first_iou_thresh) & np.isfinite(cost)
+        if cfg.first_association == "greedy":
+            matches = greedy_match(cost, valid)
+        else:
+            matches = linear_assignment(np.where(valid, cost, np.inf), 1.0)
+        return _lift(matches, tracks, det_idx)
+
+    def _second_association(
+        self, tracks: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, feats: np.ndarray | None
+    ) -> Matches:
+        cfg = self.config
+        if cfg.appearance_metric == "none" or len(tracks) == 0 or len(det_idx) == 0:
+            return _lift(_no_matches(), tracks, det_idx)
+        motion = self._motion_cost(tracks, det_idx, dets)
+        appearance = self._appearance_cost(tracks, det_idx, dets, feats, cfg.delta_second)
+        if cfg.fuse_score_second:
+            appearance = fuse_score(appearance, dets[det_idx, 4])
+        cost = fuse_costs(appearance, motion, cfg.appearance_weight)
+        return _lift(linear_assignment(cost, cfg.second_thresh), tracks, det_idx)
+
+    def _iou_association(
+        self,
+        tracks: np.ndarray,
+        det_idx: np.ndarray,
+        dets: np.ndarray,
+        thresh: float,
+        with_score: bool = False,
+    ) -> Matches:
+        cost = self._motion_cost(tracks, det_idx, dets)
+        if with_score:
+            cost = fuse_score(cost, dets[det_idx, 4])
+        return _lift(linear_assignment(cost, thresh), tracks, det_idx)
+
+    def _motion_cost(self, tracks: np.ndarray, det_idx: np.ndarray, dets: np.ndarray) -> np.ndarray:
+        """IoU distance of predicted track boxes to detections (other classes gated out)."""
+        return self._iou[np.ix_(tracks, det_idx)]
+
+    def _appearance_cost(
+        self,
+        tracks: np.ndarray,
+        det_idx: np.ndarray,
+        dets: np.ndarray,
+        feats: np.ndarray | None,
+        delta: float,
+    ) -> np.ndarray:
+        """(tracks, dets) appearance distance: nan where unknown or uninformative, inf beyond delta.
+
+        A pair's appearance counts only if its cosine distance is under `appearance_gate`:
+        unrelated features (a weak or random embedder) then leave the decision to motion.
+        Re-ranking runs on exactly the detections and tracks of this association step.
+        """
+        cfg = self.config
+        out = np.full((len(tracks), len(det_idx)), np.nan)
+        if feats is None or len(tracks) == 0 or len(det_idx) == 0:
+            return out
+        dist, owner = self._joint_distance(tracks, det_idx, feats)
+        if len(owner) == 0:
+            return out
+        nq = len(det_idx)
+        cosine = min_over_prototypes(2.0 * dist[:nq, nq:], owner, len(tracks))
+        if cfg.appearance_metric == "reranking":
+            rer = rerank(dist, nq, cfg.k1, cfg.k2, cfg.lambda_r)
+            app = min_over_prototypes(rer, owner, len(tracks))
+        else:
+            app = cosine
+        app = np.where(cosine > cfg.appearance_gate, np.nan, app)
+        det_centres = (dets[det_idx, :2] + dets[det_idx, 2:4]) / 2.0
+        return spatial_gate(app.T, det_centres, self.tracks.mean[tracks, :2], delta).T
+
+    def _joint_distance(
+        self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Original distances over [detections; prototypes of `tracks`] and each entry's owner.
+
+        The frame's first call computes the Gram matrix; later steps of the same frame work on
+        subsets of its detections and tracks and slice it instead of recomputing.
+        """
+        t = self.tracks
+        cache = self._frame_gram
+        if cache is None or cache[0] != self.frame_id:
+            rows, protos = gallery(
+                t.n_features[tracks], len(self._alphas), self.config.distinct_prototypes
+            )
+            rows = tracks[rows]
+            joint = np.concatenate([feats[det_idx], t.banks[rows, protos]])
+            self._frame_gram = cache = (
+                self.frame_id,
+                det_idx,
+                rows,
+                original_distance(joint, joint),
+            )
+        _, all_dets, all_rows, all_dist = cache
+        qpos = np.searchsorted(all_dets, det_idx)
+        position = np.full(len(t), -1)
+        position[tracks] = np.arange(len(tracks))
+        epos = np.flatnonzero(position[all_rows] >= 0)
+        keep = np.concatenate([qpos, len(all_dets) + epos])
+        return all_dist[np.ix_(keep, keep)], position[all_rows[epos]]
+
+    # ------------------------------------------------------------------ track management
+    def _predict(self) -> None:
+        t = self.tracks
+        if len(t) == 0:
+            return
+        mean = t.mean.copy()
+        mean[t.state != TRACKED, 7] = 0.0  # ByteTrack: a lost track's height stops changing
+        t.mean, t.cov = kalman.multi_predict(mean, t.cov)
+
+    def _update_matched(
+        self,
+        tracks: np.ndarray,
+        det_idx: np.ndarray,
+        dets: np.ndarray,
+        feats: np.ndarray | None,
+        is_high: np.ndarray,
+    ) -> None:
+        cfg = self.config
+        t = self.tracks
+        if len(tracks) == 0:
+            return
+        measurement = kalman.xyxy_to_xyah(dets[det_idx, :4])
+        t.mean[tracks], t.cov[tracks] = kalman.multi_update(
+            t.mean[tracks], t.cov[tracks], measurement, dets[det_idx, 4], cfg.nsa
+        )
+        was_lost = t.state[tracks] == LOST
+        t.length[tracks] = np.where(was_lost, 0, t.length[tracks] + 1)
+        t.state[tracks] = TRACKED
+        t.activated[tracks] = True
+        t.last_frame[tracks] = self.frame_id
+        t.box[tracks] = dets[det_idx, :4]
+        t.score[tracks] = dets[det_idx, 4]
+        t.cls[tracks] = dets[det_idx, 5]
+        t.det_index[tracks] = det_idx
+        if feats is None:
+            return
+        use = is_high[det_idx] | cfg.update_bank_on_low
+        use &= np.any(feats[det_idx] != 0, axis=1)
+        tracks, det_idx = tracks[use], det_idx[use]
+        fresh = t.n_features[tracks] == 0
+        t.banks[tracks[fresh]] = new_banks(feats[det_idx[fresh]], len(self._alphas))
+        old, new = tracks[~fresh], det_idx[~fresh]
+        t.banks[old] = update_banks(
+            t.banks[old], feats[new], self._alphas, cfg.renormalise_prototypes
+        )
+        t.n_features[tracks] += 1
+
+    def _remove_duplicates(self) -> None:
+        """ByteTrack: a tracked and a lost track on the same box; keep the older one."""
+        t = self.tracks
+        tracked = np.flatnonzero(t.state == TRACKED)
+        lost = np.flatnonzero(t.state == LOST)
+        if len(tracked) == 0 or len(lost) == 0:
+            return
+        boxes = kalman.xyah_to_xyxy(t.mean)
+        p, q = np.nonzero(iou_distance(boxes[tracked], boxes[lost]) < self.config.duplicate_iou)
+        p, q = tracked[p], lost[q]
+        age = self.frame_id - t.start_frame
+        t.state[q[age[p] > age[q]]] = REMOVED
+        t.state[p[age[p] <= age[q]]] = REMOVED
+
+    def _start_tracks(
+        self, det_idx: np.ndarray, dets: np.ndarray, feats: np.ndarray | None
+    ) -> None:
+        n = len(det_idx)
+        if n == 0:
+            return
+        mean, cov = kalman.initiate(kalman.xyxy_to_xyah(dets[det_idx, :4]))
+        new = Tracks.empty(len(self._alphas), self.tracks.banks.shape[2])
+        new.ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64)
+        self._next_id += n
+        new.state = np.full(n, TRACKED, np.int8)
+        new.activated = np.full(n, self.frame_id == 1)
+        new.mean, new.cov = mean, cov
+        new.box = dets[det_idx, :4].copy()
+        new.score = dets[det_idx, 4].copy()
+        new.cls = dets[det_idx, 5].copy()
+        new.det_index = det_idx.astype(np.int64)
+        new.start_frame = np.full(n, self.frame_id, np.int64)
+        new.last_frame = np.full(n, self.frame_id, np.int64)
+        new.length = np.zeros(n, np.int64)
+        new.n_features = np.zeros(n, np.int64)
+        new.banks = np.zeros((n, len(self._alphas), new.banks.shape[2]), np.float32)
+        if feats is not None:
+            has = np.any(feats[det_idx] != 0, axis=1)
+            new.banks[has] = new_banks(feats[det_idx[has]], len(self._alphas))
+            new.n_features[has] = 1
+        self.tracks = self.tracks.extend(new)
+
+    def _output(self) -> np.ndarray:
+        t = self.tracks
+        show = np.flatnonzero((t.state == TRACKED) & t.activated)
+        if self.config.output_box == "kalman":
+            boxes = kalman.xyah_to_xyxy(t.mean[show])
+        else:
+            boxes = t.box[show]
+        return np.column_stack(
+            [boxes, t.ids[show], t.score[show], t.cls[show], t.det_index[show]]
+        ).astype(np.float64)
+
+    # ------------------------------------------------------------------ input checks
+    def _check_inputs(
+        self, dets: np.ndarray, features: np.ndarray | None, frame: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """(N, 6) float64 detections and (N, D) unit float32 features (or None)."""
+        dets = np.asarray(dets, dtype=np.float64)
+        if dets.size == 0:
+            dets = np.empty((0, 6))
+        if dets.ndim != 2 or dets.shape[1] not in (5, 6):
+            raise ValueError(
+                f"dets must be (N, 5) or (N, 6) x1, y1, x2, y2, score[, cls]; got {dets.shape}"
+            )
+        if dets.shape[1] == 5:
+            dets = np.column_stack([dets, np.zeros(len(dets))])
+        if not np.isfinite(dets).all():
+            bad = int(np.flatnonzero(~np.isfinite(dets).all(axis=1))[0])
+            raise ValueError(f"dets row {bad} is not finite: {dets[bad].tolist()}")
+        degenerate = (dets[:, 2] <= dets[:, 0]) | (dets[:, 3] <= dets[:, 1])
+        if degenerate.any():
+            # Zero-area boxes cannot be tracked (aspect ratio undefined): give them no score so
+            # that the split drops them, keeping row numbers intact for det_index.
+            dets = dets.copy()
+            dets[degenerate, 4] = -1.0
+        if self.config.appearance_metric == "none":
+            return dets, None
+        if features is None and frame is not None and self.embedder is not None:
+            features = self.embedder.embed(frame, dets[:, :4])
+        if features is None:
+            if not self._said_motion_only:
+                log.info("CropTrack: no appearance features given, running motion-only (IoU)")
+                self._said_motion_only = True
+            return dets, None
+        feats = np.asarray(features, dtype=np.float32)
+        if feats.ndim != 2 or len(feats) != len(dets):
+            raise ValueError(
+                f"features must be (N, D) with one row per detection (N = {len(dets)}); "
+                f"got {feats.shape}"
+            )
+        if not np.isfinite(feats).all():
+            raise ValueError("features contain NaN or inf")
+        if len(feats):
+            self.tracks.with_feature_dim(feats.shape[1])
+        return dets, l2_normalise(feats)
+
+
+def _no_matches() -> Matches:
+    return np.empty(0, np.intp), np.empty(0, np.intp)
+
+
+def _lift(matches: Matches, tracks: np.ndarray, det_idx: np.ndarray) -> Matches:
+    """Map matches from positions in the sub-matrices back to track rows and detection rows."""
+    r, c = matches
+    return tracks[r], det_idx[c]

@@ -1,0 +1,77 @@
+"""Association primitives: IoU, fusion, greedy conflict resolution, thresholded assignment."""
+
+import numpy as np
+import pytest
+
+from croptrack.association import (
+    fuse_costs,
+    fuse_score,
+    greedy_match,
+    iou_distance,
+    linear_assignment,
+)
+
+
+def test_iou_distance_hand_values():
+    a = np.array([[0.0, 0.0, 10.0, 10.0]])
+    b = np.array([[0.0, 0.0, 10.0, 10.0], [5.0, 0.0, 15.0, 10.0], [20.0, 20.0, 30.0, 30.0]])
+    # identical: IoU 1; half overlap: 50 / 150 = 1/3; disjoint: 0.
+    np.testing.assert_allclose(iou_distance(a, b), [[0.0, 2.0 / 3.0, 1.0]])
+    assert iou_distance(a[:0], b).shape == (0, 3)
+
+
+def test_fusion_falls_back_to_motion_where_appearance_is_unknown():
+    app = np.array([[0.2, np.nan], [np.inf, 0.4]])
+    mot = np.array([[0.4, 0.6], [0.1, 0.8]])
+    out = fuse_costs(app, mot, 0.75)
+    np.testing.assert_allclose(out[0], [0.75 * 0.2 + 0.25 * 0.4, 0.6])
+    assert np.isinf(out[1, 0])
+    assert out[1, 1] == pytest.approx(0.75 * 0.4 + 0.25 * 0.8)
+    np.testing.assert_allclose(fuse_score(np.array([[0.2]]), np.array([0.5])), [[0.6]])
+
+
+def _sequential_greedy(cost, valid):
+    pairs = sorted((cost[i, j], i, j) for i, j in zip(*np.nonzero(valid), strict=True))
+    used_r, used_c, out = set(), set(), []
+    for _, i, j in pairs:
+        if i not in used_r and j not in used_c:
+            out.append((i, j))
+            used_r.add(i)
+            used_c.add(j)
+    return sorted(out)
+
+
+def test_greedy_takes_the_globally_best_pair_first():
+    # Hungarian would take (0,1)+(1,0) = 0.2 + 0.2 = 0.4 < 0.1 + 0.9; greedy takes 0.1 first.
+    cost = np.array([[0.1, 0.2], [0.2, 0.9]])
+    r, c = greedy_match(cost, np.ones_like(cost, bool))
+    assert sorted(zip(r.tolist(), c.tolist(), strict=True)) == [(0, 0), (1, 1)]
+    r, c = linear_assignment(cost, 1.0)
+    assert sorted(zip(r.tolist(), c.tolist(), strict=True)) == [(0, 1), (1, 0)]
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_greedy_equals_sequential_greedy_and_never_reuses(seed):
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(1, 12, size=2)
+    cost = np.round(rng.uniform(size=(n, m)), 1)  # coarse values: many ties
+    valid = rng.uniform(size=(n, m)) < 0.6
+    r, c = greedy_match(cost, valid)
+    assert len(set(r.tolist())) == len(r) and len(set(c.tolist())) == len(c)
+    assert valid[r, c].all()
+    assert sorted(zip(r.tolist(), c.tolist(), strict=True)) == _sequential_greedy(cost, valid)
+
+
+def test_greedy_empty():
+    r, c = greedy_match(np.zeros((3, 2)), np.zeros((3, 2), bool))
+    assert len(r) == len(c) == 0
+
+
+def test_linear_assignment_threshold_and_gates():
+    cost = np.array([[0.3, np.inf], [0.9, 0.85]])
+    r, c = linear_assignment(cost, 0.8)
+    assert list(zip(r.tolist(), c.tolist(), strict=True)) == [(0, 0)]
+    # A gated pair is never taken even when it is the only way to match everything.
+    r, c = linear_assignment(np.array([[np.inf]]), 0.8)
+    assert len(r) == 0
+    assert len(linear_assignment(np.empty((0, 4)), 0.8)[0]) == 0

@@ -1,0 +1,108 @@
+"""`croptrack eval`: table, JSON and CSV output; one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from croptrack.cli import app
+from croptrack.eval import METRIC_KEYS
+from croptrack.io import SeqInfo, write_gt, write_results, write_seqinfo
+
+BOX_A = (10.0, 10.0, 20.0, 20.0)
+BOX_B = (100.0, 10.0, 20.0, 20.0)
+
+
+@pytest.fixture
+def folders(tmp_path: Path) -> tuple[Path, Path]:
+    """Sequence "good": perfect results; "half": object 2 never tracked (MOTA 50, IDR 50)."""
+    gt = np.array(
+        [[t, obj, *box, 1, 1, 1] for t in range(1, 5) for obj, box in ((1, BOX_A), (2, BOX_B))]
+    )
+    gt_dir, res_dir = tmp_path / "gt", tmp_path / "res"
+    for seq in ("good", "half"):
+        write_gt(gt_dir / seq / "gt" / "gt.txt", gt)
+        write_seqinfo(gt_dir / seq, SeqInfo(seq, 30.0, 4, 640, 480))
+    write_results(res_dir / "good.txt", gt[:, :7])
+    write_results(res_dir / "half.txt", gt[gt[:, 1] == 1, :7])
+    return gt_dir, res_dir
+
+
+def _run(*args: str):
+    return CliRunner().invoke(app, ["eval", *args])
+
+
+def test_eval_writes_table_json_and_csv(folders: tuple[Path, Path], tmp_path: Path) -> None:
+    gt_dir, res_dir = folders
+    out_json, out_csv = tmp_path / "out" / "scores.json", tmp_path / "out" / "scores.csv"
+    result = _run(
+        "--gt",
+        str(gt_dir),
+        "--results",
+        str(res_dir),
+        "--json",
+        str(out_json),
+        "--csv",
+        str(out_csv),
+    )
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert any(line.split()[:2] == ["good", "100.00"] for line in lines if line.strip())
+    # "half": DetA = 4/8 = 0.5, AssA = 1, HOTA = sqrt(0.5); MOTA = 4/8; IDP = 1, IDR = 0.5
+    half_row = next(line.split() for line in lines if line.strip().startswith("half"))
+    assert half_row == [
+        "half",
+        "70.71",
+        "50.00",
+        "100.00",
+        "50.00",
+        "66.67",
+        "100.00",
+        "50.00",
+        "0",
+        "0",
+    ]
+    assert any(line.strip().startswith("COMBINED") for line in lines)
+
+    scores = json.loads(out_json.read_text())
+    assert list(scores) == ["good", "half", "COMBINED"]
+    assert list(scores["half"]) == list(METRIC_KEYS)
+    assert scores["half"]["MOTA"] == pytest.approx(50.0)
+    assert scores["COMBINED"]["MOTA"] == pytest.approx(75.0)  # 12 of 16 boxes, no FP
+    assert scores["COMBINED"]["IDsw"] == 0
+
+    rows = list(csv.DictReader(out_csv.open()))
+    assert [r["seq"] for r in rows] == ["good", "half", "COMBINED"]
+    assert list(rows[0]) == ["seq", *METRIC_KEYS]
+    assert float(rows[1]["IDF1"]) == pytest.approx(200 / 3)  # 2*4 / (2*4 + 0 + 4)
+
+
+def test_eval_selected_sequences(folders: tuple[Path, Path], tmp_path: Path) -> None:
+    gt_dir, res_dir = folders
+    out_json = tmp_path / "s.json"
+    result = _run(
+        "--gt", str(gt_dir), "--results", str(res_dir), "--seqs", "half", "--json", str(out_json)
+    )
+    assert result.exit_code == 0, result.output
+    assert list(json.loads(out_json.read_text())) == ["half", "COMBINED"]
+
+
+def test_missing_folder_is_one_line_error(folders: tuple[Path, Path], tmp_path: Path) -> None:
+    _, res_dir = folders
+    result = _run("--gt", str(tmp_path / "nope"), "--results", str(res_dir))
+    assert result.exit_code == 2
+    assert result.output.strip() == f"error: {tmp_path / 'nope'}: ground-truth folder not found"
+
+
+def test_bad_result_file_is_one_line_error(folders: tuple[Path, Path]) -> None:
+    gt_dir, res_dir = folders
+    bad = res_dir / "half.txt"
+    bad.write_text("1,1,10,10,20,20,1\n2,1,10,ten,20,20,1\n")
+    result = _run("--gt", str(gt_dir), "--results", str(res_dir))
+    assert result.exit_code == 2
+    assert result.output.strip() == f"error: {bad}:2: column 4 ('ten') is not a number"

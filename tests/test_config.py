@@ -1,0 +1,85 @@
+"""TrackerConfig: paper defaults, presets, validation, YAML."""
+
+import pytest
+
+from croptrack import PRESETS, TrackerConfig
+from croptrack.config import search_space
+from croptrack.errors import ConfigError
+
+
+def test_paper_defaults():
+    c = TrackerConfig()
+    assert (c.track_high_thresh, c.track_low_thresh, c.delta_first, c.first_iou_thresh) == (
+        0.6, 0.1, 600.0, 0.8)
+    assert (c.track_buffer, c.appearance_weight, c.alphas) == (30, 0.75, (0.1, 0.5, 0.9))
+    assert (c.k1, c.k2, c.lambda_r, c.nsa, c.first_association) == (20, 6, 0.3, "paper", "greedy")
+    assert TrackerConfig.preset("croptrack") == c
+
+
+def test_ladder_switches_one_thing_at_a_time():
+    p = {name: TrackerConfig.preset(name) for name in PRESETS}
+    assert (p["bytetrack"].appearance_metric, p["bytetrack"].first_association) == ("none", "iou")
+    assert p["reid"].appearance_metric == "cosine"
+    assert p["reranking"].appearance_metric == "reranking"
+    assert p["reranking"].replace(appearance_metric="cosine") == p["reid"]
+    assert p["greedy"].first_association == "greedy" and p["greedy"].nsa == "off"
+    assert p["greedy"].replace(nsa="paper") == p["croptrack"]
+    assert p["hungarian"] == p["croptrack"].replace(first_association="hungarian")
+    ref = p["reference"]
+    assert (ref.nsa, ref.delta_second, ref.k1, ref.k2, ref.output_box) == (
+        "off", 300.0, 15, 5, "kalman")
+
+
+def test_track_buffer_follows_frame_rate():
+    assert TrackerConfig().max_time_lost == 30
+    assert TrackerConfig(frame_rate=10).max_time_lost == 10
+    assert TrackerConfig(frame_rate=60, track_buffer=30).max_time_lost == 60
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [({"track_high_thresh": 1.5}, "track_high_thresh must be in"),
+     ({"nsa": "on"}, "nsa must be one of"),
+     ({"k1": 2.5}, "k1 must be an integer"),
+     ({"class_aware": "yes"}, "class_aware must be true or false"),
+     ({"alphas": (0.1, 1.2)}, "alphas must each be in"),
+     ({"track_low_thresh": 0.7}, "must not exceed"),
+     ({"delta_first": float("nan")}, "finite")],
+)
+def test_validation(changes, message):
+    with pytest.raises(ConfigError, match=message):
+        TrackerConfig(**changes)
+
+
+def test_unknown_preset_and_keys():
+    with pytest.raises(ConfigError, match="unknown preset 'deepsort'"):
+        TrackerConfig.preset("deepsort")
+    with pytest.raises(ConfigError, match="unknown tracker parameter"):
+        TrackerConfig().replace(tau=0.5)
+
+
+def test_yaml_round_trip_and_user_files(tmp_path):
+    cfg = TrackerConfig.preset("reference").replace(track_buffer=45)
+    path = tmp_path / "mine.yaml"
+    cfg.to_yaml(path)
+    assert TrackerConfig.from_yaml(path) == cfg
+    user = tmp_path / "user.yaml"
+    user.write_text("preset: bytetrack\ntrack_buffer: 60\n")
+    assert TrackerConfig.load(user) == TrackerConfig.preset("bytetrack").replace(track_buffer=60)
+    user.write_text("track_bufer: 60\n")
+    with pytest.raises(ConfigError, match=r"user\.yaml: unknown key\(s\) track_bufer"):
+        TrackerConfig.from_yaml(user)
+    user.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="expected a mapping"):
+        TrackerConfig.from_yaml(user)
+    with pytest.raises(ConfigError, match="no such configuration file"):
+        TrackerConfig.load(tmp_path / "missing.yaml")
+
+
+def test_search_space_has_ranges_inside_validation_bounds():
+    space = search_space("croptrack")
+    assert space["track_high_thresh"] == {"default": 0.6, "type": "uniform", "range": [0.3, 0.8]}
+    for key, spec in space.items():
+        values = spec.get("range", spec.get("options"))
+        for v in values:
+            TrackerConfig().replace(**{key: v})  # every end of every range is a valid value

@@ -1,0 +1,34 @@
+"""EMA prototype bank (paper eq. 7)."""
+
+import numpy as np
+
+from croptrack.prototypes import gallery, min_over_prototypes, new_banks, update_banks
+
+
+def test_update_is_equation_7_per_prototype():
+    f0 = np.array([[1.0, 0.0]])
+    f1 = np.array([[0.0, 1.0]])
+    alphas = np.array([0.1, 0.5, 0.9])
+    bank = update_banks(new_banks(f0, 3), f1, alphas, renormalise=False)
+    # e_p = alpha_p * f0 + (1 - alpha_p) * f1
+    np.testing.assert_allclose(bank[0], [[0.1, 0.9], [0.5, 0.5], [0.9, 0.1]])
+    unit = update_banks(new_banks(f0, 3), f1, alphas)
+    np.testing.assert_allclose(np.linalg.norm(unit[0], axis=1), 1.0)
+    np.testing.assert_allclose(unit[0, 1], [np.sqrt(0.5), np.sqrt(0.5)])
+
+
+def test_gallery_skips_copies_and_empty_banks():
+    counts = np.array([0, 1, 4])
+    rows, protos = gallery(counts, 3, distinct_only=True)
+    assert rows.tolist() == [1, 2, 2, 2] and protos.tolist() == [0, 0, 1, 2]
+    rows, _ = gallery(counts, 3, distinct_only=False)
+    assert rows.tolist() == [1, 1, 1, 2, 2, 2]
+
+
+def test_min_over_prototypes():
+    dist = np.array([[0.5, 0.2, 0.9, 0.4], [0.1, 0.3, 0.8, 0.7]])  # 2 queries, 4 entries
+    owner = np.array([0, 0, 2, 2])  # track 1 has no entries
+    out = min_over_prototypes(dist, owner, 3)
+    np.testing.assert_allclose(out[0], [0.2, 0.1])
+    assert np.isnan(out[1]).all()
+    np.testing.assert_allclose(out[2], [0.4, 0.7])

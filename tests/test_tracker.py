@@ -1,0 +1,238 @@
+"""CropTrack.update(): behaviour on scripted scenes and on random streams, for every preset."""
+
+import logging
+
+import numpy as np
+import pytest
+
+from croptrack import PRESETS, CropTrack, TrackerConfig
+
+
+def box(x, y, s=50.0):
+    return [x, y, x + s, y + s]
+
+
+def crossing_scene(seed=0):
+    """Two look-alike objects approach; a leaf hides both for 8 frames while the camera stops, so
+    they reappear short of where constant velocity puts them: each nearer the other's prediction.
+    Ten static look-alikes stand elsewhere. Yields (dets, feats, true ids) per frame."""
+    rng = np.random.default_rng(seed)
+    base = 3.0 * rng.normal(size=64)  # shared look: cosine ~0.9 between different objects
+    signature = rng.normal(size=(12, 64))
+    for f in range(1, 41):
+        xa, xb = (100 + 4 * (f - 1), 220 - 4 * (f - 1)) if f <= 12 else (155, 165)
+        boxes, ids = [], []
+        if not 13 <= f <= 20:
+            boxes += [box(xa, 200), box(xb, 200)]
+            ids += [0, 1]
+        for k in range(10):
+            boxes.append(box(400 + 80 * (k % 5), 50 + 300 * (k // 5)))
+            ids.append(2 + k)
+        ids = np.array(ids)
+        feats = base + signature[ids] + 0.3 * rng.normal(size=(len(ids), 64))
+        dets = np.column_stack([np.array(boxes), np.full(len(ids), 0.9)])
+        yield dets, feats, ids
+
+
+def ids_given_to(preset, scene, use_features=True):
+    """{true object: set of track ids it was output with} over the whole scene."""
+    tracker = CropTrack(TrackerConfig.preset(preset))
+    given: dict[int, set[int]] = {}
+    for dets, feats, truth in scene:
+        out = tracker.update(dets, feats if use_features else None)
+        for row in out:
+            given.setdefault(int(truth[int(row[7])]), set()).add(int(row[4]))
+    return given
+
+
+def test_bytetrack_swaps_where_croptrack_keeps_identities():
+    byte = ids_given_to("bytetrack", crossing_scene())
+    crop = ids_given_to("croptrack", crossing_scene())
+    # ByteTrack follows motion: after the gap each object takes the other's id.
+    assert byte[0] == byte[1] == {1, 2}
+    # CropTrack's candidates include both pairs; appearance resolves the conflict.
+    assert crop[0] == {1} and crop[1] == {2}
+    # The static neighbours keep one id each under both.
+    assert all(len(crop[k]) == 1 and len(byte[k]) == 1 for k in range(2, 12))
+    # Without features CropTrack is a motion tracker and swaps like ByteTrack.
+    motion_only = ids_given_to("croptrack", crossing_scene(), use_features=False)
+    assert motion_only[0] == {1, 2}
+
+
+def random_stream(n_frames=300, seed=0, dim=32):
+    rng = np.random.default_rng(seed)
+    for _ in range(n_frames):
+        n = int(rng.integers(0, 30))
+        xy = rng.uniform(0, 1800, size=(n, 2))
+        wh = rng.uniform(5, 200, size=(n, 2))
+        dets = np.column_stack([xy, xy + wh, rng.uniform(0, 1, n), rng.integers(0, 3, n)])
+        yield dets, rng.normal(size=(n, dim))
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("with_features", [True, False])
+def test_every_preset_survives_random_boxes(preset, with_features):
+    tracker = CropTrack(TrackerConfig.preset(preset))
+    n_out = 0
+    for dets, feats in random_stream():
+        out = tracker.update(dets, feats if with_features else None)
+        assert out.shape[1] == 8 and np.isfinite(out).all()
+        assert len(np.unique(out[:, 4])) == len(out)  # ids unique per frame
+        rows = out[:, 7].astype(int)
+        assert ((rows >= 0) & (rows < len(dets))).all()
+        assert len(np.unique(rows)) == len(rows)  # a detection updates at most one track
+        np.testing.assert_array_equal(out[:, 6], dets[rows, 5])
+        if preset != "reference":  # reference writes the Kalman box
+            np.testing.assert_array_equal(out[:, :4], dets[rows, :4])
+        n_out += len(out)
+    assert n_out > 0
+
+
+def moving_objects(n_frames=120, n_obj=12, seed=0, miss=0.2):
+    """60 px objects 80 px apart drifting with a swaying camera, jittered; some missed."""
+    rng = np.random.default_rng(seed)
+    start = np.stack(np.meshgrid(np.arange(4) * 80.0, np.arange(3) * 80.0), -1).reshape(-1, 2)
+    for f in range(n_frames):
+        pos = start[:n_obj] + [3.0 * f + 40 * np.sin(f / 15), 0.0] + rng.normal(0, 5, (n_obj, 2))
+        keep = rng.uniform(size=n_obj) > miss
+        ids = np.flatnonzero(keep)
+        dets = np.column_stack([pos[ids], pos[ids] + 60, rng.uniform(0.5, 1.0, len(ids))])
+        yield dets, rng.normal(size=(len(ids), 128)), ids
+
+
+def id_switches(preset, use_features=True, **changes):
+    tracker = CropTrack(TrackerConfig.preset(preset).replace(**changes))
+    last: dict[int, int] = {}
+    switches = 0
+    for dets, feats, truth in moving_objects():
+        for row in tracker.update(dets, feats if use_features else None):
+            obj = int(truth[int(row[7])])
+            switches += obj in last and last[obj] != int(row[4])
+            last[obj] = int(row[4])
+    return switches
+
+
+def test_random_features_never_make_croptrack_worse_than_motion():
+    # Unrelated features fail the appearance gate: CropTrack keeps its motion decisions.
+    guarded = id_switches("croptrack")
+    assert guarded <= id_switches("bytetrack")
+    assert guarded == id_switches("croptrack", use_features=False)
+    # Without the gate the same random features churn identities (82 switches here).
+    assert id_switches("croptrack", appearance_gate=2.0) > guarded + 20
+
+
+def test_empty_frames_and_a_track_coming_back():
+    tracker = CropTrack()
+    first = tracker.update(np.array([box(10, 10) + [0.9]]))
+    assert first[:, 4].tolist() == [1]  # born in frame 1: confirmed at once
+    for _ in range(5):
+        assert tracker.update(np.empty((0, 5))).shape == (0, 8)
+    back = tracker.update(np.array([box(10, 10) + [0.9]]))
+    assert back[:, 4].tolist() == [1]
+
+
+def test_track_buffer_scales_with_frame_rate():
+    def gap_then_return(frame_rate, gap):
+        tracker = CropTrack(TrackerConfig(frame_rate=frame_rate))
+        tracker.update(np.array([box(10, 10) + [0.9]]))
+        for _ in range(gap):
+            tracker.update(np.empty((0, 5)))
+        return tracker.update(np.array([box(10, 10) + [0.9]]))
+
+    assert gap_then_return(30, 29)[:, 4].tolist() == [1]  # lost 30 frames: kept
+    assert len(gap_then_return(30, 31)) == 0  # lost 32 frames: removed; new track unconfirmed
+    assert gap_then_return(10, 9)[:, 4].tolist() == [1]
+    assert len(gap_then_return(10, 11)) == 0
+
+
+def test_unconfirmed_until_matched_twice():
+    tracker = CropTrack()
+    tracker.update(np.array([box(10, 10) + [0.9]]))
+    out = tracker.update(np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]]))
+    assert out[:, 4].tolist() == [1]  # the newcomer of frame 2 is not output yet
+    out = tracker.update(np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]]))
+    assert sorted(out[:, 4].tolist()) == [1, 2]
+
+
+def test_low_score_detection_keeps_a_track_alive():
+    tracker = CropTrack()
+    tracker.update(np.array([box(10, 10) + [0.9]]))
+    out = tracker.update(np.array([box(12, 10) + [0.3]]))  # below tau: third association
+    assert out[:, 4].tolist() == [1] and out[0, 5] == 0.3
+    assert len(tracker.update(np.array([box(600, 10) + [0.3]]))) == 0  # low score never starts one
+
+
+def test_ids_per_instance_and_reset():
+    a, b = CropTrack(), CropTrack()
+    dets = np.array([box(10, 10) + [0.9], box(300, 10) + [0.9]])
+    assert a.update(dets)[:, 4].tolist() == [1, 2]
+    assert b.update(dets)[:, 4].tolist() == [1, 2]
+    a.reset()
+    assert a.frame_id == 0 and len(a.tracks) == 0
+    assert a.update(dets[:1])[:, 4].tolist() == [1]
+
+
+def test_output_box_options():
+    det_mode, kal_mode = CropTrack(), CropTrack(TrackerConfig(output_box="kalman"))
+    for x in (10, 14, 18, 25):
+        dets = np.array([box(x, 10) + [0.7]])
+        d, k = det_mode.update(dets), kal_mode.update(dets)
+    np.testing.assert_array_equal(d[0, :4], box(25, 10))
+    assert not np.allclose(k[0, :4], box(25, 10))  # the filtered box lags the jump
+    assert abs(k[0, 0] - 25) < 7
+
+
+def test_class_aware_matching():
+    tracker = CropTrack(TrackerConfig(class_aware=True))
+    tracker.update(np.array([box(10, 10) + [0.9, 1]]))
+    out = tracker.update(np.array([box(10, 10) + [0.9, 2]]))  # same place, other class
+    assert len(out) == 0  # not matched; the new class-2 track is unconfirmed
+
+
+def test_motion_only_is_said_once(caplog):
+    tracker = CropTrack()
+    with caplog.at_level(logging.INFO, logger="croptrack.tracker"):
+        for _ in range(3):
+            tracker.update(np.array([box(10, 10) + [0.9]]))
+    assert sum("motion-only" in r.message for r in caplog.records) == 1
+
+
+def test_zero_area_boxes_are_ignored_but_rows_kept():
+    tracker = CropTrack()
+    out = tracker.update(np.array([[10, 10, 10, 50, 0.9], box(100, 10) + [0.9]]))
+    assert out[:, 7].tolist() == [1]
+
+
+@pytest.mark.parametrize(
+    ("dets", "features", "message"),
+    [(np.ones((3, 4)), None, r"\(N, 5\) or \(N, 6\)"),
+     (np.array([[0, 0, 1, np.nan, 0.9]]), None, "row 0 is not finite"),
+     (np.array([box(0, 0) + [0.9]]), np.ones((2, 8)), "one row per detection"),
+     (np.array([box(0, 0) + [0.9]]), np.full((1, 8), np.inf), "NaN or inf")],
+)
+def test_bad_input(dets, features, message):
+    with pytest.raises(ValueError, match=message):
+        CropTrack().update(dets, features)
+
+
+def test_feature_width_must_not_change():
+    tracker = CropTrack()
+    tracker.update(np.array([box(0, 0) + [0.9]]), np.ones((1, 8)))
+    with pytest.raises(ValueError, match="8"):
+        tracker.update(np.array([box(0, 0) + [0.9]]), np.ones((1, 16)))
+
+
+def test_embedder_is_called_with_the_frame():
+    class Constant:
+        def __init__(self):
+            self.calls = 0
+
+        def embed(self, frame, boxes):
+            self.calls += 1
+            assert frame.shape == (100, 100, 3) and boxes.shape == (1, 4)
+            return np.ones((len(boxes), 4))
+
+    emb = Constant()
+    tracker = CropTrack(embedder=emb)
+    tracker.update(np.array([box(0, 0) + [0.9]]), frame=np.zeros((100, 100, 3), np.uint8))
+    assert emb.calls == 1 and tracker.tracks.n_features.tolist() == [1]
