@@ -75,3 +75,30 @@ def test_linear_assignment_threshold_and_gates():
     r, c = linear_assignment(np.array([[np.inf]]), 0.8)
     assert len(r) == 0
     assert len(linear_assignment(np.empty((0, 4)), 0.8)[0]) == 0
+
+
+def _extended_square(cost, thresh):
+    """lapjv-style reference: the (n + m) square matrix with thresh / 2 for leaving unmatched."""
+    from scipy.optimize import linear_sum_assignment
+
+    n, m = cost.shape
+    ext = np.full((n + m, n + m), thresh / 2.0)
+    ext[n:, m:] = 0.0
+    ext[:n, :m] = np.where(np.isfinite(cost), cost, 1e6)
+    r, c = linear_sum_assignment(ext)
+    keep = (r < n) & (c < m)
+    return ext[r[keep], c[keep]].sum() + thresh * (n + m - 2 * keep.sum()) / 2.0
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_linear_assignment_is_optimal_like_lapjv_extend_cost(seed):
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(1, 10, size=2)
+    cost = rng.uniform(0, 1.2, size=(n, m))
+    cost[rng.uniform(size=(n, m)) < 0.2] = np.inf
+    thresh = 0.8
+    r, c = linear_assignment(cost, thresh)
+    assert (cost[r, c] < thresh).all()
+    assert len(set(r.tolist())) == len(r) and len(set(c.tolist())) == len(c)
+    total = cost[r, c].sum() + thresh * (n + m - 2 * len(r)) / 2.0
+    assert total == pytest.approx(_extended_square(cost, thresh))

@@ -2,7 +2,13 @@
 
 import numpy as np
 
-from croptrack.prototypes import gallery, min_over_prototypes, new_banks, update_banks
+from croptrack.prototypes import (
+    gallery,
+    min_over_prototypes,
+    new_banks,
+    prototype_slots,
+    update_banks,
+)
 
 
 def test_update_is_equation_7_per_prototype():
@@ -28,7 +34,9 @@ def test_gallery_skips_copies_and_empty_banks():
 def test_min_over_prototypes():
     dist = np.array([[0.5, 0.2, 0.9, 0.4], [0.1, 0.3, 0.8, 0.7]])  # 2 queries, 4 entries
     owner = np.array([0, 0, 2, 2])  # track 1 has no entries
-    out = min_over_prototypes(dist, owner, 3)
+    slots = prototype_slots(owner, 3, 3)
+    assert slots.tolist() == [[0, 1, -1], [-1, -1, -1], [2, 3, -1]]
+    out = min_over_prototypes(dist, slots)
     np.testing.assert_allclose(out[0], [0.2, 0.1])
     assert np.isnan(out[1]).all()
     np.testing.assert_allclose(out[2], [0.4, 0.7])

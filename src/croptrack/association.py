@@ -75,19 +75,21 @@ def greedy_match(cost: np.ndarray, valid: np.ndarray) -> Matches:
 def linear_assignment(cost: np.ndarray, thresh: float) -> Matches:
     """Minimum-cost matching where leaving a track and a detection unmatched costs `thresh`.
 
-    Same semantics as ByteTrack's `lapjv(extend_cost=True, cost_limit=thresh)`: a pair is taken
-    only when it costs less than leaving both sides unmatched. Solved with SciPy on the extended
-    (n + m) square matrix; infinite (gated) pairs can never be taken.
+    Same result as ByteTrack's `lapjv(extend_cost=True, cost_limit=thresh)`: a pair is taken only
+    when it costs less than leaving both sides unmatched. That is a maximum-gain matching with
+    gain thresh - cost, so SciPy solves the rectangular matrix of gains min(cost - thresh, 0)
+    (pairs that gain nothing are dropped afterwards) instead of an extended (n + m) square one.
+    Infinite (gated) pairs are never taken.
     """
     n, m = cost.shape
     if n == 0 or m == 0:
         return _empty_matches()
-    big = 2.0 * thresh + 1.0
-    ext = np.full((n + m, n + m), thresh / 2.0)
-    ext[n:, m:] = 0.0
-    ext[:n, :m] = np.where(np.isfinite(cost), np.minimum(cost, big), big)
-    r, c = linear_sum_assignment(ext)
-    keep = (r < n) & (c < m)
-    r, c = r[keep], c[keep]
-    ok = cost[r, c] <= thresh
+    gain_cost = np.minimum(np.where(np.isfinite(cost), cost, thresh) - thresh, 0.0)
+    live_r = np.flatnonzero(gain_cost.min(axis=1) < 0)
+    live_c = np.flatnonzero(gain_cost.min(axis=0) < 0)
+    if len(live_r) == 0:
+        return _empty_matches()
+    r, c = linear_sum_assignment(gain_cost[np.ix_(live_r, live_c)])
+    r, c = live_r[r], live_c[c]
+    ok = gain_cost[r, c] < 0
     return r[ok].astype(np.intp), c[ok].astype(np.intp)

@@ -49,14 +49,21 @@ def gallery(
     return rows, protos
 
 
-def min_over_prototypes(distance: np.ndarray, owner: np.ndarray, n_tracks: int) -> np.ndarray:
+def prototype_slots(owner: np.ndarray, n_tracks: int, n_prototypes: int) -> np.ndarray:
+    """(n_tracks, P) gallery column of each track's prototypes, -1 where a track has fewer."""
+    slots = np.full((n_tracks, n_prototypes), -1, dtype=np.intp)
+    if len(owner):
+        first = np.searchsorted(owner, owner)  # owner is grouped: start of each entry's group
+        slots[owner, np.arange(len(owner)) - first] = np.arange(len(owner))
+    return slots
+
+
+def min_over_prototypes(distance: np.ndarray, slots: np.ndarray) -> np.ndarray:
     """(Nq, G) query-to-entry distances to (n_tracks, Nq) track-to-query: min over prototypes.
 
     Tracks without entries get nan (appearance unknown).
     """
-    out = np.full((n_tracks, distance.shape[0]), np.nan)
-    if distance.shape[1] == 0:
-        return out
-    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-    out[owner[starts]] = np.minimum.reduceat(distance, starts, axis=1).T
-    return out
+    padded = np.concatenate([distance, np.full((len(distance), 1), np.inf)], axis=1)
+    best = padded[:, slots].min(axis=2).T  # slot -1 reads the +inf column
+    best[np.isinf(best)] = np.nan
+    return best

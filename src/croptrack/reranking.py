@@ -25,6 +25,7 @@ Degenerate inputs (all finite):
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import csr_array
 from scipy.spatial.distance import cdist
 
 
@@ -74,11 +75,19 @@ def k_reciprocal_distance(
 
 
 def rerank(
-    dist: np.ndarray, n_query: int, k1: int = 20, k2: int = 6, lambda_: float = 0.3
+    dist: np.ndarray,
+    n_query: int,
+    k1: int = 20,
+    k2: int = 6,
+    lambda_: float = 0.3,
+    pairs: np.ndarray | None = None,
 ) -> np.ndarray:
     """d* from the joint (n, n) original distances of [query; gallery], n_query rows first.
 
-    The tracker calls this directly: it already has the joint distances for its appearance gate.
+    The tracker calls this directly: it already has the joint distances for its appearance gate,
+    and it only needs d* for spatially plausible pairs, so `pairs` (Nq, Ng) bool restricts the
+    Jaccard step to those (the others come back as nan). Neighbourhoods are sets of at most a
+    few dozen members, so they are handled as packed bit rows rather than (n, n) matrix products.
     """
     if k1 < 1 or k2 < 1 or not 0.0 <= lambda_ <= 1.0:
         raise ValueError(f"need k1 >= 1, k2 >= 1 and 0 <= lambda_ <= 1, got {k1}, {k2}, {lambda_}")
@@ -92,22 +101,36 @@ def rerank(
     # by more than two thirds of R(c, k1/2).
     recip = nn_k1 & nn_k1.T
     half = nn_half & nn_half.T
-    recip_f = recip.astype(dist.dtype)
-    half_f = half.astype(dist.dtype)
-    overlap = recip_f @ half_f.T  # [i, c] = |R(i) & R_half(c)|
-    take = recip & (overlap > (2.0 / 3.0) * half_f.sum(axis=1)[None, :])
-    expanded = recip | ((take.astype(dist.dtype) @ half_f) > 0)
+    recip_bits, half_bits = np.packbits(recip, axis=1), np.packbits(half, axis=1)
+    i, c = np.nonzero(recip)  # grouped by i
+    overlap = np.bitwise_count(recip_bits[i] & half_bits[c]).sum(axis=1, dtype=np.int64)
+    take = overlap > (2.0 / 3.0) * half.sum(axis=1)[c]
+    i, c = i[take], c[take]
+    if len(i):
+        starts = np.flatnonzero(np.r_[True, i[1:] != i[:-1]])
+        recip_bits[i[starts]] |= np.bitwise_or.reduceat(half_bits[c], starts, axis=0)
+    expanded = np.unpackbits(recip_bits, axis=1, count=n).view(bool)
 
     # Gaussian-weighted encoding V, rows summing to one, then local query expansion over the
     # k2 nearest neighbours.
     weights = np.where(expanded, np.exp(-dist), 0.0).astype(dist.dtype, copy=False)
     v = weights / weights.sum(axis=1, keepdims=True)
     if k2 > 1:
-        k2_nn = nn_k2.astype(dist.dtype)
-        v = (k2_nn @ v) / k2_nn.sum(axis=1, keepdims=True)
+        # A dense product is fastest for the few hundred samples of a frame; sparse beyond.
+        k2_nn = nn_k2.astype(dist.dtype) if n <= 1024 else csr_array(nn_k2, dtype=dist.dtype)
+        v = (k2_nn @ v) / nn_k2.sum(axis=1, keepdims=True)
 
     # Jaccard distance of encodings: sum(min) = 1 - L1 / 2 since every row sums to one.
-    shared = 1.0 - 0.5 * cdist(v[:nq], v[nq:], "cityblock")
+    if pairs is None:
+        l1 = cdist(v[:nq], v[nq:], "cityblock")
+    else:
+        l1 = np.full((nq, n - nq), np.nan, dtype=dist.dtype)
+        q, g = np.nonzero(pairs)
+        step = max(1, 2_000_000 // n)  # bounded memory for thousands of boxes
+        for s in range(0, len(q), step):
+            qs, gs = q[s : s + step], g[s : s + step]
+            l1[qs, gs] = np.abs(v[qs] - v[nq + gs]).sum(axis=1)
+    shared = 1.0 - 0.5 * l1
     jaccard = 1.0 - shared / (2.0 - shared)
     final = (1.0 - lambda_) * jaccard + lambda_ * dist[:nq, nq:]
     return np.clip(final, 0.0, 1.0).astype(dist.dtype, copy=False)

@@ -21,7 +21,14 @@ from croptrack.association import (
     linear_assignment,
 )
 from croptrack.config import TrackerConfig
-from croptrack.prototypes import gallery, l2_normalise, min_over_prototypes, new_banks, update_banks
+from croptrack.prototypes import (
+    gallery,
+    l2_normalise,
+    min_over_prototypes,
+    new_banks,
+    prototype_slots,
+    update_banks,
+)
 from croptrack.reranking import original_distance, rerank, spatial_gate
 from croptrack.track import Tracks, TrackState
 
@@ -146,9 +153,12 @@ class CropTrack:
                 motion = fuse_score(motion, dets[det_idx, 4])
             return _lift(linear_assignment(motion, cfg.first_iou_thresh), tracks, det_idx)
         # One-to-many candidates: every pair under the IoU gate; cost fused with appearance.
-        appearance = self._appearance_cost(tracks, det_idx, dets, feats, cfg.delta_first)
+        candidates = motion < cfg.first_iou_thresh
+        appearance = self._appearance_cost(
+            tracks, det_idx, dets, feats, cfg.delta_first, candidates
+        )
         cost = fuse_costs(appearance, motion, cfg.appearance_weight)
-        valid = (motion < cfg.first_iou_thresh) & np.isfinite(cost)
+        valid = candidates & np.isfinite(cost)
         if cfg.first_association == "greedy":
             matches = greedy_match(cost, valid)
         else:
@@ -192,6 +202,7 @@ class CropTrack:
         dets: np.ndarray,
         feats: np.ndarray | None,
         delta: float,
+        candidates: np.ndarray | None = None,
     ) -> np.ndarray:
         """(tracks, dets) appearance distance: nan where unknown or uninformative, inf beyond delta.
 
@@ -207,15 +218,21 @@ class CropTrack:
         if len(owner) == 0:
             return out
         nq = len(det_idx)
-        cosine = min_over_prototypes(2.0 * dist[:nq, nq:], owner, len(tracks))
+        slots = prototype_slots(owner, len(tracks), len(self._alphas))
+        cosine = min_over_prototypes(2.0 * dist[:nq, nq:], slots)
+        det_centres = (dets[det_idx, :2] + dets[det_idx, 2:4]) / 2.0
+        near = np.isfinite(spatial_gate(cosine.T, det_centres, self.tracks.mean[tracks, :2], delta))
         if cfg.appearance_metric == "reranking":
-            rer = rerank(dist, nq, cfg.k1, cfg.k2, cfg.lambda_r)
-            app = min_over_prototypes(rer, owner, len(tracks))
+            # d* is needed only for the pairs that can still match (paper: candidate pairs).
+            wanted = near & (cosine.T <= cfg.appearance_gate)
+            if candidates is not None:
+                wanted &= candidates.T
+            rer = rerank(dist, nq, cfg.k1, cfg.k2, cfg.lambda_r, pairs=wanted[:, owner])
+            app = min_over_prototypes(rer, slots)
         else:
             app = cosine
         app = np.where(cosine > cfg.appearance_gate, np.nan, app)
-        det_centres = (dets[det_idx, :2] + dets[det_idx, 2:4]) / 2.0
-        return spatial_gate(app.T, det_centres, self.tracks.mean[tracks, :2], delta).T
+        return np.where(near.T, app, np.inf)
 
     def _joint_distance(
         self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray

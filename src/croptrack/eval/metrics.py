@@ -74,13 +74,13 @@ def _sequence_data(gt: np.ndarray, res: np.ndarray, num_timesteps: int, name: st
         gt_rows.append(g[~ignored])
         res_rows.append(r[keep_r])
         similarity.append(ious[~ignored][:, keep_r])
-    gt_ids = _relabel([gt[rows, 1] for rows in gt_rows])
-    res_ids = _relabel([res[rows, 1] for rows in res_rows])
+    gt_ids, num_gt_ids = _relabel([gt[rows, 1] for rows in gt_rows])
+    res_ids, num_res_ids = _relabel([res[rows, 1] for rows in res_rows])
     return {
         "seq": name,
         "num_timesteps": num_timesteps,
-        "num_gt_ids": int(max((ids.max() + 1 for ids in gt_ids if len(ids)), default=0)),
-        "num_tracker_ids": int(max((ids.max() + 1 for ids in res_ids if len(ids)), default=0)),
+        "num_gt_ids": num_gt_ids,
+        "num_tracker_ids": num_res_ids,
         "num_gt_dets": sum(len(ids) for ids in gt_ids),
         "num_tracker_dets": sum(len(ids) for ids in res_ids),
         "gt_ids": gt_ids,
@@ -89,14 +89,13 @@ def _sequence_data(gt: np.ndarray, res: np.ndarray, num_timesteps: int, name: st
     }
 
 
-def _relabel(ids_per_frame: list[np.ndarray]) -> list[np.ndarray]:
-    """Ids -> contiguous 0..n-1 over the whole sequence, as TrackEval's metrics index by id."""
+def _relabel(ids_per_frame: list[np.ndarray]) -> tuple[list[np.ndarray], int]:
+    """Ids -> contiguous 0..n-1 over the whole sequence (TrackEval's metrics index by id), n."""
     if not ids_per_frame:
-        return []
+        return [], 0
     sizes = [len(ids) for ids in ids_per_frame]
-    flat = np.concatenate(ids_per_frame)
-    labels = np.unique(flat, return_inverse=True)[1].astype(np.int64).reshape(-1)
-    return np.split(labels, np.cumsum(sizes)[:-1])
+    unique, labels = np.unique(np.concatenate(ids_per_frame), return_inverse=True)
+    return np.split(labels.astype(np.int64).reshape(-1), np.cumsum(sizes)[:-1]), len(unique)
 
 
 def _summary(raw: dict[str, dict[str, Any]]) -> Metrics:

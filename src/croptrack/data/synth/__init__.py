@@ -1,0 +1,82 @@
+"""Rendered agricultural MOT benchmark (cotton overhead, grapes side view) as MOTChallenge folders.
+
+No public agricultural MOT set with frames and ground truth can be downloaded here, so the
+project renders its own, modelled on the paper's TexCot22 and AgriSORT-Grapes: look-alike
+objects, leaf occlusion, camera speed changes, illumination changes and (grapes) perspective
+scale change, with exact ground truth and detections from the paper's noise protocol.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from croptrack.data.synth.config import DEFAULT_DENSITY, PRESETS, SynthConfig
+from croptrack.data.synth.render import render
+from croptrack.errors import ConfigError
+
+__all__ = ["PRESETS", "DEFAULT_DENSITY", "SynthConfig", "render_sequence", "render_split"]
+
+
+def render_sequence(
+    preset: str,
+    out_dir: str | Path,
+    *,
+    name: str | None = None,
+    seed: int = 0,
+    width: int = 960,
+    height: int = 540,
+    n_frames: int = 300,
+    density: float | None = None,
+    difficulty: float = 0.5,
+    fps: float = 30.0,
+    noise: str = "B",
+    min_visibility: float = 0.25,
+    images: bool = True,
+) -> Path:
+    """Render one sequence into `out_dir/<name>` (default `<preset>-<seed>`); returns its folder.
+
+    The same arguments give byte-identical gt.txt / det.txt and identical images.
+    `images=False` writes only the annotations (same boxes as with images).
+    """
+    cfg = SynthConfig(
+        preset=preset,
+        width=width,
+        height=height,
+        n_frames=n_frames,
+        density=density,
+        difficulty=difficulty,
+        fps=fps,
+        noise=noise,
+        min_visibility=min_visibility,
+    )
+    return render(cfg, out_dir, name=name or f"{preset}-{seed}", seed=seed, images=images)
+
+
+def render_split(
+    preset: str,
+    out_dir: str | Path,
+    *,
+    n_sequences: int = 6,
+    seed: int = 0,
+    **kw: object,
+) -> list[Path]:
+    """Render `<preset>-00` ... with seeds derived from `seed`; `kw` go to render_sequence.
+
+    Arguments that are None take render_sequence's defaults. Like AgriSORT-Grapes (half its
+    videos at 30 fps, half at 10 fps), a grapes split alternates 30 and 10 fps unless `fps`
+    is given.
+    """
+    if not (isinstance(n_sequences, int) and n_sequences >= 1):
+        raise ConfigError(f"n_sequences must be an integer >= 1, got {n_sequences!r}")
+    seeds = np.random.SeedSequence(seed).generate_state(n_sequences)
+    paths = []
+    for i, s in enumerate(seeds):
+        args = {k: v for k, v in kw.items() if v is not None}
+        if preset == "grapes" and "fps" not in args:
+            args["fps"] = 30.0 if i % 2 == 0 else 10.0
+        paths.append(
+            render_sequence(preset, out_dir, name=f"{preset}-{i:02d}", seed=int(s), **args)  # type: ignore[arg-type]
+        )
+    return paths

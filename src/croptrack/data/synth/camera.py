@@ -65,7 +65,9 @@ class Camera:
         plane = np.array(
             [[dd * c, 0.0, dd * (f * s - cx * c)], [0.0, dd, -dd * cy], [-s, 0.0, f * c + cx * s]]
         )
-        shift = np.array([[1.0, 0, self.x[t] - origin[0]], [0, 1.0, self.y[t] - origin[1]], [0, 0, 1]])
+        shift = np.array(
+            [[1.0, 0, self.x[t] - origin[0]], [0, 1.0, self.y[t] - origin[1]], [0, 0, 1]]
+        )
         return shift @ plane
 
     def footprint(self, depth: float = 0.0) -> tuple[float, float, float, float]:
@@ -74,10 +76,16 @@ class Camera:
             [[0, 0, 1], [self.width, 0, 1], [0, self.height, 1], [self.width, self.height, 1]],
             np.float64,
         ).T
-        pts = np.stack([self.homography(t, (0.0, 0.0), depth) @ corners for t in range(len(self.x))])
+        pts = np.stack(
+            [self.homography(t, (0.0, 0.0), depth) @ corners for t in range(len(self.x))]
+        )
         xy = pts[:, :2] / pts[:, 2:3]
-        return (float(xy[:, 0].min()), float(xy[:, 1].min()), float(xy[:, 0].max()),
-                float(xy[:, 1].max()))
+        return (
+            float(xy[:, 0].min()),
+            float(xy[:, 1].min()),
+            float(xy[:, 0].max()),
+            float(xy[:, 1].max()),
+        )
 
     def is_translation(self) -> bool:
         """True when every frame is an integer crop of the canvas (overhead, fixed height)."""
@@ -114,8 +122,14 @@ def camera_path(
     direction = rng.choice([-1.0, 1.0])
     step = direction * speed / fps * np.maximum(factor, 0.05)
     x = np.concatenate([[0.0], np.cumsum(step[:-1])])
-    sway = 10 * ref * d * np.sin(2 * np.pi * np.arange(n_frames) / (rng.uniform(2, 4) * fps)
-                                 + rng.uniform(0, 2 * np.pi))
+    sway = (
+        10
+        * ref
+        * d
+        * np.sin(
+            2 * np.pi * np.arange(n_frames) / (rng.uniform(2, 4) * fps) + rng.uniform(0, 2 * np.pi)
+        )
+    )
     shake = np.convolve(rng.normal(0, 1.2 * ref * d, n_frames + 2), [0.25, 0.5, 0.25], "valid")
     y = sway + shake
     focal = 1000.0 * ref / np.cos(yaw)

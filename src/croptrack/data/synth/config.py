@@ -39,13 +39,21 @@ class SynthConfig:
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
-            raise ConfigError(f"unknown preset {self.preset!r} (choose one of {', '.join(PRESETS)})")
+            raise ConfigError(
+                f"unknown preset {self.preset!r} (choose one of {', '.join(PRESETS)})"
+            )
         if self.density is None:
             object.__setattr__(self, "density", DEFAULT_DENSITY[self.preset])
-        for name, low, high in (("width", 32, 8192), ("height", 32, 8192), ("n_frames", 1, 100_000),
-                                ("jpeg_quality", 1, 100)):
+        for name, low, high in (
+            ("width", 32, 8192),
+            ("height", 32, 8192),
+            ("n_frames", 1, 100_000),
+            ("jpeg_quality", 1, 100),
+        ):
             value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and low <= value <= high):
+            if not (
+                isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+            ):
                 raise ConfigError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
         for name, low, high in (("density", 0.0, 500.0), ("fps", 0.0, 240.0)):
             value = getattr(self, name)

@@ -22,40 +22,42 @@ from croptrack.data.synth.scene import BUILDERS, Scene
 from croptrack.data.synth.sprites import Sprite
 from croptrack.io.mot import SeqInfo, write_det, write_gt, write_seqinfo
 
-_SCALE_STEP = np.log(1.015)  # sprites are re-sized when their scale drifts by 1.5 %
+# sprites are re-sized when their scale drifts by a step: 1.5 % for objects (their boxes are
+# the ground truth), 5 % for occluding leaves (large, and only their coverage matters)
+_OBJECT_STEP, _LEAF_STEP = np.log(1.015), np.log(1.05)
 _EXPOSURE = 1 / 120  # seconds; motion blur length = image speed * exposure
 
 
 class _SpriteCache:
     """The current resized copy of each sprite, redone only when its scale step changes."""
 
-    def __init__(self, sprites: list[Sprite]) -> None:
+    def __init__(self, sprites: list[Sprite], steps: np.ndarray) -> None:
         self._base = sprites
+        self._steps = steps
         self._cache: dict[int, tuple[int, Sprite]] = {}
 
     def get(self, i: int, ratio: float) -> Sprite:
-        step = int(round(np.log(ratio) / _SCALE_STEP))
+        step = int(round(np.log(ratio) / self._steps[i]))
         if step == 0:
             return self._base[i]
         hit = self._cache.get(i)
         if hit is None or hit[0] != step:
-            hit = (step, self._base[i].scaled(float(np.exp(step * _SCALE_STEP))))
+            hit = (step, self._base[i].scaled(float(np.exp(step * self._steps[i]))))
             self._cache[i] = hit
         return hit[1]
 
 
 def _background(scene: Scene, t: int) -> np.ndarray:
-    """(H, W, 3) float32 background of frame t: a crop for pure translations, else a warp."""
+    """(H, W, 3) uint8 background of frame t: a crop for pure translations, else a warp."""
     cam = scene.camera
     w, h = cam.width, cam.height
     if cam.is_translation():
         x0 = int(cam.x[t] - w / 2 - scene.origin[0])
         y0 = int(cam.y[t] - h / 2 - scene.origin[1])
-        return scene.canvas[y0 : y0 + h, x0 : x0 + w].astype(np.float32)
+        return scene.canvas[y0 : y0 + h, x0 : x0 + w].copy()
     m = cam.homography(t, scene.origin)
-    out = cv2.warpPerspective(scene.canvas, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                              borderMode=cv2.BORDER_REFLECT)
-    return out.astype(np.float32)
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    return cv2.warpPerspective(scene.canvas, m, (w, h), flags=flags, borderMode=cv2.BORDER_REFLECT)
 
 
 class _Renderer:
@@ -77,21 +79,24 @@ class _Renderer:
             & (self.v - half_h < cfg.height)
         )
         self.order = np.lexsort((np.arange(n), -scene.pos[:, 2]))  # far to near
-        self.cache = _SpriteCache(scene.sprites)
+        steps = np.where(np.arange(n) < scene.n_objects, _OBJECT_STEP, _LEAF_STEP)
+        self.cache = _SpriteCache(scene.sprites, steps)
         pad = 16
-        self.noise = noise_rng.normal(0, scene.sensor_noise, (cfg.height + pad, cfg.width + pad, 1))
-        self.noise = (self.noise + noise_rng.normal(0, scene.sensor_noise / 2, self.noise.shape[:2] + (3,))).astype(np.float32)
+        shape = (cfg.height + pad, cfg.width + pad)
+        luma = noise_rng.normal(0, scene.sensor_noise, shape + (1,))
+        chroma = noise_rng.normal(0, scene.sensor_noise / 2, shape + (3,))
+        self.noise = (luma + chroma).astype(np.float32)
         self.offsets = noise_rng.integers(0, pad, (cfg.n_frames, 2))
         speed = np.abs(np.diff(scene.camera.x, prepend=scene.camera.x[:1]))
         self.blur = np.round(speed * cfg.fps * _EXPOSURE).astype(int)
 
     def frame(self, t: int, images: bool) -> tuple[np.ndarray | None, np.ndarray]:
-        """Image (uint8, or None) and gt rows (k, 9) of frame t (0-based), ids = object index + 1."""
+        """Image (uint8, or None) and gt rows (k, 9) of frame t (0-based); id = object index + 1."""
         cfg, scene = self.cfg, self.scene
         w, h = cfg.width, cfg.height
         img = _background(scene, t) if images else None
         labels = np.zeros((h, w), np.int32)
-        boxes, ids, areas = [], [], []
+        placed = []  # (id, box in frame pixels, body area)
         for i in self.order[self.onscreen[t, self.order]]:
             sp = self.cache.get(int(i), float(self.ratio[t, i]))
             x0 = int(round(self.u[t, i] - sp.anchor[0]))
@@ -104,41 +109,59 @@ class _Renderer:
             dst = (slice(cy0, cy1), slice(cx0, cx1))
             if img is not None:
                 region = img[dst]
-                region *= 1 - sp.alpha[src]
-                region += sp.premult[src]
+                cv2.multiply(region, sp.inv_alpha[src], dst=region, scale=1 / 255)
+                cv2.add(region, sp.premult[src], dst=region)
             is_object = i < scene.n_objects
             labels[dst][sp.body[src]] = i + 1 if is_object else 0
             if is_object:
                 bx0, by0, bx1, by1 = sp.box
-                boxes.append((x0 + bx0, y0 + by0, x0 + bx1, y0 + by1))
-                ids.append(i + 1)
-                areas.append(sp.area)
-        gt = self._ground_truth(labels, boxes, ids, areas, t)
+                placed.append((i + 1, (x0 + bx0, y0 + by0, x0 + bx1, y0 + by1), sp.area))
+        gt = self._ground_truth(labels, placed, t)
         if img is None:
             return None, gt
-        img *= scene.lighting.gain_map(t, w, h)
+        out = img.astype(np.float32)
+        cv2.multiply(out, scene.lighting.gain_map(t, w, h), dst=out)
         oy, ox = self.offsets[t]
-        img += self.noise[oy : oy + h, ox : ox + w]
+        cv2.add(out, self.noise[oy : oy + h, ox : ox + w], dst=out)
         if self.blur[t] >= 2:
-            img = cv2.blur(img, (int(self.blur[t]), 1))
-        return cv2.convertScaleAbs(np.maximum(img, 0)), gt
+            out = cv2.blur(out, (int(self.blur[t]), 1))
+        return cv2.convertScaleAbs(np.maximum(out, 0)), gt
 
-    def _ground_truth(self, labels: np.ndarray, boxes: list, ids: list, areas: list,
-                      t: int) -> np.ndarray:
-        """Rows frame,id,x,y,w,h,1,1,visibility for objects at least min_visibility visible."""
-        if not ids:
+    def _ground_truth(self, labels: np.ndarray, placed: list, t: int) -> np.ndarray:
+        """Rows frame,id,x,y,w,h,1,1,visibility for objects at least min_visibility visible.
+
+        Visibility counts the object's label inside its clipped box: pixels outside the image
+        and pixels painted over by nearer sprites are both missing.
+        """
+        if not placed:
             return np.empty((0, 9))
-        counts = np.bincount(labels.ravel(), minlength=self.scene.n_objects + 1)
-        ids_a = np.asarray(ids)
-        vis = counts[ids_a] / np.maximum(np.asarray(areas), 1)
-        b = np.asarray(boxes, np.float64)
-        b[:, 0::2] = np.clip(b[:, 0::2], 0, self.cfg.width)
-        b[:, 1::2] = np.clip(b[:, 1::2], 0, self.cfg.height)
+        w, h = self.cfg.width, self.cfg.height
+        ids = np.array([p[0] for p in placed], np.float64)
+        b = np.array([p[1] for p in placed], np.float64)
+        b[:, 0::2] = np.clip(b[:, 0::2], 0, w)
+        b[:, 1::2] = np.clip(b[:, 1::2], 0, h)
+        bi = b.astype(int)
+        seen = np.array(
+            [
+                np.count_nonzero(labels[y0:y1, x0:x1] == k)
+                for k, (x0, y0, x1, y1) in zip(ids.astype(int), bi, strict=True)
+            ],
+            np.float64,
+        )
+        vis = seen / np.maximum([p[2] for p in placed], 1)
         keep = (vis >= self.cfg.min_visibility) & (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
-        rows = np.column_stack([
-            np.full(len(ids_a), t + 1), ids_a, b[:, :2], b[:, 2:] - b[:, :2],
-            np.ones(len(ids_a)), np.ones(len(ids_a)), np.round(np.minimum(vis, 1.0), 4),
-        ])
+        n = len(ids)
+        rows = np.column_stack(
+            [
+                np.full(n, t + 1),
+                ids,
+                b[:, :2],
+                b[:, 2:] - b[:, :2],
+                np.ones(n),
+                np.ones(n),
+                np.round(np.minimum(vis, 1.0), 4),
+            ]
+        )
         return rows[keep]
 
 
@@ -160,8 +183,9 @@ def _write_image(path: Path, img: np.ndarray, quality: int) -> None:
         raise OSError(f"{path}: could not write image")
 
 
-def render(cfg: SynthConfig, out_dir: str | Path, *, name: str, seed: int,
-           images: bool = True) -> Path:
+def render(
+    cfg: SynthConfig, out_dir: str | Path, *, name: str, seed: int, images: bool = True
+) -> Path:
     """Render `cfg` with `seed` into `out_dir/name` (img1/, gt/gt.txt, det/det.txt, seqinfo.ini)."""
     seq = Path(out_dir) / name
     streams = np.random.SeedSequence(seed).spawn(7)
@@ -187,8 +211,18 @@ def render(cfg: SynthConfig, out_dir: str | Path, *, name: str, seed: int,
     gt = _renumber(np.vstack(rows))
     write_gt(seq / "gt" / "gt.txt", gt)
     det_seed = int(streams[6].generate_state(1)[0])
-    write_det(seq / "det" / "det.txt",
-              perturb(gt, cfg.noise, width=cfg.width, height=cfg.height, seed=det_seed))
-    write_seqinfo(seq, SeqInfo(name=name, frame_rate=float(cfg.fps), seq_length=cfg.n_frames,
-                               width=cfg.width, height=cfg.height))
+    write_det(
+        seq / "det" / "det.txt",
+        perturb(gt, cfg.noise, width=cfg.width, height=cfg.height, seed=det_seed),
+    )
+    write_seqinfo(
+        seq,
+        SeqInfo(
+            name=name,
+            frame_rate=float(cfg.fps),
+            seq_length=cfg.n_frames,
+            width=cfg.width,
+            height=cfg.height,
+        ),
+    )
     return seq

@@ -41,8 +41,12 @@ class Scene:
     def positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image u, v and scale (T, n) of every sprite's anchor in every frame."""
         t = np.arange(len(self.camera.x), dtype=np.float64)[:, None]
-        px = self.pos[:, 0] + self.sway_amp[:, 0] * np.sin(self.sway_freq * t + self.sway_phase[:, 0])
-        py = self.pos[:, 1] + self.sway_amp[:, 1] * np.sin(self.sway_freq * t + self.sway_phase[:, 1])
+        px = self.pos[:, 0] + self.sway_amp[:, 0] * np.sin(
+            self.sway_freq * t + self.sway_phase[:, 0]
+        )
+        py = self.pos[:, 1] + self.sway_amp[:, 1] * np.sin(
+            self.sway_freq * t + self.sway_phase[:, 1]
+        )
         return self.camera.project(px, py, self.pos[:, 2])
 
 
@@ -60,13 +64,16 @@ def _jittered_grid(
     x0, y0, x1, y1 = box
     cell = np.sqrt(max((x1 - x0) * (y1 - y0), 1e-9) / max(n, 1))
     nx, ny = max(1, round((x1 - x0) / cell)), max(1, round((y1 - y0) / cell))
-    gx, gy = np.meshgrid((np.arange(nx) + 0.5) * (x1 - x0) / nx, (np.arange(ny) + 0.5) * (y1 - y0) / ny)
+    gx, gy = np.meshgrid(
+        (np.arange(nx) + 0.5) * (x1 - x0) / nx, (np.arange(ny) + 0.5) * (y1 - y0) / ny
+    )
     pts = np.column_stack([gx.ravel() + x0, gy.ravel() + y0])
     return pts + rng.uniform(-0.42, 0.42, pts.shape) * [(x1 - x0) / nx, (y1 - y0) / ny]
 
 
-def _sway(rng: np.random.Generator, n: int, amp: np.ndarray, period: tuple[float, float],
-          fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _sway(
+    rng: np.random.Generator, n: int, amp: np.ndarray, period: tuple[float, float], fps: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Wind sway: per-sprite amplitude (n, 2), angular frequency per frame and phases."""
     freq = 2 * np.pi / (rng.uniform(*period, n) * fps)
     return amp, freq, rng.uniform(0, 2 * np.pi, (n, 2))
@@ -101,7 +108,9 @@ def _leaves(
     colors = jitter_colors(rng, base, n, 0.08, (0.8, 1.15))
     dry = rng.random(n) < 0.1
     colors[dry] = jitter_colors(rng, (60, 150, 160), int(dry.sum()), 0.1, (0.8, 1.1))
-    sprites = [leaf(rng, float(r * s), kind, c) for r, s, c in zip(r_world, scale, colors, strict=True)]
+    sprites = [
+        leaf(rng, float(r * s), kind, c) for r, s, c in zip(r_world, scale, colors, strict=True)
+    ]
     return sprites, np.column_stack([pts, dep]), scale, r_world
 
 
@@ -115,24 +124,40 @@ def build_cotton(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
     """Overhead cotton row scene (see module docstring)."""
     cam_rng, bg_rng, obj_rng, occ_rng, light_rng = rngs
     ref, d = cfg.ref, cfg.difficulty
-    camera = camera_path(cam_rng, width=cfg.width, height=cfg.height, n_frames=cfg.n_frames,
-                         fps=cfg.fps, speed=150 * ref, difficulty=d, ref=ref, integer=True)
+    camera = camera_path(
+        cam_rng,
+        width=cfg.width,
+        height=cfg.height,
+        n_frames=cfg.n_frames,
+        fps=cfg.fps,
+        speed=150 * ref,
+        difficulty=d,
+        ref=ref,
+        integer=True,
+    )
     origin, shape = _canvas_box(camera, 4)
     canvas = cotton_canvas(bg_rng, shape, origin, ref)
 
     x0, _, x1, _ = camera.footprint(0.0)
     band = 0.42 * cfg.height
-    r_max = 24 * ref
+    r_max = 26 * ref
     n = max(1, round(cfg.density * (x1 - x0 + 2 * r_max) / cfg.width))
     pts = _jittered_grid(obj_rng, (x0 - r_max, -band, x1 + r_max, band), n)
-    radii = obj_rng.uniform(13, 24, len(pts)) * ref
+    radii = obj_rng.uniform(14, 26, len(pts)) * ref
     bolls = [cotton_boll(obj_rng, float(r)) for r in radii]
     amp = np.full((len(pts), 2), 1.0 * ref * d)
     b_amp, b_freq, b_phase = _sway(obj_rng, len(pts), amp, (2, 4), cfg.fps)
 
     leaves, l_pos, l_scale, l_r = _leaves(
-        occ_rng, camera, depth=(-0.35, -0.12), radius=(24 * ref, 48 * ref),
-        coverage=0.04 + 0.3 * d, kind="cotton", base=(50, 145, 85), y_range=None, oversample=1.0,
+        occ_rng,
+        camera,
+        depth=(-0.35, -0.12),
+        radius=(24 * ref, 48 * ref),
+        coverage=0.04 + 0.3 * d,
+        kind="cotton",
+        base=(50, 145, 85),
+        y_range=None,
+        oversample=1.0,
     )
     l_amp = l_r[:, None] * occ_rng.uniform(0.1, 0.6, (len(leaves), 2)) * (0.3 + d)
     l_amp, l_freq, l_phase = _sway(occ_rng, len(leaves), l_amp, (0.8, 2.5), cfg.fps)
@@ -159,12 +184,22 @@ def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
     cam_rng, bg_rng, obj_rng, occ_rng, light_rng = rngs
     ref, d = cfg.ref, cfg.difficulty
     yaw = float(cam_rng.choice([-1.0, 1.0]) * cam_rng.uniform(0.1, 0.28))
-    camera = camera_path(cam_rng, width=cfg.width, height=cfg.height, n_frames=cfg.n_frames,
-                         fps=cfg.fps, speed=170 * ref, difficulty=d, ref=ref, yaw=yaw,
-                         zoom=0.04 + 0.1 * d)
+    camera = camera_path(
+        cam_rng,
+        width=cfg.width,
+        height=cfg.height,
+        n_frames=cfg.n_frames,
+        fps=cfg.fps,
+        speed=170 * ref,
+        difficulty=d,
+        ref=ref,
+        yaw=yaw,
+        zoom=0.04 + 0.1 * d,
+    )
     origin, shape = _canvas_box(camera, 8)
     canvas = vineyard_canvas(bg_rng, shape, origin, ref)
 
+    purple = bool(obj_rng.random() < 0.5)  # the row's variety
     unit = 540 * ref
     d0 = float(camera.dist[0])
     depth = (-0.18 * d0, 0.06 * d0)
@@ -177,7 +212,6 @@ def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
     dep = obj_rng.uniform(*depth, n)
     heights = obj_rng.uniform(70, 130, n) * ref
     widths = heights * obj_rng.uniform(0.5, 0.75, n)
-    purple = bool(obj_rng.random() < 0.5)
     scale = _centre_scale(camera, dep) * 1.25
     bunches = [
         grape_bunch(obj_rng, float(h * s), float(w * s), grape_palette(obj_rng, purple))
@@ -187,9 +221,15 @@ def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
     b_amp, b_freq, b_phase = _sway(obj_rng, n, amp, (1.5, 3), cfg.fps)
 
     leaves, l_pos, l_scale, l_r = _leaves(
-        occ_rng, camera, depth=(-0.5, -0.25), radius=(35 * ref, 75 * ref),
-        coverage=0.05 + 0.25 * d, kind="vine", base=(45, 135, 85),
-        y_range=(-0.7 * unit, 0.35 * unit), oversample=1.25,
+        occ_rng,
+        camera,
+        depth=(-0.5, -0.25),
+        radius=(35 * ref, 75 * ref),
+        coverage=0.05 + 0.25 * d,
+        kind="vine",
+        base=(45, 135, 85),
+        y_range=(-0.7 * unit, 0.35 * unit),
+        oversample=1.25,
     )
     l_amp = l_r[:, None] * occ_rng.uniform(0.05, 0.35, (len(leaves), 2)) * (0.3 + d)
     l_amp, l_freq, l_phase = _sway(occ_rng, len(leaves), l_amp, (1.0, 3.0), cfg.fps)

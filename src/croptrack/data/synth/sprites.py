@@ -20,10 +20,14 @@ _SS = 2  # supersampling factor
 
 @dataclass(frozen=True)
 class Sprite:
-    """A pre-rendered sprite; `anchor` is the object's reference point in sprite pixels (x, y)."""
+    """A pre-rendered sprite; `anchor` is the object's reference point in sprite pixels (x, y).
 
-    premult: np.ndarray  # (h, w, 3) float32 colour * alpha
-    alpha: np.ndarray  # (h, w, 1) float32 coverage, shadow included
+    Stored as uint8 so that pasting is two saturating OpenCV operations:
+    frame = frame * inv_alpha / 255 + premult.
+    """
+
+    premult: np.ndarray  # (h, w, 3) uint8 colour * alpha
+    inv_alpha: np.ndarray  # (h, w, 3) uint8 255 * (1 - alpha), shadow included
     body: np.ndarray  # (h, w) bool object pixels
     anchor: tuple[float, float]
     box: tuple[int, int, int, int] = field(init=False)  # body bbox x0, y0, x1, y1 (exclusive)
@@ -42,38 +46,48 @@ class Sprite:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.alpha.shape[0], self.alpha.shape[1]
+        return self.body.shape[0], self.body.shape[1]
 
     def scaled(self, factor: float) -> Sprite:
         """This sprite resized by `factor` (area filter when shrinking, linear when growing)."""
         h, w = self.shape
         size = (max(1, round(w * factor)), max(1, round(h * factor)))
         interp = cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR
-        rgba = np.concatenate([self.premult, self.alpha], axis=2)
-        rgba = cv2.resize(rgba, size, interpolation=interp)
-        body = cv2.resize(self.body.astype(np.float32), size, interpolation=interp) > 0.5
+        premult = cv2.resize(self.premult, size, interpolation=interp)
+        inv_alpha = cv2.resize(self.inv_alpha, size, interpolation=interp)
+        body = cv2.resize(self.body.view(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
         fx, fy = size[0] / w, size[1] / h
-        return Sprite(
-            np.ascontiguousarray(rgba[..., :3]),
-            np.ascontiguousarray(rgba[..., 3:]),
-            body,
-            (self.anchor[0] * fx, self.anchor[1] * fy),
-        )
+        return Sprite(premult, inv_alpha, body, (self.anchor[0] * fx, self.anchor[1] * fy))
 
 
 def _finish(
-    color: np.ndarray, cover: np.ndarray, body: np.ndarray, shadow: np.ndarray
+    color: np.ndarray,
+    cover: np.ndarray,
+    body: np.ndarray,
+    shadow_offset: tuple[float, float],
+    shadow_blur: float,
 ) -> Sprite:
-    """Supersampled layers -> Sprite. cover/body/shadow in [0, 1] at supersampled size."""
-    alpha = np.maximum(cover, shadow * 0.5)
-    premult = color * cover[..., None]  # the shadow adds coverage but no colour: it darkens
-    h, w = alpha.shape
+    """Supersampled layers (colour, coverage and body in [0, 1]) -> Sprite with a drop shadow.
+
+    The shadow is the coverage shifted by `shadow_offset` and blurred (sprite pixels): it adds
+    coverage without colour, so it darkens what lies below.
+    """
+    h, w = cover.shape
     size = (w // _SS, h // _SS)
-    premult = cv2.resize(premult, size, interpolation=cv2.INTER_AREA)
-    alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_AREA)[..., None]
+    premult = cv2.resize(color * cover[..., None], size, interpolation=cv2.INTER_AREA)
+    cover = cv2.resize(cover, size, interpolation=cv2.INTER_AREA)
     body_small = cv2.resize(body.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0.5
-    return Sprite(premult.astype(np.float32), alpha.astype(np.float32), body_small,
-                  (size[0] / 2, size[1] / 2))
+    m = np.float32([[1, 0, shadow_offset[0]], [0, 1, shadow_offset[1]]])
+    shadow = cv2.warpAffine(cover, m, size)
+    shadow = cv2.GaussianBlur(shadow, (0, 0), max(shadow_blur, 0.5))
+    alpha = np.maximum(cover, 0.5 * shadow)
+    inv = np.repeat(np.round(255 * (1 - alpha))[..., None], 3, axis=2)
+    return Sprite(
+        np.clip(np.round(premult), 0, 255).astype(np.uint8),
+        inv.astype(np.uint8),
+        body_small,
+        (size[0] / 2, size[1] / 2),
+    )
 
 
 def _canvas(radius: float, pad: float) -> tuple[int, float]:
@@ -82,63 +96,79 @@ def _canvas(radius: float, pad: float) -> tuple[int, float]:
     return side, side / 2
 
 
-def _shadow(shape: tuple[int, int], mask: np.ndarray, offset: tuple[float, float],
-            blur: float) -> np.ndarray:
-    """A soft drop shadow: `mask` shifted by `offset` (supersampled pixels) and blurred."""
-    m = np.float32([[1, 0, offset[0]], [0, 1, offset[1]]])
-    moved = cv2.warpAffine(mask.astype(np.float32), m, (shape[1], shape[0]))
-    return cv2.GaussianBlur(moved, (0, 0), max(blur, 0.5))
-
-
 def cotton_boll(rng: np.random.Generator, radius: float) -> Sprite:
-    """An open cotton boll: 3-5 shaded white lobes with creases, dry brown bracts, a shadow."""
+    """An open cotton boll: 3-5 round shaded white lobes with creases, dry bracts, a shadow."""
     r = radius * _SS
     side, c = _canvas(radius, radius * 0.6 + 2)
     shape = (side, side)
-    color = np.zeros((side, side, 3), np.float32)
-    cover = np.zeros(shape, np.float32)
-    lobes = np.zeros(shape, np.float32)
     n_lobes = int(rng.integers(3, 6))
-    start = rng.uniform(0, 2 * np.pi)
-    angles = start + np.arange(n_lobes) * 2 * np.pi / n_lobes + rng.normal(0, 0.25, n_lobes)
-    bright = rng.uniform(0.72, 1.0)
-    tint = np.array([rng.uniform(0.86, 1.0), rng.uniform(0.93, 1.0), 1.0], np.float32)
-    white = 245 * bright * tint
-    # bracts behind the lobes, poking out between them
-    if rng.random() < 0.75:
-        bract = np.array([35, 60, 90], np.float32) * rng.uniform(0.7, 1.3)
+    angles = (
+        rng.uniform(0, 2 * np.pi)
+        + np.arange(n_lobes) * 2 * np.pi / n_lobes
+        + rng.normal(0, 0.25, n_lobes)
+    )
+    tint = np.array([rng.uniform(0.85, 1.0), rng.uniform(0.93, 1.0), 1.0], np.float32)
+    white = 255 * rng.uniform(0.85, 1.0) * tint
+    bract_col = np.array([40, 70, 105], np.float32) * rng.uniform(0.6, 1.3)
+    bracts = np.zeros(shape, np.float32)
+    if rng.random() < 0.75:  # dry bracts behind the lobes, poking out between them
         for a in angles + np.pi / n_lobes:
-            tip = (c + 1.25 * r * np.cos(a), c + 1.25 * r * np.sin(a))
-            side_a = (c + 0.5 * r * np.cos(a - 0.45), c + 0.5 * r * np.sin(a - 0.45))
-            side_b = (c + 0.5 * r * np.cos(a + 0.45), c + 0.5 * r * np.sin(a + 0.45))
-            tri = np.round(np.array([side_a, tip, side_b])).astype(np.int32)
-            cv2.fillPoly(color, [tri], tuple(float(v) for v in bract), cv2.LINE_AA)
-            cv2.fillPoly(cover, [tri], 1.0, cv2.LINE_AA)
-    light = np.array([-0.35, -0.45])  # light from the top left
-    elongation = rng.uniform(0.9, 1.25)
+            tip = (c + 1.2 * r * np.cos(a), c + 1.2 * r * np.sin(a))
+            left = (c + 0.5 * r * np.cos(a - 0.5), c + 0.5 * r * np.sin(a - 0.5))
+            right = (c + 0.5 * r * np.cos(a + 0.5), c + 0.5 * r * np.sin(a + 0.5))
+            tri = np.round(np.array([left, tip, right])).astype(np.int32)
+            cv2.fillPoly(bracts, [tri], 1.0, cv2.LINE_AA)
+    colour = np.empty((side, side, 3), np.float32)
+    colour[:] = white * 0.8
+    lobes = np.zeros(shape, np.float32)
+    light = np.array([-0.3, -0.4])  # light from the top left
+    squash = rng.uniform(0.8, 1.0)
     for a in angles:
-        centre = np.array([c + 0.42 * r * np.cos(a), c + 0.42 * r * np.sin(a) / elongation])
-        axes = (0.58 * r * rng.uniform(0.85, 1.15), 0.5 * r * rng.uniform(0.85, 1.15))
+        reach = rng.uniform(0.3, 0.5)
+        centre = np.array([c + reach * r * np.cos(a), c + reach * r * np.sin(a) * squash])
+        axes = np.array([0.62, 0.55]) * r * rng.uniform(0.75, 1.2, 2)
         deg = float(np.degrees(a))
-        ctr = tuple(int(v) for v in np.round(centre))
-        ax = tuple(int(v) for v in np.round(axes))
-        cv2.ellipse(color, ctr, ax, deg, 0, 360, tuple(float(v) for v in white * 0.7), -1,
-                    cv2.LINE_AA)
-        inner = np.round(centre + light * axes[1] * 0.35).astype(int)
-        ax_in = tuple(int(v) for v in np.round(np.array(axes) * 0.68))
-        cv2.ellipse(color, tuple(int(v) for v in inner), ax_in, deg, 0, 360,
-                    tuple(float(v) for v in white), -1, cv2.LINE_AA)
-        cv2.ellipse(lobes, ctr, ax, deg, 0, 360, 1.0, -1, cv2.LINE_AA)
-    color = cv2.GaussianBlur(color, (0, 0), 0.12 * r)
+        for k, (shrink, tone) in enumerate(((1.0, 0.82), (0.78, 0.93), (0.5, 1.0))):
+            ctr = np.round(centre + light * axes[1] * 0.5 * k).astype(int)
+            ax = tuple(int(v) for v in np.round(axes * shrink))
+            cv2.ellipse(
+                colour,
+                tuple(int(v) for v in ctr),
+                ax,
+                deg,
+                0,
+                360,
+                tuple(float(v) for v in white * tone),
+                -1,
+                cv2.LINE_AA,
+            )
+        cv2.ellipse(
+            lobes,
+            tuple(int(v) for v in np.round(centre)),
+            tuple(int(v) for v in np.round(axes)),
+            deg,
+            0,
+            360,
+            1.0,
+            -1,
+            cv2.LINE_AA,
+        )
+    colour = cv2.GaussianBlur(colour, (0, 0), 0.1 * r)
     for a in angles + np.pi / n_lobes:  # creases between lobes
-        end = (int(c + 0.7 * r * np.cos(a)), int(c + 0.7 * r * np.sin(a)))
-        cv2.line(color, (int(c), int(c)), end, tuple(float(v) for v in white * 0.55),
-                 max(1, int(0.07 * r)), cv2.LINE_AA)
-    fibre = 0.9 + 0.2 * value_noise(rng, shape, max(2.0, 0.15 * r), octaves=2)
-    color = color * fibre[..., None]
-    cover = np.maximum(cover, lobes)
-    shadow = _shadow(shape, cover, (0.3 * r, 0.38 * r), 0.25 * r)
-    return _finish(color, cover, lobes > 0.5, shadow)
+        end = (int(c + 0.6 * r * np.cos(a)), int(c + 0.6 * r * np.sin(a) * squash))
+        cv2.line(
+            colour,
+            (int(c), int(c)),
+            end,
+            tuple(float(v) for v in white * 0.68),
+            max(1, int(0.05 * r)),
+            cv2.LINE_AA,
+        )
+    fibre = 0.92 + 0.16 * value_noise(rng, shape, max(2.0, 0.12 * r), octaves=2)
+    colour *= fibre[..., None]
+    colour = colour * lobes[..., None] + bract_col * (1 - lobes[..., None])
+    cover = np.maximum(bracts, lobes)
+    return _finish(colour, cover, lobes > 0.5, (0.25 * radius, 0.3 * radius), 0.18 * radius)
 
 
 def grape_bunch(
@@ -160,10 +190,22 @@ def grape_bunch(
     cx = side_w / 2
     # stem
     stem_col = (40.0, 75.0, 95.0)
-    cv2.line(color, (int(cx), int(pad * 0.5)), (int(cx), int(top + 0.2 * hh)), stem_col,
-             max(1, int(0.025 * hh)), cv2.LINE_AA)
-    cv2.line(cover, (int(cx), int(pad * 0.5)), (int(cx), int(top + 0.2 * hh)), 1.0,
-             max(1, int(0.025 * hh)), cv2.LINE_AA)
+    cv2.line(
+        color,
+        (int(cx), int(pad * 0.5)),
+        (int(cx), int(top + 0.2 * hh)),
+        stem_col,
+        max(1, int(0.025 * hh)),
+        cv2.LINE_AA,
+    )
+    cv2.line(
+        cover,
+        (int(cx), int(pad * 0.5)),
+        (int(cx), int(top + 0.2 * hh)),
+        1.0,
+        max(1, int(0.025 * hh)),
+        cv2.LINE_AA,
+    )
     rb = ww * rng.uniform(0.07, 0.095)
     spacing = 1.65 * rb
     gy, gx = np.mgrid[0 : hh : spacing * 0.87, -ww / 2 : ww / 2 : spacing]
@@ -186,12 +228,12 @@ def grape_bunch(
         inner = (int(cx + x - 0.18 * r), int(top + y - 0.18 * r))
         cv2.circle(color, inner, int(0.72 * r), tuple(float(v) for v in base * t), -1, cv2.LINE_AA)
         hi = (int(cx + x - 0.38 * r), int(top + y - 0.4 * r))
-        cv2.circle(color, hi, max(1, int(0.2 * r)), tuple(float(v) for v in lightc), -1,
-                   cv2.LINE_AA)
+        cv2.circle(
+            color, hi, max(1, int(0.2 * r)), tuple(float(v) for v in lightc), -1, cv2.LINE_AA
+        )
         cv2.circle(berries, ctr, int(r), 1.0, -1, cv2.LINE_AA)
     cover = np.maximum(cover, berries)
-    shadow = _shadow(shape, berries, (0.12 * ww, 0.06 * hh), 0.08 * ww)
-    return _finish(color, cover, berries > 0.5, shadow)
+    return _finish(color, cover, berries > 0.5, (0.12 * width, 0.06 * height), 0.08 * width)
 
 
 def grape_palette(rng: np.random.Generator, purple: bool) -> np.ndarray:
@@ -200,8 +242,8 @@ def grape_palette(rng: np.random.Generator, purple: bool) -> np.ndarray:
         base = np.array([95, 42, 80], np.float32)
         light = np.array([205, 175, 200], np.float32)
     else:
-        base = np.array([95, 180, 170], np.float32)
-        light = np.array([210, 250, 245], np.float32)
+        base = np.array([70, 185, 150], np.float32)
+        light = np.array([190, 245, 230], np.float32)
     base = base * (1 + rng.normal(0, 0.08, 3)) * rng.uniform(0.8, 1.15)
     return np.stack([base * 0.45, np.clip(base, 0, 255), light]).astype(np.float32)
 
@@ -220,9 +262,11 @@ def leaf(rng: np.random.Generator, radius: float, kind: str, color: np.ndarray) 
     yy, xx = np.mgrid[0:side, 0:side].astype(np.float32)
     grad = 1.1 - 0.25 * ((xx + yy) / side)  # lit from the top left
     colour = color[None, None, :] * (shade * grad)[..., None]
-    vein = tuple(float(v) for v in np.minimum(color * 1.35, 255))
-    cv2.polylines(colour, list(veins), False, vein, max(1, int(0.04 * r)), cv2.LINE_AA)
-    cv2.polylines(colour, [poly_i], True, tuple(float(v) for v in color * 0.6), max(1, _SS),
-                  cv2.LINE_AA)
-    shadow = _shadow(shape, mask, (0.12 * r, 0.16 * r), 0.1 * r)
-    return _finish(colour.astype(np.float32), mask, mask > 0.5, shadow)
+    vein = tuple(float(v) for v in np.minimum(color * 1.15, 255))
+    cv2.polylines(colour, list(veins), False, vein, max(1, int(0.025 * r)), cv2.LINE_AA)
+    cv2.polylines(
+        colour, [poly_i], True, tuple(float(v) for v in color * 0.6), max(1, _SS), cv2.LINE_AA
+    )
+    return _finish(
+        colour.astype(np.float32), mask, mask > 0.5, (0.12 * radius, 0.16 * radius), 0.1 * radius
+    )

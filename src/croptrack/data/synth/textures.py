@@ -48,11 +48,15 @@ def leaf_outlines(
     rot = rng.uniform(0, 2 * np.pi, (n, 1))
     if kind == "cotton":
         lobes = rng.choice([3, 5], n)[:, None]
-        r = 0.62 + 0.38 * np.abs(np.cos(lobes * theta / 2)) ** 0.7
+        r = 0.58 + 0.42 * np.abs(np.cos(lobes * theta / 2)) ** 1.1
         r = r * (1 - 0.3 * np.exp(-(((theta - np.pi) / 0.22) ** 2)))
     else:
         r = 0.66 + 0.34 * np.abs(np.cos(5 * theta / 2)) ** 0.8
-        r = r * (1 + 0.05 * np.sin(34 * theta)) * (1 - 0.4 * np.exp(-(((theta - np.pi) / 0.3) ** 2)))
+        r = (
+            r
+            * (1 + 0.05 * np.sin(34 * theta))
+            * (1 - 0.4 * np.exp(-(((theta - np.pi) / 0.3) ** 2)))
+        )
     x = r * np.cos(theta)
     y = r * np.sin(theta) * rng.uniform(0.85, 1.1, (n, 1))
     s = sizes[:, None]
@@ -82,7 +86,7 @@ def draw_leaves(
     colors: np.ndarray,
     kind: str,
     shadow: float = 0.35,
-    vein_gain: float = 1.25,
+    vein_gain: float = 1.12,
 ) -> None:
     """Draw leaves onto `img` in order, each with a drop shadow, an outline and light veins."""
     polys = leaf_outlines(rng, centres, sizes, kind)
@@ -91,7 +95,7 @@ def draw_leaves(
     shadow_polys = np.round(polys + offset[:, None, :]).astype(np.int32)
     polys_i = np.round(polys).astype(np.int32)
     veins_i = np.round(veins).astype(np.int32)
-    widths = np.maximum(1, np.round(sizes / 28)).astype(int)
+    widths = np.maximum(1, np.round(sizes / 45)).astype(int)
     for i in range(len(centres)):
         col = colors[i]
         cv2.fillPoly(img, [shadow_polys[i]], tuple(float(c) * shadow for c in col))
@@ -137,16 +141,16 @@ def cotton_canvas(
     oy = origin[1]
     tone = 0.75 + 0.5 * value_noise(rng, shape, 40 * ref)
     img = tone[..., None] * np.array([62, 92, 122], np.float32)
-    img = np.ascontiguousarray(np.clip(img, 0, 255).astype(np.uint8))
+    img = np.clip(img, 0, 255).astype(np.uint8)
     n_clods = int(h * w / (260 * ref * ref))
     clods = scatter(rng, (0, 0, w, h), n_clods).astype(np.int32)
     radii = rng.uniform(1, 4 * ref + 1, n_clods).astype(int)
     tones = rng.uniform(0.6, 1.35, n_clods)
     for (x, y), r, t in zip(clods, radii, tones, strict=True):
         cv2.circle(img, (int(x), int(y)), int(r), (62 * t, 92 * t, 122 * t), -1)
-    band = 0.46 * h  # canopy half-width in canvas rows, independent of origin rounding
+    band = 0.46 * h  # canopy half-width: the row fills the frame, soil shows at its edges
     centre_row = -oy
-    leaf = 30 * ref
+    leaf = 34 * ref
     area = w * 2 * band
     layers = ((0.55, 1.4), (0.8, 1.0), (1.05, 0.7))  # (brightness, count factor)
     for bright, count in layers:
@@ -156,7 +160,7 @@ def cotton_canvas(
         edge = np.abs(pts[:, 1] - centre_row) / band
         pts = pts[rng.random(n) > edge**3]
         sizes = rng.uniform(0.6, 1.4, len(pts)) * leaf
-        colors = jitter_colors(rng, (48, 128, 74), len(pts), 0.08, (bright * 0.85, bright * 1.1))
+        colors = jitter_colors(rng, (55, 150, 90), len(pts), 0.08, (bright * 0.85, bright * 1.1))
         dry = rng.random(len(pts)) < 0.12
         colors[dry] = jitter_colors(rng, (50, 120, 150), int(dry.sum()), 0.12, (0.6, 1.0))
         stems = scatter(rng, (0, centre_row - band, w, centre_row + band), len(pts) // 8)
@@ -170,7 +174,7 @@ def cotton_canvas(
 def vineyard_canvas(
     rng: np.random.Generator, shape: tuple[int, int], origin: tuple[float, float], ref: float
 ) -> np.ndarray:
-    """Side view of a vine row: sky gaps, canopy, cordon and wires, trunks, shaded fruit zone, ground.
+    """Side view of a vine row: sky gaps, canopy, cordon, wires, trunks, shaded fruit zone, ground.
 
     World y = 0 is the camera's nominal centre line; the fruit zone is about y in [-0.1, 0.35]
     frame heights, the cordon at -0.2, the ground below +0.4.
@@ -182,7 +186,7 @@ def vineyard_canvas(
     # vertical gradient: pale sky, dark canopy interior, brown ground
     t = np.clip((rows + 0.6 * unit) / (0.5 * unit), 0, 1)
     sky = np.array([225, 205, 180], np.float32)
-    interior = np.array([32, 58, 40], np.float32)
+    interior = np.array([45, 80, 55], np.float32)
     ground = np.array([55, 88, 110], np.float32)
     g = np.clip((rows - 0.38 * unit) / (0.1 * unit), 0, 1)
     col = sky * (1 - t[..., None]) + interior * t[..., None]
@@ -190,7 +194,6 @@ def vineyard_canvas(
     img = np.repeat(col, w, axis=1).astype(np.float32)
     depth = 0.6 + 0.8 * value_noise(rng, shape, 50 * ref)
     img = np.clip(img * depth[..., None], 0, 255).astype(np.uint8)
-    img = np.ascontiguousarray(img)
 
     def y_canvas(y_world: float) -> float:
         return y_world - oy
@@ -200,8 +203,13 @@ def vineyard_canvas(
     n_far = int(w * 0.7 * unit / (40 * ref) ** 2)
     pts = scatter(rng, (0, y_canvas(-0.55 * unit), w, y_canvas(0.4 * unit)), n_far)
     draw_leaves(
-        far, rng, pts, rng.uniform(20, 45, len(pts)) * ref,
-        jitter_colors(rng, (45, 85, 55), len(pts), 0.1, (0.5, 0.9)), "vine", vein_gain=1.05,
+        far,
+        rng,
+        pts,
+        rng.uniform(20, 45, len(pts)) * ref,
+        jitter_colors(rng, (45, 85, 55), len(pts), 0.1, (0.5, 0.9)),
+        "vine",
+        vein_gain=1.05,
     )
     img = cv2.GaussianBlur(far, (0, 0), 3.0 * ref + 0.5)
     # grass strokes on the ground

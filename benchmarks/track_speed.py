@@ -1,0 +1,110 @@
+"""Per-frame time of CropTrack.update() on real detection streams, per preset.
+
+Reads every sequence of ../shared/data/public-detections (TexCot22 cotton, AgriSORT grapes),
+gives each detection a random unit feature (1024-d, as the paper's PHA model), and times
+update() alone. Prints median and p95 ms/frame per preset and sequence, the ratio to the
+`bytetrack` preset measured in the same process, and a scale row with 500 boxes per frame.
+
+    .venv/bin/python benchmarks/track_speed.py [--presets croptrack,bytetrack] [--repeats 3]
+
+Targets (issue 2): croptrack median <= 1.0 ms/frame on TexCot22 vid09_01, <= 3x bytetrack.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from croptrack import PRESETS, CropTrack, TrackerConfig
+from croptrack.io.mot import frame_index, read_det, tlwh_to_xyxy
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "public-detections"
+FEATURE_DIM = 1024
+
+
+def load_stream(det_path: Path, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per-frame (dets (N, 5) x1y1x2y2 score, unit features (N, 1024) float32)."""
+    det = read_det(det_path)
+    feats = rng.normal(size=(len(det), FEATURE_DIM)).astype(np.float32)
+    feats /= np.linalg.norm(feats, axis=1, keepdims=True)
+    index = frame_index(det[:, 0])
+    stream = []
+    for f in range(1, int(det[:, 0].max()) + 1):
+        rows = index.get(f, np.empty(0, dtype=int))
+        dets = np.column_stack([tlwh_to_xyxy(det[rows, 2:6]), det[rows, 6]])
+        stream.append((dets, feats[rows]))
+    return stream
+
+
+def scale_stream(n_boxes: int, n_frames: int, rng: np.random.Generator) -> list:
+    """Synthetic dense stream: n_boxes objects drifting across a 4K frame."""
+    centres = rng.uniform([0, 0], [3840, 2160], size=(n_boxes, 2))
+    look = rng.normal(size=(n_boxes, FEATURE_DIM)).astype(np.float32)
+    stream = []
+    for f in range(n_frames):
+        c = centres + [4.0 * f, 0.0] + rng.normal(0, 2, size=centres.shape)
+        dets = np.column_stack([c - 30, c + 30, rng.uniform(0.3, 1.0, n_boxes)])
+        feats = look + 0.3 * rng.normal(size=look.shape).astype(np.float32)
+        stream.append((dets, feats / np.linalg.norm(feats, axis=1, keepdims=True)))
+    return stream
+
+
+def time_preset(preset: str, stream: list, repeats: int) -> np.ndarray:
+    """ms per frame of update(), the best of `repeats` runs for each frame (less noise)."""
+    best = np.full(len(stream), np.inf)
+    tracker = CropTrack(TrackerConfig.preset(preset))
+    for _ in range(repeats):
+        tracker.reset()
+        for i, (dets, feats) in enumerate(stream):
+            t0 = time.perf_counter()
+            tracker.update(dets, feats)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best * 1000.0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", default=",".join(PRESETS))
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sequences", default="", help="comma-separated names (default: all)")
+    args = parser.parse_args()
+    presets = [p for p in args.presets.split(",") if p]
+    if "bytetrack" not in presets:
+        presets.insert(0, "bytetrack")
+    if not SHARED.is_dir():
+        print(f"skipped: {SHARED} not found (the shared data sits beside the repository)")
+        return 0
+    rng = np.random.default_rng(0)
+    seqs = sorted(SHARED.glob("*/*/det/det.txt"))
+    wanted = {s for s in args.sequences.split(",") if s}
+    if wanted:
+        seqs = [s for s in seqs if s.parents[1].name in wanted]
+
+    print(f"CropTrack update() speed, {FEATURE_DIM}-d features, best of {args.repeats} per frame")
+    print(f"python {sys.version.split()[0]}, numpy {np.__version__}, {os.cpu_count()} CPUs")
+    header = f"{'sequence':28s} {'boxes/f':>7s}" + "".join(f" {p:>22s}" for p in presets)
+    print(header)
+    print(" " * 37 + "".join(f" {'median / p95 (x bt)':>22s}" for _ in presets))
+    rows = [(f"{s.parents[2].name}/{s.parents[1].name}", load_stream(s, rng)) for s in seqs]
+    rows.append(("scale: 500 boxes/frame", scale_stream(500, 60, rng)))
+    for name, stream in rows:
+        boxes = np.mean([len(d) for d, _ in stream])
+        cells = []
+        base = None
+        for preset in presets:
+            ms = time_preset(preset, stream, args.repeats)
+            med, p95 = np.median(ms), np.percentile(ms, 95)
+            if preset == "bytetrack":
+                base = med
+            cells.append(f"{med:6.3f} / {p95:6.3f} ({med / base:4.1f}x)")
+        print(f"{name:28s} {boxes:7.1f}" + "".join(f" {c:>22s}" for c in cells), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
