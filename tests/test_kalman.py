@@ -1,40 +1,49 @@
-"""Kalman filter: batched steps equal the textbook equations; NSA scales R by (1 - score)."""
+"""Kalman filter: batched block steps equal the 8-d textbook equations; NSA scales R by 1 - c."""
 
 import numpy as np
 import pytest
 
 from croptrack import kalman
 
+F = np.eye(8)
+F[:4, 4:] = np.eye(4)
+H = np.eye(4, 8)
+
 
 def _track(h=100.0):
     mean, cov = kalman.initiate(np.array([[50.0, 60.0, 0.5, h]]))
+    mean[0, 4:] = [2.0, -1.0, 0.001, 0.5]
     return kalman.multi_predict(mean, cov)
 
 
-def _closed_form(mean, cov, z, r):
-    """One Kalman correction written out: K = P H^T (H P H^T + R)^-1."""
-    h_mat = np.eye(4, 8)
-    s = h_mat @ cov @ h_mat.T + r
-    k = cov @ h_mat.T @ np.linalg.inv(s)
-    return mean + k @ (z - h_mat @ mean), (np.eye(8) - k @ h_mat) @ cov
+def _closed_form(mean, cov8, z, r):
+    """One Kalman correction written out on 8 x 8 matrices: K = P H^T (H P H^T + R)^-1."""
+    s = H @ cov8 @ H.T + r
+    k = cov8 @ H.T @ np.linalg.inv(s)
+    return mean + k @ (z - H @ mean), (np.eye(8) - k @ H) @ cov8
 
 
 def test_initiate_uses_bytetrack_noise():
     mean, cov = kalman.initiate(np.array([[10.0, 20.0, 0.5, 80.0]]))
     assert mean[0].tolist() == [10, 20, 0.5, 80, 0, 0, 0, 0]
     # 2 * (1/20) * 80 = 8 px; 10 * (1/160) * 80 = 5 px/frame.
-    np.testing.assert_allclose(np.sqrt(np.diag(cov[0])), [8, 8, 1e-2, 8, 5, 5, 1e-5, 5])
+    std = np.sqrt(np.diag(kalman.full_covariance(cov)[0]))
+    np.testing.assert_allclose(std, [8, 8, 1e-2, 8, 5, 5, 1e-5, 5])
 
 
-def test_predict_is_constant_velocity_with_height_scaled_noise():
+def test_predict_is_f_p_ft_plus_q():
     mean, cov = kalman.initiate(np.array([[10.0, 20.0, 0.5, 80.0]]))
     mean[0, 4:6] = [3.0, -2.0]
     new_mean, new_cov = kalman.multi_predict(mean, cov)
     assert new_mean[0, :2].tolist() == [13.0, 18.0]
-    f = np.eye(8)
-    f[:4, 4:] = np.eye(4)
     q = np.diag(np.array([4, 4, 1e-2, 4, 0.5, 0.5, 1e-5, 0.5]) ** 2)
-    np.testing.assert_allclose(new_cov[0], f @ cov[0] @ f.T + q)
+    p8 = kalman.full_covariance(cov)[0]
+    np.testing.assert_allclose(kalman.full_covariance(new_cov)[0], F @ p8 @ F.T + q)
+    # twice, so that the value-velocity covariance is non-zero going in
+    again = kalman.multi_predict(new_mean, new_cov)[1]
+    h = new_mean[0, 3]  # Q follows the predicted height
+    q2 = np.diag(np.array([h / 20, h / 20, 1e-2, h / 20, h / 160, h / 160, 1e-5, h / 160]) ** 2)
+    np.testing.assert_allclose(kalman.full_covariance(again)[0], F @ (F @ p8 @ F.T + q) @ F.T + q2)
 
 
 @pytest.mark.parametrize("score", [0.0, 0.3, 0.9, 1.0])
@@ -42,10 +51,11 @@ def test_nsa_update_equals_closed_form(score):
     mean, cov = _track()
     z = np.array([[53.0, 58.0, 0.52, 104.0]])
     new_mean, new_cov = kalman.multi_update(mean, cov, z, np.array([score]), nsa="paper")
-    r = np.diag(np.array([5.0, 5.0, 0.1, 5.0]) ** 2) * (1.0 - score)  # R' = (1 - c) R
-    exp_mean, exp_cov = _closed_form(mean[0], cov[0], z[0], r)
+    h = mean[0, 3]
+    r = np.diag(np.array([h / 20, h / 20, 0.1, h / 20]) ** 2) * (1.0 - score)  # R' = (1 - c) R
+    exp_mean, exp_cov = _closed_form(mean[0], kalman.full_covariance(cov)[0], z[0], r)
     np.testing.assert_allclose(new_mean[0], exp_mean, atol=1e-9)
-    np.testing.assert_allclose(new_cov[0], exp_cov, atol=1e-9)
+    np.testing.assert_allclose(kalman.full_covariance(new_cov)[0], exp_cov, atol=1e-9)
 
 
 def test_nsa_edge_scores():
@@ -58,7 +68,7 @@ def test_nsa_edge_scores():
     # jumps onto the measurement and its measured part has no uncertainty left.
     np.testing.assert_allclose(zero[0], plain[0])
     np.testing.assert_allclose(one[0][0, :4], z[0], atol=1e-9)
-    np.testing.assert_allclose(one[1][0, :4, :4], 0.0, atol=1e-9)
+    np.testing.assert_allclose(kalman.full_covariance(one[1])[0, :4, :4], 0.0, atol=1e-9)
     # A confident detection pulls the state closer to itself than an unsure one.
     half = kalman.multi_update(mean, cov, z, np.array([0.5]), nsa="paper")
     assert abs(half[0][0, 0] - 53.0) < abs(plain[0][0, 0] - 53.0)
@@ -68,22 +78,30 @@ def test_reference_nsa_scales_std_by_inverse_score():
     mean, cov = _track()
     z = np.array([[53.0, 58.0, 0.52, 104.0]])
     got = kalman.multi_update(mean, cov, z, np.array([0.05]), nsa="reference")
-    r = np.diag((np.array([5.0, 5.0, 0.1, 5.0]) / 0.1) ** 2)  # 1 / max(0.05, 0.1)
-    exp_mean, _ = _closed_form(mean[0], cov[0], z[0], r)
+    h = mean[0, 3]
+    r = np.diag((np.array([h / 20, h / 20, 0.1, h / 20]) / 0.1) ** 2)  # 1 / max(0.05, 0.1)
+    exp_mean, _ = _closed_form(mean[0], kalman.full_covariance(cov)[0], z[0], r)
     np.testing.assert_allclose(got[0][0], exp_mean, atol=1e-9)
 
 
 def test_batched_equals_one_at_a_time():
     rng = np.random.default_rng(0)
-    z0 = np.column_stack([rng.uniform(0, 500, 6), rng.uniform(0, 500, 6),
-                          rng.uniform(0.4, 1.5, 6), rng.uniform(20, 200, 6)])
+    z0 = np.column_stack(
+        [
+            rng.uniform(0, 500, 6),
+            rng.uniform(0, 500, 6),
+            rng.uniform(0.4, 1.5, 6),
+            rng.uniform(20, 200, 6),
+        ]
+    )
     mean, cov = kalman.multi_predict(*kalman.initiate(z0))
     z = z0 + rng.normal(size=z0.shape)
     scores = rng.uniform(0.1, 0.95, 6)
     batch = kalman.multi_update(mean, cov, z, scores, nsa="paper")
     for i in range(6):
-        one = kalman.multi_update(mean[i : i + 1], cov[i : i + 1], z[i : i + 1],
-                                  scores[i : i + 1], nsa="paper")
+        one = kalman.multi_update(
+            mean[i : i + 1], cov[i : i + 1], z[i : i + 1], scores[i : i + 1], nsa="paper"
+        )
         np.testing.assert_allclose(batch[0][i], one[0][0])
         np.testing.assert_allclose(batch[1][i], one[1][0])
 

@@ -15,7 +15,9 @@ def test_update_is_equation_7_per_prototype():
     f0 = np.array([[1.0, 0.0]])
     f1 = np.array([[0.0, 1.0]])
     alphas = np.array([0.1, 0.5, 0.9])
-    bank = update_banks(new_banks(f0, 3), f1, alphas, renormalise=False)
+    bank0 = new_banks(f0, 3)
+    bank = update_banks(bank0, f1, alphas, renormalise=False)
+    assert bank is bank0  # updated in place
     # e_p = alpha_p * f0 + (1 - alpha_p) * f1
     np.testing.assert_allclose(bank[0], [[0.1, 0.9], [0.5, 0.5], [0.9, 0.1]])
     unit = update_banks(new_banks(f0, 3), f1, alphas)

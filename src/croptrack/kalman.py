@@ -6,8 +6,11 @@ are ByteTrack's (position 1/20, velocity 1/160 of the box height). The noise sca
 R' = (1 - c) R (the paper's formula). The authors' public code scales the standard deviation
 by 1 / max(c, 0.1) instead; that is `nsa="reference"`.
 
-Every function works on a stack of tracks: means (T, 8), covariances (T, 8, 8), so that one
-call predicts or updates all tracks of a frame.
+With this motion model and diagonal noise (ByteTrack's), the 8-d filter is exactly four
+independent (value, velocity) filters: the covariance never couples two coordinates. So a
+track's covariance is stored as its four 2 x 2 blocks, `cov` (T, 3, 4) holding the value
+variance, value-velocity covariance and velocity variance of x, y, a, h, and every step is a
+few elementwise operations over all tracks. `full_covariance` gives the 8 x 8 matrices.
 """
 
 from __future__ import annotations
@@ -20,10 +23,7 @@ NSAMode = Literal["off", "paper", "reference"]
 
 STD_WEIGHT_POSITION = 1.0 / 20.0
 STD_WEIGHT_VELOCITY = 1.0 / 160.0
-
-_F = np.eye(8)
-_F[:4, 4:] = np.eye(4)  # x_{k+1} = x_k + v_k (one frame)
-_H = np.eye(4, 8)
+VAR, COV, VEL_VAR = 0, 1, 2  # rows of the (T, 3, 4) covariance
 
 
 def xyxy_to_xyah(boxes: np.ndarray) -> np.ndarray:
@@ -48,83 +48,47 @@ def initiate(measurements: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = np.zeros((n, 8))
     mean[:, :4] = measurements
     h = measurements[:, 3]
-    std = np.stack(
-        [
-            2 * STD_WEIGHT_POSITION * h,
-            2 * STD_WEIGHT_POSITION * h,
-            np.full(n, 1e-2),
-            2 * STD_WEIGHT_POSITION * h,
-            10 * STD_WEIGHT_VELOCITY * h,
-            10 * STD_WEIGHT_VELOCITY * h,
-            np.full(n, 1e-5),
-            10 * STD_WEIGHT_VELOCITY * h,
-        ],
-        axis=1,
-    )
-    cov = np.zeros((n, 8, 8))
-    idx = np.arange(8)
-    cov[:, idx, idx] = std**2
+    cov = np.zeros((n, 3, 4))
+    cov[:, VAR] = _stds(h, 2 * STD_WEIGHT_POSITION, 1e-2) ** 2
+    cov[:, VEL_VAR] = _stds(h, 10 * STD_WEIGHT_VELOCITY, 1e-5) ** 2
     return mean, cov
 
 
+def _stds(h: np.ndarray, weight: float, aspect_std: float) -> np.ndarray:
+    """(T, 4) standard deviations: weight * h for x, y, h and a constant for the aspect ratio."""
+    std = np.repeat((weight * h)[:, None], 4, axis=1)
+    std[:, 2] = aspect_std
+    return std
+
+
 def multi_predict(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One constant-velocity step for every track; process noise scales with box height."""
-    if len(mean) == 0:
-        return mean.copy(), cov.copy()
+    """One constant-velocity step for every track (P <- F P F^T + Q, Q scaled by height)."""
     h = mean[:, 3]
-    n = len(mean)
-    std = np.stack(
-        [
-            STD_WEIGHT_POSITION * h,
-            STD_WEIGHT_POSITION * h,
-            np.full(n, 1e-2),
-            STD_WEIGHT_POSITION * h,
-            STD_WEIGHT_VELOCITY * h,
-            STD_WEIGHT_VELOCITY * h,
-            np.full(n, 1e-5),
-            STD_WEIGHT_VELOCITY * h,
-        ],
-        axis=1,
-    )
-    new_mean = mean @ _F.T
-    new_cov = _F @ cov @ _F.T
-    idx = np.arange(8)
-    new_cov[:, idx, idx] += std**2
+    new_mean = mean.copy()
+    new_mean[:, :4] += mean[:, 4:]
+    p, pv, v = cov[:, VAR], cov[:, COV], cov[:, VEL_VAR]
+    new_cov = np.empty_like(cov)
+    new_cov[:, VAR] = p + 2 * pv + v + _stds(h, STD_WEIGHT_POSITION, 1e-2) ** 2
+    new_cov[:, COV] = pv + v
+    new_cov[:, VEL_VAR] = v + _stds(h, STD_WEIGHT_VELOCITY, 1e-5) ** 2
     return new_mean, new_cov
 
 
 def measurement_noise(
     mean: np.ndarray, scores: np.ndarray | None = None, nsa: NSAMode = "off"
 ) -> np.ndarray:
-    """Diagonal measurement noise R (T, 4, 4), scaled by detection confidence under NSA."""
-    h = mean[:, 3]
-    n = len(mean)
-    var = (
-        np.stack(
-            [
-                STD_WEIGHT_POSITION * h,
-                STD_WEIGHT_POSITION * h,
-                np.full(n, 1e-1),
-                STD_WEIGHT_POSITION * h,
-            ],
-            axis=1,
-        )
-        ** 2
-    )
-    if nsa != "off":
-        if scores is None:
-            raise ValueError("NSA needs the detection scores")
-        c = np.clip(np.asarray(scores, dtype=np.float64), 0.0, 1.0)
-        if nsa == "paper":
-            var = var * (1.0 - c)[:, None]
-        elif nsa == "reference":
-            var = var / np.maximum(c, 0.1)[:, None] ** 2
-        else:
-            raise ValueError(f"unknown NSA mode {nsa!r}")
-    r = np.zeros((n, 4, 4))
-    idx = np.arange(4)
-    r[:, idx, idx] = var
-    return r
+    """Measurement noise variances (T, 4) of x, y, a, h, scaled by confidence under NSA."""
+    var = _stds(mean[:, 3], STD_WEIGHT_POSITION, 1e-1) ** 2
+    if nsa == "off":
+        return var
+    if scores is None:
+        raise ValueError("NSA needs the detection scores")
+    c = np.clip(np.asarray(scores, dtype=np.float64), 0.0, 1.0)[:, None]
+    if nsa == "paper":
+        return var * (1.0 - c)
+    if nsa == "reference":
+        return var / np.maximum(c, 0.1) ** 2
+    raise ValueError(f"unknown NSA mode {nsa!r}")
 
 
 def multi_update(
@@ -135,14 +99,25 @@ def multi_update(
     nsa: NSAMode = "off",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Kalman correction of T tracks with their matched (T, 4) xyah measurements."""
-    if len(mean) == 0:
-        return mean.copy(), cov.copy()
-    r = measurement_noise(mean, scores, nsa)
-    projected_cov = cov[:, :4, :4] + r  # H P H^T + R
-    cross = cov[:, :, :4]  # P H^T, (T, 8, 4)
-    # K = P H^T S^-1, solved as S K^T = (P H^T)^T since S is symmetric.
-    gain = np.linalg.solve(projected_cov, np.swapaxes(cross, 1, 2))  # (T, 4, 8) = K^T
+    p, pv, v = cov[:, VAR], cov[:, COV], cov[:, VEL_VAR]
+    s = p + measurement_noise(mean, scores, nsa)  # innovation variance, per coordinate
+    gain_p, gain_v = p / s, pv / s
     innovation = measurements - mean[:, :4]
-    new_mean = mean + np.einsum("tij,ti->tj", gain, innovation)
-    new_cov = cov - np.einsum("tki,tkj->tij", gain, projected_cov @ gain)
+    new_mean = mean.copy()
+    new_mean[:, :4] += gain_p * innovation
+    new_mean[:, 4:] += gain_v * innovation
+    new_cov = np.empty_like(cov)
+    new_cov[:, VAR] = p - gain_p * p
+    new_cov[:, COV] = pv - gain_p * pv
+    new_cov[:, VEL_VAR] = v - gain_v * pv
     return new_mean, new_cov
+
+
+def full_covariance(cov: np.ndarray) -> np.ndarray:
+    """The (T, 8, 8) covariance matrices of the (T, 3, 4) block form."""
+    full = np.zeros((len(cov), 8, 8))
+    i = np.arange(4)
+    full[:, i, i] = cov[:, VAR]
+    full[:, i, i + 4] = full[:, i + 4, i] = cov[:, COV]
+    full[:, i + 4, i + 4] = cov[:, VEL_VAR]
+    return full

@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def l2_normalise(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    """Unit vectors along `axis`; zero vectors stay zero (they carry no appearance)."""
-    norm = np.sqrt(np.sum(x * x, axis=axis, keepdims=True))
+def l2_normalise(x: np.ndarray) -> np.ndarray:
+    """Unit vectors along the last axis; zero vectors stay zero (they carry no appearance)."""
+    norm = np.sqrt(np.einsum("...d,...d->...", x, x))[..., None]
     return np.divide(x, norm, out=np.zeros_like(x), where=norm > 1e-12)
 
 
@@ -27,10 +27,16 @@ def new_banks(features: np.ndarray, n_prototypes: int) -> np.ndarray:
 def update_banks(
     banks: np.ndarray, features: np.ndarray, alphas: np.ndarray, renormalise: bool = True
 ) -> np.ndarray:
-    """Eq. 7 for T tracks at once; re-normalised so cosine distances stay comparable."""
-    a = alphas[None, :, None]
-    out = a * banks + (1.0 - a) * features[:, None, :]
-    return l2_normalise(out) if renormalise else out
+    """Eq. 7 for T tracks at once, in place on `banks` (T, P, D), which is also returned.
+
+    Re-normalised so that cosine distances to the prototypes stay comparable across tracks.
+    """
+    banks *= alphas[None, :, None]
+    banks += (1.0 - alphas)[None, :, None] * features[:, None, :]
+    if renormalise:
+        norm = np.sqrt(np.einsum("tpd,tpd->tp", banks, banks))
+        banks /= np.maximum(norm, 1e-12)[..., None]
+    return banks
 
 
 def gallery(

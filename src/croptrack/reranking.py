@@ -86,8 +86,7 @@ def rerank(
 
     The tracker calls this directly: it already has the joint distances for its appearance gate,
     and it only needs d* for spatially plausible pairs, so `pairs` (Nq, Ng) bool restricts the
-    Jaccard step to those (the others come back as nan). Neighbourhoods are sets of at most a
-    few dozen members, so they are handled as packed bit rows rather than (n, n) matrix products.
+    Jaccard step to those (the others come back as nan).
     """
     if k1 < 1 or k2 < 1 or not 0.0 <= lambda_ <= 1.0:
         raise ValueError(f"need k1 >= 1, k2 >= 1 and 0 <= lambda_ <= 1, got {k1}, {k2}, {lambda_}")
@@ -98,27 +97,22 @@ def rerank(
     nn_k1, nn_half, nn_k2 = _neighbour_sets(dist, (k1, int(np.around(k1 / 2)), k2 - 1))
 
     # k-reciprocal sets R(i, k1), expanded by every member c whose R(c, k1/2) overlaps R(i, k1)
-    # by more than two thirds of R(c, k1/2).
+    # by more than two thirds of R(c, k1/2). Set sizes are counted by products of 0/1 matrices
+    # (exact in floating point), dense for the few hundred samples of a frame, sparse beyond.
     recip = nn_k1 & nn_k1.T
     half = nn_half & nn_half.T
-    recip_bits, half_bits = np.packbits(recip, axis=1), np.packbits(half, axis=1)
-    i, c = np.nonzero(recip)  # grouped by i
-    overlap = np.bitwise_count(recip_bits[i] & half_bits[c]).sum(axis=1, dtype=np.int64)
-    take = overlap > (2.0 / 3.0) * half.sum(axis=1)[c]
-    i, c = i[take], c[take]
-    if len(i):
-        starts = np.flatnonzero(np.r_[True, i[1:] != i[:-1]])
-        recip_bits[i[starts]] |= np.bitwise_or.reduceat(half_bits[c], starts, axis=0)
-    expanded = np.unpackbits(recip_bits, axis=1, count=n).view(bool)
+    as_matrix = _dense if n <= 1024 else _sparse
+    recip_m, half_m = as_matrix(recip, dist.dtype), as_matrix(half, dist.dtype)
+    overlap = _product(recip_m, half_m.T)  # [i, c] = |R(i) & R_half(c)|
+    take = recip & (overlap > (2.0 / 3.0) * half.sum(axis=1)[None, :])
+    expanded = recip | (_product(as_matrix(take, dist.dtype), half_m) > 0)
 
     # Gaussian-weighted encoding V, rows summing to one, then local query expansion over the
     # k2 nearest neighbours.
     weights = np.where(expanded, np.exp(-dist), 0.0).astype(dist.dtype, copy=False)
     v = weights / weights.sum(axis=1, keepdims=True)
     if k2 > 1:
-        # A dense product is fastest for the few hundred samples of a frame; sparse beyond.
-        k2_nn = nn_k2.astype(dist.dtype) if n <= 1024 else csr_array(nn_k2, dtype=dist.dtype)
-        v = (k2_nn @ v) / nn_k2.sum(axis=1, keepdims=True)
+        v = _product(as_matrix(nn_k2, dist.dtype), v) / nn_k2.sum(axis=1, keepdims=True)
 
     # Jaccard distance of encodings: sum(min) = 1 - L1 / 2 since every row sums to one.
     if pairs is None:
@@ -134,6 +128,20 @@ def rerank(
     jaccard = 1.0 - shared / (2.0 - shared)
     final = (1.0 - lambda_) * jaccard + lambda_ * dist[:nq, nq:]
     return np.clip(final, 0.0, 1.0).astype(dist.dtype, copy=False)
+
+
+def _dense(mask: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    return mask.astype(dtype)
+
+
+def _sparse(mask: np.ndarray, dtype: np.dtype) -> csr_array:
+    return csr_array(mask, dtype=dtype)
+
+
+def _product(a: np.ndarray | csr_array, b: np.ndarray | csr_array) -> np.ndarray:
+    """a @ b as a dense array, whichever of the two is sparse."""
+    out = a @ b
+    return out.toarray() if hasattr(out, "toarray") else np.asarray(out)
 
 
 def spatial_gate(

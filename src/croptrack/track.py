@@ -29,7 +29,7 @@ class Tracks:
     state: np.ndarray  # (T,) int8 TrackState
     activated: np.ndarray  # (T,) bool: confirmed (matched in two frames, or born in frame 1)
     mean: np.ndarray  # (T, 8) Kalman state x, y, a, h and velocities
-    cov: np.ndarray  # (T, 8, 8)
+    cov: np.ndarray  # (T, 3, 4) Kalman covariance blocks (see kalman.py)
     box: np.ndarray  # (T, 4) x1y1x2y2 of the last matched detection
     score: np.ndarray  # (T,) score of the last matched detection
     cls: np.ndarray  # (T,) class of the last matched detection
@@ -48,7 +48,7 @@ class Tracks:
             state=np.empty(0, np.int8),
             activated=np.empty(0, bool),
             mean=np.empty((0, 8)),
-            cov=np.empty((0, 8, 8)),
+            cov=np.empty((0, 3, 4)),
             box=np.empty((0, 4)),
             score=np.empty(0),
             cls=np.empty(0),

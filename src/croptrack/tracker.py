@@ -10,6 +10,7 @@ import logging
 from typing import Protocol
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from croptrack import kalman
 from croptrack.association import (
@@ -54,9 +55,19 @@ class CropTrack:
     an embedder and a frame) every appearance step falls back to IoU.
     """
 
-    def __init__(self, config: TrackerConfig | None = None, embedder: Embedder | None = None):
+    def __init__(
+        self,
+        config: TrackerConfig | None = None,
+        embedder: Embedder | None = None,
+        blas_threads: int | None = 1,
+    ):
         self.config = config if config is not None else TrackerConfig()
         self.embedder = embedder
+        # A frame's matrices are a few hundred rows: multi-threaded BLAS spends more on
+        # synchronising threads than it saves (1.7 vs 2.1 ms/frame measured on TexCot22), and
+        # batch runs put one tracker on each core anyway. None leaves BLAS as it is.
+        self._blas = ThreadpoolController() if blas_threads is not None else None
+        self._blas_threads = blas_threads
         self._alphas = np.asarray(self.config.alphas, dtype=np.float32)
         self.reset()
 
@@ -76,6 +87,14 @@ class CropTrack:
         frame: np.ndarray | None = None,
     ) -> np.ndarray:
         """Track one frame (Algorithm 1, one iteration of the outer loop)."""
+        if self._blas is None:
+            return self._update(dets, features, frame)
+        with self._blas.limit(limits=self._blas_threads, user_api="blas"):
+            return self._update(dets, features, frame)
+
+    def _update(
+        self, dets: np.ndarray, features: np.ndarray | None, frame: np.ndarray | None
+    ) -> np.ndarray:
         cfg = self.config
         dets, feats = self._check_inputs(dets, features, frame)
         self.frame_id += 1
@@ -245,17 +264,13 @@ class CropTrack:
         t = self.tracks
         cache = self._frame_gram
         if cache is None or cache[0] != self.frame_id:
-            rows, protos = gallery(
+            owner, protos = gallery(
                 t.n_features[tracks], len(self._alphas), self.config.distinct_prototypes
             )
-            rows = tracks[rows]
-            joint = np.concatenate([feats[det_idx], t.banks[rows, protos]])
-            self._frame_gram = cache = (
-                self.frame_id,
-                det_idx,
-                rows,
-                original_distance(joint, joint),
-            )
+            joint = np.concatenate([feats[det_idx], t.banks[tracks[owner], protos]])
+            dist = original_distance(joint, joint)
+            self._frame_gram = (self.frame_id, det_idx, tracks[owner], dist)
+            return dist, owner
         _, all_dets, all_rows, all_dist = cache
         qpos = np.searchsorted(all_dets, det_idx)
         position = np.full(len(t), -1)

@@ -50,20 +50,18 @@ class HSVEmbedder(CropEmbedder):
         self._colour_bins = hue_bins * sat_bins + val_bins
         per_stripe = self._colour_bins + (TEXTURE_BINS if self.texture else 0)
         self.dim = stripes * per_stripe
-        h, w = self.crop_size
-        # Stripe of each pixel row, broadcast over columns: (h, w).
-        self._stripe = np.repeat((np.arange(h) * stripes) // h, w).reshape(h, w)
 
     def embed_crops(self, crops: np.ndarray) -> np.ndarray:
         """(M, dim) Hellinger-normalised stripe histograms of (M, h, w, 3) BGR crops."""
         m, h, w, _ = crops.shape
+        stripe = ((np.arange(h) * self.stripes) // h)[:, None]  # stripe of each pixel row
         hsv = cv2.cvtColor(crops.reshape(m * h, w, 3), cv2.COLOR_BGR2HSV).reshape(m, h, w, 3)
         hue = (hsv[..., 0].astype(np.intp) * self.hue_bins) // 180
         sat = (hsv[..., 1].astype(np.intp) * self.sat_bins) >> 8
         val = (hsv[..., 2].astype(np.intp) * self.val_bins) >> 8
         parts = [
-            self._histogram(hue * self.sat_bins + sat, None, self.hue_bins * self.sat_bins),
-            self._histogram(val, None, self.val_bins),
+            self._histogram(hue * self.sat_bins + sat, stripe, None, self.hue_bins * self.sat_bins),
+            self._histogram(val, stripe, None, self.val_bins),
         ]
         if self.texture:
             gray = hsv[..., 2].reshape(m * h, w).astype(np.float32)
@@ -72,15 +70,17 @@ class HSVEmbedder(CropEmbedder):
             # Unsigned orientation: a leaf edge reads the same whichever side is lighter.
             angle = np.mod(np.arctan2(gy, gx), np.pi)
             bins = np.minimum((angle * (TEXTURE_BINS / np.pi)).astype(np.intp), TEXTURE_BINS - 1)
-            parts.append(self._histogram(bins, np.hypot(gx, gy), TEXTURE_BINS))
+            parts.append(self._histogram(bins, stripe, np.hypot(gx, gy), TEXTURE_BINS))
         feats = np.concatenate(parts, axis=2)  # (m, stripes, per_stripe)
         return np.sqrt(feats).reshape(m, self.dim)
 
-    def _histogram(self, bins: np.ndarray, weights: np.ndarray | None, n_bins: int) -> np.ndarray:
-        """(m, stripes, n_bins) per-stripe histograms of per-pixel bin indices, each summing
-        to 1 (or 0 where a stripe has no weight)."""
+    def _histogram(
+        self, bins: np.ndarray, stripe: np.ndarray, weights: np.ndarray | None, n_bins: int
+    ) -> np.ndarray:
+        """(m, stripes, n_bins) per-stripe histograms of (m, h, w) per-pixel bin indices, each
+        summing to 1 (or 0 where a stripe has no weight)."""
         m = bins.shape[0]
-        flat = (np.arange(m)[:, None, None] * self.stripes + self._stripe) * n_bins + bins
+        flat = (np.arange(m)[:, None, None] * self.stripes + stripe) * n_bins + bins
         hist = np.bincount(
             flat.ravel(),
             weights=None if weights is None else weights.ravel(),

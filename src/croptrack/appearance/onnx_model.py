@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from croptrack.appearance.base import CropEmbedder, parse_size
@@ -45,6 +44,13 @@ def providers(device: str = "auto") -> list[str]:
     if device != "cpu" and has_cuda:
         return ["CUDAExecutionProvider", "CPUExecutionProvider"]
     return ["CPUExecutionProvider"]
+
+
+def ort_errors() -> tuple[type[BaseException], ...]:
+    """onnxruntime's error types (pybind11 classes with no common base) plus RuntimeError."""
+    state = import_onnxruntime().capi.onnxruntime_pybind11_state
+    found = [v for v in vars(state).values() if isinstance(v, type) and issubclass(v, Exception)]
+    return (RuntimeError, *found)
 
 
 def make_session(model: bytes | str | Path, *, threads: int = 2, device: str = "auto") -> Any:
@@ -99,12 +105,9 @@ class OnnxEmbedder(CropEmbedder):
         self.rgb = bool(rgb)
         if not self.path.is_file():
             raise InputError(self.path, "ONNX model file not found")
-        ort = import_onnxruntime()
         try:
             self.session = make_session(self.path, threads=threads, device=device)
-        except (ort.capi.onnxruntime_pybind11_state.Fail, RuntimeError) as exc:
-            raise InputError(self.path, f"not a readable ONNX model ({_first_line(exc)})") from None
-        except Exception as exc:  # InvalidProtobuf, InvalidGraph, ...: pybind11 error types
+        except ort_errors() as exc:
             raise InputError(self.path, f"not a readable ONNX model ({_first_line(exc)})") from None
         self._input, self.batch_fixed, fixed_size = self._check_input()
         if fixed_size is not None and crop_size is not None:
@@ -131,7 +134,7 @@ class OnnxEmbedder(CropEmbedder):
             raise InputError(self.path, f"expected a model with one input, it has {len(inputs)}")
         inp = inputs[0]
         shape = list(inp.shape)
-        if len(shape) != 4 or shape[1] not in (3, "C", None) and not isinstance(shape[1], str):
+        if len(shape) != 4 or (isinstance(shape[1], int) and shape[1] != 3):
             raise InputError(
                 self.path, f"input {inp.name!r} has shape {shape}; expected (N, 3, H, W) images"
             )
@@ -146,18 +149,15 @@ class OnnxEmbedder(CropEmbedder):
 
     def embed_crops(self, crops: np.ndarray) -> np.ndarray:
         """(M, D) model outputs for (M, h, w, 3) BGR uint8 crops."""
-        x = crops[..., ::-1] if self.rgb else crops
-        mean, std = (self.mean, self.std)
-        if not self.rgb:  # mean/std are given in the model's channel order
-            mean, std = mean, std
-        x = (x.astype(np.float32) * np.float32(1 / 255) - mean) / std
+        x = crops[..., ::-1] if self.rgb else crops  # mean/std are in the model's channel order
+        x = (x.astype(np.float32) * np.float32(1 / 255) - self.mean) / self.std
         x = np.ascontiguousarray(x.transpose(0, 3, 1, 2))
         dtype = np.float16 if "float16" in self._input.type else np.float32
         x = x.astype(dtype, copy=False)
         chunks = np.split(x, len(x)) if self.batch_fixed else [x]
         try:
             outs = [self.session.run([self.output], {self._input.name: c})[0] for c in chunks]
-        except Exception as exc:  # onnxruntime raises its own error types for bad shapes
+        except ort_errors() as exc:
             raise InputError(
                 self.path, f"model failed on {x.shape[0]} crops of shape {x.shape[1:]} "
                 f"({_first_line(exc)})"
