@@ -117,3 +117,14 @@ def test_nsa_without_scores_is_an_error():
     mean, cov = _track()
     with pytest.raises(ValueError, match="scores"):
         kalman.multi_update(mean, cov, mean[:, :4], None, nsa="paper")
+
+
+def test_gating_distance_is_variance_scaled_squared_residual():
+    mean, cov = _track()
+    z = mean[:, :4] + np.array([[3.0, -4.0, 0.0, 0.0]])
+    d2 = kalman.gating_distance(mean, cov, z)
+    h = mean[0, 3]
+    var_x = cov[0, kalman.VAR, 0] + (h / 20) ** 2
+    var_y = cov[0, kalman.VAR, 1] + (h / 20) ** 2
+    assert d2.shape == (1, 1)
+    assert d2[0, 0] == pytest.approx(9.0 / var_x + 16.0 / var_y)

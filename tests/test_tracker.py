@@ -117,8 +117,10 @@ def test_random_features_never_make_croptrack_worse_than_motion():
     guarded = id_switches("croptrack")
     assert guarded <= id_switches("bytetrack")
     assert guarded == id_switches("croptrack", use_features=False)
-    # Without the gate the same random features churn identities (82 switches here).
-    assert id_switches("croptrack", appearance_gate=2.0) > guarded + 20
+    # Either guard alone holds here; without both the same features churn identities (82).
+    assert id_switches("croptrack", appearance_gate=2.0) == guarded
+    assert id_switches("croptrack", second_gate="none") == guarded
+    assert id_switches("croptrack", appearance_gate=2.0, second_gate="none") > guarded + 20
 
 
 def test_empty_frames_and_a_track_coming_back():
@@ -205,10 +207,12 @@ def test_zero_area_boxes_are_ignored_but_rows_kept():
 
 @pytest.mark.parametrize(
     ("dets", "features", "message"),
-    [(np.ones((3, 4)), None, r"\(N, 5\) or \(N, 6\)"),
-     (np.array([[0, 0, 1, np.nan, 0.9]]), None, "row 0 is not finite"),
-     (np.array([box(0, 0) + [0.9]]), np.ones((2, 8)), "one row per detection"),
-     (np.array([box(0, 0) + [0.9]]), np.full((1, 8), np.inf), "NaN or inf")],
+    [
+        (np.ones((3, 4)), None, r"\(N, 5\) or \(N, 6\)"),
+        (np.array([[0, 0, 1, np.nan, 0.9]]), None, "row 0 is not finite"),
+        (np.array([box(0, 0) + [0.9]]), np.ones((2, 8)), "one row per detection"),
+        (np.array([box(0, 0) + [0.9]]), np.full((1, 8), np.inf), "NaN or inf"),
+    ],
 )
 def test_bad_input(dets, features, message):
     with pytest.raises(ValueError, match=message):
@@ -236,3 +240,19 @@ def test_embedder_is_called_with_the_frame():
     tracker = CropTrack(embedder=emb)
     tracker.update(np.array([box(0, 0) + [0.9]]), frame=np.zeros((100, 100, 3), np.uint8))
     assert emb.calls == 1 and tracker.tracks.n_features.tolist() == [1]
+
+
+def test_second_association_needs_the_motion_gate():
+    # A track is lost; a look-alike (same feature) appears 300 px away, inside delta (600 px)
+    # but far outside where the Kalman filter can have taken the object.
+    feat = np.ones((1, 8))
+
+    def run(gate):
+        tracker = CropTrack(TrackerConfig(second_gate=gate))
+        for _ in range(3):
+            tracker.update(np.array([box(10, 10) + [0.9]]), feat)
+        tracker.update(np.empty((0, 5)), np.empty((0, 8)))
+        return tracker.update(np.array([box(310, 10) + [0.9]]), feat)
+
+    assert len(run("mahalanobis")) == 0  # a new, unconfirmed track
+    assert run("none")[:, 4].tolist() == [1]  # appearance alone re-identified it

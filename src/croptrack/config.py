@@ -22,6 +22,7 @@ FirstAssociation = Literal["iou", "greedy", "hungarian"]
 AppearanceMetric = Literal["none", "cosine", "reranking"]
 NSAMode = Literal["off", "paper", "reference"]
 OutputBox = Literal["detection", "kalman"]
+SecondGate = Literal["none", "mahalanobis"]
 
 PRESETS = ("croptrack", "bytetrack", "reid", "reranking", "greedy", "hungarian", "reference")
 
@@ -49,6 +50,7 @@ class TrackerConfig:
     lambda_r: float = 0.3
     # Second association: fused cost, Hungarian.
     second_thresh: float = 0.8
+    second_gate: SecondGate = "mahalanobis"  # also gate pairs by the Kalman prediction
     fuse_score_second: bool = False
     # Third association (ByteTrack's low-score step) and unconfirmed tracks, IoU distance.
     third_thresh: float = 0.5

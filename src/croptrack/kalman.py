@@ -113,6 +113,24 @@ def multi_update(
     return new_mean, new_cov
 
 
+def gating_distance(
+    mean: np.ndarray, cov: np.ndarray, measurements: np.ndarray, scores: np.ndarray | None = None,
+    nsa: NSAMode = "off",
+) -> np.ndarray:
+    """(T, N) squared Mahalanobis distance of N xyah measurements to T predicted tracks.
+
+    The innovation covariance is diagonal here (see the module docstring), so this is a sum of
+    four squared, variance-scaled residuals; compare with the chi-square 95 % point for 4
+    degrees of freedom (9.4877) as DeepSORT does.
+    """
+    var = cov[:, VAR] + measurement_noise(mean, None, "off")  # (T, 4)
+    resid = measurements[None, :, :] - mean[:, None, :4]
+    return np.einsum("tnk,tk->tn", resid**2, 1.0 / var)
+
+
+CHI2_95_4DOF = 9.4877
+
+
 def full_covariance(cov: np.ndarray) -> np.ndarray:
     """The (T, 8, 8) covariance matrices of the (T, 3, 4) block form."""
     full = np.zeros((len(cov), 8, 8))

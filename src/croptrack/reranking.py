@@ -46,7 +46,10 @@ def _neighbour_sets(dist: np.ndarray, ks: tuple[int, ...]) -> list[np.ndarray]:
     nearest = np.partition(dist, k_max, axis=1)[:, : k_max + 1]
     nearest.sort(axis=1)
     tol = 10 * np.finfo(dist.dtype).resolution
-    return [dist <= nearest[:, min(k, n - 1), None] + tol for k in ks]
+    sets = [dist <= nearest[:, min(k, n - 1), None] + tol for k in ks]
+    for s in sets:  # a sample is its own nearest neighbour even when not of unit length
+        np.fill_diagonal(s, True)
+    return sets
 
 
 def k_reciprocal_distance(

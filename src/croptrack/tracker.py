@@ -192,6 +192,12 @@ class CropTrack:
             return _lift(_no_matches(), tracks, det_idx)
         motion = self._motion_cost(tracks, det_idx, dets)
         appearance = self._appearance_cost(tracks, det_idx, dets, feats, cfg.delta_second)
+        if cfg.second_gate == "mahalanobis":
+            t = self.tracks
+            d2 = kalman.gating_distance(
+                t.mean[tracks], t.cov[tracks], kalman.xyxy_to_xyah(dets[det_idx, :4])
+            )
+            appearance[d2 > kalman.CHI2_95_4DOF] = np.inf
         if cfg.fuse_score_second:
             appearance = fuse_score(appearance, dets[det_idx, 4])
         cost = fuse_costs(appearance, motion, cfg.appearance_weight)
@@ -232,6 +238,11 @@ class CropTrack:
         cfg = self.config
         out = np.full((len(tracks), len(det_idx)), np.nan)
         if feats is None or len(tracks) == 0 or len(det_idx) == 0:
+            return out
+        known = self._has_feature[det_idx]
+        if not known.all():  # all-zero rows (e.g. boxes outside the frame) carry no appearance
+            sub = None if candidates is None else candidates[:, known]
+            out[:, known] = self._appearance_cost(tracks, det_idx[known], dets, feats, delta, sub)
             return out
         dist, owner = self._joint_distance(tracks, det_idx, feats)
         if len(owner) == 0:
@@ -316,7 +327,7 @@ class CropTrack:
         if feats is None:
             return
         use = is_high[det_idx] | cfg.update_bank_on_low
-        use &= np.any(feats[det_idx] != 0, axis=1)
+        use &= self._has_feature[det_idx]
         tracks, det_idx = tracks[use], det_idx[use]
         fresh = t.n_features[tracks] == 0
         t.banks[tracks[fresh]] = new_banks(feats[det_idx[fresh]], len(self._alphas))
@@ -363,7 +374,7 @@ class CropTrack:
         new.n_features = np.zeros(n, np.int64)
         new.banks = np.zeros((n, len(self._alphas), new.banks.shape[2]), np.float32)
         if feats is not None:
-            has = np.any(feats[det_idx] != 0, axis=1)
+            has = self._has_feature[det_idx]
             new.banks[has] = new_banks(feats[det_idx[has]], len(self._alphas))
             new.n_features[has] = 1
         self.tracks = self.tracks.extend(new)
@@ -421,7 +432,9 @@ class CropTrack:
             raise ValueError("features contain NaN or inf")
         if len(feats):
             self.tracks.with_feature_dim(feats.shape[1])
-        return dets, l2_normalise(feats)
+        feats = l2_normalise(feats)
+        self._has_feature = np.any(feats != 0, axis=1)
+        return dets, feats
 
 
 def _no_matches() -> Matches:

@@ -16,7 +16,7 @@ app = typer.Typer(
 )
 
 # Each module defines `register(app)`; the order here is the order in `--help`.
-_COMMAND_MODULES = ("synth", "perturb", "convert", "eval")
+_COMMAND_MODULES = ("demo", "synth", "perturb", "convert", "eval")
 
 for _name in _COMMAND_MODULES:
     importlib.import_module(f"croptrack.cli.{_name}").register(app)

@@ -30,3 +30,4 @@ frame_rate: {default: 30.0}
 duplicate_iou: {default: 0.15}
 output_box: {default: detection, type: choice, options: [detection, kalman]}
 class_aware: {default: false}
+second_gate: {default: mahalanobis, type: choice, options: [none, mahalanobis]}

@@ -19,3 +19,4 @@ k1: {default: 15}
 k2: {default: 5}
 output_box: {default: kalman}
 appearance_gate: {default: 2.0}
+second_gate: {default: none}
