@@ -213,7 +213,10 @@ def write_legacy_torch(path, tensors, monkeypatch):
         Pickler(fh, protocol=2).dump(state)
         pickle.dump([s.key for s in storages], fh, protocol=2)
         for s in storages:
-            fh.write(struct.pack("<q", s.data.size) + s.data.astype(s.data.dtype.newbyteorder("<")).tobytes())
+            fh.write(
+                struct.pack("<q", s.data.size)
+                + s.data.astype(s.data.dtype.newbyteorder("<")).tobytes()
+            )
     monkeypatch.undo()
 
 
@@ -270,9 +273,7 @@ def test_legacy_reader_errors(tmp_path, monkeypatch):
 def det_with_features(tmp_path):
     det = tmp_path / "det" / "det.txt"
     det.parent.mkdir()
-    det.write_text(
-        "1,-1,10,20,30,40,0.9\n1,-1,50,60,10,10,0.8\n2,-1,11,21,30,40,0.9\n"
-    )
+    det.write_text("1,-1,10,20,30,40,0.9\n1,-1,50,60,10,10,0.8\n2,-1,11,21,30,40,0.9\n")
     feats = np.array([[1, 0, 0], [0, 2, 0], [0, 0, 3]], dtype=np.float32)
     np.save(det.with_suffix(".npy"), feats)
     return det

@@ -88,7 +88,11 @@ def test_same_object_nearer_than_other_objects(embedder):
 def test_global_variant_and_options():
     frame, boxes = scene()
     glob = get_embedder("mobilenet-global", crop_size="128x64")
-    assert glob.dim == 1280 and glob.crop_size == (128, 64) and glob.embed(frame, boxes).shape == (3, 1280)
+    assert (
+        glob.dim == 1280
+        and glob.crop_size == (128, 64)
+        and glob.embed(frame, boxes).shape == (3, 1280)
+    )
     for opts, message in (
         ({"layers": (19,)}, "layers must be in 0..18"),
         ({"parts": (0, 1)}, "parts must be"),
@@ -134,7 +138,7 @@ def test_weights_file_errors(tmp_path, state, monkeypatch):
     with pytest.raises(InputError, match="truncated.pt: not a readable legacy torch weights"):
         mn.load_model(weights=truncated)
     garbage = tmp_path / "garbage.pt"
-    garbage.write_bytes(os.urandom(2048))
+    garbage.write_bytes(np.random.default_rng(0).bytes(2048))
     with pytest.raises(InputError, match="garbage.pt: not a readable"):
         mn.load_model(weights=garbage)
     # Readable, but not this network: wrong shape, missing tensor.

@@ -147,9 +147,14 @@ def _product(a: np.ndarray | csr_array, b: np.ndarray | csr_array) -> np.ndarray
     return out.toarray() if hasattr(out, "toarray") else np.asarray(out)
 
 
+def within_gate(query_centres: np.ndarray, gallery_centres: np.ndarray, delta: float) -> np.ndarray:
+    """(Nq, Ng) bool: box centres closer than delta pixels (the condition of paper eq. 5)."""
+    gap = query_centres[:, None, :] - gallery_centres[None, :, :]
+    return np.einsum("qgk,qgk->qg", gap, gap) < delta * delta
+
+
 def spatial_gate(
     distance: np.ndarray, query_centres: np.ndarray, gallery_centres: np.ndarray, delta: float
 ) -> np.ndarray:
     """Paper eq. 5: keep d where the box centres are closer than delta pixels, else +inf."""
-    gap = np.linalg.norm(query_centres[:, None, :] - gallery_centres[None, :, :], axis=2)
-    return np.where(gap < delta, distance, np.inf)
+    return np.where(within_gate(query_centres, gallery_centres, delta), distance, np.inf)

@@ -30,7 +30,7 @@ from croptrack.prototypes import (
     prototype_slots,
     update_banks,
 )
-from croptrack.reranking import original_distance, rerank, spatial_gate
+from croptrack.reranking import original_distance, rerank, within_gate
 from croptrack.track import Tracks, TrackState
 
 log = logging.getLogger(__name__)
@@ -171,11 +171,12 @@ class CropTrack:
             if cfg.fuse_score_first:
                 motion = fuse_score(motion, dets[det_idx, 4])
             return _lift(linear_assignment(motion, cfg.first_iou_thresh), tracks, det_idx)
-        # One-to-many candidates: every pair under the IoU gate; cost fused with appearance.
-        candidates = motion < cfg.first_iou_thresh
-        appearance = self._appearance_cost(
-            tracks, det_idx, dets, feats, cfg.delta_first, candidates
+        # One-to-many candidates: every pair under the IoU gate (and eq. 5's spatial gate);
+        # their cost is fused with the re-ranked appearance distance.
+        candidates = (motion < cfg.first_iou_thresh) & self._near(
+            tracks, det_idx, dets, cfg.delta_first
         )
+        appearance = self._appearance_cost(tracks, det_idx, feats, candidates)
         cost = fuse_costs(appearance, motion, cfg.appearance_weight)
         valid = candidates & np.isfinite(cost)
         if cfg.first_association == "greedy":
@@ -190,14 +191,20 @@ class CropTrack:
         cfg = self.config
         if cfg.appearance_metric == "none" or len(tracks) == 0 or len(det_idx) == 0:
             return _lift(_no_matches(), tracks, det_idx)
-        motion = self._motion_cost(tracks, det_idx, dets)
-        appearance = self._appearance_cost(tracks, det_idx, dets, feats, cfg.delta_second)
+        # Pairs may match only inside the spatial gate and, by default, where the Kalman filter
+        # can have taken the object (look-alikes elsewhere must not re-identify a lost track).
+        allowed = self._near(tracks, det_idx, dets, cfg.delta_second)
         if cfg.second_gate == "mahalanobis":
             t = self.tracks
             d2 = kalman.gating_distance(
                 t.mean[tracks], t.cov[tracks], kalman.xyxy_to_xyah(dets[det_idx, :4])
             )
-            appearance[d2 > kalman.CHI2_95_4DOF] = np.inf
+            allowed &= d2 <= kalman.CHI2_95_4DOF
+        if not allowed.any():
+            return _lift(_no_matches(), tracks, det_idx)
+        motion = self._motion_cost(tracks, det_idx, dets)
+        appearance = self._appearance_cost(tracks, det_idx, feats, allowed)
+        appearance[~allowed] = np.inf
         if cfg.fuse_score_second:
             appearance = fuse_score(appearance, dets[det_idx, 4])
         cost = fuse_costs(appearance, motion, cfg.appearance_weight)
@@ -224,25 +231,23 @@ class CropTrack:
         self,
         tracks: np.ndarray,
         det_idx: np.ndarray,
-        dets: np.ndarray,
         feats: np.ndarray | None,
-        delta: float,
-        candidates: np.ndarray | None = None,
+        pairs: np.ndarray,
     ) -> np.ndarray:
-        """(tracks, dets) appearance distance: nan where unknown or uninformative, inf beyond delta.
+        """(tracks, dets) appearance distance for the `pairs` that can match; nan elsewhere.
 
-        A pair's appearance counts only if its cosine distance is under `appearance_gate`:
-        unrelated features (a weak or random embedder) then leave the decision to motion.
-        Re-ranking runs on exactly the detections and tracks of this association step.
+        Nan also marks a pair whose appearance is unknown or uninformative: its cosine distance is
+        over `appearance_gate`, so unrelated features (a weak or random embedder) leave the
+        decision to motion. Re-ranking runs on all detections and tracks of this association step
+        (its neighbourhoods need them) but scores only the requested pairs.
         """
         cfg = self.config
         out = np.full((len(tracks), len(det_idx)), np.nan)
-        if feats is None or len(tracks) == 0 or len(det_idx) == 0:
+        if feats is None or not pairs.any():
             return out
         known = self._has_feature[det_idx]
         if not known.all():  # all-zero rows (e.g. boxes outside the frame) carry no appearance
-            sub = None if candidates is None else candidates[:, known]
-            out[:, known] = self._appearance_cost(tracks, det_idx[known], dets, feats, delta, sub)
+            out[:, known] = self._appearance_cost(tracks, det_idx[known], feats, pairs[:, known])
             return out
         dist, owner = self._joint_distance(tracks, det_idx, feats)
         if len(owner) == 0:
@@ -250,19 +255,21 @@ class CropTrack:
         nq = len(det_idx)
         slots = prototype_slots(owner, len(tracks), len(self._alphas))
         cosine = min_over_prototypes(2.0 * dist[:nq, nq:], slots)
-        det_centres = (dets[det_idx, :2] + dets[det_idx, 2:4]) / 2.0
-        near = np.isfinite(spatial_gate(cosine.T, det_centres, self.tracks.mean[tracks, :2], delta))
+        informative = cosine <= cfg.appearance_gate
         if cfg.appearance_metric == "reranking":
-            # d* is needed only for the pairs that can still match (paper: candidate pairs).
-            wanted = near & (cosine.T <= cfg.appearance_gate)
-            if candidates is not None:
-                wanted &= candidates.T
+            wanted = (pairs & informative).T
             rer = rerank(dist, nq, cfg.k1, cfg.k2, cfg.lambda_r, pairs=wanted[:, owner])
             app = min_over_prototypes(rer, slots)
         else:
             app = cosine
-        app = np.where(cosine > cfg.appearance_gate, np.nan, app)
-        return np.where(near.T, app, np.inf)
+        return np.where(pairs & informative, app, np.nan)
+
+    def _near(
+        self, tracks: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, delta: float
+    ) -> np.ndarray:
+        """Paper eq. 5's spatial gate: detection centre within delta px of the predicted centre."""
+        centres = (dets[det_idx, :2] + dets[det_idx, 2:4]) / 2.0
+        return within_gate(self.tracks.mean[tracks, :2], centres, delta)
 
     def _joint_distance(
         self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray
@@ -278,7 +285,11 @@ class CropTrack:
             owner, protos = gallery(
                 t.n_features[tracks], len(self._alphas), self.config.distinct_prototypes
             )
-            joint = np.concatenate([feats[det_idx], t.banks[tracks[owner], protos]])
+            p, dim = t.banks.shape[1:]
+            joint = np.empty((len(det_idx) + len(owner), dim), np.float32)
+            np.take(feats, det_idx, axis=0, out=joint[: len(det_idx)])
+            flat = t.banks.reshape(-1, dim)  # a view: prototype slot r of track i is row i*P + r
+            np.take(flat, tracks[owner] * p + protos, axis=0, out=joint[len(det_idx) :])
             dist = original_distance(joint, joint)
             self._frame_gram = (self.frame_id, det_idx, tracks[owner], dist)
             return dist, owner

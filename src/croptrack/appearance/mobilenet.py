@@ -145,7 +145,9 @@ class _GraphBuilder:
         if w.shape != (cout, cin // groups, k, k) or any(
             v.shape != (cout,) for v in (gamma, beta, mean, var)
         ):
-            raise ValueError(f"{prefix} has shape {w.shape}, expected {(cout, cin // groups, k, k)}")
+            raise ValueError(
+                f"{prefix} has shape {w.shape}, expected {(cout, cin // groups, k, k)}"
+            )
         scale = gamma / np.sqrt(var + BN_EPS)
         w = w * scale[:, None, None, None]
         b = beta - mean * scale
@@ -340,6 +342,3 @@ class MobileNetEmbedder(CropEmbedder):
         w = self.hsv_weight
         colour = l2_normalise(self.hsv.embed_crops(crops))
         return np.concatenate([np.sqrt(1 - w) * cnn, np.sqrt(w) * colour], axis=1)
-
-
-

@@ -159,8 +159,8 @@ class OnnxEmbedder(CropEmbedder):
             outs = [self.session.run([self.output], {self._input.name: c})[0] for c in chunks]
         except ort_errors() as exc:
             raise InputError(
-                self.path, f"model failed on {x.shape[0]} crops of shape {x.shape[1:]} "
-                f"({_first_line(exc)})"
+                self.path,
+                f"model failed on {x.shape[0]} crops of shape {x.shape[1:]} ({_first_line(exc)})",
             ) from None
         out = np.concatenate(outs).astype(np.float32)
         if out.ndim == 4:

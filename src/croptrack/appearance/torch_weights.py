@@ -100,13 +100,16 @@ def read_legacy_state_dict(path: str | Path) -> dict[str, np.ndarray]:
         TypeError,
         KeyError,
         AttributeError,
+        IndexError,
+        OverflowError,
         struct.error,
     ) as exc:
         raise InputError(path, f"not a readable legacy torch weights file ({exc})") from None
 
 
 def _read(fh: IO[bytes]) -> dict[str, np.ndarray]:
-    if pickle.load(fh) != LEGACY_MAGIC:
+    head = pickle.dumps(LEGACY_MAGIC, protocol=2)  # how torch writes it
+    if fh.read(len(head)) != head:
         raise ValueError("bad magic number")
     if pickle.load(fh) != LEGACY_PROTOCOL:
         raise ValueError("unknown protocol version")

@@ -1,0 +1,42 @@
+"""MOTChallenge result file of a run, written once at the end (atomically)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from croptrack.io.mot import write_results, xyxy_to_tlwh
+
+
+def mot_rows(frame: int, tracks: np.ndarray) -> np.ndarray:
+    """One frame's tracks (M, 8) -> MOTChallenge rows (frame, id, x, y, w, h, score, -1, -1, -1)."""
+    return np.column_stack(
+        [
+            np.full(len(tracks), frame),
+            tracks[:, 4],
+            xyxy_to_tlwh(tracks[:, :4]),
+            tracks[:, 5],
+            -np.ones((len(tracks), 3)),
+        ]
+    )
+
+
+class MotSink:
+    """Collects result rows and writes `path` on close, so readers never see half a file."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._rows: list[np.ndarray] = []
+
+    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
+        if len(tracks):
+            self._rows.append(mot_rows(frame, tracks))
+
+    @property
+    def rows(self) -> np.ndarray:
+        """All rows so far, (N, 10)."""
+        return np.concatenate(self._rows) if self._rows else np.empty((0, 10))
+
+    def close(self, interrupted: bool = False) -> None:
+        write_results(self.path, self.rows)

@@ -1,0 +1,68 @@
+"""summary.json: what ran (config, versions), how fast, how much it found, whether it finished."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+import croptrack
+from croptrack.eval.counting import unique_objects
+from croptrack.io.mot import atomic_write_text
+
+
+def versions() -> dict[str, str]:
+    """Versions that decide a run's numbers, for reproducing it."""
+    return {
+        "croptrack": croptrack.__version__,
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+        "python": platform.python_version(),
+    }
+
+
+class SummarySink:
+    """Times the run from the first frame and writes `meta` plus the run's figures on close."""
+
+    def __init__(
+        self, path: str | Path, *, min_track_length: int = 1, meta: dict[str, Any] | None = None
+    ) -> None:
+        self.path = Path(path)
+        self.min_track_length = min_track_length
+        self.meta = dict(meta or {})
+        self._frames = 0
+        self._last_frame = 0
+        self._ids: list[np.ndarray] = []
+        self._started: float | None = None
+
+    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
+        if self._started is None:
+            self._started = time.perf_counter()
+        self._frames += 1
+        self._last_frame = frame
+        self._ids.append(tracks[:, 4])
+
+    def summary(self, interrupted: bool = False) -> dict[str, Any]:
+        """The JSON document: meta first, then frames, seconds, fps, tracks, counted, versions."""
+        seconds = time.perf_counter() - self._started if self._started is not None else 0.0
+        ids = np.concatenate(self._ids) if self._ids else np.empty(0)
+        return {
+            **self.meta,
+            "frames": self._frames,
+            "last_frame": self._last_frame,
+            "seconds": round(seconds, 3),
+            "fps": round(self._frames / seconds, 2) if seconds > 0 else None,
+            "tracks": unique_objects(ids),
+            "counted": unique_objects(ids, self.min_track_length),
+            "min_track_length": self.min_track_length,
+            "interrupted": interrupted,
+            "versions": versions(),
+        }
+
+    def close(self, interrupted: bool = False) -> None:
+        atomic_write_text(self.path, json.dumps(self.summary(interrupted), indent=2) + "\n")
