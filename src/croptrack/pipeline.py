@@ -1,12 +1,16 @@
 """The one frame loop: detections (+ frames, + features) through the tracker to MOT rows.
 
 Every front door (CLI commands, experiments, the streaming API) drives these functions, so
-there is exactly one place where frames, detections, features and the tracker meet.
+there is exactly one place where frames, detections, features and the tracker meet:
+`track_stream` is the loop; `track_sequence` collects its rows for a MOTChallenge folder and
+`run_sinks` feeds it to output writers (`croptrack track`, `croptrack demo`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import logging
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,22 +20,41 @@ from tqdm.auto import tqdm
 
 from croptrack.config import TrackerConfig
 from croptrack.errors import InputError
-from croptrack.io.frames import open_frames
-from croptrack.io.mot import frame_index, load_sequence, tlwh_to_xyxy, xyxy_to_tlwh
+from croptrack.io.frames import BlankFrames, FrameSource, open_frames
+from croptrack.io.mot import (
+    SeqInfo,
+    check_frames,
+    frame_index,
+    load_sequence,
+    read_det,
+    read_seqinfo,
+    tlwh_to_xyxy,
+)
+from croptrack.sinks import Sink, mot_rows
 from croptrack.tracker import CropTrack, Embedder
+
+log = logging.getLogger(__name__)
+
+Detector = Callable[[np.ndarray], np.ndarray]
+
+# Frame sizes tried, smallest first, for blank frames when only detections exist: boxes of
+# real detectors are clipped to the image, so the smallest one holding every box is the size.
+COMMON_SIZES = ((640, 480), (1280, 720), (1920, 1080), (2560, 1440), (3840, 2160))
+DEFAULT_FPS = 30.0
 
 
 @dataclass(frozen=True)
 class FrameResult:
-    """One frame's tracks: `tracks` is CropTrack's (M, 8) output."""
+    """One frame's tracks: `tracks` is CropTrack's (M, 8) output; `image` the frame, if any."""
 
     frame: int
     tracks: np.ndarray
+    image: np.ndarray | None = None
 
 
 def frame_detections(
     det: np.ndarray, n_frames: int | None = None
-) -> Iterator[tuple[int, np.ndarray]]:
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """(frame number, (N, 6) x1y1x2y2 score cls, row indices into det) for frames 1..n_frames.
 
     Frames without detections yield empty arrays, so the tracker sees every frame (lost tracks
@@ -48,38 +71,50 @@ def frame_detections(
 
 def track_stream(
     tracker: CropTrack,
-    detections: Iterable[tuple[int, np.ndarray]],
+    detections: Iterable[tuple[int, np.ndarray]] | Detector,
     frames: Iterable[tuple[int, np.ndarray]] | None = None,
     features: Iterable[np.ndarray | None] | None = None,
 ) -> Iterator[FrameResult]:
     """Streaming tracking for a robot's loop: (frame, dets) in, that frame's tracks out.
 
-    `frames` (frame number, BGR image) feeds the tracker's embedder; `features` gives
-    precomputed per-detection features instead. Both are consumed in step with `detections`.
+    `detections` is an iterable of (frame number, (N, 5|6) boxes) or a detector callable
+    (image -> (N, 6)) run on each of `frames`. `frames` (frame number, BGR image) feeds the
+    tracker's embedder; `features` gives precomputed per-detection features instead. All are
+    consumed in step; the stream ends when the detections or the frames end.
     """
-    frame_iter = iter(frames) if frames is not None else None
+    if callable(detections):
+        if frames is None:
+            raise ValueError("a detector callable needs frames to run on")
+        detector = detections
+        inputs: Iterator[tuple[int, np.ndarray | None, np.ndarray]] = (
+            (f, image, detector(image)) for f, image in frames
+        )
+    else:
+        inputs = _with_frames(detections, frames)
     feat_iter = iter(features) if features is not None else None
-    for f, dets in detections:
-        image = next(frame_iter)[1] if frame_iter is not None else None
+    for f, image, dets in inputs:
         feats = next(feat_iter) if feat_iter is not None else None
-        yield FrameResult(f, tracker.update(dets, features=feats, frame=image))
+        yield FrameResult(f, tracker.update(dets, features=feats, frame=image), image)
+
+
+def _with_frames(
+    detections: Iterable[tuple[int, np.ndarray]], frames: Iterable[tuple[int, np.ndarray]] | None
+) -> Iterator[tuple[int, np.ndarray | None, np.ndarray]]:
+    """(frame number, image or None, dets), stopping at the end of the shorter input."""
+    frame_iter = iter(frames) if frames is not None else None
+    for f, dets in detections:
+        image = None
+        if frame_iter is not None:
+            item = next(frame_iter, None)
+            if item is None:
+                return
+            image = item[1]
+        yield f, image, dets
 
 
 def results_rows(results: Iterable[FrameResult]) -> np.ndarray:
     """MOTChallenge result rows (frame, id, x, y, w, h, score, -1, -1, -1) of a run."""
-    rows = [
-        np.column_stack(
-            [
-                np.full(len(r.tracks), r.frame),
-                r.tracks[:, 4],
-                xyxy_to_tlwh(r.tracks[:, :4]),
-                r.tracks[:, 5],
-                -np.ones((len(r.tracks), 3)),
-            ]
-        )
-        for r in results
-        if len(r.tracks)
-    ]
+    rows = [mot_rows(r.frame, r.tracks) for r in results if len(r.tracks)]
     return np.concatenate(rows) if rows else np.empty((0, 10))
 
 
@@ -113,3 +148,163 @@ def track_sequence(
         if progress:
             stream = tqdm(stream, total=len(per_frame), unit="frame", desc=Path(seq_dir).name)
         return results_rows(stream)
+
+
+# --------------------------------------------------------------------------- sources and sinks
+
+
+@dataclass(frozen=True)
+class RunStats:
+    """How a run through `run_sinks` went."""
+
+    frames: int
+    seconds: float
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+
+def run_sinks(
+    results: Iterable[FrameResult],
+    sinks: Sequence[Sink],
+    *,
+    total: int | None = None,
+    progress: bool = False,
+    desc: str | None = None,
+) -> RunStats:
+    """Feed every frame's result to every sink, with an optional frames/s progress bar.
+
+    The sinks are closed however the loop ends; after Ctrl-C or an error they are closed with
+    `interrupted=True` (so what was tracked so far is written) and the exception propagates.
+    """
+    bar = tqdm(total=total, unit="frame", desc=desc, disable=not progress, dynamic_ncols=True)
+    frames, interrupted = 0, True
+    started = time.perf_counter()
+    try:
+        for r in results:
+            for sink in sinks:
+                sink.add(r.frame, r.image, r.tracks)
+            frames += 1
+            bar.update()
+        interrupted = False
+    finally:
+        bar.close()
+        seconds = time.perf_counter() - started
+        for sink in sinks:
+            sink.close(interrupted=interrupted)
+    return RunStats(frames, seconds)
+
+
+@dataclass
+class Source:
+    """What a run reads: frames (real or blank), detections if a file gave them, frame rate."""
+
+    name: str
+    frames: FrameSource
+    det: np.ndarray | None
+    det_path: Path | None
+    fps: float
+    images: bool
+
+    @property
+    def n_frames(self) -> int:
+        """Frames to feed: the frame source's count, or det.txt's last frame if that is later."""
+        last_det = int(self.det[:, 0].max()) if self.det is not None and len(self.det) else 0
+        return max(self.frames.n_frames or 0, last_det)
+
+
+def _frame_size(det: np.ndarray | None) -> tuple[int, int]:
+    """The smallest of COMMON_SIZES that holds every box (else the boxes' extent, even)."""
+    if det is None or not len(det):
+        return COMMON_SIZES[0]
+    x2, y2 = float((det[:, 2] + det[:, 4]).max()), float((det[:, 3] + det[:, 5]).max())
+    for w, h in COMMON_SIZES:
+        if x2 <= w and y2 <= h:
+            return w, h
+    return int(np.ceil(x2 / 2) * 2), int(np.ceil(y2 / 2) * 2)
+
+
+def open_source(
+    source: str | Path,
+    *,
+    dets: str | Path | None = None,
+    need_dets: bool = True,
+    images: bool = True,
+    width: int | None = None,
+    height: int | None = None,
+    fps: float | None = None,
+) -> Source:
+    """Open a video file, an image folder or a MOTChallenge sequence folder with its detections.
+
+    Detections come from `dets`, else from a sequence folder's det/det.txt (`need_dets=False`
+    when a detector supplies them instead). `images=False` runs on blank frames of
+    `width` x `height` (default: seqinfo.ini's size, else the smallest common video size that
+    holds every box) for detections without images. The frame rate is `fps`, else the
+    source's, else seqinfo.ini's, else 30.
+    """
+    source = Path(source)
+    if not source.exists():
+        raise InputError(source, "no such video file, image folder or sequence folder")
+    info: SeqInfo | None = None
+    if source.is_dir() and (source / "seqinfo.ini").is_file():
+        info = read_seqinfo(source / "seqinfo.ini")
+    det_path = Path(dets) if dets is not None else None
+    if det_path is None and source.is_dir() and (source / "det" / "det.txt").is_file():
+        det_path = source / "det" / "det.txt"
+    if det_path is None and need_dets:
+        raise InputError(source, "no detections: give --dets det.txt or --detector")
+    det = read_det(det_path) if det_path is not None else None
+    if det is not None and info is not None and dets is None:
+        check_frames(det_path, det[:, 0], info.seq_length, source / "seqinfo.ini")
+    if images:
+        if source.is_dir() and (source / "det").is_dir() and not _has_images(source, info):
+            raise InputError(source, "sequence has no images; use --no-images (motion only)")
+        frames: FrameSource = open_frames(source)
+    else:
+        if det is None:
+            raise InputError(source, "--no-images needs detections from a det.txt")
+        size = (info.width, info.height) if info is not None else _frame_size(det)
+        n_frames = (
+            info.seq_length if info is not None else (int(det[:, 0].max()) if len(det) else 0)
+        )
+        frames = BlankFrames(width or size[0], height or size[1], n_frames, fps)
+    rate = fps or frames.fps or (info.frame_rate if info is not None else None)
+    if rate is None:
+        log.warning("%s: no frame rate in the source, assuming %g fps", source, DEFAULT_FPS)
+        rate = DEFAULT_FPS
+    name = (
+        info.name
+        if info is not None
+        else (source.parent.name if source.name == "img1" else source.stem)
+    )
+    return Source(name, frames, det, det_path, float(rate), images)
+
+
+def _has_images(seq_dir: Path, info: SeqInfo | None) -> bool:
+    im_dir = seq_dir / (info.im_dir if info is not None else "img1")
+    return im_dir.is_dir() and any(im_dir.iterdir())
+
+
+def track_source(
+    src: Source,
+    tracker: CropTrack,
+    sinks: Sequence[Sink],
+    *,
+    detector: Detector | None = None,
+    progress: bool = False,
+) -> RunStats:
+    """Track `src` (its det.txt, or `detector` on its frames) into `sinks`; see `run_sinks`."""
+    if detector is not None:
+        if not src.images:
+            raise InputError(src.name, "a detector needs images, not --no-images")
+        detections: Iterable[tuple[int, np.ndarray]] | Detector = detector
+        total = src.frames.n_frames
+    else:
+        if src.det is None:
+            raise ValueError("track_source needs det.txt detections or a detector")
+        total = src.n_frames
+        detections = ((f, d) for f, d, _ in frame_detections(src.det, total))
+    with src.frames as frames:
+        stream = track_stream(tracker, detections, frames)
+        return run_sinks(stream, sinks, total=total, progress=progress, desc=src.name)

@@ -158,7 +158,9 @@ class CropTrack:
         d_new = d_remain[scores[d_remain] >= cfg.new_track_thresh]
         self._start_tracks(d_new, dets, feats)
         self._remove_duplicates()
-        self.tracks = self.tracks.take(self.tracks.state != REMOVED)
+        alive = self.tracks.state != REMOVED
+        if not alive.all():
+            self.tracks = self.tracks.take(alive)
         return self._output()
 
     # ------------------------------------------------------------------ associations

@@ -27,7 +27,8 @@ def versions() -> dict[str, str]:
 
 
 class SummarySink:
-    """Times the run from the first frame and writes `meta` plus the run's figures on close."""
+    """Writes `meta` plus the run's figures on close; the clock runs from creation (make it just
+    before the first frame) to the last frame, so writing the outputs is not counted."""
 
     def __init__(
         self, path: str | Path, *, min_track_length: int = 1, meta: dict[str, Any] | None = None
@@ -38,18 +39,17 @@ class SummarySink:
         self._frames = 0
         self._last_frame = 0
         self._ids: list[np.ndarray] = []
-        self._started: float | None = None
+        self._started = self._last_time = time.perf_counter()
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
-        if self._started is None:
-            self._started = time.perf_counter()
+        self._last_time = time.perf_counter()
         self._frames += 1
         self._last_frame = frame
         self._ids.append(tracks[:, 4])
 
     def summary(self, interrupted: bool = False) -> dict[str, Any]:
         """The JSON document: meta first, then frames, seconds, fps, tracks, counted, versions."""
-        seconds = time.perf_counter() - self._started if self._started is not None else 0.0
+        seconds = self._last_time - self._started
         ids = np.concatenate(self._ids) if self._ids else np.empty(0)
         return {
             **self.meta,

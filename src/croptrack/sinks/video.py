@@ -1,0 +1,113 @@
+"""Annotated MP4: boxes coloured by id, id labels, short trails and the running count.
+
+The video is written to a hidden temporary name and renamed at close, so a file with the
+final name is always a complete, playable video (also after Ctrl-C: what was seen so far).
+"""
+
+from __future__ import annotations
+
+import colorsys
+import os
+from collections import deque
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from croptrack.errors import InputError
+
+_GOLDEN = 0.618033988749895  # hue step: consecutive ids get well separated colours
+
+
+def id_colour(track_id: int) -> tuple[int, int, int]:
+    """A bright BGR colour that is stable for an id across frames and runs."""
+    r, g, b = colorsys.hsv_to_rgb((track_id * _GOLDEN) % 1.0, 0.85, 1.0)
+    return int(b * 255), int(g * 255), int(r * 255)
+
+
+class VideoSink:
+    """Draws each frame's tracks and appends it to an mp4v video at `fps`."""
+
+    def __init__(
+        self, path: str | Path, *, fps: float, min_track_length: int = 1, trail: int = 20
+    ) -> None:
+        self.path = Path(path)
+        self.fps = float(fps)
+        self.min_track_length = min_track_length
+        self.trail = trail
+        self._tmp = self.path.with_name(f".{self.path.stem}.tmp{self.path.suffix}")
+        self._writer: cv2.VideoWriter | None = None
+        self._size: tuple[int, int] | None = None
+        self._trails: dict[int, deque[tuple[int, int]]] = {}
+        self._last_seen: dict[int, int] = {}
+        self._lengths: dict[int, int] = {}
+
+    def _open(self, width: int, height: int) -> cv2.VideoWriter:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        writer = cv2.VideoWriter(
+            str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (width, height)
+        )
+        if not writer.isOpened():
+            raise InputError(self.path, "cannot write an mp4v video here (OpenCV refused)")
+        self._size = (width, height)
+        return writer
+
+    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
+        if image is None:
+            raise ValueError("VideoSink needs frames: use BlankFrames for a motion-only run")
+        height, width = image.shape[:2]
+        if self._writer is None:
+            self._writer = self._open(width, height)
+        elif self._size != (width, height):
+            raise InputError(self.path, f"frame {frame} is {width}x{height}, not {self._size}")
+        self._writer.write(self.draw(frame, image, tracks))
+
+    def draw(self, frame: int, image: np.ndarray, tracks: np.ndarray) -> np.ndarray:
+        """A copy of `image` with this frame's tracks, their trails and the running count."""
+        out = image.copy()
+        scale = max(1, round(min(out.shape[:2]) / 400))
+        for x1, y1, x2, y2, tid, *_ in tracks:
+            track_id = int(tid)
+            self._lengths[track_id] = self._lengths.get(track_id, 0) + 1
+            self._last_seen[track_id] = frame
+            self._trails.setdefault(track_id, deque(maxlen=self.trail)).append(
+                (int((x1 + x2) / 2), int((y1 + y2) / 2))
+            )
+        for track_id in [t for t, f in self._last_seen.items() if frame - f > self.trail]:
+            del self._trails[track_id], self._last_seen[track_id]
+        for track_id, points in self._trails.items():
+            if len(points) > 1:
+                pts = np.array(points, dtype=np.int32).reshape(-1, 1, 2)
+                cv2.polylines(out, [pts], False, id_colour(track_id), scale, cv2.LINE_AA)
+        for x1, y1, x2, y2, tid, *_ in tracks:
+            colour = id_colour(int(tid))
+            p1, p2 = (int(x1), int(y1)), (int(x2), int(y2))
+            cv2.rectangle(out, p1, p2, colour, scale)
+            _label(out, str(int(tid)), p1, colour, scale)
+        counted = sum(n >= self.min_track_length for n in self._lengths.values())
+        _label(out, f"frame {frame}  tracks {len(tracks)}  count {counted}", (0, 0), None, scale)
+        return out
+
+    def close(self, interrupted: bool = False) -> None:
+        if self._writer is None:
+            return
+        self._writer.release()
+        self._writer = None
+        os.replace(self._tmp, self.path)
+
+
+def _label(
+    image: np.ndarray,
+    text: str,
+    corner: tuple[int, int],
+    colour: tuple[int, int, int] | None,
+    scale: int,
+) -> None:
+    """Text on a filled box whose top-left is `corner` (white on black when colour is None)."""
+    font, size = cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale
+    (w, h), base = cv2.getTextSize(text, font, size, scale)
+    x, y = max(corner[0], 0), max(corner[1] - h - base - 2, 0)
+    background = colour if colour is not None else (0, 0, 0)
+    cv2.rectangle(image, (x, y), (x + w + 4, y + h + base + 4), background, cv2.FILLED)
+    ink = (0, 0, 0) if colour is not None else (255, 255, 255)
+    cv2.putText(image, text, (x + 2, y + h + 2), font, size, ink, scale, cv2.LINE_AA)
