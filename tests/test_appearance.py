@@ -94,6 +94,8 @@ def test_hsv_shapes_norms_and_determinism(texture):
     assert emb.dim == 4 * (8 * 4 + 4 + (8 if texture else 0))
     np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, rtol=1e-5)
     np.testing.assert_array_equal(out, emb.embed(frame.copy(), boxes.copy()))
+    alone = np.vstack([emb.embed(frame, b[None]) for b in boxes])
+    np.testing.assert_allclose(alone, out, rtol=1e-6)  # a crop's feature ignores its batch
     assert emb.embed(frame, np.empty((0, 4))).shape == (0, emb.dim)
 
 

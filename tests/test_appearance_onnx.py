@@ -118,3 +118,25 @@ def test_providers_prefer_cuda_only_where_offered():
             providers("cuda")
     with pytest.raises(ConfigError, match="device must be one of"):
         providers("tpu")
+
+
+def test_model_that_fails_on_the_crop_size_is_reported_at_load(tmp_path):
+    """Dynamic H, W in the signature but a layer that only fits 32x16: caught by the dry run."""
+    weight = helper.make_tensor("w", TensorProto.FLOAT, [3 * 32 * 16, 4], [0.01] * (1536 * 4))
+    graph = helper.make_graph(
+        [
+            helper.make_node("Flatten", ["images"], ["flat"], axis=1),
+            helper.make_node("MatMul", ["flat", "w"], ["embedding"]),
+        ],
+        "fixed-inside",
+        [helper.make_tensor_value_info("images", TensorProto.FLOAT, ["N", 3, "H", "W"])],
+        [helper.make_tensor_value_info("embedding", TensorProto.FLOAT, ["N", 4])],
+        initializer=[weight],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    path = tmp_path / "inner.onnx"
+    onnx.save(model, str(path))
+    with pytest.raises(InputError, match=r"model failed on 1 crops of shape \(3, 256, 128\)"):
+        OnnxEmbedder(path)
+    assert OnnxEmbedder(path, crop_size="32x16").dim == 4

@@ -106,3 +106,25 @@ def test_bad_result_file_is_one_line_error(folders: tuple[Path, Path]) -> None:
     result = _run("--gt", str(gt_dir), "--results", str(res_dir))
     assert result.exit_code == 2
     assert result.output.strip() == f"error: {bad}:2: column 4 ('ten') is not a number"
+
+
+def test_eval_prints_and_writes_counting_error(folders: tuple[Path, Path], tmp_path: Path) -> None:
+    gt_dir, res_dir = folders
+    out_counts = tmp_path / "counts.csv"
+    result = _run(
+        "--gt", str(gt_dir), "--results", str(res_dir), "--min-track-length", "4",
+        "--counts", str(out_counts),
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    # second table: "half" counts 1 of 2 objects, an error of 0.5; both together 3 of 4
+    assert ["half", "2", "1", "0.50"] in [line.split() for line in result.output.splitlines()]
+    rows = list(csv.DictReader(out_counts.open()))
+    assert list(rows[0]) == ["seq", "true", "predicted", "CountErr"]
+    assert [(r["seq"], float(r["CountErr"])) for r in rows] == [
+        ("good", 0.0),
+        ("half", 0.5),
+        ("COMBINED", 0.25),
+    ]
+    # tracks shorter than --min-track-length are not counted
+    result = _run("--gt", str(gt_dir), "--results", str(res_dir), "--min-track-length", "5")
+    assert ["good", "2", "0", "1.00"] in [line.split() for line in result.output.splitlines()]

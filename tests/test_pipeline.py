@@ -5,9 +5,19 @@ import pytest
 
 from croptrack import CropTrack, TrackerConfig
 from croptrack.data.synth import render_sequence
+from croptrack.detectors import YoloDetector, as_detections, checked, load_detector
+from croptrack.errors import ConfigError, InputError
 from croptrack.eval import evaluate
-from croptrack.io.mot import read_gt, write_results
-from croptrack.pipeline import frame_detections, results_rows, track_sequence, track_stream
+from croptrack.io.mot import read_gt, write_det, write_results
+from croptrack.pipeline import (
+    frame_detections,
+    open_source,
+    results_rows,
+    track_sequence,
+    track_source,
+    track_stream,
+)
+from croptrack.sinks import MotSink
 
 
 @pytest.mark.parametrize("preset", ["cotton", "grapes"])
@@ -44,3 +54,97 @@ def test_streaming_matches_batch_rows():
     assert rows[:, 1].tolist() == [1] * 5  # one object, one id
     np.testing.assert_allclose(rows[:, 2:6], det[:, 2:6])
     assert results_rows([]).shape == (0, 10)
+
+
+def test_track_stream_runs_a_detector_on_each_frame():
+    frames = [(f, np.full((60, 80, 3), f, np.uint8)) for f in range(1, 4)]
+    seen: list[int] = []
+
+    def detector(image):
+        seen.append(int(image[0, 0, 0]))
+        return np.array([[10, 10, 30, 40, 0.9, 0]])
+
+    out = list(track_stream(CropTrack(), detector, frames))
+    assert seen == [1, 2, 3] and [r.frame for r in out] == [1, 2, 3]
+    assert out[0].image is frames[0][1]
+    assert results_rows(out)[:, 1].tolist() == [1, 1, 1]
+    with pytest.raises(ValueError, match="needs frames"):
+        next(track_stream(CropTrack(), detector))
+
+
+def test_track_stream_stops_when_frames_run_out():
+    det = np.array([[f, -1, 10, 10, 40, 40, 0.9, -1, -1, -1] for f in range(1, 6)])
+    frames = [(f, np.zeros((60, 80, 3), np.uint8)) for f in (1, 2, 3)]
+    stream = track_stream(CropTrack(), ((f, d) for f, d, _ in frame_detections(det)), frames)
+    assert [r.frame for r in stream] == [1, 2, 3]
+
+
+def test_open_source_blank_frames_fit_the_boxes(tmp_path):
+    det = np.array(
+        [[1, -1, 600, 300, 100, 120, 0.9, -1, -1, -1], [4, -1, 0, 0, 9, 9, 0.9, -1, -1, -1]]
+    )
+    write_det(tmp_path / "seq" / "det" / "det.txt", det)
+    src = open_source(tmp_path / "seq", images=False)
+    assert (src.frames.width, src.frames.height, src.n_frames) == (1280, 720, 4)
+    assert src.fps == 30.0 and src.name == "seq" and not src.images
+    src = open_source(tmp_path / "seq", images=False, width=700, height=500, fps=12)
+    assert (src.frames.width, src.frames.height, src.fps) == (700, 500, 12.0)
+    with pytest.raises(InputError, match="use --no-images"):
+        open_source(tmp_path / "seq")
+    with pytest.raises(InputError, match="no detections"):
+        open_source(tmp_path)
+
+
+def test_track_source_feeds_sinks(tmp_path):
+    seq = render_sequence("grapes", tmp_path, seed=1, n_frames=15, images=False)
+    src = open_source(seq, images=False)
+    sink = MotSink(tmp_path / "res.txt")
+    stats = track_source(src, CropTrack(TrackerConfig.preset("bytetrack")), [sink])
+    assert stats.frames == 15
+    np.testing.assert_array_equal(
+        sink.rows, track_sequence(seq, TrackerConfig.preset("bytetrack"))
+    )  # one loop: the same rows as the batch path
+
+
+class _FakeBoxes:
+    def __init__(self, xyxy, conf, cls):
+        self.xyxy, self.conf, self.cls = np.array(xyxy), np.array(conf), np.array(cls)
+
+
+class _FakeYolo:
+    """Stands in for ultralytics.YOLO: called with a frame, returns a list of results."""
+
+    def __init__(self, boxes):
+        self.boxes, self.calls = boxes, []
+
+    def __call__(self, frame, conf, verbose):
+        self.calls.append((frame.shape, conf, verbose))
+        return [type("Result", (), {"boxes": self.boxes})()]
+
+
+def test_yolo_adapter_plumbing():
+    model = _FakeYolo(_FakeBoxes([[1, 2, 3, 4], [5, 6, 7, 8]], [0.9, 0.4], [0, 2]))
+    dets = checked(YoloDetector(model, conf=0.2))(np.zeros((30, 40, 3), np.uint8))
+    np.testing.assert_array_equal(dets, [[1, 2, 3, 4, 0.9, 0], [5, 6, 7, 8, 0.4, 2]])
+    assert model.calls == [((30, 40, 3), 0.2, False)]
+    empty = YoloDetector(_FakeYolo(_FakeBoxes(np.empty((0, 4)), [], [])))
+    assert empty(np.zeros((30, 40, 3), np.uint8)).shape == (0, 6)
+
+
+def test_yolo_model_from_a_yaml_config():
+    ultralytics = pytest.importorskip("ultralytics")
+    detector = YoloDetector(ultralytics.YOLO("yolov8n.yaml"))  # random weights, no download
+    assert as_detections(detector(np.zeros((64, 64, 3), np.uint8))).shape[1] == 6
+
+
+def test_detector_output_checks():
+    assert as_detections(np.array([[0, 0, 5, 5, 0.5]])).tolist() == [[0, 0, 5, 5, 0.5, 0]]
+    assert as_detections([]).shape == (0, 6)
+    with pytest.raises(ConfigError, match=r"must return \(N, 6\)"):
+        as_detections(np.zeros((2, 3)), "mod:fn")
+    with pytest.raises(ConfigError, match="NaN"):
+        as_detections([[0, 0, 5, 5, np.nan, 0]])
+    with pytest.raises(ConfigError, match="expected module:callable"):
+        load_detector("just_a_name")
+    with pytest.raises(ConfigError, match="no callable 'nope'"):
+        load_detector("croptrack.pipeline:nope")

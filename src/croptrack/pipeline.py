@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +19,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from croptrack.config import TrackerConfig
+from croptrack.detectors import Detector
 from croptrack.errors import InputError
 from croptrack.io.frames import BlankFrames, FrameSource, open_frames
 from croptrack.io.mot import (
@@ -34,8 +35,6 @@ from croptrack.sinks import Sink, mot_rows
 from croptrack.tracker import CropTrack, Embedder
 
 log = logging.getLogger(__name__)
-
-Detector = Callable[[np.ndarray], np.ndarray]
 
 # Frame sizes tried, smallest first, for blank frames when only detections exist: boxes of
 # real detectors are clipped to the image, so the smallest one holding every box is the size.
@@ -255,7 +254,7 @@ def open_source(
     if det_path is None and need_dets:
         raise InputError(source, "no detections: give --dets det.txt or --detector")
     det = read_det(det_path) if det_path is not None else None
-    if det is not None and info is not None and dets is None:
+    if det is not None and info is not None:
         check_frames(det_path, det[:, 0], info.seq_length, source / "seqinfo.ini")
     if images:
         if source.is_dir() and (source / "det").is_dir() and not _has_images(source, info):

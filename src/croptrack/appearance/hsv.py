@@ -47,8 +47,7 @@ class HSVEmbedder(CropEmbedder):
             )
         self.stripes, self.texture = stripes, bool(texture)
         self.hue_bins, self.sat_bins, self.val_bins = hue_bins, sat_bins, val_bins
-        self._colour_bins = hue_bins * sat_bins + val_bins
-        per_stripe = self._colour_bins + (TEXTURE_BINS if self.texture else 0)
+        per_stripe = hue_bins * sat_bins + val_bins + (TEXTURE_BINS if self.texture else 0)
         self.dim = stripes * per_stripe
 
     def embed_crops(self, crops: np.ndarray) -> np.ndarray:
@@ -64,9 +63,11 @@ class HSVEmbedder(CropEmbedder):
             self._histogram(val, stripe, None, self.val_bins),
         ]
         if self.texture:
-            gray = hsv[..., 2].reshape(m * h, w).astype(np.float32)
-            gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3).reshape(m, h, w)
-            gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3).reshape(m, h, w)
+            # Central differences inside each crop (never across crops: batch-independent).
+            v = hsv[..., 2].astype(np.float32)
+            gx, gy = np.zeros_like(v), np.zeros_like(v)
+            gx[:, :, 1:-1] = v[:, :, 2:] - v[:, :, :-2]
+            gy[:, 1:-1] = v[:, 2:] - v[:, :-2]
             # Unsigned orientation: a leaf edge reads the same whichever side is lighter.
             angle = np.mod(np.arctan2(gy, gx), np.pi)
             bins = np.minimum((angle * (TEXTURE_BINS / np.pi)).astype(np.intp), TEXTURE_BINS - 1)

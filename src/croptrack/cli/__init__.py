@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+from typing import Annotated
 
 import typer
 
@@ -15,8 +17,20 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+
+@app.callback()
+def _options(
+    debug: Annotated[
+        bool, typer.Option("--debug", help="Show the traceback of an error (CROPTRACK_DEBUG=1).")
+    ] = False,
+) -> None:
+    """Options of every command: --debug sets CROPTRACK_DEBUG, read by the error wrapper."""
+    if debug:
+        os.environ["CROPTRACK_DEBUG"] = "1"
+
+
 # Each module defines `register(app)`; the order here is the order in `--help`.
-_COMMAND_MODULES = ("demo", "synth", "perturb", "convert", "eval")
+_COMMAND_MODULES = ("demo", "track", "synth", "perturb", "convert", "eval")
 
 for _name in _COMMAND_MODULES:
     importlib.import_module(f"croptrack.cli.{_name}").register(app)

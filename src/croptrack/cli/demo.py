@@ -1,61 +1,150 @@
-"""`croptrack demo`: the main job on built-in data, no arguments, no network."""
+"""`croptrack demo`: the main job on built-in data, no arguments, no network.
+
+Renders a cotton sequence, tracks it with the ByteTrack and CropTrack presets through the same
+pipeline as `croptrack track`, scores both with TrackEval and counting error, and writes the
+annotated CropTrack video, metrics.json, counts.csv and a plot to the output folder.
+"""
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import time
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
+from matplotlib.figure import Figure
 from rich.console import Console
+from rich.measure import Measurement
 from rich.table import Table
 
 from croptrack.appearance import DEFAULT_EMBEDDER, get_embedder
 from croptrack.cli._common import user_errors
 from croptrack.config import TrackerConfig
 from croptrack.data.synth import render_sequence
-from croptrack.eval import METRIC_KEYS, evaluate
-from croptrack.io.mot import atomic_write_text, write_results
-from croptrack.pipeline import track_sequence
+from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH, METRIC_KEYS, count_scores, evaluate_arrays
+from croptrack.io.mot import atomic_write_bytes, atomic_write_text, read_gt
+from croptrack.pipeline import open_source, track_source
+from croptrack.sinks import MotSink, Sink, VideoSink
+from croptrack.tracker import CropTrack
 
 PRESETS = ("bytetrack", "croptrack")
+VIDEO_PRESET = "croptrack"
+PLOT_KEYS = ("HOTA", "AssA", "IDF1", "MOTA")
+
+
+def _counted_by_frame(rows: np.ndarray, n_frames: int, min_track_length: int) -> np.ndarray:
+    """Objects counted up to each frame: an id counts at its `min_track_length`-th frame."""
+    counted = np.zeros(n_frames + 1, dtype=np.int64)
+    order = np.lexsort((rows[:, 0], rows[:, 1]))
+    ids, frames = rows[order, 1], rows[order, 0].astype(int)
+    for track_id in np.unique(ids):
+        seen = frames[ids == track_id]
+        if len(seen) >= min_track_length:
+            counted[seen[min_track_length - 1]] += 1
+    return np.cumsum(counted)[1:]
+
+
+def _plot(rows: dict[str, dict], counted: dict[str, np.ndarray], truth: np.ndarray) -> bytes:
+    """PNG: the presets' main metrics side by side, and the running count against the truth."""
+    fig = Figure(figsize=(10, 4), dpi=100, layout="constrained")
+    bars, curve = fig.subplots(1, 2)
+    width = 0.8 / len(rows)
+    x = np.arange(len(PLOT_KEYS))
+    for k, (preset, r) in enumerate(rows.items()):
+        bars.bar(x + k * width, [r[key] for key in PLOT_KEYS], width, label=preset)
+        curve.plot(np.arange(1, len(truth) + 1), counted[preset], label=preset)
+    bars.set_xticks(x + width * (len(rows) - 1) / 2, PLOT_KEYS)
+    bars.set_ylim(0, 100)
+    bars.set_title("TrackEval (higher is better)")
+    bars.legend()
+    curve.plot(np.arange(1, len(truth) + 1), truth, "k--", label="ground truth")
+    curve.set_xlabel("frame")
+    curve.set_ylabel("objects counted")
+    curve.set_title("Running count")
+    curve.legend()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def _counts_csv(rows: dict[str, dict], min_track_length: int) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["preset", "objects", "true_objects", "CountErr", "min_track_length"])
+    for preset, r in rows.items():
+        writer.writerow(
+            [preset, r["predicted"], r["true"], f"{r['CountErr']:.4f}", min_track_length]
+        )
+    return buf.getvalue()
+
+
+def _table(rows: dict[str, dict], title: str) -> Table:
+    keys = (*METRIC_KEYS, "predicted", "CountErr", "fps")
+    table = Table(title=title)
+    table.add_column("preset")
+    for key in keys:
+        table.add_column("count" if key == "predicted" else key, justify="right")
+    for preset, r in rows.items():
+        table.add_row(
+            preset, *(str(r[k]) if isinstance(r[k], int) else f"{r[k]:.2f}" for k in keys)
+        )
+    return table
 
 
 @user_errors
 def demo_command(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("croptrack-demo"),
-    frames: Annotated[int, typer.Option(help="Frames to render.")] = 150,
+    frames: Annotated[int, typer.Option(min=2, help="Frames to render.")] = 300,
     seed: Annotated[int, typer.Option(help="Seed of the rendered sequence.")] = 0,
     embedder: Annotated[str, typer.Option(help="Appearance embedder.")] = DEFAULT_EMBEDDER,
+    min_track_length: Annotated[
+        int, typer.Option(min=1, help="Frames a track needs to be counted as an object.")
+    ] = DEFAULT_MIN_TRACK_LENGTH,
 ) -> None:
-    """Render a cotton sequence, track it with ByteTrack and CropTrack, compare with TrackEval."""
+    """Render a cotton sequence, track it with ByteTrack and CropTrack, compare with TrackEval.
+
+    Writes the annotated CropTrack video, metrics.json, counts.csv and metrics.png to OUT.
+    """
     console = Console()
     started = time.perf_counter()
     seq = render_sequence("cotton", out / "data", name="cotton-demo", seed=seed, n_frames=frames)
     console.print(f"rendered {seq} ({frames} frames, level-B detections)")
+    gt = read_gt(seq / "gt" / "gt.txt")
     emb = get_embedder(embedder)
-    rows = {}
+    rows: dict[str, dict] = {}
+    counted: dict[str, np.ndarray] = {}
+    video = out / f"{seq.name}-{VIDEO_PRESET}.mp4"
     for preset in PRESETS:
-        t0 = time.perf_counter()
-        use = emb if TrackerConfig.preset(preset).appearance_metric != "none" else None
-        res = track_sequence(seq, TrackerConfig.preset(preset), embedder=use, progress=True)
-        write_results(out / preset / f"{seq.name}.txt", res)
-        fps = frames / (time.perf_counter() - t0)
-        scores = evaluate(out / "data", out / preset)[seq.name]
-        rows[preset] = {**scores, "fps": round(fps, 1)}
-    table = Table(title=f"{seq.name}: TrackEval, embedder {embedder}")
-    table.add_column("preset")
-    for key in (*METRIC_KEYS, "fps"):
-        table.add_column(key, justify="right")
-    for preset, r in rows.items():
-        table.add_row(
-            preset,
-            *(str(r[k]) if isinstance(r[k], int) else f"{r[k]:.2f}" for k in (*METRIC_KEYS, "fps")),
-        )
-    console.print(table)
+        config = TrackerConfig.preset(preset)
+        use = emb if config.appearance_metric != "none" else None
+        src = open_source(seq, images=use is not None or preset == VIDEO_PRESET)
+        mot = MotSink(out / preset / f"{seq.name}.txt")
+        sinks: list[Sink] = [mot]
+        if preset == VIDEO_PRESET:
+            sinks.append(VideoSink(video, fps=src.fps, min_track_length=min_track_length))
+        tracker = CropTrack(config.replace(frame_rate=src.fps), embedder=use)
+        stats = track_source(src, tracker, sinks, progress=True)
+        scores = evaluate_arrays(gt, mot.rows, seq.name, num_frames=frames)[seq.name]
+        counts = count_scores(gt, mot.rows, min_track_length)
+        rows[preset] = {**scores, **counts, "fps": round(stats.fps, 1)}
+        counted[preset] = _counted_by_frame(mot.rows, frames, min_track_length)
+    truth = _counted_by_frame(gt, frames, 1)
+    table = _table(rows, f"{seq.name}: TrackEval and counting, embedder {embedder}")
+    # numbers, not ellipses: let a wide table overflow a narrow terminal (as `croptrack eval`)
+    natural = Measurement.get(console, console.options.update_width(10_000), table).maximum
+    Console(width=max(natural, console.width)).print(table)
+    console.print(f"true objects: {rows[PRESETS[0]]['true']}")
     atomic_write_text(out / "metrics.json", json.dumps(rows, indent=2) + "\n")
-    console.print(f"wrote {out}/ in {time.perf_counter() - started:.0f} s")
+    atomic_write_text(out / "counts.csv", _counts_csv(rows, min_track_length))
+    atomic_write_bytes(out / "metrics.png", _plot(rows, counted, truth))
+    console.print(
+        f"wrote {video}, metrics.json, counts.csv and metrics.png to {out}/ "
+        f"in {time.perf_counter() - started:.0f} s"
+    )
 
 
 def register(app: typer.Typer) -> None:

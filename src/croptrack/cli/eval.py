@@ -15,14 +15,21 @@ from rich.measure import Measurement
 from rich.table import Table
 
 from croptrack.cli._common import user_errors
-from croptrack.eval import COMBINED, METRIC_KEYS, evaluate
+from croptrack.eval import (
+    COMBINED,
+    COUNT_KEYS,
+    DEFAULT_MIN_TRACK_LENGTH,
+    METRIC_KEYS,
+    count_sequences,
+    evaluate,
+)
 from croptrack.io import atomic_write_text
 
 
-def _table(scores: dict[str, dict[str, float | int]]) -> Table:
+def _table(scores: dict[str, dict[str, float | int]], keys: tuple[str, ...] = METRIC_KEYS) -> Table:
     table = Table(box=box.SIMPLE_HEAD, pad_edge=False)
     table.add_column("seq", no_wrap=True)
-    for key in METRIC_KEYS:
+    for key in keys:
         table.add_column(key, justify="right", no_wrap=True)
     for seq, row in scores.items():
         cells = [str(v) if isinstance(v, int) else f"{v:.2f}" for v in row.values()]
@@ -30,12 +37,14 @@ def _table(scores: dict[str, dict[str, float | int]]) -> Table:
     return table
 
 
-def _csv_text(scores: dict[str, dict[str, float | int]]) -> str:
+def _csv_text(
+    scores: dict[str, dict[str, float | int]], keys: tuple[str, ...] = METRIC_KEYS
+) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["seq", *METRIC_KEYS])
+    writer.writerow(["seq", *keys])
     for seq, row in scores.items():
-        writer.writerow([seq, *(row[k] for k in METRIC_KEYS)])
+        writer.writerow([seq, *(row[k] for k in keys)])
     return buf.getvalue()
 
 
@@ -52,20 +61,35 @@ def eval_command(
     seqs: Annotated[
         str | None, typer.Option("--seqs", help="Comma-separated sequences (default: all).")
     ] = None,
+    min_track_length: Annotated[
+        int, typer.Option(min=1, help="Frames a result id needs to be counted as an object.")
+    ] = DEFAULT_MIN_TRACK_LENGTH,
+    counts_out: Annotated[
+        Path | None,
+        typer.Option("--counts", help="Write the counting table (true, predicted, CountErr)."),
+    ] = None,
 ) -> None:
-    """Score tracker output with TrackEval: HOTA, DetA, AssA, MOTA, IDF1, IDP, IDR, IDsw, Frag."""
+    """Score tracker output with TrackEval: HOTA, DetA, AssA, MOTA, IDF1, IDP, IDR, IDsw, Frag.
+
+    A second table gives the counting error |predicted - true| / true objects (NTrack's
+    measure), predicted objects being result ids seen in >= --min-track-length frames.
+    """
     names = [s.strip() for s in seqs.split(",") if s.strip()] if seqs else None
     scores = evaluate(gt, results, names)
-    console, table = Console(), _table(scores)
+    counts = count_sequences(gt, results, [s for s in scores if s != COMBINED], min_track_length)
+    console, table, count_table = Console(), _table(scores), _table(counts, COUNT_KEYS)
     # never squeeze numbers into ellipses: let a wide table overflow a narrow terminal
     natural = Measurement.get(console, console.options.update_width(10_000), table).maximum
     if natural > console.width:
         console = Console(width=natural)
     console.print(table)
+    console.print(count_table)
     if json_out is not None:
         atomic_write_text(json_out, json.dumps(scores, indent=2) + "\n")
     if csv_out is not None:
         atomic_write_text(csv_out, _csv_text(scores))
+    if counts_out is not None:
+        atomic_write_text(counts_out, _csv_text(counts, COUNT_KEYS))
 
 
 def register(app: typer.Typer) -> None:

@@ -2,6 +2,7 @@
 
 from croptrack.eval.counting import (
     COUNT_KEYS,
+    DEFAULT_MIN_TRACK_LENGTH,
     count_error,
     count_scores,
     count_sequences,
@@ -12,6 +13,7 @@ from croptrack.eval.metrics import COMBINED, METRIC_KEYS, evaluate, evaluate_arr
 __all__ = [
     "COMBINED",
     "COUNT_KEYS",
+    "DEFAULT_MIN_TRACK_LENGTH",
     "METRIC_KEYS",
     "count_error",
     "count_scores",

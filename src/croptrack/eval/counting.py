@@ -16,9 +16,17 @@ from croptrack.errors import InputError
 from croptrack.eval.metrics import COMBINED
 from croptrack.io.mot import read_gt, read_results
 
-__all__ = ["COUNT_KEYS", "count_error", "count_scores", "count_sequences", "unique_objects"]
+__all__ = [
+    "COUNT_KEYS",
+    "DEFAULT_MIN_TRACK_LENGTH",
+    "count_error",
+    "count_scores",
+    "count_sequences",
+    "unique_objects",
+]
 
 COUNT_KEYS = ("true", "predicted", "CountErr")
+DEFAULT_MIN_TRACK_LENGTH = 5  # frames; what `track`, `demo` and `eval` count with by default
 
 Counts = dict[str, float | int]
 

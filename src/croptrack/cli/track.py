@@ -1,0 +1,138 @@
+"""`croptrack track SOURCE`: tracks, an annotated video, counts and a summary from one command."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from croptrack.appearance import DEFAULT_EMBEDDER, EMBEDDERS, get_embedder
+from croptrack.cli._common import user_errors
+from croptrack.config import PRESETS, TrackerConfig
+from croptrack.detectors import load_detector
+from croptrack.errors import ConfigError
+from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH
+from croptrack.pipeline import open_source, track_source
+from croptrack.sinks import output_sinks
+from croptrack.tracker import CropTrack
+
+log = logging.getLogger(__name__)
+
+
+@user_errors
+def track_command(
+    source: Annotated[
+        Path,
+        typer.Argument(
+            help="A video file, an image folder, or a MOTChallenge sequence folder "
+            "(seqinfo.ini, img1/, det/det.txt).",
+            show_default=False,
+        ),
+    ],
+    dets: Annotated[
+        Path | None,
+        typer.Option(help="MOTChallenge det.txt (default: the sequence's det/det.txt)."),
+    ] = None,
+    detector: Annotated[
+        str | None,
+        typer.Option(
+            help="Detector plug-in instead of a det.txt: module:callable (frame -> (N, 6) "
+            "x1,y1,x2,y2,score,cls) or yolo:WEIGHTS (needs ultralytics)."
+        ),
+    ] = None,
+    config: Annotated[
+        str, typer.Option(help=f"Preset ({', '.join(PRESETS)}) or a YAML file.")
+    ] = "croptrack",
+    embedder: Annotated[
+        str, typer.Option(help=f"Appearance embedder: {', '.join(EMBEDDERS)}.")
+    ] = DEFAULT_EMBEDDER,
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("croptrack-out"),
+    name: Annotated[
+        str | None, typer.Option(help="Name of the outputs (default: the source's name).")
+    ] = None,
+    no_images: Annotated[
+        bool,
+        typer.Option(
+            "--no-images", help="Motion only, on blank frames: for detections without images."
+        ),
+    ] = False,
+    width: Annotated[
+        int | None, typer.Option(min=1, help="Blank frame width with --no-images.")
+    ] = None,
+    height: Annotated[
+        int | None, typer.Option(min=1, help="Blank frame height with --no-images.")
+    ] = None,
+    fps: Annotated[
+        float | None,
+        typer.Option(
+            min=0.001, help="Frame rate (default: the source's, else seqinfo's, else 30)."
+        ),
+    ] = None,
+    min_track_length: Annotated[
+        int, typer.Option(min=1, help="Frames a track needs to be counted as an object.")
+    ] = DEFAULT_MIN_TRACK_LENGTH,
+    no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated video.")] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Track SOURCE; write <name>.txt (MOTChallenge), <name>.mp4, counts.csv and summary.json.
+
+    Ctrl-C stops cleanly, keeping the frames so far ("interrupted": true), exit code 130.
+    """
+    if dets is not None and detector is not None:
+        raise ConfigError("give --dets or --detector, not both")
+    cfg = TrackerConfig.load(config)
+    detect = load_detector(detector) if detector is not None else None
+    src = open_source(
+        source,
+        dets=dets,
+        need_dets=detect is None,
+        images=not no_images,
+        width=width,
+        height=height,
+        fps=fps,
+    )
+    cfg = cfg.replace(frame_rate=src.fps)
+    emb, embedder_used = None, "none"
+    if cfg.appearance_metric != "none" and src.images:
+        options = {"det": src.det_path} if embedder == "precomputed" else {}
+        emb = get_embedder(embedder, **options)
+        embedder_used = embedder if emb is not None else "none"
+    name = name or src.name
+    summary = {
+        "source": str(source),
+        "detections": detector if detector is not None else str(src.det_path),
+        "images": src.images,
+        "config": config,
+        "embedder": embedder_used,
+        "tracker": cfg.to_dict(),
+    }
+    sinks = output_sinks(
+        out,
+        name,
+        fps=src.fps,
+        min_track_length=min_track_length,
+        video=not no_video,
+        summary=summary,
+    )
+    try:
+        stats = track_source(
+            src, CropTrack(cfg, embedder=emb), sinks, detector=detect, progress=progress
+        )
+    except KeyboardInterrupt:
+        typer.echo(f"interrupted: kept the frames tracked so far in {out}/", err=True)
+        raise typer.Exit(code=130) from None
+    if detect is None and stats.frames < src.n_frames:
+        log.warning(
+            "%s: detections go up to frame %d, the source ended at frame %d",
+            src.det_path,
+            src.n_frames,
+            stats.frames,
+        )
+    typer.echo(f"tracked {stats.frames} frames at {stats.fps:.1f} frames/s; wrote {out}/")
+
+
+def register(app: typer.Typer) -> None:
+    """Add `croptrack track` to the app."""
+    app.command("track")(track_command)

@@ -1,0 +1,33 @@
+"""`croptrack demo`, shortened: every output exists and holds both presets."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+from typer.testing import CliRunner
+
+from croptrack.cli import app
+from croptrack.eval import METRIC_KEYS
+
+
+def test_demo_writes_video_metrics_counts_and_plot(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    result = CliRunner().invoke(
+        app, ["demo", "--out", str(out), "--frames", "20", "--embedder", "hsv"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "bytetrack" in result.output and "croptrack" in result.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics) == ["bytetrack", "croptrack"]
+    assert set(metrics["croptrack"]) >= {*METRIC_KEYS, "true", "predicted", "CountErr", "fps"}
+    cap = cv2.VideoCapture(str(out / "cotton-demo-croptrack.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 20
+    rows = list(csv.DictReader((out / "counts.csv").open()))
+    assert [r["preset"] for r in rows] == ["bytetrack", "croptrack"]
+    assert int(rows[1]["objects"]) == metrics["croptrack"]["predicted"]
+    assert (out / "metrics.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for preset in ("bytetrack", "croptrack"):
+        assert (out / preset / "cotton-demo.txt").is_file()

@@ -1,0 +1,121 @@
+"""Output sinks: each writes a valid file atomically on close, also after an interruption."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from croptrack.io import read_results
+from croptrack.pipeline import FrameResult, run_sinks
+from croptrack.sinks import CountsSink, MotSink, SummarySink, VideoSink, output_sinks
+from croptrack.sinks.video import id_colour
+
+
+def _tracks(*rows: tuple[float, ...]) -> np.ndarray:
+    """(M, 8) tracks x1, y1, x2, y2, id, score, cls, det_index."""
+    return np.array(rows, dtype=np.float64).reshape(-1, 8)
+
+
+def test_mot_sink_writes_rows_on_close(tmp_path: Path) -> None:
+    sink = MotSink(tmp_path / "seq.txt")
+    sink.add(1, None, _tracks((10, 20, 30, 60, 1, 0.9, 0, 0)))
+    sink.add(2, None, _tracks())
+    sink.add(3, None, _tracks((12, 20, 32, 60, 1, 0.8, 0, 0), (0, 0, 5, 5, 2, 0.7, 0, 1)))
+    assert not sink.path.exists()
+    sink.close()
+    rows = read_results(sink.path)
+    assert rows[:, :2].tolist() == [[1, 1], [3, 1], [3, 2]]
+    np.testing.assert_allclose(rows[0, 2:7], [10, 20, 20, 40, 0.9])
+
+
+def test_counts_sink_filters_short_tracks_and_uses_majority_class(tmp_path: Path) -> None:
+    sink = CountsSink(tmp_path / "counts.csv", min_track_length=3)
+    for frame, cls in enumerate((4, 4, 1, 4), start=1):  # id 1: class 4 three times of four
+        sink.add(frame, None, _tracks((0, 0, 9, 9, 1, 0.9, cls, 0), (20, 0, 29, 9, 9, 0.9, 1, 1)))
+    sink.add(5, None, _tracks((40, 0, 49, 9, 5, 0.9, 1, 0)))  # id 5: one frame, not counted
+    assert sink.counts() == {1: 1, 4: 1}
+    sink.close()
+    rows = list(csv.reader((tmp_path / "counts.csv").open()))
+    assert rows == [
+        ["class", "objects", "min_track_length"],
+        ["1", "1", "3"],
+        ["4", "1", "3"],
+        ["all", "2", "3"],
+    ]
+    with pytest.raises(ValueError):
+        CountsSink(tmp_path / "x.csv", min_track_length=0)
+
+
+def test_video_sink_renames_a_complete_file_at_close(tmp_path: Path) -> None:
+    sink = VideoSink(tmp_path / "run.mp4", fps=10, min_track_length=2)
+    image = np.full((96, 128, 3), 40, np.uint8)
+    for f in range(1, 8):
+        sink.add(f, image, _tracks((5 + f, 10, 40 + f, 50, 3, 0.9, 0, 0)))
+    assert not sink.path.exists()  # still writing under a temporary name
+    sink.close()
+    cap = cv2.VideoCapture(str(sink.path))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 7
+    assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (128, 96)
+    assert [p.name for p in tmp_path.iterdir()] == ["run.mp4"]
+
+
+def test_video_sink_draws_boxes_in_the_id_colour(tmp_path: Path) -> None:
+    sink = VideoSink(tmp_path / "v.mp4", fps=10)
+    image = np.zeros((100, 100, 3), np.uint8)
+    drawn = sink.draw(1, image, _tracks((20, 40, 80, 90, 7, 0.9, 0, 0)))
+    assert image.max() == 0  # the input frame is left alone
+    assert tuple(drawn[65, 20]) == id_colour(7)  # left edge of the box
+    assert id_colour(7) != id_colour(8)
+    with pytest.raises(ValueError):
+        sink.add(1, None, _tracks())
+
+
+def test_summary_sink(tmp_path: Path) -> None:
+    sink = SummarySink(tmp_path / "summary.json", min_track_length=2, meta={"source": "x"})
+    sink.add(1, None, _tracks((0, 0, 9, 9, 1, 0.9, 0, 0), (20, 0, 29, 9, 2, 0.9, 0, 1)))
+    sink.add(2, None, _tracks((0, 0, 9, 9, 1, 0.9, 0, 0)))
+    sink.close(interrupted=True)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["source"] == "x"
+    assert (summary["frames"], summary["tracks"], summary["counted"]) == (2, 2, 1)
+    assert summary["interrupted"] is True
+    assert set(summary["versions"]) == {"croptrack", "numpy", "opencv", "python"}
+
+
+class _Recorder:
+    def __init__(self) -> None:
+        self.frames: list[int] = []
+        self.closed: bool | None = None
+
+    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
+        self.frames.append(frame)
+
+    def close(self, interrupted: bool = False) -> None:
+        self.closed = interrupted
+
+
+def test_run_sinks_closes_sinks_after_ctrl_c() -> None:
+    def results():
+        for f in range(1, 4):
+            yield FrameResult(f, _tracks())
+        raise KeyboardInterrupt
+
+    sink = _Recorder()
+    with pytest.raises(KeyboardInterrupt):
+        run_sinks(results(), [sink])
+    assert sink.frames == [1, 2, 3] and sink.closed is True
+
+    sink = _Recorder()
+    stats = run_sinks((FrameResult(f, _tracks()) for f in (1, 2)), [sink], total=2, progress=True)
+    assert stats.frames == 2 and stats.fps > 0 and sink.closed is False
+
+
+def test_output_sinks_lists_the_outputs(tmp_path: Path) -> None:
+    sinks = output_sinks(tmp_path, "seq", fps=30, min_track_length=5, video=False)
+    assert [type(s).__name__ for s in sinks] == ["MotSink", "CountsSink", "SummarySink"]
+    assert sinks[-1].meta["outputs"] == ["seq.txt", "counts.csv", "summary.json"]
