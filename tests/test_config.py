@@ -10,7 +10,11 @@ from croptrack.errors import ConfigError
 def test_paper_defaults():
     c = TrackerConfig()
     assert (c.track_high_thresh, c.track_low_thresh, c.delta_first, c.first_iou_thresh) == (
-        0.6, 0.1, 600.0, 0.8)
+        0.6,
+        0.1,
+        600.0,
+        0.8,
+    )
     assert (c.track_buffer, c.appearance_weight, c.alphas) == (30, 0.75, (0.1, 0.5, 0.9))
     assert (c.k1, c.k2, c.lambda_r, c.nsa, c.first_association) == (20, 6, 0.3, "paper", "greedy")
     assert TrackerConfig.preset("croptrack") == c
@@ -27,7 +31,12 @@ def test_ladder_switches_one_thing_at_a_time():
     assert p["hungarian"] == p["croptrack"].replace(first_association="hungarian")
     ref = p["reference"]
     assert (ref.nsa, ref.delta_second, ref.k1, ref.k2, ref.output_box) == (
-        "off", 300.0, 15, 5, "kalman")
+        "off",
+        300.0,
+        15,
+        5,
+        "kalman",
+    )
 
 
 def test_track_buffer_follows_frame_rate():
@@ -38,13 +47,15 @@ def test_track_buffer_follows_frame_rate():
 
 @pytest.mark.parametrize(
     ("changes", "message"),
-    [({"track_high_thresh": 1.5}, "track_high_thresh must be in"),
-     ({"nsa": "on"}, "nsa must be one of"),
-     ({"k1": 2.5}, "k1 must be an integer"),
-     ({"class_aware": "yes"}, "class_aware must be true or false"),
-     ({"alphas": (0.1, 1.2)}, "alphas must each be in"),
-     ({"track_low_thresh": 0.7}, "must not exceed"),
-     ({"delta_first": float("nan")}, "finite")],
+    [
+        ({"track_high_thresh": 1.5}, "track_high_thresh must be in"),
+        ({"nsa": "on"}, "nsa must be one of"),
+        ({"k1": 2.5}, "k1 must be an integer"),
+        ({"class_aware": "yes"}, "class_aware must be true or false"),
+        ({"alphas": (0.1, 1.2)}, "alphas must each be in"),
+        ({"track_low_thresh": 0.7}, "must not exceed"),
+        ({"delta_first": float("nan")}, "finite"),
+    ],
 )
 def test_validation(changes, message):
     with pytest.raises(ConfigError, match=message):

@@ -55,8 +55,14 @@ def zhong_loops(query, gallery, k1, k2, lam):
 
 @pytest.mark.parametrize(
     ("nq", "ng", "d", "k1", "k2", "lam"),
-    [(5, 7, 8, 3, 2, 0.3), (12, 30, 16, 20, 6, 0.3), (24, 90, 32, 20, 6, 0.3),
-     (3, 40, 8, 15, 5, 0.5), (30, 10, 4, 6, 1, 0.0), (2, 3, 6, 20, 6, 1.0)],
+    [
+        (5, 7, 8, 3, 2, 0.3),
+        (12, 30, 16, 20, 6, 0.3),
+        (24, 90, 32, 20, 6, 0.3),
+        (3, 40, 8, 15, 5, 0.5),
+        (30, 10, 4, 6, 1, 0.0),
+        (2, 3, 6, 20, 6, 1.0),
+    ],
 )
 def test_matches_loop_transcription(nq, ng, d, k1, k2, lam):
     rng = np.random.default_rng(nq * 1000 + ng)
@@ -84,9 +90,11 @@ def test_reranking_separates_identities_that_raw_distance_barely_does():
     d, n_id = 64, 20
     base = rng.normal(size=d)
     sig = rng.normal(size=(n_id, d))
+
     def views(noise):
         x = base[None] * 4 + sig + noise * rng.normal(size=(n_id, d))
         return x / np.linalg.norm(x, axis=1, keepdims=True)
+
     gallery = np.concatenate([views(0.5), views(0.5)])  # two prototypes per identity
     query = views(0.5)
     dist = k_reciprocal_distance(query, gallery, k1=6, k2=3)

@@ -114,7 +114,10 @@ def multi_update(
 
 
 def gating_distance(
-    mean: np.ndarray, cov: np.ndarray, measurements: np.ndarray, scores: np.ndarray | None = None,
+    mean: np.ndarray,
+    cov: np.ndarray,
+    measurements: np.ndarray,
+    scores: np.ndarray | None = None,
     nsa: NSAMode = "off",
 ) -> np.ndarray:
     """(T, N) squared Mahalanobis distance of N xyah measurements to T predicted tracks.

@@ -48,6 +48,10 @@ def track_command(
     embedder: Annotated[
         str, typer.Option(help=f"Appearance embedder: {', '.join(EMBEDDERS)}.")
     ] = DEFAULT_EMBEDDER,
+    crop_size: Annotated[
+        str | None,
+        typer.Option(help="Embedder crop size HxW, e.g. 64x64 (default: the embedder's own)."),
+    ] = None,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("croptrack-out"),
     name: Annotated[
         str | None, typer.Option(help="Name of the outputs (default: the source's name).")
@@ -97,7 +101,7 @@ def track_command(
     emb, embedder_used = None, "none"
     if cfg.appearance_metric != "none" and src.images:
         options = {"det": src.det_path} if embedder == "precomputed" else {}
-        emb = get_embedder(embedder, **options)
+        emb = get_embedder(embedder, crop_size=crop_size, **options)
         embedder_used = embedder if emb is not None else "none"
     name = name or src.name
     summary = {
