@@ -30,7 +30,17 @@ def _options(
 
 
 # Each module defines `register(app)`; the order here is the order in `--help`.
-_COMMAND_MODULES = ("demo", "track", "synth", "perturb", "convert", "eval")
+_COMMAND_MODULES = (
+    "demo",
+    "track",
+    "batch",
+    "tune",
+    "synth",
+    "perturb",
+    "convert",
+    "eval",
+    "experiment",
+)
 
 for _name in _COMMAND_MODULES:
     importlib.import_module(f"croptrack.cli.{_name}").register(app)

@@ -1,0 +1,203 @@
+"""The functions Dask workers run: features of a source's detections, and one source tracked into
+its own output folder, published atomically (a rename) so that a folder under OUT is complete."""
+
+from __future__ import annotations
+
+import functools
+import shutil
+import uuid
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ParamSpec, TypeVar
+
+import numpy as np
+
+from croptrack.appearance import Embedder, get_embedder
+from croptrack.config import TrackerConfig
+from croptrack.detectors import load_detector
+from croptrack.errors import ConfigError, CropTrackError
+from croptrack.pipeline import (
+    RunStats,
+    Source,
+    frame_detections,
+    open_source,
+    run_sinks,
+    track_source,
+    track_stream,
+)
+from croptrack.sinks import Sink, output_sinks
+from croptrack.tracker import CropTrack
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+STAGING = ".partial-"  # infix of the folders a source is written into before it is published
+
+
+class TaskError(RuntimeError):
+    """A source's failure as one message: library exceptions need not unpickle on the client."""
+
+
+def as_task_error(func: Callable[P, R]) -> Callable[P, R]:
+    """Re-raise any failure of `func` as a TaskError whose message says what went wrong."""
+
+    @functools.wraps(func)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
+        try:
+            return func(*args, **kwargs)
+        except CropTrackError as exc:
+            raise TaskError(str(exc)) from None
+        except Exception as exc:
+            raise TaskError(f"{type(exc).__name__}: {exc}") from None
+
+    return wrapper
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    """`croptrack track`'s options for every source of a batch (plain data: sent to workers)."""
+
+    config: TrackerConfig
+    config_name: str = "croptrack"
+    embedder: str = "mobilenet"
+    detector: str | None = None
+    images: bool = True
+    width: int | None = None
+    height: int | None = None
+    fps: float | None = None
+    min_track_length: int = 5
+    video: bool = True
+
+
+def _open(source: str | Path, options: TrackOptions) -> Source:
+    return open_source(
+        source,
+        need_dets=options.detector is None,
+        images=options.images,
+        width=options.width,
+        height=options.height,
+        fps=options.fps,
+    )
+
+
+@functools.lru_cache(maxsize=4)
+def _shared_embedder(name: str) -> Embedder | None:
+    """One embedder per worker process and name: loading a network per source is wasted time.
+
+    One inference thread: a batch's parallelism is its workers (one per core by default).
+    """
+    return get_embedder(name, threads=1)
+
+
+def _embedder(name: str, src: Source) -> Embedder | None:
+    if name == "precomputed":  # the source's own .npy beside its det.txt
+        return get_embedder(name, det=src.det_path)
+    return _shared_embedder(name)
+
+
+@as_task_error
+def embed_features(source: str | Path, options: TrackOptions) -> np.ndarray:
+    """(det.txt rows, D) float32 features of a source's detections, row i for det row i.
+
+    The task that needs the accelerator: run it on a GPU worker and hand the array to
+    `track_to_folder` on any other. Rows of frames past the video's end stay zero.
+    """
+    src = _open(source, options)
+    if src.det is None or not src.images:
+        raise ConfigError(f"{source}: separate embedding needs det.txt detections and images")
+    emb = _embedder(options.embedder, src)
+    if emb is None:
+        raise ConfigError("separate embedding needs an embedder, not 'none'")
+    rows_of_frame = {f: (d, rows) for f, d, rows in frame_detections(src.det, src.n_frames)}
+    parts: list[tuple[np.ndarray, np.ndarray]] = []
+    with src.frames as frames:
+        for f, image in frames:
+            dets, rows = rows_of_frame.get(f, (None, None))
+            if rows is not None and len(rows):
+                parts.append((rows, np.asarray(emb.embed(image, dets[:, :4]), np.float32)))
+    dim = parts[0][1].shape[1] if parts else 0
+    out = np.zeros((len(src.det), dim), np.float32)
+    for rows, feats in parts:
+        out[rows] = feats
+    return out
+
+
+@as_task_error
+def track_to_folder(
+    source: str | Path,
+    out_dir: str | Path,
+    options: TrackOptions,
+    features: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """Track one source into `out_dir` (<name>.txt, .mp4, counts.csv, summary.json); its summary.
+
+    `features` (from `embed_features`) replace the embedder. Outputs go to a staging folder
+    beside `out_dir` that replaces it only once complete.
+    """
+    out_dir = Path(out_dir)
+    src = _open(source, options)
+    cfg = options.config.replace(frame_rate=src.fps)
+    detect = load_detector(options.detector) if options.detector is not None else None
+    emb, embedder_used = None, "none"
+    if cfg.appearance_metric != "none" and src.images:
+        if features is not None:
+            embedder_used = options.embedder
+        else:
+            emb = _embedder(options.embedder, src)
+            embedder_used = options.embedder if emb is not None else "none"
+    summary = {
+        "source": str(source),
+        "detections": options.detector if detect is not None else str(src.det_path),
+        "images": src.images,
+        "config": options.config_name,
+        "embedder": embedder_used,
+        "tracker": cfg.to_dict(),
+    }
+    staging = out_dir.with_name(f".{out_dir.name}{STAGING}{uuid.uuid4().hex[:8]}")
+    try:
+        sinks = output_sinks(
+            staging,
+            out_dir.name,
+            fps=src.fps,
+            min_track_length=options.min_track_length,
+            video=options.video,
+            summary=summary,
+        )
+        tracker = CropTrack(cfg, embedder=emb)
+        if features is None:
+            stats = track_source(src, tracker, sinks, detector=detect)
+        else:
+            stats = _track_with_features(src, tracker, sinks, features)
+        publish(staging, out_dir)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return {**summary, "frames": stats.frames, "seconds": round(stats.seconds, 3)}
+
+
+def _track_with_features(
+    src: Source, tracker: CropTrack, sinks: list[Sink], features: np.ndarray
+) -> RunStats:
+    """`track_source` with per-detection features instead of the tracker's embedder."""
+    if src.det is None or len(features) != len(src.det):
+        raise ConfigError(f"{src.name}: features do not match the det.txt rows")
+    per_frame = list(frame_detections(src.det, src.n_frames))
+    dets: Iterator[tuple[int, np.ndarray]] = ((f, d) for f, d, _ in per_frame)
+    feats = (features[rows] for _, _, rows in per_frame)
+    with src.frames as frames:
+        return run_sinks(track_stream(tracker, dets, frames, feats), sinks, total=len(per_frame))
+
+
+def publish(staging: Path, final: Path) -> None:
+    """Replace `final` by the complete `staging` folder: a reader sees the old or the new one."""
+    old = final.with_name(f".{final.name}{STAGING}old-{uuid.uuid4().hex[:8]}")
+    if final.exists():
+        final.rename(old)
+    staging.rename(final)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def remove_stale(out: Path) -> None:
+    """Staging folders left by a run that was killed: never published, never to be."""
+    for p in out.glob(f".*{STAGING}*"):
+        shutil.rmtree(p, ignore_errors=True)

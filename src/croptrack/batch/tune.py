@@ -1,0 +1,335 @@
+"""Parameter search for `croptrack tune`: trials sampled from a preset's declared search space,
+one Dask task each, scored with TrackEval on a dataset with ground truth, stored resumably.
+
+The default configuration is always trial 0, so the best trial is never worse than it. Features
+(with an embedder) are computed once per sequence into OUT/features/ and reused by every trial.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import re
+import tempfile
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from croptrack.batch.jobs import TrackOptions, as_task_error, embed_features
+from croptrack.batch.runner import completed
+from croptrack.config import TrackerConfig, search_space
+from croptrack.errors import ConfigError, InputError
+from croptrack.eval import COMBINED, METRIC_KEYS, evaluate
+from croptrack.io.mot import (
+    atomic_write_bytes,
+    atomic_write_text,
+    read_det,
+    read_features,
+    write_results,
+)
+from croptrack.pipeline import track_sequence
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+Params = dict[str, Any]
+LOWER_IS_BETTER = ("IDsw", "Frag")
+TRIALS = "trials.jsonl"
+BEST = "best.yaml"
+_DECIMALS = 4  # sampled floats are rounded: readable YAML, exact matches on resume
+
+
+# --------------------------------------------------------------------------- search space
+
+
+def tuning_space(preset: str, keys: Iterable[str] | None = None) -> dict[str, dict[str, Any]]:
+    """The preset's search space, restricted to `keys` (each must be tunable)."""
+    space = search_space(preset)
+    if keys is None:
+        return space
+    keys = list(keys)
+    unknown = [k for k in keys if k not in space]
+    if unknown:
+        raise ConfigError(
+            f"not tunable in preset {preset!r}: {', '.join(unknown)}; tunable: {', '.join(space)}"
+        )
+    return {k: space[k] for k in keys}
+
+
+def _sample(spec: dict[str, Any], rng: np.random.Generator) -> Any:
+    kind = spec.get("type", "choice" if "options" in spec else "uniform")
+    if kind == "choice":
+        return spec["options"][int(rng.integers(len(spec["options"])))]
+    lo, hi = spec["range"]
+    if kind == "randint":  # both ends included
+        return int(rng.integers(int(lo), int(hi) + 1))
+    return round(float(rng.uniform(lo, hi)), _DECIMALS)
+
+
+def _grid_values(spec: dict[str, Any], points: int) -> list[Any]:
+    if "options" in spec:
+        return list(spec["options"])
+    lo, hi = spec["range"]
+    values = np.linspace(lo, hi, points)
+    if spec.get("type") == "randint":
+        return sorted({int(round(v)) for v in values})
+    return [round(float(v), _DECIMALS) for v in values]
+
+
+def _key(params: Params) -> str:
+    return json.dumps(params, sort_keys=True)
+
+
+def _valid(base: TrackerConfig, params: Params) -> bool:
+    """Whether the parameters make a valid configuration (e.g. low <= high threshold)."""
+    try:
+        base.replace(**params)
+    except ConfigError:
+        return False
+    return True
+
+
+def plan_trials(
+    base: TrackerConfig,
+    space: dict[str, dict[str, Any]],
+    n_trials: int,
+    *,
+    grid: bool = False,
+    grid_points: int = 3,
+    seed: int = 0,
+) -> list[Params]:
+    """`n_trials` distinct valid parameter sets; the first is `base`'s own values.
+
+    Random search draws each key independently (the same seed gives the same plan, and a
+    longer plan starts with the shorter one). A grid larger than `n_trials` is sampled
+    without replacement, in random order.
+    """
+    default = {k: _plain(getattr(base, k)) for k in space}
+    plan, seen = [default], {_key(default)}
+    rng = np.random.default_rng(seed)
+    if grid:
+        axes = [_grid_values(spec, grid_points) for spec in space.values()]
+        total = math.prod(len(a) for a in axes)
+        # a large grid: a random subset of its points, with room for invalid ones
+        order: Iterable[int] = (
+            range(total) if total <= 4 * n_trials else rng.choice(total, 4 * n_trials, False)
+        )
+        for index in order:
+            params = dict(zip(space, _grid_point(axes, int(index)), strict=True))
+            if len(plan) >= n_trials:
+                break
+            if _key(params) not in seen and _valid(base, params):
+                plan.append(params)
+                seen.add(_key(params))
+        return plan
+    for _ in range(100 * n_trials):
+        if len(plan) >= n_trials:
+            break
+        params = {k: _sample(spec, rng) for k, spec in space.items()}
+        if _key(params) not in seen and _valid(base, params):
+            plan.append(params)
+            seen.add(_key(params))
+    return plan
+
+
+def _grid_point(axes: list[list[Any]], index: int) -> list[Any]:
+    """The `index`-th point of the product of `axes` (mixed-radix digits, last axis fastest)."""
+    point = []
+    for axis in reversed(axes):
+        index, digit = divmod(index, len(axis))
+        point.append(axis[digit])
+    return point[::-1]
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+# --------------------------------------------------------------------------- trials store
+
+
+class TrialStore:
+    """OUT/trials.jsonl: one JSON line per finished trial, rewritten atomically on each append.
+
+    Every line carries the search it belongs to (preset, embedder, dataset), so a rerun with
+    the same search skips trials already scored and a different search is refused.
+    """
+
+    def __init__(self, path: Path, search: dict[str, Any]) -> None:
+        self.path = path
+        self.search = search
+        self.records: list[dict[str, Any]] = []
+        if path.is_file():
+            for n, line in enumerate(path.read_text().splitlines(), 1):
+                if not line.strip():
+                    continue
+                try:
+                    record = json.loads(line)
+                except ValueError:
+                    raise InputError(path, "not a JSON line of a trial", line=n) from None
+                if record.get("search") != search:
+                    raise ConfigError(
+                        f"{path} holds trials of another search ({record.get('search')}); "
+                        "use another --out"
+                    )
+                self.records.append(record)
+
+    def scored(self) -> dict[str, dict[str, Any]]:
+        """Successful trials by their parameters."""
+        return {_key(r["params"]): r for r in self.records if r["status"] == "ok"}
+
+    def append(self, record: dict[str, Any]) -> None:
+        self.records.append({**record, "search": self.search})
+        text = "".join(json.dumps(r) + "\n" for r in self.records)
+        atomic_write_text(self.path, text)
+
+
+# --------------------------------------------------------------------------- tasks
+
+
+def find_dataset(path: str | Path) -> list[str]:
+    """Sequences of a dataset folder: the sub-folders holding gt/gt.txt and det/det.txt."""
+    path = Path(path)
+    if not path.is_dir():
+        raise InputError(path, "dataset folder not found")
+    seqs = sorted(
+        p.name
+        for p in path.iterdir()
+        if (p / "gt" / "gt.txt").is_file() and (p / "det" / "det.txt").is_file()
+    )
+    if not seqs:
+        raise InputError(path, "no sequences with gt/gt.txt and det/det.txt")
+    return seqs
+
+
+@as_task_error
+def cache_features(seq_dir: str, embedder: str, cache: str) -> str:
+    """Write the features of a sequence's det.txt rows to `cache` (.npy) unless it exists."""
+    path = Path(cache)
+    if not path.is_file():
+        options = TrackOptions(config=TrackerConfig(), embedder=embedder)
+        buf = io.BytesIO()
+        np.save(buf, embed_features(seq_dir, options))
+        atomic_write_bytes(path, buf.getvalue())
+    return str(path)
+
+
+@as_task_error
+def run_trial(
+    dataset: str, seqs: list[str], config: TrackerConfig, features: dict[str, str] | None
+) -> dict[str, float | int]:
+    """Track every sequence with `config` (and cached features) and score them together."""
+    root = Path(dataset)
+    with tempfile.TemporaryDirectory(prefix="croptrack-trial-") as tmp:
+        for seq in seqs:
+            feats = None
+            if features is not None:
+                n_rows = len(read_det(root / seq / "det" / "det.txt"))
+                feats = read_features(features[seq], n_rows)
+            rows = track_sequence(root / seq, config, features=feats)
+            write_results(Path(tmp) / f"{seq}.txt", rows)
+        return evaluate(root, tmp, seqs)[COMBINED]
+
+
+# --------------------------------------------------------------------------- the search
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The default (trial 0) and best trials, all scored trials, and the written best YAML."""
+
+    default: dict[str, Any]
+    best: dict[str, Any]
+    trials: list[dict[str, Any]]
+    best_yaml: Path
+    metric: str
+
+
+def better(metric: str, a: float, b: float) -> bool:
+    """Whether score `a` beats `b` on `metric` (IDsw, Frag: lower is better)."""
+    return a < b if metric in LOWER_IS_BETTER else a > b
+
+
+def run_tune(
+    client: Client,
+    dataset: str | Path,
+    out: str | Path,
+    *,
+    preset: str = "croptrack",
+    metric: str = "HOTA",
+    n_trials: int = 20,
+    grid: bool = False,
+    grid_points: int = 3,
+    seed: int = 0,
+    params: list[str] | None = None,
+    embedder: str = "none",
+    progress: bool = True,
+) -> TuneResult:
+    """Score the planned trials not yet in OUT/trials.jsonl; write the best as OUT/best.yaml."""
+    if metric not in METRIC_KEYS:
+        raise ConfigError(f"unknown metric {metric!r}; choose one of {', '.join(METRIC_KEYS)}")
+    dataset, out = Path(dataset).resolve(), Path(out).resolve()
+    seqs = find_dataset(dataset)
+    base = TrackerConfig.preset(preset)
+    plan = plan_trials(
+        base, tuning_space(preset, params), n_trials, grid=grid, grid_points=grid_points, seed=seed
+    )
+    search = {"preset": preset, "embedder": embedder, "dataset": str(dataset), "seqs": seqs}
+    out.mkdir(parents=True, exist_ok=True)
+    store = TrialStore(out / TRIALS, search)
+    features = _features(client, dataset, seqs, embedder, out, progress)
+
+    scored = store.scored()
+    futures = {}
+    for trial, p in enumerate(plan):
+        if _key(p) not in scored:
+            config = base.replace(**p)
+            fut = client.submit(run_trial, str(dataset), seqs, config, features, pure=False)
+            futures[fut] = (trial, p, time.perf_counter())
+    for fut in completed(futures, total=len(futures), desc="trials", progress=progress):
+        trial, p, started = futures[fut]
+        record: dict[str, Any] = {"trial": trial, "params": p}
+        try:
+            record.update(status="ok", metrics=fut.result())
+        except Exception as exc:
+            record.update(status="failed", error=str(exc))
+        record["seconds"] = round(time.perf_counter() - started, 3)
+        store.append(record)
+        fut.release()
+
+    scored = store.scored()
+    trials = [scored[_key(p)] for p in plan if _key(p) in scored]
+    if _key(plan[0]) not in scored:
+        failed = [r for r in store.records if r["params"] == plan[0]]
+        raise ConfigError(f"the default configuration failed: {failed[-1].get('error')}")
+    best = trials[0]
+    for r in trials[1:]:
+        if better(metric, r["metrics"][metric], best["metrics"][metric]):
+            best = r
+    best_yaml = out / BEST
+    base.replace(**best["params"]).to_yaml(best_yaml)
+    return TuneResult(trials[0], best, trials, best_yaml, metric)
+
+
+def _features(
+    client: Client, dataset: Path, seqs: list[str], embedder: str, out: Path, progress: bool
+) -> dict[str, str] | None:
+    """Feature .npy of each sequence: its own det/det.npy for `precomputed`, else cached."""
+    if embedder == "none":
+        return None
+    if embedder == "precomputed":
+        return {s: str(dataset / s / "det" / "det.npy") for s in seqs}
+    folder = out / "features" / re.sub(r"[^A-Za-z0-9_.-]+", "_", embedder)
+    futures = {
+        client.submit(cache_features, str(dataset / s), embedder, str(folder / f"{s}.npy")): s
+        for s in seqs
+    }
+    paths = {}
+    for fut in completed(futures, total=len(futures), desc="features", progress=progress):
+        paths[futures[fut]] = fut.result()
+    return paths

@@ -1,0 +1,132 @@
+"""`croptrack batch IN --out OUT`: each source of a folder or list as a Dask task, resumable."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from croptrack.appearance import DEFAULT_EMBEDDER, EMBEDDERS
+from croptrack.cli._common import user_errors
+from croptrack.config import PRESETS, TrackerConfig
+from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH
+
+SCHEDULER_HELP = "Address of a running Dask scheduler (tcp://HOST:PORT); default: a local cluster."
+WORKERS_HELP = "Local cluster workers (default: one per core)."
+PROCESSES_HELP = "Local workers as processes (parallel tracking) or threads of this process."
+
+
+@user_errors
+def batch_command(
+    sources: Annotated[
+        Path,
+        typer.Argument(
+            help="A folder whose entries are sources (videos, image folders, MOTChallenge "
+            "sequence folders) or a text file listing one source path a line.",
+            show_default=False,
+        ),
+    ],
+    out: Annotated[Path, typer.Option(help="Output folder: OUT/<source>/ and manifest.json.")] = (
+        Path("croptrack-batch")
+    ),
+    detector: Annotated[
+        str | None,
+        typer.Option(
+            help="Detector plug-in instead of each sequence's det/det.txt: module:callable "
+            "or yolo:WEIGHTS."
+        ),
+    ] = None,
+    config: Annotated[
+        str, typer.Option(help=f"Preset ({', '.join(PRESETS)}) or a YAML file.")
+    ] = "croptrack",
+    embedder: Annotated[
+        str, typer.Option(help=f"Appearance embedder: {', '.join(EMBEDDERS)}.")
+    ] = DEFAULT_EMBEDDER,
+    no_images: Annotated[
+        bool, typer.Option("--no-images", help="Motion only, on blank frames.")
+    ] = False,
+    width: Annotated[
+        int | None, typer.Option(min=1, help="Blank frame width with --no-images.")
+    ] = None,
+    height: Annotated[
+        int | None, typer.Option(min=1, help="Blank frame height with --no-images.")
+    ] = None,
+    fps: Annotated[
+        float | None, typer.Option(min=0.001, help="Frame rate (default: each source's).")
+    ] = None,
+    min_track_length: Annotated[
+        int, typer.Option(min=1, help="Frames a track needs to be counted as an object.")
+    ] = DEFAULT_MIN_TRACK_LENGTH,
+    no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated videos.")] = (
+        False
+    ),
+    scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
+    workers: Annotated[int | None, typer.Option(min=1, help=WORKERS_HELP)] = None,
+    processes: Annotated[bool, typer.Option(help=PROCESSES_HELP)] = True,
+    embed_resources: Annotated[
+        str | None,
+        typer.Option(
+            help="Embed in a separate task needing these worker resources, e.g. GPU=1 "
+            "(workers started with `dask worker --resources GPU=1`)."
+        ),
+    ] = None,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar over sources.")] = True,
+) -> None:
+    """Track every source of SOURCES into OUT/<name>/ (the outputs of `croptrack track`).
+
+    OUT/manifest.json records each source's status; a rerun skips the done ones. A failing
+    source is recorded with its error and the others go on; the exit code is 1 if any failed.
+    """
+    from croptrack.batch import TrackOptions, dask_client, find_sources, parse_resources, run_batch
+    from croptrack.batch.runner import dashboard
+
+    options = TrackOptions(
+        config=TrackerConfig.load(config),
+        config_name=config,
+        embedder=embedder,
+        detector=detector,
+        images=not no_images,
+        width=width,
+        height=height,
+        fps=fps,
+        min_track_length=min_track_length,
+        video=not no_video,
+    )
+    found, skipped = find_sources(sources)
+    resources = parse_resources(embed_resources)
+    # a local cluster's workers all offer the resources; a running cluster's are its own
+    local_resources = resources if scheduler is None else None
+    with dask_client(
+        scheduler, workers=workers, processes=processes, resources=local_resources
+    ) as client:
+        link = dashboard(client)
+        if link is not None:
+            typer.echo(f"Dask dashboard: {link}", err=True)
+        try:
+            result = run_batch(
+                client,
+                found,
+                out,
+                options,
+                skipped=skipped,
+                embed_resources=resources,
+                progress=progress,
+            )
+        except KeyboardInterrupt:
+            typer.echo(f"interrupted: rerun the same command to resume ({out}/manifest.json)")
+            raise typer.Exit(code=130) from None
+    for name in result.failed:
+        typer.echo(f"failed: {name}: {result.manifest.sources[name]['error']}", err=True)
+    typer.echo(
+        f"{len(result.done)} done, {len(result.failed)} failed, "
+        f"{len(result.resumed)} already done, {len(result.skipped)} skipped; "
+        f"wrote {out}/manifest.json"
+    )
+    if result.failed:
+        raise typer.Exit(code=1)
+
+
+def register(app: typer.Typer) -> None:
+    """Add `croptrack batch` to the app."""
+    app.command("batch")(batch_command)

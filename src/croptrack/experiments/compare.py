@@ -1,0 +1,69 @@
+"""`experiment compare`: every preset and every installed external tracker on one dataset,
+the paper's comparison table and bubble plot (AssA vs IDP, size ~ HOTA)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from croptrack.config import PRESETS
+from croptrack.experiments.adapters import EXTERNAL, external_needs_features, installed
+from croptrack.experiments.report import Summary, bubble_plot, write_outputs
+from croptrack.experiments.runner import find_sequences, run_trackers
+
+
+def default_trackers(embedder: str = "mobilenet") -> list[str]:
+    """The presets, then the installed external trackers (those that can run without
+    features only, for embedder 'none')."""
+    usable = [n for n in EXTERNAL if embedder != "none" or not external_needs_features(n)]
+    return [*PRESETS, *(name for name in usable if installed(name))]
+
+
+def missing_trackers() -> list[str]:
+    """External trackers left out because their package is not installed."""
+    return [name for name in EXTERNAL if not installed(name)]
+
+
+def compare(
+    dataset: Path,
+    out: Path,
+    *,
+    trackers: list[str] | None = None,
+    embedder: str,
+    cache: Path,
+    jobs: int = 1,
+    title: str | None = None,
+    paper: str | None = None,
+    command: str = "",
+) -> Summary:
+    """Run the trackers on `dataset`, write `out/{table.md,table.csv,bubble.png,summary.json}`."""
+    seqs = find_sequences(dataset)
+    names = trackers or default_trackers(embedder)
+    run = run_trackers(seqs, names, embedder=embedder, cache=cache, out=out, jobs=jobs)
+    title = title or f"Compare on {dataset.name}"
+    rows = run.rows()
+    bubble_plot(rows, out / "bubble.png", title)
+    notes = []
+    if trackers is None and missing_trackers():
+        notes.append("Not installed, so not run: " + ", ".join(missing_trackers()) + ".")
+    if trackers is None and embedder == "none":
+        left = [n for n in EXTERNAL if external_needs_features(n)]
+        notes.append(
+            "Motion only: " + ", ".join(left) + " cannot run without features; "
+            "the appearance presets and trackers run on motion alone."
+        )
+    summary = Summary(
+        kind="compare",
+        title=title,
+        dataset=str(dataset),
+        command=command,
+        embedder=embedder,
+        sequences=run.sequences,
+        rows=rows,
+        feature_ms_per_frame=run.feature_ms_per_frame,
+        features_computed=run.features_computed,
+        paper=paper,
+        plot="bubble.png",
+        notes=notes,
+    )
+    write_outputs(summary, out)
+    return summary

@@ -1,0 +1,262 @@
+"""Experiment summaries and how they are shown: Markdown and CSV tables, the paper's plots,
+and docs/results.md assembled from the summaries (so the document is rebuilt, not edited)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import platform
+import shutil
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from croptrack.io.mot import atomic_write_text  # noqa: E402
+
+TABLE_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDP", "IDsw", "Frag")
+NOISE_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDsw", "Frag")
+LOWER_IS_BETTER = {"IDsw", "Frag"}
+PACKAGES = ("croptrack", "trackeval", "numpy", "onnxruntime", "trackers", "boxmot", "dask")
+
+# The paper's CropTrack minus ByteTrack (its Tables "tracker benchmarks" and "ablation", and
+# the noise figure), to set beside ours.
+PAPER_DELTAS: dict[str, dict[str, float]] = {
+    "TexCot22": {
+        "HOTA": 2.06,
+        "MOTA": 0.93,
+        "AssA": 3.85,
+        "IDF1": 4.30,
+        "IDP": 4.31,
+        "IDsw": -360,
+        "Frag": -77,
+    },
+    "AgriSORT-Grapes": {
+        "HOTA": 1.45,
+        "MOTA": 0.73,
+        "AssA": 2.57,
+        "IDF1": 2.05,
+        "IDP": 2.64,
+        "IDsw": -14,
+        "Frag": 14,
+    },
+    "noise A": {
+        "HOTA": 2.86,
+        "MOTA": -7.87,
+        "AssA": 10.20,
+        "IDF1": 8.40,
+        "IDsw": -1054,
+        "Frag": -108,
+    },
+    "noise B": {
+        "HOTA": 5.73,
+        "MOTA": 2.72,
+        "AssA": 9.89,
+        "IDF1": 10.25,
+        "IDsw": -810,
+        "Frag": -622,
+    },
+    "noise C": {"HOTA": 4.26, "MOTA": 1.96, "AssA": 7.52, "IDF1": 7.30, "IDsw": -523, "Frag": -404},
+    "noise D": {"HOTA": 3.44, "MOTA": 1.39, "AssA": 6.30, "IDF1": 5.92, "IDsw": -339, "Frag": -251},
+}
+
+
+@dataclass
+class Summary:
+    """One experiment's result: a row per tracker (and noise level), as docs/results.md needs."""
+
+    kind: str
+    title: str
+    dataset: str
+    command: str
+    embedder: str
+    sequences: list[str]
+    rows: list[dict[str, Any]]
+    feature_ms_per_frame: float = 0.0
+    features_computed: int = 0
+    paper: str | None = None  # key of PAPER_DELTAS for the comparison sentence
+    plot: str | None = None  # file name of the plot in the run folder
+    notes: list[str] = field(default_factory=list)
+
+    def save(self, folder: Path) -> None:
+        atomic_write_text(folder / "summary.json", json.dumps(asdict(self), indent=1) + "\n")
+
+    @classmethod
+    def load(cls, folder: Path) -> Summary:
+        return cls(**json.loads((folder / "summary.json").read_text()))
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the packages the numbers depend on ('-' if not installed)."""
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "-"
+    return out
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.2f}"
+    return str(value)
+
+
+def markdown_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    """A GitHub Markdown table of `columns` of each row."""
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_cell(r.get(c, "")) for c in columns) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def csv_text(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    writer.writerows([[r.get(c, "") for c in columns] for r in rows])
+    return buf.getvalue()
+
+
+def columns(summary: Summary) -> list[str]:
+    """Table columns: tracker (and level), the paper's metrics, then ms per frame."""
+    lead = ["tracker", "level"] if summary.kind == "noise" else ["tracker"]
+    return [*lead, *TABLE_KEYS, "ms/frame"]
+
+
+def bubble_plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    """The paper's bubble plot: AssA (x) vs IDP (y), marker area growing with HOTA."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=110)
+    for r in rows:
+        size = 0.003 * r["HOTA"] ** 2 * 40
+        ax.scatter(r["AssA"], r["IDP"], s=size, alpha=0.55)
+        ax.annotate(
+            r["tracker"],
+            (r["AssA"], r["IDP"]),
+            fontsize=8,
+            ha="center",
+            va="bottom",
+            xytext=(0, 6),
+            textcoords="offset points",
+        )
+    ax.set_xlabel("AssA")
+    ax.set_ylabel("IDP")
+    ax.set_title(f"{title}\n(marker size ~ HOTA)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.margins(0.15)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def noise_plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    """The paper's 6-panel figure: each metric against noise level A-D, a line per tracker."""
+    fig, axes = plt.subplots(2, 3, figsize=(10, 5.6), dpi=110)
+    trackers = list(dict.fromkeys(r["tracker"] for r in rows))
+    levels = sorted({r["level"] for r in rows})
+    for ax, key in zip(axes.flat, NOISE_KEYS, strict=True):
+        for t in trackers:
+            by_level = {r["level"]: r[key] for r in rows if r["tracker"] == t}
+            ax.plot(levels, [by_level[lv] for lv in levels], marker="o", label=t)
+        ax.set_title(key, fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[1, 0].set_xlabel("noise level")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _delta(a: float, b: float) -> str:
+    d = a - b
+    return f"{d:+.0f}" if float(a).is_integer() and float(b).is_integer() else f"{d:+.2f}"
+
+
+def verdict(rows: list[dict[str, Any]], ours: str, base: str, paper: str | None) -> str:
+    """Plain words: where `ours` beats `base` and where not, beside the paper's deltas."""
+    a = next((r for r in rows if r["tracker"] == ours), None)
+    b = next((r for r in rows if r["tracker"] == base), None)
+    if a is None or b is None:
+        return ""
+    keys = [k for k in TABLE_KEYS if k in a]
+    better = [k for k in keys if (a[k] < b[k] if k in LOWER_IS_BETTER else a[k] > b[k])]
+    worse = [k for k in keys if (a[k] > b[k] if k in LOWER_IS_BETTER else a[k] < b[k])]
+    deltas = ", ".join(f"{k} {_delta(a[k], b[k])}" for k in keys)
+    text = f"**{ours} vs {base}**: {deltas}. "
+    text += f"Better on {', '.join(better) or 'nothing'}; worse on {', '.join(worse) or 'nothing'}."
+    if paper in PAPER_DELTAS:
+        p = PAPER_DELTAS[paper]
+        text += (
+            " Paper (" + paper + "): " + ", ".join(f"{k} {p[k]:+g}" for k in keys if k in p) + "."
+        )
+    return text
+
+
+def section(summary: Summary, image: str | None) -> str:
+    """The Markdown section of one experiment."""
+    cols = columns(summary)
+    out = [f"### {summary.title}\n"]
+    out.append(f"`{summary.command}`  \n")
+    out.append(
+        f"Data: {summary.dataset} ({len(summary.sequences)} sequences); embedder "
+        f"`{summary.embedder}`; features computed for {summary.features_computed} sequences "
+        f"this run ({summary.feature_ms_per_frame:.1f} ms/frame; 0 = all from the cache). "
+        "ms/frame is the tracking loop alone, same run, same machine.\n"
+    )
+    out.append(markdown_table(summary.rows, cols))
+    if summary.kind == "noise":
+        for level in sorted({r["level"] for r in summary.rows}):
+            rows = [r for r in summary.rows if r["level"] == level]
+            paper = f"noise {level}" if summary.paper else None
+            out.append(f"- level {level}: " + verdict(rows, "croptrack", "bytetrack", paper))
+        out.append("")
+    elif summary.kind == "association":
+        out.append(verdict(summary.rows, "croptrack", "hungarian", None) + "\n")
+    else:
+        out.append(verdict(summary.rows, "croptrack", "bytetrack", summary.paper) + "\n")
+    out += [f"{n}\n" for n in summary.notes]
+    if image:
+        out.append(f"![{summary.title}]({image})\n")
+    return "\n".join(out)
+
+
+def write_outputs(summary: Summary, folder: Path) -> None:
+    """The run folder's table.md, table.csv and summary.json."""
+    cols = columns(summary)
+    atomic_write_text(folder / "table.csv", csv_text(summary.rows, cols))
+    atomic_write_text(folder / "table.md", section(summary, summary.plot))
+    summary.save(folder)
+
+
+def write_report(
+    runs: list[Path], out: Path, images: Path, *, preamble: str = "", command: str = ""
+) -> None:
+    """docs/results.md from run folders: versions, each section, plots copied to `images`."""
+    lines = ["# Results\n", "<!-- generated by `croptrack experiment report`; do not edit -->\n"]
+    if command:
+        lines.append(f"Generated by `{command}`.\n")
+    v = versions()
+    lines.append("Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".\n")
+    if preamble:
+        lines.append(preamble.rstrip() + "\n")
+    images.mkdir(parents=True, exist_ok=True)
+    for folder in runs:
+        summary = Summary.load(folder)
+        image = None
+        if summary.plot and (folder / summary.plot).is_file():
+            target = images / f"results-{folder.name}.png"
+            shutil.copyfile(folder / summary.plot, target)
+            image = (
+                Path("images", target.name).as_posix()
+                if out.parent == images.parent
+                else str(target)
+            )
+        lines.append(section(summary, image))
+    atomic_write_text(out, "\n".join(lines))
