@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from croptrack.appearance import get_embedder
 from croptrack.config import TrackerConfig
-from croptrack.detectors import Detector
-from croptrack.errors import InputError
+from croptrack.detectors import Detector, load_detector
+from croptrack.errors import ConfigError, InputError
 from croptrack.io.frames import BlankFrames, FrameSource, open_frames
 from croptrack.io.mot import (
     SeqInfo,
@@ -31,7 +32,7 @@ from croptrack.io.mot import (
     read_seqinfo,
     tlwh_to_xyxy,
 )
-from croptrack.sinks import Sink, mot_rows
+from croptrack.sinks import Sink, mot_rows, output_sinks
 from croptrack.tracker import CropTrack, Embedder
 
 log = logging.getLogger(__name__)
@@ -291,9 +292,15 @@ def track_source(
     sinks: Sequence[Sink],
     *,
     detector: Detector | None = None,
+    features: np.ndarray | None = None,
     progress: bool = False,
 ) -> RunStats:
-    """Track `src` (its det.txt, or `detector` on its frames) into `sinks`; see `run_sinks`."""
+    """Track `src` into `sinks`; see `run_sinks`.
+
+    Detections are its det.txt, or `detector` run on its frames. `features` (one row per det.txt
+    row, e.g. computed on a GPU worker) replace the tracker's embedder.
+    """
+    feats = None
     if detector is not None:
         if not src.images:
             raise InputError(src.name, "a detector needs images, not --no-images")
@@ -303,7 +310,96 @@ def track_source(
         if src.det is None:
             raise ValueError("track_source needs det.txt detections or a detector")
         total = src.n_frames
-        detections = ((f, d) for f, d, _ in frame_detections(src.det, total))
+        per_frame = list(frame_detections(src.det, total))
+        detections = ((f, d) for f, d, _ in per_frame)
+        if features is not None:
+            if len(features) != len(src.det):
+                raise InputError(src.det_path or src.name, "features do not match the det rows")
+            feats = (features[rows] for _, _, rows in per_frame)
     with src.frames as frames:
-        stream = track_stream(tracker, detections, frames)
+        stream = track_stream(tracker, detections, frames, feats)
         return run_sinks(stream, sinks, total=total, progress=progress, desc=src.name)
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    """What `croptrack track` and each source of `croptrack batch` are run with (plain data)."""
+
+    config: TrackerConfig = TrackerConfig()
+    config_name: str = "croptrack"
+    embedder: str = "mobilenet"
+    crop_size: str | None = None
+    detector: str | None = None
+    dets: Path | None = None
+    images: bool = True
+    width: int | None = None
+    height: int | None = None
+    fps: float | None = None
+    min_track_length: int = 5
+    video: bool = True
+
+
+def track_to_folder(
+    source: str | Path,
+    out: str | Path,
+    name: str | None,
+    options: TrackOptions,
+    *,
+    embedder: Callable[[str, Source], Embedder | None] | None = None,
+    features: np.ndarray | None = None,
+    progress: bool = False,
+) -> tuple[dict, RunStats, Source]:
+    """Track one source into `out` (<name>.txt, <name>.mp4, counts.csv, summary.json).
+
+    `embedder(name, source)` builds the embedder (default: `get_embedder`); `features` replace it.
+    Returns the summary, the run's statistics and the opened source.
+    """
+    if options.dets is not None and options.detector is not None:
+        raise ConfigError("give --dets or --detector, not both")
+    detect = load_detector(options.detector) if options.detector is not None else None
+    src = open_source(
+        source,
+        dets=options.dets,
+        need_dets=detect is None,
+        images=options.images,
+        width=options.width,
+        height=options.height,
+        fps=options.fps,
+    )
+    cfg = options.config.replace(frame_rate=src.fps)
+    emb, embedder_used = None, "none"
+    if cfg.appearance_metric != "none" and src.images:
+        if features is not None:
+            embedder_used = options.embedder
+        else:
+            if embedder is not None:
+                emb = embedder(options.embedder, src)
+            else:
+                extra = {"det": src.det_path} if options.embedder == "precomputed" else {}
+                emb = get_embedder(options.embedder, crop_size=options.crop_size, **extra)
+            embedder_used = options.embedder if emb is not None else "none"
+    summary = {
+        "source": str(source),
+        "detections": options.detector if detect is not None else str(src.det_path),
+        "images": src.images,
+        "config": options.config_name,
+        "embedder": embedder_used,
+        "tracker": cfg.to_dict(),
+    }
+    sinks = output_sinks(
+        out,
+        name or src.name,
+        fps=src.fps,
+        min_track_length=options.min_track_length,
+        video=options.video,
+        summary=summary,
+    )
+    stats = track_source(
+        src,
+        CropTrack(cfg, embedder=emb),
+        sinks,
+        detector=detect,
+        features=features if cfg.appearance_metric != "none" else None,
+        progress=progress,
+    )
+    return summary, stats, src

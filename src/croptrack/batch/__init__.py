@@ -18,11 +18,12 @@ becomes two tasks, `embed_features` (constrained to workers started with
 
 from __future__ import annotations
 
-from croptrack.batch.jobs import TrackOptions, embed_features, track_to_folder
+from croptrack.batch.jobs import embed_features, track_to_folder
 from croptrack.batch.manifest import Manifest
 from croptrack.batch.run import BatchResult, run_batch
 from croptrack.batch.runner import dask_client, parse_resources
 from croptrack.batch.sources import BatchSource, find_sources
+from croptrack.pipeline import TrackOptions
 
 __all__ = [
     "BatchResult",

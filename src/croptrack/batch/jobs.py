@@ -6,28 +6,16 @@ from __future__ import annotations
 import functools
 import shutil
 import uuid
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ParamSpec, TypeVar
 
 import numpy as np
 
+from croptrack import pipeline
 from croptrack.appearance import Embedder, get_embedder
-from croptrack.config import TrackerConfig
-from croptrack.detectors import load_detector
 from croptrack.errors import ConfigError, CropTrackError
-from croptrack.pipeline import (
-    RunStats,
-    Source,
-    frame_detections,
-    open_source,
-    run_sinks,
-    track_source,
-    track_stream,
-)
-from croptrack.sinks import Sink, output_sinks
-from croptrack.tracker import CropTrack
+from croptrack.pipeline import Source, TrackOptions, frame_detections, open_source
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -52,22 +40,6 @@ def as_task_error(func: Callable[P, R]) -> Callable[P, R]:
             raise TaskError(f"{type(exc).__name__}: {exc}") from None
 
     return wrapper
-
-
-@dataclass(frozen=True)
-class TrackOptions:
-    """`croptrack track`'s options for every source of a batch (plain data: sent to workers)."""
-
-    config: TrackerConfig
-    config_name: str = "croptrack"
-    embedder: str = "mobilenet"
-    detector: str | None = None
-    images: bool = True
-    width: int | None = None
-    height: int | None = None
-    fps: float | None = None
-    min_track_length: int = 5
-    video: bool = True
 
 
 def _open(source: str | Path, options: TrackOptions) -> Source:
@@ -136,56 +108,15 @@ def track_to_folder(
     beside `out_dir` that replaces it only once complete.
     """
     out_dir = Path(out_dir)
-    src = _open(source, options)
-    cfg = options.config.replace(frame_rate=src.fps)
-    detect = load_detector(options.detector) if options.detector is not None else None
-    emb, embedder_used = None, "none"
-    if cfg.appearance_metric != "none" and src.images:
-        if features is not None:
-            embedder_used = options.embedder
-        else:
-            emb = _embedder(options.embedder, src)
-            embedder_used = options.embedder if emb is not None else "none"
-    summary = {
-        "source": str(source),
-        "detections": options.detector if detect is not None else str(src.det_path),
-        "images": src.images,
-        "config": options.config_name,
-        "embedder": embedder_used,
-        "tracker": cfg.to_dict(),
-    }
     staging = out_dir.with_name(f".{out_dir.name}{STAGING}{uuid.uuid4().hex[:8]}")
     try:
-        sinks = output_sinks(
-            staging,
-            out_dir.name,
-            fps=src.fps,
-            min_track_length=options.min_track_length,
-            video=options.video,
-            summary=summary,
+        summary, stats, _ = pipeline.track_to_folder(
+            source, staging, out_dir.name, options, embedder=_embedder, features=features
         )
-        tracker = CropTrack(cfg, embedder=emb)
-        if features is None:
-            stats = track_source(src, tracker, sinks, detector=detect)
-        else:
-            stats = _track_with_features(src, tracker, sinks, features)
         publish(staging, out_dir)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return {**summary, "frames": stats.frames, "seconds": round(stats.seconds, 3)}
-
-
-def _track_with_features(
-    src: Source, tracker: CropTrack, sinks: list[Sink], features: np.ndarray
-) -> RunStats:
-    """`track_source` with per-detection features instead of the tracker's embedder."""
-    if src.det is None or len(features) != len(src.det):
-        raise ConfigError(f"{src.name}: features do not match the det.txt rows")
-    per_frame = list(frame_detections(src.det, src.n_frames))
-    dets: Iterator[tuple[int, np.ndarray]] = ((f, d) for f, d, _ in per_frame)
-    feats = (features[rows] for _, _, rows in per_frame)
-    with src.frames as frames:
-        return run_sinks(track_stream(tracker, dets, frames, feats), sinks, total=len(per_frame))
 
 
 def publish(staging: Path, final: Path) -> None:

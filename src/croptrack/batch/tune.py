@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from croptrack.batch.jobs import TrackOptions, as_task_error, embed_features
+from croptrack.batch.jobs import as_task_error, embed_features
 from croptrack.batch.runner import completed
 from croptrack.config import TrackerConfig, search_space
 from croptrack.errors import ConfigError, InputError
@@ -32,7 +32,7 @@ from croptrack.io.mot import (
     read_features,
     write_results,
 )
-from croptrack.pipeline import track_sequence
+from croptrack.pipeline import TrackOptions, track_sequence
 
 if TYPE_CHECKING:
     from distributed import Client

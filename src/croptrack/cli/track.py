@@ -8,15 +8,11 @@ from typing import Annotated
 
 import typer
 
-from croptrack.appearance import DEFAULT_EMBEDDER, EMBEDDERS, get_embedder
+from croptrack.appearance import DEFAULT_EMBEDDER, EMBEDDERS
 from croptrack.cli._common import user_errors
 from croptrack.config import PRESETS, TrackerConfig
-from croptrack.detectors import load_detector
-from croptrack.errors import ConfigError
 from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH
-from croptrack.pipeline import open_source, track_source
-from croptrack.sinks import output_sinks
-from croptrack.tracker import CropTrack
+from croptrack.pipeline import TrackOptions, track_to_folder
 
 log = logging.getLogger(__name__)
 
@@ -84,50 +80,26 @@ def track_command(
 
     Ctrl-C stops cleanly, keeping the frames so far ("interrupted": true), exit code 130.
     """
-    if dets is not None and detector is not None:
-        raise ConfigError("give --dets or --detector, not both")
-    cfg = TrackerConfig.load(config)
-    detect = load_detector(detector) if detector is not None else None
-    src = open_source(
-        source,
+    options = TrackOptions(
+        config=TrackerConfig.load(config),
+        config_name=config,
+        embedder=embedder,
+        crop_size=crop_size,
+        detector=detector,
         dets=dets,
-        need_dets=detect is None,
         images=not no_images,
         width=width,
         height=height,
         fps=fps,
-    )
-    cfg = cfg.replace(frame_rate=src.fps)
-    emb, embedder_used = None, "none"
-    if cfg.appearance_metric != "none" and src.images:
-        options = {"det": src.det_path} if embedder == "precomputed" else {}
-        emb = get_embedder(embedder, crop_size=crop_size, **options)
-        embedder_used = embedder if emb is not None else "none"
-    name = name or src.name
-    summary = {
-        "source": str(source),
-        "detections": detector if detector is not None else str(src.det_path),
-        "images": src.images,
-        "config": config,
-        "embedder": embedder_used,
-        "tracker": cfg.to_dict(),
-    }
-    sinks = output_sinks(
-        out,
-        name,
-        fps=src.fps,
         min_track_length=min_track_length,
         video=not no_video,
-        summary=summary,
     )
     try:
-        stats = track_source(
-            src, CropTrack(cfg, embedder=emb), sinks, detector=detect, progress=progress
-        )
+        _, stats, src = track_to_folder(source, out, name, options, progress=progress)
     except KeyboardInterrupt:
         typer.echo(f"interrupted: kept the frames tracked so far in {out}/", err=True)
         raise typer.Exit(code=130) from None
-    if detect is None and stats.frames < src.n_frames:
+    if detector is None and stats.frames < src.n_frames:
         log.warning(
             "%s: detections go up to frame %d, the source ended at frame %d",
             src.det_path,
