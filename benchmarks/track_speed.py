@@ -94,14 +94,12 @@ def main() -> int:
     rows.append(("scale: 500 boxes/frame", scale_stream(500, 60, rng)))
     for name, stream in rows:
         boxes = np.mean([len(d) for d, _ in stream])
-        cells = []
-        base = None
-        for preset in presets:
-            ms = time_preset(preset, stream, args.repeats)
-            med, p95 = np.median(ms), np.percentile(ms, 95)
-            if preset == "bytetrack":
-                base = med
-            cells.append(f"{med:6.3f} / {p95:6.3f} ({med / base:4.1f}x)")
+        ms = {preset: time_preset(preset, stream, args.repeats) for preset in presets}
+        base = np.median(ms["bytetrack"])
+        cells = [
+            f"{np.median(t):6.3f} / {np.percentile(t, 95):6.3f} ({np.median(t) / base:4.1f}x)"
+            for t in ms.values()
+        ]
         print(f"{name:28s} {boxes:7.1f}" + "".join(f" {c:>22s}" for c in cells), flush=True)
     return 0
 

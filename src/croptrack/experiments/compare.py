@@ -7,7 +7,7 @@ from pathlib import Path
 
 from croptrack.config import PRESETS
 from croptrack.experiments.adapters import EXTERNAL, external_needs_features, installed
-from croptrack.experiments.report import Summary, bubble_plot, write_outputs
+from croptrack.experiments.report import Summary, write_outputs
 from croptrack.experiments.runner import find_sequences, run_trackers
 
 
@@ -41,7 +41,6 @@ def compare(
     run = run_trackers(seqs, names, embedder=embedder, cache=cache, out=out, jobs=jobs)
     title = title or f"Compare on {dataset.name}"
     rows = run.rows()
-    bubble_plot(rows, out / "bubble.png", title)
     notes = []
     if trackers is None and missing_trackers():
         notes.append("Not installed, so not run: " + ", ".join(missing_trackers()) + ".")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from croptrack.data.perturb import NOISE_LEVELS, perturb
 from croptrack.errors import InputError
-from croptrack.experiments.report import Summary, noise_plot, write_outputs
+from croptrack.experiments.report import Summary, write_outputs
 from croptrack.experiments.runner import run_trackers
 from croptrack.io.mot import read_gt, read_seqinfo, write_det
 
@@ -87,7 +87,6 @@ def noise(
         computed += run.features_computed
         feature_ms = max(feature_ms, run.feature_ms_per_frame)
     title = title or f"Noise levels on {gt_root.name}"
-    noise_plot(rows, out / "noise.png", title)
     summary = Summary(
         kind="noise",
         title=title,

@@ -6,8 +6,8 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import platform
-import shutil
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -154,7 +154,7 @@ def bubble_plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     for panel, ax in enumerate(axes):
         shown = [(i, r) for i, r in enumerate(rows) if panel == 0 or r["HOTA"] >= best - 5]
         for i, r in shown:
-            size = 0.003 * r["HOTA"] ** 2 * (40 if panel == 0 else 120)
+            size = 0.003 * r["HOTA"] ** 2 * (40 if panel == 0 else 70)
             label = f"{i + 1} {r['tracker']} (HOTA {r['HOTA']:.1f})" if panel == 0 else None
             ax.scatter(r["AssA"], r["IDP"], s=size, alpha=0.5, color=colours[i % 20], label=label)
             ax.annotate(str(i + 1), (r["AssA"], r["IDP"]), fontsize=8, ha="center", va="center")
@@ -244,8 +244,18 @@ def section(summary: Summary, image: str | None) -> str:
     return "\n".join(out)
 
 
+def draw_plot(summary: Summary, path: Path) -> None:
+    """The experiment's figure (bubble plot or noise panels) drawn from its summary."""
+    if summary.kind == "noise":
+        noise_plot(summary.rows, path, summary.title)
+    else:
+        bubble_plot(summary.rows, path, summary.title)
+
+
 def write_outputs(summary: Summary, folder: Path) -> None:
-    """The run folder's table.md, table.csv and summary.json."""
+    """The run folder's figure, table.md, table.csv and summary.json."""
+    if summary.plot:
+        draw_plot(summary, folder / summary.plot)
     cols = columns(summary)
     atomic_write_text(folder / "table.csv", csv_text(summary.rows, cols))
     atomic_write_text(folder / "table.md", section(summary, summary.plot))
@@ -268,13 +278,9 @@ def write_report(
     for folder in runs:
         summary = Summary.load(folder)
         image = None
-        if summary.plot and (folder / summary.plot).is_file():
+        if summary.plot:
             target = images / f"results-{folder.name}.png"
-            shutil.copyfile(folder / summary.plot, target)
-            image = (
-                Path("images", target.name).as_posix()
-                if out.parent == images.parent
-                else str(target)
-            )
+            draw_plot(summary, target)
+            image = os.path.relpath(target, out.parent)
         lines.append(section(summary, image))
     atomic_write_text(out, "\n".join(lines))
