@@ -94,3 +94,27 @@ def test_search_space_has_ranges_inside_validation_bounds():
         values = spec.get("range", spec.get("options"))
         for v in values:
             TrackerConfig().replace(**{key: v})  # every end of every range is a valid value
+
+
+def test_parse_overrides_reads_yaml_values_but_keeps_choice_words():
+    from croptrack.config import parse_overrides
+
+    got = parse_overrides(
+        ["second_gate=none", "nsa = off", "appearance_gate=0.3", "k1=12", "fuse_score_first=true"]
+    )
+    assert got == {
+        "second_gate": "none",
+        "nsa": "off",
+        "appearance_gate": 0.3,
+        "k1": 12,
+        "fuse_score_first": True,
+    }
+    assert parse_overrides(["alphas=[0.2, 0.8]"]) == {"alphas": [0.2, 0.8]}
+    for bad, message in [
+        ("k1", "expected KEY=VALUE"),
+        ("nope=1", "unknown tracker parameter 'nope'"),
+        ("k1=abc", "k1 must be a finite number"),
+        ("second_gate=maybe", "second_gate must be one of"),
+    ]:
+        with pytest.raises(ConfigError, match=message):
+            parse_overrides([bad])

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from croptrack import TrackerConfig
 from croptrack.cli import app
 from croptrack.data.synth import render_split
 from croptrack.eval import COMBINED, evaluate, evaluate_arrays
@@ -20,6 +21,7 @@ from croptrack.experiments.adapters import EXTERNAL
 from croptrack.experiments.report import TABLE_KEYS
 from croptrack.experiments.runner import feature_path, run_sequence, run_trackers
 from croptrack.io.mot import read_gt, read_results
+from croptrack.pipeline import track_sequence
 
 runner = CliRunner()
 
@@ -106,6 +108,26 @@ def test_jobs_run_on_dask_with_the_same_numbers(data: Path, tmp_path: Path) -> N
     serial = run_trackers(seqs, ["bytetrack"], out=tmp_path / "a", jobs=1, **kw)
     parallel = run_trackers(seqs, ["bytetrack"], out=tmp_path / "b", jobs=2, **kw)
     assert parallel.scores == serial.scores
+
+
+def test_set_overrides_every_preset_of_the_run(data: Path, tmp_path: Path) -> None:
+    out, cache = tmp_path / "run", tmp_path / "cache"
+    _invoke(
+        "compare", data, "-o", out, "--embedder", "hsv", "--cache", cache,
+        "--trackers", "croptrack,greedy", "--set", "appearance_metric=none",
+    )  # fmt: skip
+    # Motion only now: no features were needed, and each preset ran with the override.
+    assert json.loads((out / "summary.json").read_text())["features_computed"] == 0
+    seq = data / "cotton-00"
+    for name in ("croptrack", "greedy"):
+        config = TrackerConfig.preset(name).replace(appearance_metric="none")
+        expected = track_sequence(seq, config)
+        got = read_results(out / "results" / name / "cotton-00.txt")
+        np.testing.assert_allclose(got[:, :6], expected[:, :6], atol=0.01)
+    result = runner.invoke(
+        app, ["experiment", "ablation", str(data), "-o", str(out), "--set", "k1=-1"]
+    )
+    assert result.exit_code == 2 and "k1 must be in" in result.output
 
 
 def test_unknown_tracker_is_a_user_error(data: Path, tmp_path: Path) -> None:

@@ -256,3 +256,37 @@ def test_second_association_needs_the_motion_gate():
 
     assert len(run("mahalanobis")) == 0  # a new, unconfirmed track
     assert run("none")[:, 4].tolist() == [1]  # appearance alone re-identified it
+
+
+def test_reranking_metric_scores_pairs_with_the_k_reciprocal_distance():
+    """The `reranking` metric really re-ranks: its tracker-level cost is eq. 5's d* (minimum
+    over each track's prototypes), and it differs from the `cosine` metric's on the same state."""
+    from croptrack.prototypes import gallery
+    from croptrack.reranking import k_reciprocal_distance
+
+    scene = list(crossing_scene())
+    costs = {}
+    for metric in ("cosine", "reranking"):
+        config = TrackerConfig.preset("croptrack").replace(appearance_metric=metric)
+        tracker = CropTrack(config)
+        for dets, feats, _ in scene[:12]:
+            tracker.update(dets, feats)
+        dets, feats, _ = scene[12]  # both crossing objects hidden: ten detections
+        tracker.frame_id += 1  # a fresh frame for the Gram cache
+        unit = feats / np.linalg.norm(feats, axis=1, keepdims=True)
+        tracker._has_feature = np.ones(len(dets), bool)
+        tracks = np.arange(len(tracker.tracks))
+        pairs = np.ones((len(tracks), len(dets)), bool)
+        costs[metric] = tracker._appearance_cost(tracks, np.arange(len(dets)), unit, pairs)
+    t = tracker.tracks
+    owner, protos = gallery(t.n_features, len(config.alphas), config.distinct_prototypes)
+    # float32 like the tracker: near-ties at the k-th neighbour resolve by the same rounding
+    query = unit.astype(np.float32)
+    d_star = k_reciprocal_distance(query, t.banks[owner, protos], k1=20, k2=6, lambda_=0.3)
+    expected = np.full((len(t), len(dets)), np.inf)
+    np.minimum.at(expected, owner, d_star.T)
+    got = costs["reranking"]
+    finite = np.isfinite(got)
+    assert finite.sum() >= 10  # every static neighbour has an informative pair
+    np.testing.assert_allclose(got[finite], expected[finite], atol=1e-5)
+    assert np.abs(got[finite] - costs["cosine"][finite]).max() > 0.05

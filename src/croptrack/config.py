@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, get_args, get_type_hints
+from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -158,6 +159,24 @@ class TrackerConfig:
             f"unknown preset {str(preset_or_path)!r}; choose one of {', '.join(PRESETS)} "
             "or give a .yaml file"
         )
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """`KEY=VALUE` strings (a CLI's `--set`) as plain data, checked against TrackerConfig.
+
+    Values are read as YAML (`0.5`, `true`, `[0.2, 0.8]`) except for choice fields, whose words
+    (`none`, `off`) YAML would turn into null or false.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = (part.strip() for part in item.partition("="))
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+        if key not in _TYPES:
+            raise ConfigError(f"--set {item!r}: unknown tracker parameter {key!r}")
+        out[key] = text if get_origin(_TYPES[key]) is Literal else yaml.safe_load(text)
+    TrackerConfig().replace(**out)  # validate once, before any work
+    return out
 
 
 def preset_spec(name: str) -> dict[str, dict[str, Any]]:

@@ -13,6 +13,7 @@ import typer
 from croptrack.appearance import DEFAULT_EMBEDDER
 from croptrack.appearance.base import cache_dir
 from croptrack.cli._common import user_errors
+from croptrack.config import parse_overrides
 from croptrack.experiments import ablation, association, compare, noise, write_report
 from croptrack.experiments.report import PAPER_DELTAS, Summary, columns, markdown_table
 
@@ -29,6 +30,15 @@ Title = Annotated[str | None, typer.Option(help="Section title in the report.")]
 Paper = Annotated[
     str | None,
     typer.Option(help=f"Paper deltas to compare with: {', '.join(PAPER_DELTAS)}."),
+]
+
+Sets = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        help="KEY=VALUE tracker parameter for every CropTrack preset of the run (repeatable), "
+        "e.g. --set second_gate=none for the paper's ungated second association.",
+    ),
 ]
 
 
@@ -62,6 +72,7 @@ def compare_command(
             "external tracker, e.g. roboflow:bytetrack, boxmot:strongsort)."
         ),
     ] = None,
+    sets: Sets = None,
 ) -> None:
     """Every preset plus external trackers: the paper's table and bubble plot."""
     names = [t.strip() for t in trackers.split(",") if t.strip()] if trackers else None
@@ -76,6 +87,7 @@ def compare_command(
             title=title,
             paper=paper,
             command=_command(),
+            overrides=parse_overrides(sets or []),
         )
     )
 
@@ -90,6 +102,7 @@ def ablation_command(
     jobs: Jobs = 1,
     title: Title = None,
     paper: Paper = None,
+    sets: Sets = None,
 ) -> None:
     """The ablation ladder bytetrack -> reid -> reranking -> greedy -> croptrack."""
     _show(
@@ -102,6 +115,7 @@ def ablation_command(
             title=title,
             paper=paper,
             command=_command(),
+            overrides=parse_overrides(sets or []),
         )
     )
 
@@ -115,6 +129,7 @@ def association_command(
     cache: Cache = None,
     jobs: Jobs = 1,
     title: Title = None,
+    sets: Sets = None,
 ) -> None:
     """CropTrack's greedy one-to-many first association vs Hungarian."""
     _show(
@@ -126,6 +141,7 @@ def association_command(
             jobs=jobs,
             title=title,
             command=_command(),
+            overrides=parse_overrides(sets or []),
         )
     )
 
@@ -141,6 +157,7 @@ def noise_command(
     title: Title = None,
     levels: Annotated[str, typer.Option(help="Noise levels to run, e.g. ABCD.")] = "ABCD",
     seed: Annotated[int, typer.Option(help="Seed of the noise (sequence i: seed + i).")] = 0,
+    sets: Sets = None,
 ) -> None:
     """CropTrack vs ByteTrack at noise levels A-D: table and 6-panel figure."""
     _show(
@@ -154,6 +171,7 @@ def noise_command(
             seed=seed,
             title=title,
             command=_command(),
+            overrides=parse_overrides(sets or []),
         )
     )
 

@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from croptrack.experiments.report import Summary, write_outputs
 from croptrack.experiments.runner import find_sequences, run_trackers
@@ -24,9 +26,16 @@ def _run(
     title: str | None,
     paper: str | None,
     command: str,
+    overrides: Mapping[str, Any] | None,
 ) -> Summary:
     run = run_trackers(
-        find_sequences(dataset), trackers, embedder=embedder, cache=cache, out=out, jobs=jobs
+        find_sequences(dataset),
+        trackers,
+        embedder=embedder,
+        cache=cache,
+        out=out,
+        jobs=jobs,
+        overrides=overrides,
     )
     summary = Summary(
         kind=kind,
@@ -54,6 +63,7 @@ def ablation(
     title: str | None = None,
     paper: str | None = None,
     command: str = "",
+    overrides: Mapping[str, Any] | None = None,
 ) -> Summary:
     """The ablation ladder on `dataset`; writes `out/{table.md,table.csv,summary.json}`."""
     return _run(
@@ -67,6 +77,7 @@ def ablation(
         title=title,
         paper=paper,
         command=command,
+        overrides=overrides,
     )
 
 
@@ -79,6 +90,7 @@ def association(
     jobs: int = 1,
     title: str | None = None,
     command: str = "",
+    overrides: Mapping[str, Any] | None = None,
 ) -> Summary:
     """CropTrack with its greedy one-to-many first association vs Hungarian."""
     return _run(
@@ -92,4 +104,5 @@ def association(
         title=title,
         paper=None,
         command=command,
+        overrides=overrides,
     )

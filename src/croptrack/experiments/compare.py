@@ -3,7 +3,9 @@ the paper's comparison table and bubble plot (AssA vs IDP, size ~ HOTA)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from croptrack.config import PRESETS
 from croptrack.experiments.adapters import EXTERNAL, external_needs_features, installed
@@ -34,11 +36,14 @@ def compare(
     title: str | None = None,
     paper: str | None = None,
     command: str = "",
+    overrides: Mapping[str, Any] | None = None,
 ) -> Summary:
     """Run the trackers on `dataset`, write `out/{table.md,table.csv,bubble.png,summary.json}`."""
     seqs = find_sequences(dataset)
     names = trackers or default_trackers(embedder)
-    run = run_trackers(seqs, names, embedder=embedder, cache=cache, out=out, jobs=jobs)
+    run = run_trackers(
+        seqs, names, embedder=embedder, cache=cache, out=out, jobs=jobs, overrides=overrides
+    )
     title = title or f"Compare on {dataset.name}"
     rows = run.rows()
     notes = []

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from croptrack.data.perturb import NOISE_LEVELS, perturb
 from croptrack.errors import InputError
@@ -64,6 +66,7 @@ def noise(
     title: str | None = None,
     paper: bool = True,
     command: str = "",
+    overrides: Mapping[str, Any] | None = None,
 ) -> Summary:
     """CropTrack vs ByteTrack at each noise level; `out/{table.*,noise.png,summary.json}`."""
     seqs = gt_sequences(gt_root)
@@ -82,6 +85,7 @@ def noise(
             out=level_dir,
             jobs=jobs,
             desc=f"level {level}",
+            overrides=overrides,
         )
         rows += [{"level": level, **r} for r in run.rows()]
         computed += run.features_computed

@@ -12,10 +12,10 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -125,11 +125,18 @@ class _CropTrackRunner:
         return mot_rows(frame, self.tracker.update(dets, features=features))
 
 
-def make_tracker(name: str, ctx: SequenceContext) -> FrameTracker:
-    """A fresh tracker called `name`: a CropTrack preset, or `package:tracker` (adapters)."""
+def preset_config(name: str, overrides: Mapping[str, Any] | None = None) -> TrackerConfig:
+    """Preset `name` with the experiment's `--set` overrides (the same for every preset)."""
+    return TrackerConfig.preset(name).replace(**dict(overrides or {}))
+
+
+def make_tracker(
+    name: str, ctx: SequenceContext, overrides: Mapping[str, Any] | None = None
+) -> FrameTracker:
+    """A fresh tracker called `name`: a CropTrack preset (with `overrides`), or
+    `package:tracker` (adapters)."""
     if name in PRESETS:
-        config = TrackerConfig.preset(name).replace(frame_rate=ctx.frame_rate)
-        return _CropTrackRunner(config)
+        return _CropTrackRunner(preset_config(name, overrides).replace(frame_rate=ctx.frame_rate))
     from croptrack.experiments.adapters import make_external
 
     return make_external(name, ctx)
@@ -146,10 +153,10 @@ def check_trackers(names: Iterable[str]) -> list[str]:
     return names
 
 
-def uses_features(name: str) -> bool:
+def uses_features(name: str, overrides: Mapping[str, Any] | None = None) -> bool:
     """Whether tracker `name` reads appearance features (so its rows need them computed)."""
     if name in PRESETS:
-        return TrackerConfig.preset(name).appearance_metric != "none"
+        return preset_config(name, overrides).appearance_metric != "none"
     from croptrack.experiments.adapters import external_uses_features
 
     return external_uses_features(name)
@@ -178,7 +185,12 @@ def _context(name: str, info: SeqInfo | None, det: np.ndarray, features: bool) -
 
 
 def run_sequence(
-    seq_dir: Path, trackers: Sequence[str], embedder: str, cache: Path, results: Path
+    seq_dir: Path,
+    trackers: Sequence[str],
+    embedder: str,
+    cache: Path,
+    results: Path,
+    overrides: Mapping[str, Any] | None = None,
 ) -> SequenceRun:
     """Run every tracker on one sequence with the same detections and cached features;
     write `results/<tracker>/<seq>.txt` and return the timings."""
@@ -186,7 +198,7 @@ def run_sequence(
     if seq.det is None:
         raise InputError(seq_dir / "det" / "det.txt", "detections not found")
     started = time.perf_counter()
-    need = embedder != "none" and any(uses_features(t) for t in trackers)
+    need = embedder != "none" and any(uses_features(t, overrides) for t in trackers)
     features, computed = cached_features(seq_dir, embedder, cache) if need else (None, False)
     feature_seconds = time.perf_counter() - started
     n_frames = seq.info.seq_length if seq.info is not None else None
@@ -194,8 +206,8 @@ def run_sequence(
     ctx = _context(seq_dir.name, seq.info, seq.det, features is not None)
     seconds: dict[str, float] = {}
     for name in trackers:
-        tracker = make_tracker(name, ctx)
-        feats = features if uses_features(name) else None
+        tracker = make_tracker(name, ctx, overrides)
+        feats = features if uses_features(name, overrides) else None
         rows: list[np.ndarray] = []
         t0 = time.perf_counter()
         for f, dets, idx in per_frame:
@@ -245,7 +257,7 @@ class ExperimentRun:
         return json.dumps(self.__dict__, indent=1)
 
 
-def _run_one(args: tuple[Path, list[str], str, Path, Path]) -> SequenceRun:
+def _run_one(args: tuple[Path, list[str], str, Path, Path, dict[str, Any]]) -> SequenceRun:
     return run_sequence(*args)
 
 
@@ -258,11 +270,18 @@ def run_trackers(
     out: Path,
     jobs: int = 1,
     desc: str = "sequences",
+    overrides: Mapping[str, Any] | None = None,
 ) -> ExperimentRun:
-    """Every tracker on every sequence, scored by TrackEval (`evaluate`) on the written files."""
+    """Every tracker on every sequence, scored by TrackEval (`evaluate`) on the written files.
+
+    `overrides` (tracker parameters) apply to every CropTrack preset; they are validated here,
+    before any work starts.
+    """
     trackers = check_trackers(trackers)
+    overrides = dict(overrides or {})
+    preset_config("croptrack", overrides)
     results = out / "results"
-    items = [(s, list(trackers), embedder, cache, results) for s in seqs]
+    items = [(s, list(trackers), embedder, cache, results, overrides) for s in seqs]
     runs = parallel_map(_run_one, items, jobs, desc)
     frames = sum(r.frames for r in runs) or 1
     gt_root = seqs[0].parent
