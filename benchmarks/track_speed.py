@@ -5,6 +5,11 @@ gives each detection a random unit feature (1024-d, as the paper's PHA model), a
 update() alone. Prints median and p95 ms/frame per preset and sequence, the ratio to the
 `bytetrack` preset measured in the same process, and a scale row with 500 boxes per frame.
 
+Random features are far apart (cosine distance ~1), so no pair passes the appearance gate and
+CropTrack skips re-ranking. The `look-alike` row gives vid09_01 features that all share one look
+(cosine distance ~0.4, as self-similar crops): every candidate pair is informative and
+re-ranking runs on every frame, the tracker's slowest regime.
+
     .venv/bin/python benchmarks/track_speed.py [--presets croptrack,bytetrack] [--repeats 3]
 
 Targets (issue 2): croptrack median <= 1.0 ms/frame on TexCot22 vid09_01, <= 3x bytetrack.
@@ -39,6 +44,17 @@ def load_stream(det_path: Path, rng: np.random.Generator) -> list[tuple[np.ndarr
         dets = np.column_stack([tlwh_to_xyxy(det[rows, 2:6]), det[rows, 6]])
         stream.append((dets, feats[rows]))
     return stream
+
+
+def look_alike(stream: list, rng: np.random.Generator) -> list:
+    """The same boxes with features sharing one look: cosine distance ~0.4 between any two."""
+    look = rng.normal(size=FEATURE_DIM).astype(np.float32)
+    look /= np.linalg.norm(look)
+    out = []
+    for dets, feats in stream:
+        f = 1.2 * look + feats
+        out.append((dets, f / np.linalg.norm(f, axis=1, keepdims=True)))
+    return out
 
 
 def scale_stream(n_boxes: int, n_frames: int, rng: np.random.Generator) -> list:
@@ -91,6 +107,7 @@ def main() -> int:
     print(header)
     print(" " * 37 + "".join(f" {'median / p95 (x bt)':>22s}" for _ in presets))
     rows = [(f"{s.parents[2].name}/{s.parents[1].name}", load_stream(s, rng)) for s in seqs]
+    rows += [(f"{name} look-alike", look_alike(st, rng)) for name, st in rows if "vid09_01" in name]
     rows.append(("scale: 500 boxes/frame", scale_stream(500, 60, rng)))
     for name, stream in rows:
         boxes = np.mean([len(d) for d, _ in stream])

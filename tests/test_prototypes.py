@@ -1,12 +1,14 @@
 """EMA prototype bank (paper eq. 7)."""
 
 import numpy as np
+import pytest
 
 from croptrack.prototypes import (
     gallery,
     min_over_prototypes,
     new_banks,
     prototype_slots,
+    unit_features,
     update_banks,
 )
 
@@ -42,3 +44,15 @@ def test_min_over_prototypes():
     np.testing.assert_allclose(out[0], [0.2, 0.1])
     assert np.isnan(out[1]).all()
     np.testing.assert_allclose(out[2], [0.4, 0.7])
+
+
+def test_unit_features_rows_zero_rows_and_huge_values():
+    feats = np.array([[3.0, 4.0], [0.0, 0.0], [1e30, 1e30]], dtype=np.float32)
+    unit, has = unit_features(feats)
+    assert unit.dtype == np.float32
+    np.testing.assert_allclose(unit, [[0.6, 0.8], [0.0, 0.0], [0.5**0.5, 0.5**0.5]], rtol=1e-6)
+    assert has.tolist() == [True, False, True]
+    for bad in (np.nan, np.inf):
+        feats[1, 0] = bad
+        with pytest.raises(ValueError, match="NaN or inf"):
+            unit_features(feats)

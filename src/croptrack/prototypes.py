@@ -19,6 +19,22 @@ def l2_normalise(x: np.ndarray) -> np.ndarray:
     return np.divide(x, norm, out=np.zeros_like(x), where=norm > 1e-12)
 
 
+def unit_features(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, D) float32 features as unit rows, and which rows carry a feature (not all zero).
+
+    One pass computes the norms, which also tell whether any entry is NaN or inf (then the sum
+    of squares is not finite; a finite entry too large to square is checked in float64).
+    """
+    norm = np.sqrt(np.einsum("nd,nd->n", features, features))
+    if not np.isfinite(norm).all():
+        if not np.isfinite(features).all():
+            raise ValueError("features contain NaN or inf")
+        norm = np.sqrt(np.einsum("nd,nd->n", features, features, dtype=np.float64))
+    has = norm > 1e-12
+    unit = np.divide(features, norm[:, None], out=np.zeros_like(features), where=has[:, None])
+    return unit.astype(np.float32, copy=False), has
+
+
 def new_banks(features: np.ndarray, n_prototypes: int) -> np.ndarray:
     """Banks for new tracks: every prototype starts as the first (N, D) feature."""
     return np.repeat(features[:, None, :], n_prototypes, axis=1)

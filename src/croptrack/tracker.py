@@ -24,10 +24,10 @@ from croptrack.association import (
 from croptrack.config import TrackerConfig
 from croptrack.prototypes import (
     gallery,
-    l2_normalise,
     min_over_prototypes,
     new_banks,
     prototype_slots,
+    unit_features,
     update_banks,
 )
 from croptrack.reranking import original_distance, rerank, within_gate
@@ -77,7 +77,7 @@ class CropTrack:
         self.frame_id = 0
         self._next_id = 1
         self._said_motion_only = False
-        self._frame_gram: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._frame_gram: _FrameGram | None = None
 
     # ------------------------------------------------------------------ Algorithm 1
     def update(
@@ -251,19 +251,18 @@ class CropTrack:
         if not known.all():  # all-zero rows (e.g. boxes outside the frame) carry no appearance
             out[:, known] = self._appearance_cost(tracks, det_idx[known], feats, pairs[:, known])
             return out
-        dist, owner = self._joint_distance(tracks, det_idx, feats)
+        gram = self._gram(tracks, det_idx, feats)
+        owner = gram.owner
         if len(owner) == 0:
             return out
-        nq = len(det_idx)
         slots = prototype_slots(owner, len(tracks), len(self._alphas))
-        cosine = min_over_prototypes(2.0 * dist[:nq, nq:], slots)
+        cosine = min_over_prototypes(2.0 * gram.cross(), slots)
         informative = cosine <= cfg.appearance_gate
-        if cfg.appearance_metric == "reranking":
-            wanted = (pairs & informative).T
-            rer = rerank(dist, nq, cfg.k1, cfg.k2, cfg.lambda_r, pairs=wanted[:, owner])
+        app = cosine
+        wanted = (pairs & informative).T
+        if cfg.appearance_metric == "reranking" and wanted.any():
+            rer = rerank(gram.joint(), len(det_idx), cfg.k1, cfg.k2, cfg.lambda_r, wanted[:, owner])
             app = min_over_prototypes(rer, slots)
-        else:
-            app = cosine
         return np.where(pairs & informative, app, np.nan)
 
     def _near(
@@ -273,17 +272,14 @@ class CropTrack:
         centres = (dets[det_idx, :2] + dets[det_idx, 2:4]) / 2.0
         return within_gate(self.tracks.mean[tracks, :2], centres, delta)
 
-    def _joint_distance(
-        self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Original distances over [detections; prototypes of `tracks`] and each entry's owner.
+    def _gram(self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray) -> _GramView:
+        """Distances among this frame's detections and the prototypes of `tracks`.
 
-        The frame's first call computes the Gram matrix; later steps of the same frame work on
-        subsets of its detections and tracks and slice it instead of recomputing.
+        The frame's first call fixes the sets; later steps of the same frame work on subsets of
+        its detections and tracks and slice the same matrices instead of recomputing them.
         """
         t = self.tracks
-        cache = self._frame_gram
-        if cache is None or cache[0] != self.frame_id:
+        if self._frame_gram is None or self._frame_gram.frame != self.frame_id:
             owner, protos = gallery(
                 t.n_features[tracks], len(self._alphas), self.config.distinct_prototypes
             )
@@ -292,16 +288,9 @@ class CropTrack:
             np.take(feats, det_idx, axis=0, out=joint[: len(det_idx)])
             flat = t.banks.reshape(-1, dim)  # a view: prototype slot r of track i is row i*P + r
             np.take(flat, tracks[owner] * p + protos, axis=0, out=joint[len(det_idx) :])
-            dist = original_distance(joint, joint)
-            self._frame_gram = (self.frame_id, det_idx, tracks[owner], dist)
-            return dist, owner
-        _, all_dets, all_rows, all_dist = cache
-        qpos = np.searchsorted(all_dets, det_idx)
-        position = np.full(len(t), -1)
-        position[tracks] = np.arange(len(tracks))
-        epos = np.flatnonzero(position[all_rows] >= 0)
-        keep = np.concatenate([qpos, len(all_dets) + epos])
-        return all_dist[np.ix_(keep, keep)], position[all_rows[epos]]
+            reranked = self._frame_gram is not None and self._frame_gram.has_joint
+            self._frame_gram = _FrameGram(self.frame_id, det_idx, tracks[owner], joint, reranked)
+        return self._frame_gram.view(tracks, det_idx, len(t))
 
     # ------------------------------------------------------------------ track management
     def _predict(self) -> None:
@@ -441,13 +430,73 @@ class CropTrack:
                 f"features must be (N, D) with one row per detection (N = {len(dets)}); "
                 f"got {feats.shape}"
             )
-        if not np.isfinite(feats).all():
-            raise ValueError("features contain NaN or inf")
         if len(feats):
             self.tracks.with_feature_dim(feats.shape[1])
-        feats = l2_normalise(feats)
-        self._has_feature = np.any(feats != 0, axis=1)
+        feats, self._has_feature = unit_features(feats)
         return dets, feats
+
+
+class _FrameGram:
+    """One frame's features [detections; gallery prototypes] and their original distances.
+
+    The appearance gate needs the detection-to-prototype block; re-ranking needs the full joint
+    matrix (one symmetric product, ~2.5x the block's cost at 24 detections and 30 tracks). With
+    `expect_joint` (re-ranking ran on the previous frame) the joint matrix is computed at once,
+    otherwise the block first and the joint matrix only if re-ranking turns out to be needed.
+    """
+
+    def __init__(
+        self, frame: int, dets: np.ndarray, rows: np.ndarray, joint: np.ndarray, expect_joint: bool
+    ):
+        self.frame, self.dets, self.rows, self.features = frame, dets, rows, joint
+        self.expect_joint = expect_joint
+        self._cross: np.ndarray | None = None
+        self._joint: np.ndarray | None = None
+
+    def cross(self) -> np.ndarray:
+        nq = len(self.dets)
+        if self._joint is not None or self.expect_joint:
+            return self.joint()[:nq, nq:]
+        if self._cross is None:
+            self._cross = original_distance(self.features[:nq], self.features[nq:])
+        return self._cross
+
+    @property
+    def has_joint(self) -> bool:
+        return self._joint is not None
+
+    def joint(self) -> np.ndarray:
+        if self._joint is None:
+            self._joint = original_distance(self.features, self.features)
+        return self._joint
+
+    def view(self, tracks: np.ndarray, det_idx: np.ndarray, n_tracks: int) -> _GramView:
+        """The rows and columns of `det_idx` and of the prototypes of `tracks`."""
+        qpos = np.searchsorted(self.dets, det_idx)
+        position = np.full(n_tracks, -1)
+        position[tracks] = np.arange(len(tracks))
+        epos = np.flatnonzero(position[self.rows] >= 0)
+        return _GramView(self, qpos, epos, position[self.rows[epos]])
+
+
+class _GramView:
+    """A subset of a frame's distances: detections `qpos`, gallery entries `epos` (of `owner`)."""
+
+    def __init__(self, gram: _FrameGram, qpos: np.ndarray, epos: np.ndarray, owner: np.ndarray):
+        self.gram, self.qpos, self.epos, self.owner = gram, qpos, epos, owner
+        self.whole = len(qpos) == len(gram.dets) and len(epos) == len(gram.rows)
+
+    def cross(self) -> np.ndarray:
+        """(Nq, G) detection-to-prototype original distances."""
+        cross = self.gram.cross()
+        return cross if self.whole else cross[np.ix_(self.qpos, self.epos)]
+
+    def joint(self) -> np.ndarray:
+        """(Nq + G, Nq + G) original distances over [detections; prototypes]."""
+        if self.whole:
+            return self.gram.joint()
+        keep = np.concatenate([self.qpos, len(self.gram.dets) + self.epos])
+        return self.gram.joint()[np.ix_(keep, keep)]
 
 
 def _no_matches() -> Matches:
