@@ -6,6 +6,7 @@ import pytest
 from croptrack.prototypes import (
     gallery,
     min_over_prototypes,
+    nearest_prototype,
     new_banks,
     prototype_slots,
     unit_features,
@@ -56,3 +57,13 @@ def test_unit_features_rows_zero_rows_and_huge_values():
         feats[1, 0] = bad
         with pytest.raises(ValueError, match="NaN or inf"):
             unit_features(feats)
+
+
+def test_nearest_prototype_is_the_pairwise_minimum_cosine_distance():
+    banks = np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.0, 0.0], [0.0, 0.0]]], dtype=np.float32)
+    counts = np.array([4, 0])
+    feats = np.array([[0.6, 0.8], [-1.0, 0.0], [0.6, 0.8]], dtype=np.float32)
+    got = nearest_prototype(banks, counts, np.array([0, 0, 1]), feats)
+    # 1 - max(0.6, 0.8); 1 - max(-1, 0); a bank never filled has no appearance
+    np.testing.assert_allclose(got[:2], [0.2, 1.0], atol=1e-6)
+    assert np.isnan(got[2])

@@ -80,6 +80,20 @@ def prototype_slots(owner: np.ndarray, n_tracks: int, n_prototypes: int) -> np.n
     return slots
 
 
+def nearest_prototype(
+    banks: np.ndarray, counts: np.ndarray, tracks: np.ndarray, features: np.ndarray
+) -> np.ndarray:
+    """Cosine distance of each (K, D) unit feature to the nearest prototype of its track.
+
+    Pairwise, for the K candidate pairs of an association step only (a few per detection): far
+    cheaper than the full detection-to-gallery product. A bank not yet filled (count 0) gives
+    nan; one seen once holds P copies of its feature, whose minimum is that feature's distance.
+    """
+    dots = np.matmul(banks[tracks], features[:, :, None])[..., 0]  # (K, P)
+    dist = np.clip(1.0 - dots.max(axis=1, initial=-np.inf), 0.0, 2.0)
+    return np.where(counts[tracks] > 0, dist, np.nan)
+
+
 def min_over_prototypes(distance: np.ndarray, slots: np.ndarray) -> np.ndarray:
     """(Nq, G) query-to-entry distances to (n_tracks, Nq) track-to-query: min over prototypes.
 

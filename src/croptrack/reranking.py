@@ -24,6 +24,8 @@ Degenerate inputs (all finite):
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.sparse import csr_array
 from scipy.spatial.distance import cdist
@@ -33,6 +35,12 @@ def original_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Squared Euclidean distance of unit vectors divided by 4: (1 - cos) / 2, in [0, 1]."""
     d = 0.5 - 0.5 * (a @ b.T)
     return np.clip(d, 0.0, 1.0, out=d)
+
+
+@functools.cache
+def _tolerance(dtype: np.dtype) -> float:
+    """Distances closer than this are ties (ten rounding steps of the dtype)."""
+    return 10 * float(np.finfo(dtype).resolution)
 
 
 def _neighbour_sets(dist: np.ndarray, ks: tuple[int, ...]) -> list[np.ndarray]:
@@ -45,10 +53,10 @@ def _neighbour_sets(dist: np.ndarray, ks: tuple[int, ...]) -> list[np.ndarray]:
     k_max = min(max(ks), n - 1)
     nearest = np.partition(dist, k_max, axis=1)[:, : k_max + 1]
     nearest.sort(axis=1)
-    tol = 10 * np.finfo(dist.dtype).resolution
+    tol = _tolerance(dist.dtype)
     sets = [dist <= nearest[:, min(k, n - 1), None] + tol for k in ks]
     for s in sets:  # a sample is its own nearest neighbour even when not of unit length
-        np.fill_diagonal(s, True)
+        s.ravel()[:: n + 1] = True
     return sets
 
 

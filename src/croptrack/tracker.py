@@ -25,6 +25,7 @@ from croptrack.config import TrackerConfig
 from croptrack.prototypes import (
     gallery,
     min_over_prototypes,
+    nearest_prototype,
     new_banks,
     prototype_slots,
     unit_features,
@@ -251,19 +252,25 @@ class CropTrack:
         if not known.all():  # all-zero rows (e.g. boxes outside the frame) carry no appearance
             out[:, known] = self._appearance_cost(tracks, det_idx[known], feats, pairs[:, known])
             return out
-        gram = self._gram(tracks, det_idx, feats)
-        owner = gram.owner
-        if len(owner) == 0:
-            return out
-        slots = prototype_slots(owner, len(tracks), len(self._alphas))
-        cosine = min_over_prototypes(2.0 * gram.cross(), slots)
+        t = self.tracks
+        ti, di = np.nonzero(pairs)
+        cosine = nearest_prototype(t.banks, t.n_features, tracks[ti], feats[det_idx[di]])
         informative = cosine <= cfg.appearance_gate
-        app = cosine
-        wanted = (pairs & informative).T
-        if cfg.appearance_metric == "reranking" and wanted.any():
-            rer = rerank(gram.joint(), len(det_idx), cfg.k1, cfg.k2, cfg.lambda_r, wanted[:, owner])
-            app = min_over_prototypes(rer, slots)
-        return np.where(pairs & informative, app, np.nan)
+        ti, di, cosine = ti[informative], di[informative], cosine[informative]
+        if len(ti) == 0:
+            return out
+        if cfg.appearance_metric == "reranking":
+            gram = self._gram(tracks, det_idx, feats)
+            wanted = np.zeros((len(det_idx), len(tracks)), bool)
+            wanted[di, ti] = True
+            rer = rerank(
+                gram.joint(), len(det_idx), cfg.k1, cfg.k2, cfg.lambda_r, wanted[:, gram.owner]
+            )
+            slots = prototype_slots(gram.owner, len(tracks), len(self._alphas))
+            out[ti, di] = min_over_prototypes(rer, slots)[ti, di]
+        else:
+            out[ti, di] = cosine
+        return out
 
     def _near(
         self, tracks: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, delta: float
@@ -288,8 +295,7 @@ class CropTrack:
             np.take(feats, det_idx, axis=0, out=joint[: len(det_idx)])
             flat = t.banks.reshape(-1, dim)  # a view: prototype slot r of track i is row i*P + r
             np.take(flat, tracks[owner] * p + protos, axis=0, out=joint[len(det_idx) :])
-            reranked = self._frame_gram is not None and self._frame_gram.has_joint
-            self._frame_gram = _FrameGram(self.frame_id, det_idx, tracks[owner], joint, reranked)
+            self._frame_gram = _FrameGram(self.frame_id, det_idx, tracks[owner], joint)
         return self._frame_gram.view(tracks, det_idx, len(t))
 
     # ------------------------------------------------------------------ track management
@@ -437,33 +443,12 @@ class CropTrack:
 
 
 class _FrameGram:
-    """One frame's features [detections; gallery prototypes] and their original distances.
+    """One frame's features [detections; gallery prototypes] and, once re-ranking needs them,
+    their joint original distances (one symmetric product, the costliest step of appearance)."""
 
-    The appearance gate needs the detection-to-prototype block; re-ranking needs the full joint
-    matrix (one symmetric product, ~2.5x the block's cost at 24 detections and 30 tracks). With
-    `expect_joint` (re-ranking ran on the previous frame) the joint matrix is computed at once,
-    otherwise the block first and the joint matrix only if re-ranking turns out to be needed.
-    """
-
-    def __init__(
-        self, frame: int, dets: np.ndarray, rows: np.ndarray, joint: np.ndarray, expect_joint: bool
-    ):
-        self.frame, self.dets, self.rows, self.features = frame, dets, rows, joint
-        self.expect_joint = expect_joint
-        self._cross: np.ndarray | None = None
+    def __init__(self, frame: int, dets: np.ndarray, rows: np.ndarray, features: np.ndarray):
+        self.frame, self.dets, self.rows, self.features = frame, dets, rows, features
         self._joint: np.ndarray | None = None
-
-    def cross(self) -> np.ndarray:
-        nq = len(self.dets)
-        if self._joint is not None or self.expect_joint:
-            return self.joint()[:nq, nq:]
-        if self._cross is None:
-            self._cross = original_distance(self.features[:nq], self.features[nq:])
-        return self._cross
-
-    @property
-    def has_joint(self) -> bool:
-        return self._joint is not None
 
     def joint(self) -> np.ndarray:
         if self._joint is None:
@@ -484,16 +469,10 @@ class _GramView:
 
     def __init__(self, gram: _FrameGram, qpos: np.ndarray, epos: np.ndarray, owner: np.ndarray):
         self.gram, self.qpos, self.epos, self.owner = gram, qpos, epos, owner
-        self.whole = len(qpos) == len(gram.dets) and len(epos) == len(gram.rows)
-
-    def cross(self) -> np.ndarray:
-        """(Nq, G) detection-to-prototype original distances."""
-        cross = self.gram.cross()
-        return cross if self.whole else cross[np.ix_(self.qpos, self.epos)]
 
     def joint(self) -> np.ndarray:
         """(Nq + G, Nq + G) original distances over [detections; prototypes]."""
-        if self.whole:
+        if len(self.qpos) == len(self.gram.dets) and len(self.epos) == len(self.gram.rows):
             return self.gram.joint()
         keep = np.concatenate([self.qpos, len(self.gram.dets) + self.epos])
         return self.gram.joint()[np.ix_(keep, keep)]
