@@ -6,7 +6,7 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -51,6 +51,20 @@ def _cache(cache: Path | None) -> Path:
     return cache if cache is not None else cache_dir() / "features"
 
 
+def _shared(
+    embedder: str, cache: Path | None, jobs: int, title: str | None, sets: list[str] | None
+) -> dict[str, Any]:
+    """The keyword arguments every experiment takes, from the options every command has."""
+    return {
+        "embedder": embedder,
+        "cache": _cache(cache),
+        "jobs": jobs,
+        "title": title,
+        "command": _command(),
+        "overrides": parse_overrides(sets or []),
+    }
+
+
 def _show(summary: Summary) -> None:
     typer.echo(markdown_table(summary.rows, columns(summary)))
 
@@ -81,13 +95,8 @@ def compare_command(
             dataset,
             out,
             trackers=names,
-            embedder=embedder,
-            cache=_cache(cache),
-            jobs=jobs,
-            title=title,
             paper=paper,
-            command=_command(),
-            overrides=parse_overrides(sets or []),
+            **_shared(embedder, cache, jobs, title, sets),
         )
     )
 
@@ -109,13 +118,8 @@ def ablation_command(
         ablation(
             dataset,
             out,
-            embedder=embedder,
-            cache=_cache(cache),
-            jobs=jobs,
-            title=title,
             paper=paper,
-            command=_command(),
-            overrides=parse_overrides(sets or []),
+            **_shared(embedder, cache, jobs, title, sets),
         )
     )
 
@@ -136,12 +140,7 @@ def association_command(
         association(
             dataset,
             out,
-            embedder=embedder,
-            cache=_cache(cache),
-            jobs=jobs,
-            title=title,
-            command=_command(),
-            overrides=parse_overrides(sets or []),
+            **_shared(embedder, cache, jobs, title, sets),
         )
     )
 
@@ -164,14 +163,9 @@ def noise_command(
         noise(
             gt,
             out,
-            embedder=embedder,
-            cache=_cache(cache),
-            jobs=jobs,
             levels=levels,
             seed=seed,
-            title=title,
-            command=_command(),
-            overrides=parse_overrides(sets or []),
+            **_shared(embedder, cache, jobs, title, sets),
         )
     )
 
