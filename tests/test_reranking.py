@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from croptrack import reranking
 from croptrack.reranking import k_reciprocal_distance, original_distance, spatial_gate
 
 
@@ -152,3 +153,14 @@ def test_spatial_gate():
     # |(0,0)-(0,599)| = 599 < 600 kept; |(0,0)-(0,601)| = 601 gated; second query is > 1000 away.
     assert out[0, 0] == 0.1 and np.isinf(out[0, 1])
     assert np.isinf(out[1]).all()
+
+
+def test_sparse_path_equals_dense_path(monkeypatch):
+    """Beyond DENSE_UP_TO samples the set matrices are sparse; both paths give the same d*."""
+    rng = np.random.default_rng(7)
+    q, g = _unit(rng, 20, 16), _unit(rng, 60, 16)
+    dense = k_reciprocal_distance(q, g)
+    monkeypatch.setattr(reranking, "DENSE_UP_TO", 0)
+    sparse = k_reciprocal_distance(q, g)
+    np.testing.assert_allclose(sparse, dense, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(sparse, zhong_loops(q, g, 20, 6, 0.3), atol=1e-6, rtol=0)

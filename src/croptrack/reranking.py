@@ -37,6 +37,9 @@ def original_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.clip(d, 0.0, 1.0, out=d)
 
 
+DENSE_UP_TO = 1024  # samples; beyond, the 0/1 set matrices are sparse (a few % non-zero)
+
+
 @functools.cache
 def _tolerance(dtype: np.dtype) -> float:
     """Distances closer than this are ties (ten rounding steps of the dtype)."""
@@ -112,7 +115,7 @@ def rerank(
     # (exact in floating point), dense for the few hundred samples of a frame, sparse beyond.
     recip = nn_k1 & nn_k1.T
     half = nn_half & nn_half.T
-    as_matrix = _dense if n <= 1024 else _sparse
+    as_matrix = _dense if n <= DENSE_UP_TO else _sparse
     recip_m, half_m = as_matrix(recip, dist.dtype), as_matrix(half, dist.dtype)
     overlap = _product(recip_m, half_m.T)  # [i, c] = |R(i) & R_half(c)|
     take = recip & (overlap > (2.0 / 3.0) * half.sum(axis=1)[None, :])
@@ -120,25 +123,55 @@ def rerank(
 
     # Gaussian-weighted encoding V, rows summing to one, then local query expansion over the
     # k2 nearest neighbours.
-    weights = np.where(expanded, np.exp(-dist), 0.0).astype(dist.dtype, copy=False)
-    v = weights / weights.sum(axis=1, keepdims=True)
-    if k2 > 1:
-        v = _product(as_matrix(nn_k2, dist.dtype), v) / nn_k2.sum(axis=1, keepdims=True)
+    v = _encoding(expanded, dist, nn_k2 if k2 > 1 else None, sparse=as_matrix is _sparse)
 
     # Jaccard distance of encodings: sum(min) = 1 - L1 / 2 since every row sums to one.
     if pairs is None:
-        l1 = cdist(v[:nq], v[nq:], "cityblock")
+        dense = _dense_rows(v, np.arange(n))
+        l1 = cdist(dense[:nq], dense[nq:], "cityblock")
     else:
         l1 = np.full((nq, n - nq), np.nan, dtype=dist.dtype)
         q, g = np.nonzero(pairs)
+        rows = np.unique(np.concatenate([q, nq + g]))
+        needed = _dense_rows(v, rows)
+        qi, gi = np.searchsorted(rows, q), np.searchsorted(rows, nq + g)
         step = max(1, 2_000_000 // n)  # bounded memory for thousands of boxes
         for s in range(0, len(q), step):
-            qs, gs = q[s : s + step], g[s : s + step]
-            l1[qs, gs] = np.abs(v[qs] - v[nq + gs]).sum(axis=1)
+            part = slice(s, s + step)
+            l1[q[part], g[part]] = np.abs(needed[qi[part]] - needed[gi[part]]).sum(axis=1)
     shared = 1.0 - 0.5 * l1
     jaccard = 1.0 - shared / (2.0 - shared)
     final = (1.0 - lambda_) * jaccard + lambda_ * dist[:nq, nq:]
     return np.clip(final, 0.0, 1.0).astype(dist.dtype, copy=False)
+
+
+def _encoding(
+    expanded: np.ndarray, dist: np.ndarray, nn_k2: np.ndarray | None, sparse: bool
+) -> np.ndarray | csr_array:
+    """V: exp(-d) over each expanded set, rows normalised, averaged over the k2 neighbours.
+
+    Sparse for large sets: a row has a few dozen non-zeros, so the dense (n, n) products and
+    temporaries would cost far more than the work.
+    """
+    if not sparse:
+        weights = np.where(expanded, np.exp(-dist), 0.0).astype(dist.dtype, copy=False)
+        v = weights / weights.sum(axis=1, keepdims=True)
+        if nn_k2 is not None:
+            v = (nn_k2.astype(dist.dtype) @ v) / nn_k2.sum(axis=1, keepdims=True)
+        return v
+    r, c = np.nonzero(expanded)
+    w = np.exp(-dist[r, c])
+    w /= np.bincount(r, weights=w, minlength=len(dist))[r]
+    v = csr_array((w, (r, c)), shape=dist.shape, dtype=dist.dtype)
+    if nn_k2 is not None:
+        v = (csr_array(nn_k2, dtype=dist.dtype) @ v).tocsr()
+        v.data /= np.repeat(nn_k2.sum(axis=1), np.diff(v.indptr)).astype(dist.dtype)
+    return v
+
+
+def _dense_rows(v: np.ndarray | csr_array, rows: np.ndarray) -> np.ndarray:
+    """Rows of V as a dense array."""
+    return v[rows].toarray() if isinstance(v, csr_array) else v[rows]
 
 
 def _dense(mask: np.ndarray, dtype: np.dtype) -> np.ndarray:
