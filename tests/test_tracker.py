@@ -290,3 +290,35 @@ def test_reranking_metric_scores_pairs_with_the_k_reciprocal_distance():
     assert finite.sum() >= 10  # every static neighbour has an informative pair
     np.testing.assert_allclose(got[finite], expected[finite], atol=1e-5)
     assert np.abs(got[finite] - costs["cosine"][finite]).max() > 0.05
+
+
+def test_frame_gram_is_sliced_for_subsets_and_rebuilt_otherwise():
+    from croptrack.prototypes import gallery
+    from croptrack.reranking import original_distance
+
+    tracker = CropTrack(TrackerConfig.preset("croptrack"))
+    scene = list(crossing_scene())
+    for dets, feats, _ in scene[:5]:
+        tracker.update(dets, feats)
+    dets, feats, _ = scene[5]
+    unit = (feats / np.linalg.norm(feats, axis=1, keepdims=True)).astype(np.float32)
+    tracker.frame_id += 1
+    t = tracker.tracks
+
+    def expected(tracks, det_idx):
+        owner, protos = gallery(t.n_features[tracks], 3, True)
+        joint = np.concatenate([unit[det_idx], t.banks[tracks[owner], protos]])
+        return original_distance(joint, joint)
+
+    small_t, small_d = np.array([1, 3]), np.array([0, 2, 5])
+    all_t, all_d = np.arange(len(t)), np.arange(len(dets))
+    first = tracker._gram(small_t, small_d, unit)
+    np.testing.assert_allclose(first.joint(), expected(small_t, small_d), atol=1e-6)
+    # Not a subset of the first step's sets: rebuilt, not silently mis-sliced.
+    wider = tracker._gram(all_t, all_d, unit)
+    assert wider.gram is not first.gram
+    np.testing.assert_allclose(wider.joint(), expected(all_t, all_d), atol=1e-6)
+    # A subset of those: sliced from the same matrices.
+    sub = tracker._gram(small_t, small_d, unit)
+    assert sub.gram is wider.gram
+    np.testing.assert_allclose(sub.joint(), expected(small_t, small_d), atol=1e-6)

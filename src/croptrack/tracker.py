@@ -282,21 +282,25 @@ class CropTrack:
     def _gram(self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray) -> _GramView:
         """Distances among this frame's detections and the prototypes of `tracks`.
 
-        The frame's first call fixes the sets; later steps of the same frame work on subsets of
-        its detections and tracks and slice the same matrices instead of recomputing them.
+        Later steps of a frame work on subsets of the first step's detections and tracks: they
+        slice the same matrices instead of recomputing them.
         """
         t = self.tracks
-        if self._frame_gram is None or self._frame_gram.frame != self.frame_id:
-            owner, protos = gallery(
-                t.n_features[tracks], len(self._alphas), self.config.distinct_prototypes
-            )
-            p, dim = t.banks.shape[1:]
-            joint = np.empty((len(det_idx) + len(owner), dim), np.float32)
-            np.take(feats, det_idx, axis=0, out=joint[: len(det_idx)])
-            flat = t.banks.reshape(-1, dim)  # a view: prototype slot r of track i is row i*P + r
-            np.take(flat, tracks[owner] * p + protos, axis=0, out=joint[len(det_idx) :])
-            self._frame_gram = _FrameGram(self.frame_id, det_idx, tracks[owner], joint)
-        return self._frame_gram.view(tracks, det_idx, len(t))
+        cache = self._frame_gram
+        if cache is not None and cache.frame == self.frame_id:
+            view = cache.view(tracks, det_idx, len(t), np.count_nonzero(t.n_features[tracks]))
+            if view is not None:
+                return view
+        owner, protos = gallery(
+            t.n_features[tracks], len(self._alphas), self.config.distinct_prototypes
+        )
+        p, dim = t.banks.shape[1:]
+        joint = np.empty((len(det_idx) + len(owner), dim), np.float32)
+        np.take(feats, det_idx, axis=0, out=joint[: len(det_idx)])
+        flat = t.banks.reshape(-1, dim)  # a view: prototype slot r of track i is row i*P + r
+        np.take(flat, tracks[owner] * p + protos, axis=0, out=joint[len(det_idx) :])
+        self._frame_gram = _FrameGram(self.frame_id, det_idx, tracks[owner], joint)
+        return _GramView(self._frame_gram, np.arange(len(det_idx)), np.arange(len(owner)), owner)
 
     # ------------------------------------------------------------------ track management
     def _predict(self) -> None:
@@ -455,13 +459,21 @@ class _FrameGram:
             self._joint = original_distance(self.features, self.features)
         return self._joint
 
-    def view(self, tracks: np.ndarray, det_idx: np.ndarray, n_tracks: int) -> _GramView:
-        """The rows and columns of `det_idx` and of the prototypes of `tracks`."""
-        qpos = np.searchsorted(self.dets, det_idx)
+    def view(
+        self, tracks: np.ndarray, det_idx: np.ndarray, n_tracks: int, with_features: int
+    ) -> _GramView | None:
+        """The rows and columns of `det_idx` and of the prototypes of `tracks` (`with_features`
+        of which have a bank); None if these are not all among the frame's."""
+        if len(self.dets) == 0:
+            return None
+        qpos = np.minimum(np.searchsorted(self.dets, det_idx), len(self.dets) - 1)
         position = np.full(n_tracks, -1)
         position[tracks] = np.arange(len(tracks))
         epos = np.flatnonzero(position[self.rows] >= 0)
-        return _GramView(self, qpos, epos, position[self.rows[epos]])
+        owner = position[self.rows[epos]]
+        if not np.array_equal(self.dets[qpos], det_idx) or len(np.unique(owner)) < with_features:
+            return None
+        return _GramView(self, qpos, epos, owner)
 
 
 class _GramView:
