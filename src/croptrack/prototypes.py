@@ -13,12 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 
-def l2_normalise(x: np.ndarray) -> np.ndarray:
-    """Unit vectors along the last axis; zero vectors stay zero (they carry no appearance)."""
-    norm = np.sqrt(np.einsum("...d,...d->...", x, x))[..., None]
-    return np.divide(x, norm, out=np.zeros_like(x), where=norm > 1e-12)
-
-
 def unit_features(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, D) float32 features as unit rows, and which rows carry a feature (not all zero).
 

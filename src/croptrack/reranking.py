@@ -59,7 +59,7 @@ def _neighbour_sets(dist: np.ndarray, ks: tuple[int, ...]) -> list[np.ndarray]:
     tol = _tolerance(dist.dtype)
     sets = [dist <= nearest[:, min(k, n - 1), None] + tol for k in ks]
     for s in sets:  # a sample is its own nearest neighbour even when not of unit length
-        s.ravel()[:: n + 1] = True
+        s.flat[:: n + 1] = True
     return sets
 
 
@@ -127,7 +127,7 @@ def rerank(
 
     # Jaccard distance of encodings: sum(min) = 1 - L1 / 2 since every row sums to one.
     if pairs is None:
-        dense = _dense_rows(v, np.arange(n))
+        dense = v.toarray() if isinstance(v, csr_array) else v
         l1 = cdist(dense[:nq], dense[nq:], "cityblock")
     else:
         l1 = np.full((nq, n - nq), np.nan, dtype=dist.dtype)

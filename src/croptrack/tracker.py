@@ -78,7 +78,7 @@ class CropTrack:
         self.frame_id = 0
         self._next_id = 1
         self._said_motion_only = False
-        self._frame_gram: _FrameGram | None = None
+        self._frame_gram: _FrameGram | None = None  # this frame's re-ranking distances
 
     # ------------------------------------------------------------------ Algorithm 1
     def update(
@@ -260,13 +260,11 @@ class CropTrack:
         if len(ti) == 0:
             return out
         if cfg.appearance_metric == "reranking":
-            gram = self._gram(tracks, det_idx, feats)
+            dist, owner = self._joint_distance(tracks, det_idx, feats)
             wanted = np.zeros((len(det_idx), len(tracks)), bool)
             wanted[di, ti] = True
-            rer = rerank(
-                gram.joint(), len(det_idx), cfg.k1, cfg.k2, cfg.lambda_r, wanted[:, gram.owner]
-            )
-            slots = prototype_slots(gram.owner, len(tracks), len(self._alphas))
+            rer = rerank(dist, len(det_idx), cfg.k1, cfg.k2, cfg.lambda_r, wanted[:, owner])
+            slots = prototype_slots(owner, len(tracks), len(self._alphas))
             out[ti, di] = min_over_prototypes(rer, slots)[ti, di]
         else:
             out[ti, di] = cosine
@@ -279,18 +277,21 @@ class CropTrack:
         centres = (dets[det_idx, :2] + dets[det_idx, 2:4]) / 2.0
         return within_gate(self.tracks.mean[tracks, :2], centres, delta)
 
-    def _gram(self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray) -> _GramView:
-        """Distances among this frame's detections and the prototypes of `tracks`.
+    def _joint_distance(
+        self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Original distances over [detections; prototypes of `tracks`] and each entry's owner.
 
-        Later steps of a frame work on subsets of the first step's detections and tracks: they
-        slice the same matrices instead of recomputing them.
+        Re-ranking needs them in the first association and again, on what it left, in the
+        second: the frame's first call computes the Gram matrix, a call on subsets of its
+        detections and tracks slices it instead of recomputing.
         """
         t = self.tracks
         cache = self._frame_gram
-        if cache is not None and cache.frame == self.frame_id:
-            view = cache.view(tracks, det_idx, len(t), np.count_nonzero(t.n_features[tracks]))
-            if view is not None:
-                return view
+        if cache is not None and cache[0] == self.frame_id:
+            sliced = _slice_gram(cache, tracks, det_idx, t)
+            if sliced is not None:
+                return sliced
         owner, protos = gallery(
             t.n_features[tracks], len(self._alphas), self.config.distinct_prototypes
         )
@@ -299,8 +300,9 @@ class CropTrack:
         np.take(feats, det_idx, axis=0, out=joint[: len(det_idx)])
         flat = t.banks.reshape(-1, dim)  # a view: prototype slot r of track i is row i*P + r
         np.take(flat, tracks[owner] * p + protos, axis=0, out=joint[len(det_idx) :])
-        self._frame_gram = _FrameGram(self.frame_id, det_idx, tracks[owner], joint)
-        return _GramView(self._frame_gram, np.arange(len(det_idx)), np.arange(len(owner)), owner)
+        dist = original_distance(joint, joint)
+        self._frame_gram = (self.frame_id, det_idx, tracks[owner], dist)
+        return dist, owner
 
     # ------------------------------------------------------------------ track management
     def _predict(self) -> None:
@@ -446,48 +448,27 @@ class CropTrack:
         return dets, feats
 
 
-class _FrameGram:
-    """One frame's features [detections; gallery prototypes] and, once re-ranking needs them,
-    their joint original distances (one symmetric product, the costliest step of appearance)."""
-
-    def __init__(self, frame: int, dets: np.ndarray, rows: np.ndarray, features: np.ndarray):
-        self.frame, self.dets, self.rows, self.features = frame, dets, rows, features
-        self._joint: np.ndarray | None = None
-
-    def joint(self) -> np.ndarray:
-        if self._joint is None:
-            self._joint = original_distance(self.features, self.features)
-        return self._joint
-
-    def view(
-        self, tracks: np.ndarray, det_idx: np.ndarray, n_tracks: int, with_features: int
-    ) -> _GramView | None:
-        """The rows and columns of `det_idx` and of the prototypes of `tracks` (`with_features`
-        of which have a bank); None if these are not all among the frame's."""
-        if len(self.dets) == 0:
-            return None
-        qpos = np.minimum(np.searchsorted(self.dets, det_idx), len(self.dets) - 1)
-        position = np.full(n_tracks, -1)
-        position[tracks] = np.arange(len(tracks))
-        epos = np.flatnonzero(position[self.rows] >= 0)
-        owner = position[self.rows[epos]]
-        if not np.array_equal(self.dets[qpos], det_idx) or len(np.unique(owner)) < with_features:
-            return None
-        return _GramView(self, qpos, epos, owner)
+_FrameGram = tuple[int, np.ndarray, np.ndarray, np.ndarray]  # frame, dets, entry rows, distances
 
 
-class _GramView:
-    """A subset of a frame's distances: detections `qpos`, gallery entries `epos` (of `owner`)."""
-
-    def __init__(self, gram: _FrameGram, qpos: np.ndarray, epos: np.ndarray, owner: np.ndarray):
-        self.gram, self.qpos, self.epos, self.owner = gram, qpos, epos, owner
-
-    def joint(self) -> np.ndarray:
-        """(Nq + G, Nq + G) original distances over [detections; prototypes]."""
-        if len(self.qpos) == len(self.gram.dets) and len(self.epos) == len(self.gram.rows):
-            return self.gram.joint()
-        keep = np.concatenate([self.qpos, len(self.gram.dets) + self.epos])
-        return self.gram.joint()[np.ix_(keep, keep)]
+def _slice_gram(
+    cache: _FrameGram, tracks: np.ndarray, det_idx: np.ndarray, t: Tracks
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The cached distances restricted to `det_idx` and the prototypes of `tracks`, with each
+    entry's owner; None unless all of these are in the cache (the caller then recomputes)."""
+    _, all_dets, all_rows, all_dist = cache
+    if len(all_dets) == 0:
+        return None
+    qpos = np.minimum(np.searchsorted(all_dets, det_idx), len(all_dets) - 1)
+    position = np.full(len(t), -1)
+    position[tracks] = np.arange(len(tracks))
+    epos = np.flatnonzero(position[all_rows] >= 0)
+    owner = position[all_rows[epos]]
+    banked = np.count_nonzero(t.n_features[tracks])
+    if not np.array_equal(all_dets[qpos], det_idx) or len(np.unique(owner)) < banked:
+        return None
+    keep = np.concatenate([qpos, len(all_dets) + epos])
+    return all_dist[np.ix_(keep, keep)], owner
 
 
 def _no_matches() -> Matches:
