@@ -1,0 +1,95 @@
+"""Camera-motion compensation (CMC): the warp that maps the previous frame's pixels to this one's.
+
+In a row-following robot or a drone the crops stand still and the camera moves, so most of a
+box's motion between frames is the camera's. An estimator returns that motion as a 3x3
+homography (an affine warp is one with last row 0, 0, 1) from frame t-1 image coordinates to
+frame t; the tracker applies it to every track's predicted state before any association
+(`kalman.warp`). Estimators come in two kinds behind one protocol:
+
+- from frames (`sparse-flow`, `orb`): image registration with OpenCV, detection boxes masked
+  out (the objects may move; the background is the camera);
+- from detections alone (`detections`): the common shift of the frame's boxes against the
+  predicted tracks, for users who have a det.txt and no images.
+
+`get_camera_motion(name)` builds one by name from `CAMERA_MOTION` (a registry: add an
+estimator by registering its factory there).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from croptrack.errors import ConfigError
+
+
+@runtime_checkable
+class CameraMotion(Protocol):
+    """Estimates the camera's motion between consecutive frames."""
+
+    needs_frames: bool  # True: uses images (None frames give None); False: boxes only
+
+    def estimate(
+        self, frame: np.ndarray | None, dets: np.ndarray, tracks: np.ndarray
+    ) -> np.ndarray | None:
+        """3x3 warp from the previous frame's pixels to this frame's, or None if unknown.
+
+        `frame`: this frame's BGR image or None; `dets` (N, >=5) this frame's detections
+        x1, y1, x2, y2, score (boxes to mask out, or to match); `tracks` (T, 4) the tracks'
+        predicted x1, y1, x2, y2 (before compensation) for estimators that match boxes.
+        """
+        ...
+
+    def reset(self) -> None:
+        """Forget the previous frame (a new video starts)."""
+        ...
+
+
+CAMERA_MOTION: dict[str, Callable[[], CameraMotion]] = {}
+
+
+def register(name: str) -> Callable[[Callable[[], CameraMotion]], Callable[[], CameraMotion]]:
+    """Decorator: make a camera-motion factory available as `name`."""
+
+    def add(factory: Callable[[], CameraMotion]) -> Callable[[], CameraMotion]:
+        CAMERA_MOTION[name] = factory
+        return factory
+
+    return add
+
+
+def get_camera_motion(name: str) -> CameraMotion | None:
+    """A fresh estimator called `name` (see CAMERA_MOTION), or None for "none"."""
+    _load_builtin()
+    if name == "none":
+        return None
+    if name not in CAMERA_MOTION:
+        raise ConfigError(
+            f"unknown camera motion {name!r}; choose one of none, {', '.join(CAMERA_MOTION)}"
+        )
+    return CAMERA_MOTION[name]()
+
+
+def camera_motion_names() -> tuple[str, ...]:
+    """Every registered estimator name, plus "none"."""
+    _load_builtin()
+    return ("none", *CAMERA_MOTION)
+
+
+def as_homography(warp: np.ndarray) -> np.ndarray:
+    """A (2, 3) affine or (3, 3) homography as a float64 (3, 3) homography; ValueError else."""
+    w = np.asarray(warp, dtype=np.float64)
+    if w.shape == (2, 3):
+        w = np.vstack([w, [0.0, 0.0, 1.0]])
+    if w.shape != (3, 3) or not np.isfinite(w).all():
+        raise ValueError(f"warp must be a finite (2, 3) affine or (3, 3) homography, got {w.shape}")
+    if abs(w[2, 2]) < 1e-12:
+        raise ValueError("warp has a zero h33 (not a valid homography)")
+    return w / w[2, 2]
+
+
+def _load_builtin() -> None:
+    """Import the built-in estimator modules (they register themselves)."""
+    from croptrack.cmc import detections, frames  # noqa: F401
