@@ -3,25 +3,36 @@ from TrackEval, feature cache reuse, the report, and the external-tracker adapte
 
 from __future__ import annotations
 
+import ast
 import csv
 import importlib.util
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+import croptrack.experiments
 from croptrack import TrackerConfig
 from croptrack.cli import app
 from croptrack.data.synth import render_split
 from croptrack.eval import COMBINED, evaluate, evaluate_arrays
 from croptrack.experiments.ablation import ASSOCIATION, LADDER
-from croptrack.experiments.adapters import EXTERNAL
+from croptrack.experiments.adapters import EXTERNAL, External
 from croptrack.experiments.report import TABLE_KEYS
-from croptrack.experiments.runner import feature_path, run_sequence, run_trackers
-from croptrack.io.mot import read_gt, read_results
-from croptrack.pipeline import track_sequence
+from croptrack.experiments.runner import (
+    cached_features,
+    feature_path,
+    frames_note,
+    run_sequence,
+    run_trackers,
+)
+from croptrack.experiments.trackers import SequenceContext
+from croptrack.io.mot import read_det, read_gt, read_results, write_results
+from croptrack.pipeline import NO_TRACKS, track_sequence
 
 runner = CliRunner()
 
@@ -70,7 +81,10 @@ def test_compare_table_comes_from_trackeval_and_features_are_cached(
         assert run["scores"][row["tracker"]]["cotton-00"] == pytest.approx(single["cotton-00"])
     cached = [feature_path(cache, s, "hsv") for s in (data / "cotton-00", data / "cotton-01")]
     mtimes = [p.stat().st_mtime_ns for p in cached]
-    assert json.loads((out / "summary.json").read_text())["features_computed"] == 2
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["features_computed"] == 2
+    assert summary["notes"][0].startswith("Frames: yes (2 of 2 sequences have images)")
+    assert "Frames: yes" in (out / "table.md").read_text()
     _invoke(*args, "--trackers", "croptrack")
     assert json.loads((out / "summary.json").read_text())["features_computed"] == 0
     assert [p.stat().st_mtime_ns for p in cached] == mtimes
@@ -148,3 +162,115 @@ def test_external_adapter(name: str, data: Path, tmp_path: Path) -> None:
     assert len(rows) and np.all(rows[:, 1] >= 1)
     hota = evaluate_arrays(read_gt(seq / "gt" / "gt.txt"), rows, num_frames=20)[COMBINED]["HOTA"]
     assert hota > 30
+
+
+def test_runner_and_track_sequence_are_one_loop(tmp_path: Path) -> None:
+    """The experiment runner and `track_sequence` give byte-identical result files."""
+    (seq,) = render_split(
+        "cotton", tmp_path / "d", n_sequences=1, seed=0, n_frames=30, width=320, height=180
+    )
+    names = ["bytetrack", "croptrack"]
+    run = run_sequence(seq, names, "hsv", tmp_path / "cache", tmp_path / "res")
+    assert run.images and run.frames == 30 and set(run.seconds) == set(names)
+    features, computed = cached_features(seq, "hsv", tmp_path / "cache")
+    assert features is not None and not computed  # the runner cached them
+    for name in names:
+        expected = tmp_path / "expected" / f"{name}.txt"
+        write_results(expected, track_sequence(seq, TrackerConfig.preset(name), features=features))
+        got = tmp_path / "res" / name / f"{seq.name}.txt"
+        assert got.read_bytes() == expected.read_bytes(), name
+
+
+class _Echo:
+    """A peer tracker through the protocol: every detection is its own track, id = row + 1."""
+
+    def __init__(self, ctx: SequenceContext, log: list) -> None:
+        self.ctx, self.log = ctx, log
+
+    def update(self, dets, features=None, frame=None):
+        self.log.append(("update", None if frame is None else frame.shape, features is None))
+        if not len(dets):
+            return NO_TRACKS
+        ids, unknown = np.arange(1, len(dets) + 1), -np.ones(len(dets))
+        return np.column_stack([dets[:, :4], ids, dets[:, 4], dets[:, 5], unknown])
+
+    def reset(self) -> None:
+        self.log.append(("reset",))
+
+
+@pytest.fixture
+def echo(monkeypatch: pytest.MonkeyPatch) -> tuple[list, list]:
+    contexts: list[SequenceContext] = []
+    log: list = []
+
+    def build(ctx: SequenceContext) -> _Echo:
+        contexts.append(ctx)
+        return _Echo(ctx, log)
+
+    monkeypatch.setitem(EXTERNAL, "fake:echo", External("numpy", False, build, cmc=True))
+    return contexts, log
+
+
+def test_a_peer_tracker_runs_through_the_same_loop(echo, data: Path, tmp_path: Path) -> None:
+    contexts, log = echo
+    seq = data / "cotton-00"
+    run = run_sequence(seq, ["fake:echo", "bytetrack"], "hsv", tmp_path / "c", tmp_path / "res")
+    (ctx,) = contexts
+    assert ctx.frames and not ctx.features and (ctx.width, ctx.height) == (320, 192)
+    assert log[0] == ("reset",) and len(log) == 21  # reset once, then 20 frames
+    assert all(entry == ("update", (192, 320, 3), True) for entry in log[1:])
+    assert run.seconds["fake:echo"] > 0
+    # Rows written by the runner's one conversion: the detections themselves, frame by frame.
+    rows = read_results(tmp_path / "res" / "fake-echo" / "cotton-00.txt")
+    det = read_det(seq / "det" / "det.txt")
+    np.testing.assert_allclose(rows[:, [0, 2, 3, 4, 5]], det[:, [0, 2, 3, 4, 5]], atol=0.01)
+    assert rows[:, 1].min() == 1
+
+
+def test_no_frames_without_images(echo, tmp_path: Path) -> None:
+    contexts, log = echo
+    (seq,) = render_split("cotton", tmp_path / "d", n_sequences=1, seed=0, n_frames=5, images=False)
+    run = run_sequence(seq, ["fake:echo"], "none", tmp_path / "c", tmp_path / "res")
+    assert not run.images and not contexts[0].frames
+    assert all(entry[1] is None for entry in log[1:]) and len(log) == 6
+    assert frames_note(["fake:echo", "bytetrack"], 0, 1) == (
+        "Frames: no (detections only); camera-motion compensation off for fake:echo."
+    )
+    assert frames_note(["fake:echo"], 1, 2).startswith("Frames: on 1 of 2 sequences")
+    assert frames_note(["bytetrack"], 2, 2) == "Frames: yes (2 of 2 sequences have images)."
+
+
+def test_importing_the_adapters_alone_works_and_modules_form_no_cycle() -> None:
+    code = "import croptrack.experiments.adapters as a; print(len(a.EXTERNAL))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    # Within croptrack.experiments, module-level imports form no cycle (adapters <-> runner
+    # used to import each other).
+    package = Path(croptrack.experiments.__file__).parent
+    graph = {p.stem: _experiment_imports(p) for p in package.glob("*.py")}
+    assert "runner" not in graph["adapters"] and "adapters" in graph["runner"]
+    seen: dict[str, int] = {}
+
+    def visit(node: str) -> None:
+        seen[node] = 1
+        for nxt in graph.get(node, ()):
+            assert seen.get(nxt) != 1, f"import cycle through {node} -> {nxt}"
+            if nxt not in seen:
+                visit(nxt)
+        seen[node] = 2
+
+    for node in graph:
+        if node not in seen:
+            visit(node)
+
+
+def _experiment_imports(path: Path) -> set[str]:
+    """Sibling modules of croptrack.experiments that `path` imports (anywhere in the file)."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            parts = node.module.split(".")
+            if parts[:2] == ["croptrack", "experiments"] and len(parts) > 2:
+                out.add(parts[2])
+    out.discard("__init__")
+    return out

@@ -10,6 +10,8 @@ from croptrack.errors import ConfigError, InputError
 from croptrack.eval import evaluate
 from croptrack.io.mot import read_gt, write_det, write_results
 from croptrack.pipeline import (
+    NO_TRACKS,
+    embed_detections,
     frame_detections,
     open_source,
     results_rows,
@@ -77,6 +79,55 @@ def test_track_stream_stops_when_frames_run_out():
     frames = [(f, np.zeros((60, 80, 3), np.uint8)) for f in (1, 2, 3)]
     stream = track_stream(CropTrack(), ((f, d) for f, d, _ in frame_detections(det)), frames)
     assert [r.frame for r in stream] == [1, 2, 3]
+
+
+class _Recording:
+    """Any tracker of the protocol: update(dets, features, frame) -> (M, 8), reset()."""
+
+    def __init__(self):
+        self.calls = []
+
+    def update(self, dets, features=None, frame=None):
+        self.calls.append((len(dets), features, None if frame is None else int(frame[0, 0, 0])))
+        return NO_TRACKS
+
+    def reset(self):
+        self.calls.append("reset")
+
+
+def test_track_stream_drives_any_tracker_of_the_protocol():
+    det = np.array([[f, -1, 10, 10, 40, 40, 0.9, -1, -1, -1] for f in (1, 1, 3)])
+    frames = [(f, np.full((60, 80, 3), f, np.uint8)) for f in (1, 2, 3)]
+    feats = [np.ones((2, 4)), np.ones((0, 4)), np.zeros((1, 4))]
+    tracker = _Recording()
+    dets = ((f, d) for f, d, _ in frame_detections(det))
+    out = list(track_stream(tracker, dets, frames, feats))
+    assert [r.frame for r in out] == [1, 2, 3] and all(r.tracks.shape == (0, 8) for r in out)
+    assert tracker.calls[0] == "reset"  # a stream is one video
+    assert [(n, f.shape, image) for n, f, image in tracker.calls[1:]] == [
+        (2, (2, 4), 1),
+        (0, (0, 4), 2),
+        (1, (1, 4), 3),
+    ]
+    assert results_rows(out).shape == (0, 10)
+
+
+class _RowEmbedder:
+    """Embeds a box as (frame's pixel value, x1): shows which frame and box each row came from."""
+
+    def embed(self, frame, boxes):
+        return np.column_stack([np.full(len(boxes), frame[0, 0, 0]), boxes[:, 0]])
+
+
+def test_embed_detections_pairs_frames_with_det_rows():
+    det = np.array(
+        [[f, -1, x, 10, 20, 20, 0.9, -1, -1, -1] for f, x in ((2, 5), (1, 7), (2, 9), (4, 3))]
+    )
+    frames = [(f, np.full((60, 80, 3), 10 * f, np.uint8)) for f in (1, 2, 3)]
+    out = embed_detections(_RowEmbedder(), det, frames, n_frames=4)
+    # Row i belongs to det row i; frame 4 has no image, so its row stays zero.
+    np.testing.assert_array_equal(out, [[20, 5], [10, 7], [20, 9], [0, 0]])
+    assert embed_detections(_RowEmbedder(), det[:0], frames).shape == (0, 0)
 
 
 def test_open_source_blank_frames_fit_the_boxes(tmp_path):

@@ -17,6 +17,7 @@ from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 import yaml
 
+from croptrack.cmc import camera_motion_names
 from croptrack.errors import ConfigError
 
 FirstAssociation = Literal["iou", "greedy", "hungarian"]
@@ -24,6 +25,7 @@ AppearanceMetric = Literal["none", "cosine", "reranking"]
 NSAMode = Literal["off", "paper", "reference"]
 OutputBox = Literal["detection", "kalman"]
 SecondGate = Literal["none", "mahalanobis"]
+LostMotion = Literal["own", "static", "neighbours"]
 
 PRESETS = ("croptrack", "bytetrack", "reid", "reranking", "greedy", "hungarian", "reference")
 
@@ -55,7 +57,9 @@ class TrackerConfig:
     fuse_score_second: bool = False
     # Third association (ByteTrack's low-score step) and unconfirmed tracks, IoU distance.
     third_thresh: float = 0.5
+    third_on_lost: bool = False  # low-score detections may also revive lost tracks (roboflow)
     unconfirmed_thresh: float = 0.7
+    iou_buffer: float = 0.0  # C-BIoU: boxes grown by this fraction of w, h per side before IoU
     # EMA prototype bank (eq. 7).
     alphas: tuple[float, ...] = (0.1, 0.5, 0.9)
     distinct_prototypes: bool = True  # a new track's bank holds one prototype, not P copies
@@ -63,9 +67,11 @@ class TrackerConfig:
     update_bank_on_low: bool = False
     # Motion.
     nsa: NSAMode = "paper"
+    lost_motion: LostMotion = "own"  # a lost track moves by: own velocity, none, its neighbours'
     track_buffer: int = 30  # frames at 30 fps; scaled by frame_rate / 30
     frame_rate: float = 30.0
     duplicate_iou: float = 0.15  # tracked/lost pairs closer than this IoU distance are merged
+    camera_motion: str = "none"  # camera-motion estimator (croptrack.cmc): none, detections, ...
     # Output.
     output_box: OutputBox = "detection"
     class_aware: bool = False  # only match detections and tracks of the same class
@@ -174,7 +180,8 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
         if key not in _TYPES:
             raise ConfigError(f"--set {item!r}: unknown tracker parameter {key!r}")
-        out[key] = text if get_origin(_TYPES[key]) is Literal else yaml.safe_load(text)
+        literal = get_origin(_TYPES[key]) is Literal or _TYPES[key] is str
+        out[key] = text if literal else yaml.safe_load(text)
     TrackerConfig().replace(**out)  # validate once, before any work
     return out
 
@@ -216,6 +223,10 @@ def _check_field(f: dataclasses.Field, value: Any) -> None:
     elif kind is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{name} must be true or false, got {value!r}")
+    elif kind is str:
+        choices = _STRING_CHOICES[name]()
+        if value not in choices:
+            raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
     elif kind == tuple[float, ...]:
         if any(not 0.0 <= a < 1.0 for a in value):
             raise ConfigError(f"alphas must each be in [0, 1), got {list(value)}")
@@ -226,6 +237,8 @@ def _check_field(f: dataclasses.Field, value: Any) -> None:
 
 
 _TYPES: dict[str, Any] = get_type_hints(TrackerConfig)
+# Fields whose choices are a registry's names (a new entry there needs no change here).
+_STRING_CHOICES: dict[str, Any] = {"camera_motion": camera_motion_names}
 
 _UNIT = (0.0, 1.0)
 _BOUNDS: dict[str, tuple[float, float]] = {
@@ -246,4 +259,5 @@ _BOUNDS: dict[str, tuple[float, float]] = {
     "track_buffer": (1, 100000),
     "frame_rate": (1e-3, 10000.0),
     "duplicate_iou": _UNIT,
+    "iou_buffer": (0.0, 2.0),
 }

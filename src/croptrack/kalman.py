@@ -11,6 +11,14 @@ independent (value, velocity) filters: the covariance never couples two coordina
 track's covariance is stored as its four 2 x 2 blocks, `cov` (T, 3, 4) holding the value
 variance, value-velocity covariance and velocity variance of x, y, a, h, and every step is a
 few elementwise operations over all tracks. `full_covariance` gives the 8 x 8 matrices.
+
+Camera motion (`warp`) keeps that form. ByteTrack's noise is the same for x and y, so every
+track's x-y block is isotropic (sigma^2 I, and likewise for the velocity and cross terms): a
+rotation leaves it unchanged and a uniform scale s multiplies it by s^2, so the block form is
+exact for the similarity warps that consecutive frames of a moving camera are. For a warp with
+shear the block kept is the isotropic matrix nearest (Frobenius) to J sigma^2 I J^T, sigma^2
+tr(J J^T) / 2. A full 8 x 8 covariance would cost an 8 x 8 matrix product per track per step for
+a difference no estimator here can produce (partial affine = similarity).
 """
 
 from __future__ import annotations
@@ -132,6 +140,38 @@ def gating_distance(
 
 
 CHI2_95_4DOF = 9.4877
+
+
+def warp(
+    mean: np.ndarray, cov: np.ndarray, homography: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move T predicted tracks by the camera's motion (3 x 3 homography, frame t-1 -> t).
+
+    The centre goes through the homography; velocities, the height and its velocity through its
+    local linear part J at the centre (J = the 2 x 2 block for an affine warp), whose scale
+    s = sqrt(|det J|) also scales the height; the aspect ratio is kept. Covariances scale by
+    tr(J J^T) / 2 (s^2 for a similarity; see the module docstring).
+    """
+    if len(mean) == 0:
+        return mean, cov
+    h = np.asarray(homography, dtype=np.float64)
+    centre = mean[:, :2]
+    w = centre @ h[2, :2] + h[2, 2]  # (T,) projective depth, 1 for an affine warp
+    moved = (centre @ h[:2, :2].T + h[:2, 2]) / w[:, None]
+    # Jacobian of the projective map at each centre: (A - moved h3^T) / w, (T, 2, 2).
+    jac = (h[None, :2, :2] - moved[:, :, None] * h[None, 2, None, :2]) / w[:, None, None]
+    det = np.abs(jac[:, 0, 0] * jac[:, 1, 1] - jac[:, 0, 1] * jac[:, 1, 0])
+    scale = np.sqrt(det)
+    new_mean = mean.copy()
+    new_mean[:, :2] = moved
+    new_mean[:, 4:6] = np.einsum("tij,tj->ti", jac, mean[:, 4:6])
+    new_mean[:, 3] *= scale
+    new_mean[:, 7] *= scale
+    iso = np.einsum("tij,tij->t", jac, jac) / 2.0  # tr(J J^T) / 2
+    new_cov = cov.copy()
+    new_cov[:, :, :2] *= iso[:, None, None]
+    new_cov[:, :, 3] *= (scale**2)[:, None]
+    return new_mean, new_cov
 
 
 def full_covariance(cov: np.ndarray) -> np.ndarray:

@@ -2,8 +2,10 @@
 
 Every front door (CLI commands, experiments, the streaming API) drives these functions, so
 there is exactly one place where frames, detections, features and the tracker meet:
-`track_stream` is the loop; `track_sequence` collects its rows for a MOTChallenge folder and
-`run_sinks` feeds it to output writers (`croptrack track`, `croptrack demo`).
+`track_stream` is the loop; `track_sequence` collects its rows for a MOTChallenge folder,
+`run_sinks` feeds it to output writers (`croptrack track`, `croptrack demo`), the experiment
+runner drives CropTrack presets and other packages' trackers (any `FrameTracker`) through it,
+and `embed_detections` uses it to pair frames with detections for cached features.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -43,9 +46,31 @@ COMMON_SIZES = ((640, 480), (1280, 720), (1920, 1080), (2560, 1440), (3840, 2160
 DEFAULT_FPS = 30.0
 
 
+class FrameTracker(Protocol):
+    """What the frame loop drives: CropTrack, or an adapter around another package's tracker.
+
+    `update` takes one frame's (N, 6) x1, y1, x2, y2, score, cls detections, optional (N, D)
+    features and the optional BGR frame, and returns that frame's tracks as (M, 8) x1, y1, x2,
+    y2, id, score, cls, det_index (ids from 1; det_index -1 where the tracker does not say).
+    `reset` forgets every track, so one instance can run video after video.
+    """
+
+    def update(
+        self,
+        dets: np.ndarray,
+        features: np.ndarray | None = None,
+        frame: np.ndarray | None = None,
+    ) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+NO_TRACKS = np.empty((0, 8))
+
+
 @dataclass(frozen=True)
 class FrameResult:
-    """One frame's tracks: `tracks` is CropTrack's (M, 8) output; `image` the frame, if any."""
+    """One frame's tracks: `tracks` the tracker's (M, 8) output; `image` the frame, if any."""
 
     frame: int
     tracks: np.ndarray
@@ -70,7 +95,7 @@ def frame_detections(
 
 
 def track_stream(
-    tracker: CropTrack,
+    tracker: FrameTracker,
     detections: Iterable[tuple[int, np.ndarray]] | Detector,
     frames: Iterable[tuple[int, np.ndarray]] | None = None,
     features: Iterable[np.ndarray | None] | None = None,
@@ -78,9 +103,11 @@ def track_stream(
     """Streaming tracking for a robot's loop: (frame, dets) in, that frame's tracks out.
 
     `detections` is an iterable of (frame number, (N, 5|6) boxes) or a detector callable
-    (image -> (N, 6)) run on each of `frames`. `frames` (frame number, BGR image) feeds the
-    tracker's embedder; `features` gives precomputed per-detection features instead. All are
-    consumed in step; the stream ends when the detections or the frames end.
+    (image -> (N, 6)) run on each of `frames`. `frames` (frame number, BGR image) go to the
+    tracker with every update (CropTrack's embedder and frame-based camera motion, other
+    trackers' CMC); `features` gives precomputed per-detection features. All are consumed in
+    step; the stream ends when the detections or the frames end. A stream is one video: the
+    tracker is reset before its first frame.
     """
     if callable(detections):
         if frames is None:
@@ -92,6 +119,7 @@ def track_stream(
     else:
         inputs = _with_frames(detections, frames)
     feat_iter = iter(features) if features is not None else None
+    tracker.reset()
     for f, image, dets in inputs:
         feats = next(feat_iter) if feat_iter is not None else None
         yield FrameResult(f, tracker.update(dets, features=feats, frame=image), image)
@@ -112,6 +140,54 @@ def _with_frames(
         yield f, image, dets
 
 
+class _Embedding:
+    """A `FrameTracker` that only embeds each frame's boxes (and tracks nothing), so that
+    features pair frames with detections exactly as tracking does."""
+
+    def __init__(self, embedder: Embedder) -> None:
+        self.embedder = embedder
+        self.parts: list[np.ndarray] = []
+
+    def update(
+        self,
+        dets: np.ndarray,
+        features: np.ndarray | None = None,
+        frame: np.ndarray | None = None,
+    ) -> np.ndarray:
+        if frame is None:
+            raise ValueError("embedding needs frames")
+        if len(dets):  # frames without boxes cost nothing
+            self.parts.append(np.asarray(self.embedder.embed(frame, dets[:, :4]), np.float32))
+        else:
+            self.parts.append(np.empty((0, 0), np.float32))
+        return NO_TRACKS
+
+    def reset(self) -> None:
+        self.parts.clear()
+
+
+def embed_detections(
+    embedder: Embedder,
+    det: np.ndarray,
+    frames: Iterable[tuple[int, np.ndarray]],
+    n_frames: int | None = None,
+) -> np.ndarray:
+    """(rows of det, D) float32 features, row i for det.txt row i, from the frames in step.
+
+    Rows of frames past the last image stay zero; D is 0 when nothing was embedded.
+    """
+    per_frame = list(frame_detections(det, n_frames))
+    recorder = _Embedding(embedder)
+    for _ in track_stream(recorder, ((f, d) for f, d, _ in per_frame), frames):
+        pass
+    pairs = zip((rows for _, _, rows in per_frame), recorder.parts, strict=False)
+    done = [(rows, part) for rows, part in pairs if len(rows)]
+    out = np.zeros((len(det), done[0][1].shape[1] if done else 0), np.float32)
+    for rows, part in done:
+        out[rows] = part
+    return out
+
+
 def results_rows(results: Iterable[FrameResult]) -> np.ndarray:
     """MOTChallenge result rows (frame, id, x, y, w, h, score, -1, -1, -1) of a run."""
     rows = [mot_rows(r.frame, r.tracks) for r in results if len(r.tracks)]
@@ -128,9 +204,10 @@ def track_sequence(
 ) -> np.ndarray:
     """Track a MOTChallenge sequence folder's det/det.txt; returns its result rows.
 
-    The tracker's frame rate comes from seqinfo.ini when the folder has one. With an embedder,
-    frames are read from the sequence's image folder; `features` (aligned with det.txt rows)
-    are used instead when given.
+    The tracker's frame rate comes from seqinfo.ini when the folder has one. Frames are read
+    from the sequence's image folder when the tracker can use them: for the embedder (unless
+    `features`, aligned with det.txt rows, are given) or for frame-based camera motion. Without
+    images, camera motion from frames is off (as it is for every tracker the runner compares).
     """
     seq = load_sequence(seq_dir)
     if seq.det is None:
@@ -141,8 +218,10 @@ def track_sequence(
     n_frames = seq.info.seq_length if seq.info is not None else None
     per_frame = list(frame_detections(seq.det, n_frames))
     feats = [features[rows] for _, _, rows in per_frame] if features is not None else None
-    use_frames = embedder is not None and features is None
-    tracker = CropTrack(config, embedder=embedder if use_frames else None)
+    embed = embedder is not None and features is None
+    tracker = CropTrack(config, embedder=embedder if embed else None)
+    camera = tracker.camera
+    use_frames = embed or (camera is not None and camera.needs_frames and has_images(seq_dir))
     with open_frames(seq_dir) if use_frames else nullcontext() as frames:
         stream = track_stream(tracker, ((f, d) for f, d, _ in per_frame), frames, feats)
         if progress:
@@ -258,7 +337,7 @@ def open_source(
     if det is not None and info is not None:
         check_frames(det_path, det[:, 0], info.seq_length, source / "seqinfo.ini")
     if images:
-        if source.is_dir() and (source / "det").is_dir() and not _has_images(source, info):
+        if source.is_dir() and (source / "det").is_dir() and not has_images(source, info):
             raise InputError(source, "sequence has no images; use --no-images (motion only)")
         frames: FrameSource = open_frames(source)
     else:
@@ -281,14 +360,18 @@ def open_source(
     return Source(name, frames, det, det_path, float(rate), images)
 
 
-def _has_images(seq_dir: Path, info: SeqInfo | None) -> bool:
+def has_images(seq_dir: str | Path, info: SeqInfo | None = None) -> bool:
+    """Whether a sequence folder has images (its seqinfo.ini's imDir, else img1/)."""
+    seq_dir = Path(seq_dir)
+    if info is None and (seq_dir / "seqinfo.ini").is_file():
+        info = read_seqinfo(seq_dir / "seqinfo.ini")
     im_dir = seq_dir / (info.im_dir if info is not None else "img1")
     return im_dir.is_dir() and any(im_dir.iterdir())
 
 
 def track_source(
     src: Source,
-    tracker: CropTrack,
+    tracker: FrameTracker,
     sinks: Sequence[Sink],
     *,
     detector: Detector | None = None,

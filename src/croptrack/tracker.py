@@ -21,6 +21,7 @@ from croptrack.association import (
     iou_distance,
     linear_assignment,
 )
+from croptrack.cmc import as_homography, get_camera_motion
 from croptrack.config import TrackerConfig
 from croptrack.prototypes import (
     gallery,
@@ -70,6 +71,7 @@ class CropTrack:
         self._blas = ThreadpoolController() if blas_threads is not None else None
         self._blas_threads = blas_threads
         self._alphas = np.asarray(self.config.alphas, dtype=np.float32)
+        self.camera = get_camera_motion(self.config.camera_motion)
         self.reset()
 
     def reset(self) -> None:
@@ -79,6 +81,9 @@ class CropTrack:
         self._next_id = 1
         self._said_motion_only = False
         self._frame_gram: _FrameGram | None = None  # this frame's re-ranking distances
+        self.last_warp: np.ndarray | None = None  # the camera motion applied this frame
+        if self.camera is not None:
+            self.camera.reset()
 
     # ------------------------------------------------------------------ Algorithm 1
     def update(
@@ -86,15 +91,27 @@ class CropTrack:
         dets: np.ndarray,
         features: np.ndarray | None = None,
         frame: np.ndarray | None = None,
+        warp: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Track one frame (Algorithm 1, one iteration of the outer loop)."""
+        """Track one frame (Algorithm 1, one iteration of the outer loop).
+
+        `warp` (2 x 3 affine or 3 x 3 homography, previous frame's pixels to this frame's) is the
+        camera's motion when the caller knows it (odometry); otherwise the configured
+        `camera_motion` estimator supplies it from `frame` or from the detections.
+        """
+        if warp is not None:
+            warp = as_homography(warp)
         if self._blas is None:
-            return self._update(dets, features, frame)
+            return self._update(dets, features, frame, warp)
         with self._blas.limit(limits=self._blas_threads, user_api="blas"):
-            return self._update(dets, features, frame)
+            return self._update(dets, features, frame, warp)
 
     def _update(
-        self, dets: np.ndarray, features: np.ndarray | None, frame: np.ndarray | None
+        self,
+        dets: np.ndarray,
+        features: np.ndarray | None,
+        frame: np.ndarray | None,
+        warp: np.ndarray | None,
     ) -> np.ndarray:
         cfg = self.config
         dets, feats = self._check_inputs(dets, features, frame)
@@ -105,15 +122,19 @@ class CropTrack:
         d_high = np.flatnonzero(scores > cfg.track_high_thresh)
         d_low = np.flatnonzero((scores > cfg.track_low_thresh) & (scores <= cfg.track_high_thresh))
 
-        # Lines 11-13: predict new locations of all tracks, tracked and lost.
+        # Lines 11-13: predict new locations of all tracks, tracked and lost, then move the
+        # predictions by the camera's motion (CMC; not in the paper, see cmc/).
         self._predict()
+        self._compensate(dets, frame, warp)
         t = self.tracks
         t.det_index[:] = -1
         pool = np.flatnonzero(t.activated)
         unconfirmed = np.flatnonzero(~t.activated)
 
         # IoU distance of every predicted track box to every detection, sliced by each step.
-        self._iou = iou_distance(kalman.xyah_to_xyxy(t.mean), dets[:, :4])
+        self._iou = iou_distance(
+            _grow(kalman.xyah_to_xyxy(t.mean), cfg.iou_buffer), _grow(dets[:, :4], cfg.iou_buffer)
+        )
         if cfg.class_aware:
             self._iou[t.cls[:, None] != dets[None, :, 5]] = np.inf
         free_t = np.ones(len(t), bool)
@@ -130,7 +151,8 @@ class CropTrack:
         d_remain, t_re_remain = d_remain[free_d[d_remain]], t_remain[free_t[t_remain]]
 
         # Line 20: third association, remaining tracked (not lost) tracks vs D_low, IoU only.
-        t_re_remain = t_re_remain[t.state[t_re_remain] == TRACKED]
+        if not cfg.third_on_lost:
+            t_re_remain = t_re_remain[t.state[t_re_remain] == TRACKED]
         t_low, d_low_match = self._iou_association(t_re_remain, d_low, dets, cfg.third_thresh)
 
         # ByteTrack: unconfirmed tracks get one chance at the high detections still unmatched.
@@ -310,8 +332,26 @@ class CropTrack:
         if len(t) == 0:
             return
         mean = t.mean.copy()
-        mean[t.state != TRACKED, 7] = 0.0  # ByteTrack: a lost track's height stops changing
+        lost = t.state != TRACKED
+        mean[lost, 7] = 0.0  # ByteTrack: a lost track's height stops changing
+        if self.config.lost_motion == "static":
+            mean[lost, 4:] = 0.0  # crops stand still; the camera's motion is the warp's
+        elif self.config.lost_motion == "neighbours" and lost.any():
+            mean[lost, 4:6] = _neighbour_velocity(mean, lost, ~lost)
         t.mean, t.cov = kalman.multi_predict(mean, t.cov)
+
+    def _compensate(
+        self, dets: np.ndarray, frame: np.ndarray | None, warp: np.ndarray | None
+    ) -> None:
+        """Apply the camera's motion (given, or estimated) to every track's prediction."""
+        t = self.tracks
+        if warp is None and self.camera is not None:
+            valid = dets[:, 4] > self.config.track_low_thresh
+            tracked = t.state == TRACKED
+            warp = self.camera.estimate(frame, dets[valid], kalman.xyah_to_xyxy(t.mean[tracked]))
+        self.last_warp = warp
+        if warp is not None and len(t):
+            t.mean, t.cov = kalman.warp(t.mean, t.cov, warp)
 
     def _update_matched(
         self,
@@ -469,6 +509,28 @@ def _slice_gram(
         return None
     keep = np.concatenate([qpos, len(all_dets) + epos])
     return all_dist[np.ix_(keep, keep)], owner
+
+
+def _grow(boxes: np.ndarray, buffer: float) -> np.ndarray:
+    """C-BIoU (Yang et al. 2023): boxes enlarged by `buffer` of their width and height per side,
+    so that a box that moved further than its own size between frames still overlaps."""
+    if buffer == 0.0:
+        return boxes
+    pad = (boxes[:, 2:4] - boxes[:, :2]) * buffer
+    return np.concatenate([boxes[:, :2] - pad, boxes[:, 2:4] + pad], axis=1)
+
+
+def _neighbour_velocity(
+    mean: np.ndarray, lost: np.ndarray, tracked: np.ndarray, k: int = 5
+) -> np.ndarray:
+    """NTrack's idea: a lost track moves as its matched neighbours do (the median velocity of
+    its k nearest tracked tracks), not by its own velocity from before it was lost."""
+    if not tracked.any():
+        return mean[lost, 4:6]
+    d2 = np.sum((mean[lost, None, :2] - mean[None, tracked, :2]) ** 2, axis=2)
+    k = min(k, d2.shape[1])
+    nearest = np.argpartition(d2, k - 1, axis=1)[:, :k]
+    return np.median(mean[tracked, 4:6][nearest], axis=1)
 
 
 def _no_matches() -> Matches:

@@ -15,7 +15,7 @@ import numpy as np
 from croptrack import pipeline
 from croptrack.appearance import Embedder, get_embedder
 from croptrack.errors import ConfigError, CropTrackError
-from croptrack.pipeline import Source, TrackOptions, frame_detections, open_source
+from croptrack.pipeline import Source, TrackOptions, embed_detections, open_source
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -81,18 +81,8 @@ def embed_features(source: str | Path, options: TrackOptions) -> np.ndarray:
     emb = _embedder(options.embedder, src)
     if emb is None:
         raise ConfigError("separate embedding needs an embedder, not 'none'")
-    rows_of_frame = {f: (d, rows) for f, d, rows in frame_detections(src.det, src.n_frames)}
-    parts: list[tuple[np.ndarray, np.ndarray]] = []
     with src.frames as frames:
-        for f, image in frames:
-            dets, rows = rows_of_frame.get(f, (None, None))
-            if rows is not None and len(rows):
-                parts.append((rows, np.asarray(emb.embed(image, dets[:, :4]), np.float32)))
-    dim = parts[0][1].shape[1] if parts else 0
-    out = np.zeros((len(src.det), dim), np.float32)
-    for rows, feats in parts:
-        out[rows] = feats
-    return out
+        return embed_detections(emb, src.det, frames, src.n_frames)
 
 
 @as_task_error

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from croptrack.cli._common import user_errors
-from croptrack.data.synth import PRESETS, render_split
+from croptrack.data.synth import CAMERA_MODES, PRESETS, render_split
 from croptrack.errors import ConfigError
 
 
@@ -29,11 +29,36 @@ def synth_command(
     ] = 0.5,
     fps: Annotated[
         float | None,
-        typer.Option(help="Frame rate (default 30; grapes splits alternate 30 and 10)."),
+        typer.Option(
+            help="Frame rate the motion is simulated at (default 30; grapes splits alternate "
+            "30 and 10 unless --fps or --frame-step is given)."
+        ),
     ] = None,
     noise: Annotated[str, typer.Option(help="Detection-noise level A-D for det/det.txt.")] = "B",
+    camera: Annotated[
+        str,
+        typer.Option(
+            help=f"Camera motion: {', '.join(CAMERA_MODES)}. row: along the row with speed "
+            "changes (the original benchmark); robot: a field robot that starts from rest, "
+            "cruises, stops and starts again, small shake; drone: flight in both axes with "
+            "turns, altitude change (zoom) and wind shake."
+        ),
+    ] = "row",
+    frame_step: Annotated[
+        int | None,
+        typer.Option(
+            "--frame-step",
+            help="Keep every K-th simulated frame: the motion is simulated at --fps and the "
+            "video written at fps/K (seqinfo frameRate) with --frames frames renumbered from "
+            "1, i.e. the same scene speed at a lower frame rate (30 fps, K=3: 10 fps).",
+        ),
+    ] = None,
 ) -> None:
-    """Render sequences with frames, gt/gt.txt, det/det.txt and seqinfo.ini."""
+    """Render sequences with frames, gt/gt.txt, det/det.txt, seqinfo.ini and camera.txt.
+
+    camera.txt has one line per frame, `frame,h11,...,h33`: the homography from the previous
+    frame's pixels to this frame's for the background (row) plane; frame 1 is the identity.
+    """
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r} (choose one of {', '.join(PRESETS)})")
     paths = render_split(
@@ -48,6 +73,8 @@ def synth_command(
         difficulty=difficulty,
         fps=fps,
         noise=noise,
+        camera=camera,
+        frame_step=frame_step,
     )
     for path in paths:
         typer.echo(f"wrote {path}")

@@ -48,6 +48,7 @@ def _run(
         feature_ms_per_frame=run.feature_ms_per_frame,
         features_computed=run.features_computed,
         paper=paper,
+        notes=run.notes,
     )
     write_outputs(summary, out)
     return summary

@@ -46,7 +46,7 @@ def compare(
     )
     title = title or f"Compare on {dataset.name}"
     rows = run.rows()
-    notes = []
+    notes = list(run.notes)
     if trackers is None and missing_trackers():
         notes.append("Not installed, so not run: " + ", ".join(missing_trackers()) + ".")
     if trackers is None and embedder == "none":

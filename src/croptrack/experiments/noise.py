@@ -71,6 +71,7 @@ def noise(
     """CropTrack vs ByteTrack at each noise level; `out/{table.*,noise.png,summary.json}`."""
     seqs = gt_sequences(gt_root)
     rows = []
+    notes: list[str] = []
     computed, feature_ms = 0, 0.0
     for level in levels.upper():
         if level not in NOISE_LEVELS:
@@ -90,6 +91,7 @@ def noise(
         rows += [{"level": level, **r} for r in run.rows()]
         computed += run.features_computed
         feature_ms = max(feature_ms, run.feature_ms_per_frame)
+        notes += [n for n in run.notes if n not in notes]  # the levels share their images
     title = title or f"Noise levels on {gt_root.name}"
     summary = Summary(
         kind="noise",
@@ -103,6 +105,7 @@ def noise(
         features_computed=computed,
         paper="noise" if paper else None,
         plot="noise.png",
+        notes=notes,
     )
     write_outputs(summary, out)
     return summary

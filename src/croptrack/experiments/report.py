@@ -71,11 +71,13 @@ PAPER_DELTAS: dict[str, dict[str, float]] = {
 METHOD_NOTES = """\
 How to read these tables: every tracker gets the same det.txt detections and, where it takes
 them, the same cached features (BoxMOT's BoT-SORT, StrongSORT and DeepOCSORT receive them as
-embeddings; no Re-ID weights are loaded). Camera-motion compensation is off for every external
-tracker (CropTrack has none and no tracker is given images). Scores are TrackEval's (HOTA family
-averaged over alphas; CLEAR and Identity at IoU 0.5), combined over sequences. IDsw and Frag
-are lower-is-better. The paper's other baselines, AgriSORT, PineSORT, FastTracker and NTrack,
-have no PyPI package and are not run here.
+embeddings; no Re-ID weights are loaded) and, when the sequences have images, the same frames.
+Trackers with camera-motion compensation (roboflow BoT-SORT, BoxMOT BoT-SORT, DeepOCSORT and
+StrongSORT, each with its package's method) run it exactly when frames are given, and without
+it on detections alone; each experiment's "Frames:" note says which. Scores are TrackEval's
+(HOTA family averaged over alphas; CLEAR and Identity at IoU 0.5), combined over sequences.
+IDsw and Frag are lower-is-better. The paper's other baselines, AgriSORT, PineSORT, FastTracker
+and NTrack, have no PyPI package and are not run here.
 """
 
 

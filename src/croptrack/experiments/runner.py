@@ -1,21 +1,27 @@
-"""What every experiment shares: sequences, cached features, one tracker on one sequence, timing.
+"""What every experiment shares: sequences, cached features, the trackers on one sequence, timing.
 
 Features are the expensive part of a sweep (an embedder runs on every detection of every
 frame), so they are computed once per sequence and embedder, for every det.txt row, and kept
 as a .npy named by the det.txt's content hash: every tracker, preset and later run reads the
 same file. Trackers are named by strings (`croptrack`, `roboflow:bytetrack`, ...) so that a
 sequence's work can be shipped to a Dask worker as plain data.
+
+Every tracker, CropTrack preset or external, runs through the project's one frame loop
+(`croptrack.pipeline.track_stream`) with the same detections, the same features where it
+takes them and, when the sequence has images, the same BGR frames.
 """
 
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -24,10 +30,24 @@ from croptrack.appearance import get_embedder
 from croptrack.config import PRESETS, TrackerConfig
 from croptrack.errors import InputError
 from croptrack.eval import COMBINED, evaluate
+from croptrack.experiments.adapters import (
+    check_external,
+    external_has_cmc,
+    external_uses_features,
+    make_external,
+)
+from croptrack.experiments.trackers import SequenceContext, TimedTracker
 from croptrack.io.frames import open_frames
 from croptrack.io.mot import SeqInfo, atomic_write_bytes, load_sequence, write_results
-from croptrack.pipeline import frame_detections
-from croptrack.sinks import mot_rows
+from croptrack.pipeline import (
+    FrameResult,
+    FrameTracker,
+    embed_detections,
+    frame_detections,
+    has_images,
+    results_rows,
+    track_stream,
+)
 from croptrack.tracker import CropTrack
 
 Scores = dict[str, dict[str, float | int]]
@@ -59,7 +79,8 @@ def feature_path(cache: Path, seq_dir: Path, embedder: str) -> Path:
 
 
 def compute_features(seq_dir: Path, embedder: str) -> np.ndarray:
-    """(rows of det.txt, D) float32 features, one embedder batch per frame."""
+    """(rows of det.txt, D) float32 features, one embedder batch per frame (through the frame
+    loop, so frames pair with detections as in tracking)."""
     seq = load_sequence(seq_dir)
     if seq.det is None:
         raise InputError(seq_dir / "det" / "det.txt", "detections not found")
@@ -67,16 +88,10 @@ def compute_features(seq_dir: Path, embedder: str) -> np.ndarray:
     if model is None:
         raise ValueError("compute_features needs an embedder, not 'none'")
     n_frames = seq.info.seq_length if seq.info is not None else None
-    out: np.ndarray | None = None
     with open_frames(seq_dir) as frames:
-        for (_, image), (_, dets, rows) in zip(
-            frames, frame_detections(seq.det, n_frames), strict=False
-        ):
-            feats = model.embed(image, dets[:, :4])
-            if out is None:
-                out = np.zeros((len(seq.det), feats.shape[1]), dtype=np.float32)
-            out[rows] = feats
-    return out if out is not None else np.zeros((len(seq.det), 1), dtype=np.float32)
+        out = embed_detections(model, seq.det, frames, n_frames)
+    # A sequence without a single detection still gets a usable (rows, 1) array.
+    return out if out.shape[1] else np.zeros((len(seq.det), 1), dtype=np.float32)
 
 
 def cached_features(seq_dir: Path, embedder: str, cache: Path) -> tuple[np.ndarray | None, bool]:
@@ -98,33 +113,6 @@ def cached_features(seq_dir: Path, embedder: str, cache: Path) -> tuple[np.ndarr
 # --------------------------------------------------------------------------- trackers
 
 
-class FrameTracker(Protocol):
-    """One tracker instance on one sequence: a frame's detections in, MOT rows out."""
-
-    def update(self, frame: int, dets: np.ndarray, features: np.ndarray | None) -> np.ndarray:
-        """dets (N, 6) x1 y1 x2 y2 score cls, features (N, D) or None -> (M, 10) MOT rows."""
-        ...
-
-
-@dataclass(frozen=True)
-class SequenceContext:
-    """What a tracker factory may need to know about the sequence it will run on."""
-
-    name: str
-    frame_rate: float
-    width: int
-    height: int
-    features: bool = False  # whether appearance features come with the detections
-
-
-class _CropTrackRunner:
-    def __init__(self, config: TrackerConfig) -> None:
-        self.tracker = CropTrack(config)
-
-    def update(self, frame: int, dets: np.ndarray, features: np.ndarray | None) -> np.ndarray:
-        return mot_rows(frame, self.tracker.update(dets, features=features))
-
-
 def preset_config(name: str, overrides: Mapping[str, Any] | None = None) -> TrackerConfig:
     """Preset `name` with the experiment's `--set` overrides (the same for every preset)."""
     return TrackerConfig.preset(name).replace(**dict(overrides or {}))
@@ -136,16 +124,12 @@ def make_tracker(
     """A fresh tracker called `name`: a CropTrack preset (with `overrides`), or
     `package:tracker` (adapters)."""
     if name in PRESETS:
-        return _CropTrackRunner(preset_config(name, overrides).replace(frame_rate=ctx.frame_rate))
-    from croptrack.experiments.adapters import make_external
-
+        return CropTrack(preset_config(name, overrides).replace(frame_rate=ctx.frame_rate))
     return make_external(name, ctx)
 
 
 def check_trackers(names: Iterable[str]) -> list[str]:
-    """The names, each a preset or an installed external tracker; InputError otherwise."""
-    from croptrack.experiments.adapters import check_external
-
+    """The names, each a preset or an installed external tracker; ConfigError otherwise."""
     names = list(names)
     for name in names:
         if name not in PRESETS:
@@ -157,9 +141,33 @@ def uses_features(name: str, overrides: Mapping[str, Any] | None = None) -> bool
     """Whether tracker `name` reads appearance features (so its rows need them computed)."""
     if name in PRESETS:
         return preset_config(name, overrides).appearance_metric != "none"
-    from croptrack.experiments.adapters import external_uses_features
-
     return external_uses_features(name)
+
+
+def frames_note(
+    trackers: Sequence[str],
+    with_images: int,
+    sequences: int,
+    overrides: Mapping[str, Any] | None = None,
+) -> str:
+    """One line for the experiment's outputs: whether trackers got frames, and so which ran
+    camera-motion compensation (peers with CMC run it exactly when frames exist)."""
+    if with_images == sequences:
+        text, state = f"Frames: yes ({sequences} of {sequences} sequences have images)", "on"
+    elif with_images == 0:
+        text, state = "Frames: no (detections only)", "off"
+    else:
+        text = f"Frames: on {with_images} of {sequences} sequences (those with images)"
+        state = "on (with images only)"
+    parts = [text]
+    cmc = [t for t in trackers if t not in PRESETS and external_has_cmc(t)]
+    if cmc:
+        parts.append(f"camera-motion compensation {state} for {', '.join(cmc)}")
+    own = {t: preset_config(t, overrides).camera_motion for t in trackers if t in PRESETS}
+    if any(m != "none" for m in own.values()):
+        moving = ", ".join(f"{t} ({m})" for t, m in own.items() if m != "none")
+        parts.append(f"CropTrack camera_motion: {moving}")
+    return "; ".join(parts) + "."
 
 
 # --------------------------------------------------------------------------- one sequence
@@ -167,21 +175,35 @@ def uses_features(name: str, overrides: Mapping[str, Any] | None = None) -> bool
 
 @dataclass
 class SequenceRun:
-    """Timings of one sequence's runs: seconds per tracker (tracking loop only), frames."""
+    """Timings of one sequence's runs: seconds per tracker (its update calls only), frames."""
 
     name: str
     frames: int
     seconds: dict[str, float]
     feature_seconds: float
     features_computed: bool
+    images: bool = False  # whether the trackers were given the sequence's frames
 
 
-def _context(name: str, info: SeqInfo | None, det: np.ndarray, features: bool) -> SequenceContext:
+def _context(
+    name: str, info: SeqInfo | None, det: np.ndarray, features: bool, frames: bool
+) -> SequenceContext:
     if info is not None:
-        return SequenceContext(name, float(info.frame_rate), info.width, info.height, features)
-    x2 = float((det[:, 2] + det[:, 4]).max(initial=1.0))
-    y2 = float((det[:, 3] + det[:, 5]).max(initial=1.0))
-    return SequenceContext(name, 30.0, int(np.ceil(x2)), int(np.ceil(y2)), features)
+        rate, width, height = float(info.frame_rate), info.width, info.height
+    else:
+        rate = 30.0
+        width = int(np.ceil((det[:, 2] + det[:, 4]).max(initial=1.0)))
+        height = int(np.ceil((det[:, 3] + det[:, 5]).max(initial=1.0)))
+    return SequenceContext(name, rate, width, height, features, frames)
+
+
+def _per_frame_features(
+    features: np.ndarray | None, per_frame: list[tuple[int, np.ndarray, np.ndarray]]
+) -> Iterator[np.ndarray] | None:
+    """Each frame's rows of the det.txt-aligned features (None: the tracker takes none)."""
+    if features is None:
+        return None
+    return (features[rows] for _, _, rows in per_frame)
 
 
 def run_sequence(
@@ -192,8 +214,13 @@ def run_sequence(
     results: Path,
     overrides: Mapping[str, Any] | None = None,
 ) -> SequenceRun:
-    """Run every tracker on one sequence with the same detections and cached features;
-    write `results/<tracker>/<seq>.txt` and return the timings."""
+    """Run every tracker on one sequence with the same detections, cached features and (when
+    the sequence has images) frames; write `results/<tracker>/<seq>.txt`, return the timings.
+
+    The trackers run side by side, one `track_stream` each, in step over one pass of the
+    frames: each image is decoded once and then dropped, whatever the sequence's length, and
+    no tracker's time includes decoding (see `TimedTracker`).
+    """
     seq = load_sequence(seq_dir)
     if seq.det is None:
         raise InputError(seq_dir / "det" / "det.txt", "detections not found")
@@ -203,19 +230,31 @@ def run_sequence(
     feature_seconds = time.perf_counter() - started
     n_frames = seq.info.seq_length if seq.info is not None else None
     per_frame = list(frame_detections(seq.det, n_frames))
-    ctx = _context(seq_dir.name, seq.info, seq.det, features is not None)
-    seconds: dict[str, float] = {}
-    for name in trackers:
-        tracker = make_tracker(name, ctx, overrides)
-        feats = features if uses_features(name, overrides) else None
-        rows: list[np.ndarray] = []
-        t0 = time.perf_counter()
-        for f, dets, idx in per_frame:
-            rows.append(tracker.update(f, dets, feats[idx] if feats is not None else None))
-        seconds[name] = time.perf_counter() - t0
-        out = np.concatenate(rows) if rows else np.empty((0, 10))
-        write_results(results / name.replace(":", "-") / f"{seq_dir.name}.txt", out)
-    return SequenceRun(seq_dir.name, len(per_frame), seconds, feature_seconds, computed)
+    images = has_images(seq_dir, seq.info)
+    ctx = _context(seq_dir.name, seq.info, seq.det, features is not None, images)
+    timed = [TimedTracker(make_tracker(name, ctx, overrides)) for name in trackers]
+    collected: list[list[FrameResult]] = [[] for _ in trackers]
+    with open_frames(seq_dir) if images else nullcontext() as frames:
+        copies = itertools.tee(frames, len(trackers)) if frames is not None else None
+        streams = []
+        for i, (name, tracker) in enumerate(zip(trackers, timed, strict=True)):
+            feats = features if uses_features(name, overrides) else None
+            streams.append(
+                track_stream(
+                    tracker,
+                    ((f, d) for f, d, _ in per_frame),
+                    copies[i] if copies is not None else None,
+                    _per_frame_features(feats, per_frame),
+                )
+            )
+        for step in zip(*streams, strict=True):
+            for out, r in zip(collected, step, strict=True):
+                out.append(FrameResult(r.frame, r.tracks))  # the tracks only: drop the image
+    for name, out in zip(trackers, collected, strict=True):
+        write_results(results / name.replace(":", "-") / f"{seq_dir.name}.txt", results_rows(out))
+    seconds = {name: t.seconds for name, t in zip(trackers, timed, strict=True)}
+    frames_run = len(collected[0]) if collected else 0
+    return SequenceRun(seq_dir.name, frames_run, seconds, feature_seconds, computed, images)
 
 
 # --------------------------------------------------------------------------- many sequences
@@ -245,6 +284,8 @@ class ExperimentRun:
     feature_ms_per_frame: float
     features_computed: int
     sequences: list[str] = field(default_factory=list)
+    with_images: int = 0  # sequences whose frames the trackers were given
+    notes: list[str] = field(default_factory=list)  # for the experiment's outputs
 
     def rows(self) -> list[dict[str, float | int | str]]:
         """A table row per tracker: its COMBINED scores and ms per frame."""
@@ -296,6 +337,8 @@ def run_trackers(
         / frames,
         features_computed=sum(r.features_computed for r in runs),
         sequences=names,
+        with_images=sum(r.images for r in runs),
+        notes=[frames_note(trackers, sum(r.images for r in runs), len(runs), overrides)],
     )
     atomic_write_bytes(out / "run.json", run.to_json().encode())
     return run

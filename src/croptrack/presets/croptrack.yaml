@@ -31,3 +31,7 @@ duplicate_iou: {default: 0.15}
 output_box: {default: detection, type: choice, options: [detection, kalman]}
 class_aware: {default: false}
 second_gate: {default: mahalanobis, type: choice, options: [none, mahalanobis]}
+camera_motion: {default: "none", type: choice, options: ["none", detections]}
+third_on_lost: {default: false, type: choice, options: [false, true]}
+iou_buffer: {default: 0.0, type: uniform, range: [0.0, 0.5]}
+lost_motion: {default: own, type: choice, options: [own, static, neighbours]}

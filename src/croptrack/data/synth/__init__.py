@@ -4,6 +4,11 @@ No public agricultural MOT set with frames and ground truth can be downloaded he
 project renders its own, modelled on the paper's TexCot22 and AgriSORT-Grapes: look-alike
 objects, leaf occlusion, camera speed changes, illumination changes and (grapes) perspective
 scale change, with exact ground truth and detections from the paper's noise protocol.
+
+Because trackers lose most on large motion per frame, the camera can also move like a field
+robot (stop-and-go) or a drone (2-D flight, turns, zoom, shake), and a sequence can be a
+low-frame-rate recording of the same motion (`frame_step`). Each sequence's camera.txt holds
+the true camera motion (`read_camera_motion`), to measure camera-motion compensation against.
 """
 
 from __future__ import annotations
@@ -12,11 +17,22 @@ from pathlib import Path
 
 import numpy as np
 
+from croptrack.data.synth.camera import CAMERA_MODES
+from croptrack.data.synth.camera_file import read_camera_motion, write_camera_motion
 from croptrack.data.synth.config import DEFAULT_DENSITY, PRESETS, SynthConfig
 from croptrack.data.synth.render import render
 from croptrack.errors import ConfigError
 
-__all__ = ["PRESETS", "DEFAULT_DENSITY", "SynthConfig", "render_sequence", "render_split"]
+__all__ = [
+    "PRESETS",
+    "CAMERA_MODES",
+    "DEFAULT_DENSITY",
+    "SynthConfig",
+    "render_sequence",
+    "render_split",
+    "read_camera_motion",
+    "write_camera_motion",
+]
 
 
 def render_sequence(
@@ -34,11 +50,17 @@ def render_sequence(
     noise: str = "B",
     min_visibility: float = 0.25,
     images: bool = True,
+    camera: str = "row",
+    frame_step: int = 1,
 ) -> Path:
     """Render one sequence into `out_dir/<name>` (default `<preset>-<seed>`); returns its folder.
 
-    The same arguments give byte-identical gt.txt / det.txt and identical images.
+    The same arguments give byte-identical gt.txt / det.txt / camera.txt and identical images.
     `images=False` writes only the annotations (same boxes as with images).
+    `camera`: "row" (the original motion), "robot" or "drone" (see SynthConfig).
+    `frame_step` K: simulate the motion at `fps` and keep every K-th frame, so the video has
+    `n_frames` frames at fps / K (seqinfo frameRate) showing the same scene speed; gt/det
+    frames are the kept frames renumbered 1..n_frames.
     """
     cfg = SynthConfig(
         preset=preset,
@@ -50,6 +72,8 @@ def render_sequence(
         fps=fps,
         noise=noise,
         min_visibility=min_visibility,
+        camera=camera,
+        frame_step=frame_step,
     )
     return render(cfg, out_dir, name=name or f"{preset}-{seed}", seed=seed, images=images)
 
@@ -66,7 +90,7 @@ def render_split(
 
     Arguments that are None take render_sequence's defaults. Like AgriSORT-Grapes (half its
     videos at 30 fps, half at 10 fps), a grapes split alternates 30 and 10 fps unless `fps`
-    is given.
+    or `frame_step` is given (a frame step sets the rate itself, from a 30 fps base).
     """
     if not (isinstance(n_sequences, int) and n_sequences >= 1):
         raise ConfigError(f"n_sequences must be an integer >= 1, got {n_sequences!r}")
@@ -74,7 +98,7 @@ def render_split(
     paths = []
     for i, s in enumerate(seeds):
         args = {k: v for k, v in kw.items() if v is not None}
-        if preset == "grapes" and "fps" not in args:
+        if preset == "grapes" and "fps" not in args and "frame_step" not in args:
             args["fps"] = 30.0 if i % 2 == 0 else 10.0
         paths.append(
             render_sequence(preset, out_dir, name=f"{preset}-{i:02d}", seed=int(s), **args)  # type: ignore[arg-type]

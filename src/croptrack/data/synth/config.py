@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from numbers import Real
 
 from croptrack.data.perturb import noise_params
+from croptrack.data.synth.camera import CAMERA_MODES
 from croptrack.errors import ConfigError
 
 PRESETS = ("cotton", "grapes")
@@ -19,6 +20,14 @@ DEFAULT_DENSITY = {"cotton": 25.0, "grapes": 12.0}
 class SynthConfig:
     """One sequence: preset, image size, length, density, difficulty, frame rate, noise level.
 
+    n_frames: frames written (seqLength).
+    fps: the rate the motion is simulated at (the "base" rate).
+    frame_step: keep every frame_step-th simulated frame (frames 0, K, 2K, ...; written as
+        1, 2, 3, ...), so the video runs at fps / frame_step with the same scene speed: a
+        low-frame-rate recording of the same motion. The scene is simulated for
+        (n_frames - 1) * frame_step + 1 base frames.
+    camera: camera motion, one of CAMERA_MODES (row: along the row with speed changes;
+        robot: stop-and-go with small shake; drone: 2-D flight, turns, zoom, shake).
     density: mean number of objects in a frame (None: the preset's default).
     difficulty: 0..1, scales occluding leaves, camera speed changes and jitter, illumination
         drift and the passing shadow's darkness.
@@ -36,6 +45,8 @@ class SynthConfig:
     noise: str = "B"
     min_visibility: float = 0.25
     jpeg_quality: int = 92
+    camera: str = "row"
+    frame_step: int = 1
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
@@ -49,6 +60,7 @@ class SynthConfig:
             ("height", 32, 8192),
             ("n_frames", 1, 100_000),
             ("jpeg_quality", 1, 100),
+            ("frame_step", 1, 1000),
         ):
             value = getattr(self, name)
             if not (
@@ -63,7 +75,26 @@ class SynthConfig:
             value = getattr(self, name)
             if not (_number(value) and 0.0 <= value <= 1.0):
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
+        if self.camera not in CAMERA_MODES:
+            raise ConfigError(
+                f"unknown camera {self.camera!r} (choose one of {', '.join(CAMERA_MODES)})"
+            )
+        if self.n_base_frames > 100_000:
+            raise ConfigError(
+                "(n_frames - 1) * frame_step + 1 simulated frames must be at most 100000, "
+                f"got {self.n_base_frames}"
+            )
         noise_params(self.noise)
+
+    @property
+    def n_base_frames(self) -> int:
+        """Frames simulated at `fps`; every frame_step-th of them is written."""
+        return (self.n_frames - 1) * self.frame_step + 1
+
+    @property
+    def frame_rate(self) -> float:
+        """Frame rate of the written video (seqinfo.ini frameRate)."""
+        return self.fps / self.frame_step
 
     @property
     def ref(self) -> float:

@@ -5,6 +5,10 @@ image records which object owns each pixel, then apply the lighting, sensor nois
 blur. Ground truth comes from the label image: a box is the object's full body box clipped to
 the image, its visibility the fraction of its body pixels that are in the image and not covered
 by a nearer leaf or object. JPEG encoding runs on worker threads while the next frame renders.
+
+The scene is simulated at `cfg.fps` for `cfg.n_base_frames` frames and every
+`cfg.frame_step`-th is written, numbered from 1; camera.txt holds the true camera motion
+between written frames (see `camera_file`).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from croptrack.data.perturb import perturb
+from croptrack.data.synth.camera_file import write_camera_motion
 from croptrack.data.synth.config import SynthConfig
 from croptrack.data.synth.scene import BUILDERS, Scene
 from croptrack.data.synth.sprites import Sprite
@@ -25,19 +30,50 @@ from croptrack.io.mot import SeqInfo, write_det, write_gt, write_seqinfo
 # sprites are re-sized when their scale drifts by a step: 1.5 % for objects (their boxes are
 # the ground truth), 5 % for occluding leaves (large, and only their coverage matters)
 _OBJECT_STEP, _LEAF_STEP = np.log(1.015), np.log(1.05)
+# and re-rotated (moving cameras) when the view turns by a step: 2 degrees objects, 4 leaves
+_OBJECT_TURN, _LEAF_TURN = np.radians(2.0), np.radians(4.0)
 _EXPOSURE = 1 / 120  # seconds; motion blur length = image speed * exposure
 
 
-class _SpriteCache:
-    """The current resized copy of each sprite, redone only when its scale step changes."""
+def _turn_steps(angle: np.ndarray, step: float) -> np.ndarray:
+    """(T,) view turn per frame in whole `step`s, with hysteresis over the simulated frames.
 
-    def __init__(self, sprites: list[Sprite], steps: np.ndarray) -> None:
+    The step only changes once the view is 0.75 step away from it, so that camera shake
+    around a step boundary does not redo every sprite each frame; it depends on the simulated
+    frame alone, not on which frames are kept (frame_step).
+    """
+    out = np.zeros(len(angle), int)
+    current = 0
+    for t, a in enumerate(angle / step):
+        if t == 0 or abs(a - current) > 0.75:
+            current = round(a)
+        out[t] = current
+    return out
+
+
+class _SpriteCache:
+    """The current resized (and turned) copy of each sprite, redone only when a step changes."""
+
+    def __init__(self, sprites: list[Sprite], steps: np.ndarray, turns: np.ndarray) -> None:
         self._base = sprites
         self._steps = steps
+        self._turns = turns
         self._cache: dict[int, tuple[int, Sprite]] = {}
+        self._turned: dict[int, tuple[tuple[int, int], Sprite]] = {}
 
-    def get(self, i: int, ratio: float) -> Sprite:
+    def get(self, i: int, ratio: float, turn: int = 0) -> Sprite:
+        """Sprite i at scale `ratio` of its drawing, turned by `turn` steps."""
         step = int(round(np.log(ratio) / self._steps[i]))
+        if turn == 0:
+            return self._scaled(i, step)
+        hit = self._turned.get(i)
+        if hit is None or hit[0] != (step, turn):
+            angle = float(np.degrees(turn * self._turns[i]))
+            hit = ((step, turn), self._scaled(i, step).rotated(angle))
+            self._turned[i] = hit
+        return hit[1]
+
+    def _scaled(self, i: int, step: int) -> Sprite:
         if step == 0:
             return self._base[i]
         hit = self._cache.get(i)
@@ -79,16 +115,30 @@ class _Renderer:
             & (self.v - half_h < cfg.height)
         )
         self.order = np.lexsort((np.arange(n), -scene.pos[:, 2]))  # far to near
-        steps = np.where(np.arange(n) < scene.n_objects, _OBJECT_STEP, _LEAF_STEP)
-        self.cache = _SpriteCache(scene.sprites, steps)
+        is_object = np.arange(n) < scene.n_objects
+        steps = np.where(is_object, _OBJECT_STEP, _LEAF_STEP)
+        turns = np.where(is_object, _OBJECT_TURN, _LEAF_TURN)
+        self.cache = _SpriteCache(scene.sprites, steps, turns)
+        angle = scene.camera.image_angles()
+        self.turn = np.where(
+            is_object[None, :],
+            _turn_steps(angle, _OBJECT_TURN)[:, None],
+            _turn_steps(angle, _LEAF_TURN)[:, None],
+        )
         pad = 16
         shape = (cfg.height + pad, cfg.width + pad)
         luma = noise_rng.normal(0, scene.sensor_noise, shape + (1,))
         chroma = noise_rng.normal(0, scene.sensor_noise / 2, shape + (3,))
         self.noise = (luma + chroma).astype(np.float32)
-        self.offsets = noise_rng.integers(0, pad, (cfg.n_frames, 2))
-        speed = np.abs(np.diff(scene.camera.x, prepend=scene.camera.x[:1]))
-        self.blur = np.round(speed * cfg.fps * _EXPOSURE).astype(int)
+        self.offsets = noise_rng.integers(0, pad, (cfg.n_base_frames, 2))
+        if scene.camera.rot is None:  # row mode: horizontal blur from the speed along the row
+            speed = np.abs(np.diff(scene.camera.x, prepend=scene.camera.x[:1]))
+            self.blur = np.round(speed * cfg.fps * _EXPOSURE).astype(int)
+            self.blur_angle = np.zeros(len(speed))
+        else:  # along the image motion of the frame centre (rotation blur is left out)
+            flow = scene.camera.centre_flow()
+            self.blur = np.round(np.hypot(*flow.T) * cfg.fps * _EXPOSURE).astype(int)
+            self.blur_angle = np.arctan2(flow[:, 1], flow[:, 0])
 
     def frame(self, t: int, images: bool) -> tuple[np.ndarray | None, np.ndarray]:
         """Image (uint8, or None) and gt rows (k, 9) of frame t (0-based); id = object index + 1."""
@@ -98,7 +148,7 @@ class _Renderer:
         labels = np.zeros((h, w), np.int32)
         placed = []  # (id, box in frame pixels, body area)
         for i in self.order[self.onscreen[t, self.order]]:
-            sp = self.cache.get(int(i), float(self.ratio[t, i]))
+            sp = self.cache.get(int(i), float(self.ratio[t, i]), int(self.turn[t, i]))
             x0 = int(round(self.u[t, i] - sp.anchor[0]))
             y0 = int(round(self.v[t, i] - sp.anchor[1]))
             sh, sw = sp.shape
@@ -124,7 +174,7 @@ class _Renderer:
         oy, ox = self.offsets[t]
         cv2.add(out, self.noise[oy : oy + h, ox : ox + w], dst=out)
         if self.blur[t] >= 2:
-            out = cv2.blur(out, (int(self.blur[t]), 1))
+            out = _motion_blur(out, int(self.blur[t]), float(self.blur_angle[t]))
         return cv2.convertScaleAbs(np.maximum(out, 0)), gt
 
     def _ground_truth(self, labels: np.ndarray, placed: list, t: int) -> np.ndarray:
@@ -165,6 +215,19 @@ class _Renderer:
         return rows[keep]
 
 
+def _motion_blur(img: np.ndarray, length: int, angle: float) -> np.ndarray:
+    """Average along a `length`-pixel line at `angle` (radians, image axes): exposure smear."""
+    c, s = np.cos(angle), np.sin(angle)
+    if abs(s) < 1e-9:
+        return cv2.blur(img, (length, 1))
+    size = length | 1  # odd: centred kernel
+    kernel = np.zeros((size, size), np.float32)
+    r = (length - 1) / 2
+    ends = [(round(size // 2 + k * r * c), round(size // 2 + k * r * s)) for k in (-1, 1)]
+    cv2.line(kernel, ends[0], ends[1], 1.0, 1, cv2.LINE_AA)
+    return cv2.filter2D(img, -1, kernel / kernel.sum(), borderType=cv2.BORDER_REFLECT)
+
+
 def _renumber(gt: np.ndarray) -> np.ndarray:
     """Ids 1..K in order of first appearance (then old id), rows sorted by frame then id."""
     if len(gt) == 0:
@@ -186,7 +249,11 @@ def _write_image(path: Path, img: np.ndarray, quality: int) -> None:
 def render(
     cfg: SynthConfig, out_dir: str | Path, *, name: str, seed: int, images: bool = True
 ) -> Path:
-    """Render `cfg` with `seed` into `out_dir/name` (img1/, gt/gt.txt, det/det.txt, seqinfo.ini)."""
+    """Render `cfg` with `seed` into `out_dir/name` (img1/, gt/, det/, seqinfo.ini, camera.txt).
+
+    Frames 0, K, 2K, ... of the simulation (K = cfg.frame_step) are written as 1, 2, 3, ...;
+    frameRate is cfg.fps / K.
+    """
     seq = Path(out_dir) / name
     streams = np.random.SeedSequence(seed).spawn(7)
     rngs = [np.random.default_rng(s) for s in streams]
@@ -197,12 +264,14 @@ def render(
         img_dir.mkdir(parents=True, exist_ok=True)
     rows = []
     pending: list[Future] = []
+    kept = np.arange(cfg.n_frames) * cfg.frame_step  # simulated frame of each written frame
     with ThreadPoolExecutor(max_workers=2) as pool:
-        for t in tqdm(range(cfg.n_frames), desc=name, unit="frame", disable=None, leave=False):
-            img, gt = renderer.frame(t, images)
+        for k in tqdm(range(cfg.n_frames), desc=name, unit="frame", disable=None, leave=False):
+            img, gt = renderer.frame(int(kept[k]), images)
+            gt[:, 0] = k + 1
             rows.append(gt)
             if img is not None:
-                path = img_dir / f"{t + 1:06d}.jpg"
+                path = img_dir / f"{k + 1:06d}.jpg"
                 pending.append(pool.submit(_write_image, path, img, cfg.jpeg_quality))
             if len(pending) > 8:
                 pending.pop(0).result()
@@ -219,10 +288,11 @@ def render(
         seq,
         SeqInfo(
             name=name,
-            frame_rate=float(cfg.fps),
+            frame_rate=float(cfg.frame_rate),
             seq_length=cfg.n_frames,
             width=cfg.width,
             height=cfg.height,
         ),
     )
+    write_camera_motion(seq / "camera.txt", scene.camera.motion(kept))
     return seq

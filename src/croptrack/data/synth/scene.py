@@ -7,15 +7,26 @@ are partly or fully hidden for tens of frames; integer-pixel camera path.
 grapes: side view along a vine row (AgriSORT-Grapes-like). Bunches of one variety (purple or
 green) hang at different depths below the cordon; the camera is yawed so the row recedes and
 its distance to the row changes, so bunch sizes vary with depth, image position and time.
+
+Both presets take any camera motion (`SynthConfig.camera`). With the robot and drone cameras
+the cotton field has neighbouring rows (a drone drifting across the row sees the next one).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from croptrack.data.synth.camera import Camera, Lighting, camera_path, lighting
+from croptrack.data.synth.camera import (
+    Camera,
+    Lighting,
+    camera_path,
+    drone_path,
+    lighting,
+    robot_path,
+)
 from croptrack.data.synth.config import SynthConfig
 from croptrack.data.synth.sprites import Sprite, cotton_boll, grape_bunch, grape_palette, leaf
 from croptrack.data.synth.textures import cotton_canvas, jitter_colors, vineyard_canvas
@@ -120,29 +131,59 @@ def _centre_scale(camera: Camera, depth: np.ndarray) -> np.ndarray:
     return camera.focal * c / (float(camera.dist[0]) + np.asarray(depth, np.float64))
 
 
+def _camera(
+    cfg: SynthConfig,
+    rng: np.random.Generator,
+    *,
+    speed: float,
+    box: float,
+    overhead: bool,
+    yaw: float = 0.0,
+    zoom: float = 0.0,
+    integer: bool = False,
+) -> Camera:
+    """The camera path of `cfg.camera` over all simulated frames.
+
+    `speed` (world units per second) and `zoom` drive the row mode; `box`, a typical object
+    box width at the frame centre, sets the robot and drone speeds in box widths per frame.
+    """
+    common: dict[str, Any] = {
+        "width": cfg.width,
+        "height": cfg.height,
+        "n_frames": cfg.n_base_frames,
+        "fps": cfg.fps,
+        "difficulty": cfg.difficulty,
+        "ref": cfg.ref,
+        "yaw": yaw,
+    }
+    if cfg.camera == "row":
+        return camera_path(rng, speed=speed, zoom=zoom, integer=integer, **common)
+    path = robot_path if cfg.camera == "robot" else drone_path
+    return path(rng, box=box, overhead=overhead, **common)
+
+
 def build_cotton(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
     """Overhead cotton row scene (see module docstring)."""
     cam_rng, bg_rng, obj_rng, occ_rng, light_rng = rngs
     ref, d = cfg.ref, cfg.difficulty
-    camera = camera_path(
-        cam_rng,
-        width=cfg.width,
-        height=cfg.height,
-        n_frames=cfg.n_frames,
-        fps=cfg.fps,
-        speed=150 * ref,
-        difficulty=d,
-        ref=ref,
-        integer=True,
-    )
+    camera = _camera(cfg, cam_rng, speed=150 * ref, box=37 * ref, overhead=True, integer=True)
     origin, shape = _canvas_box(camera, 4)
-    canvas = cotton_canvas(bg_rng, shape, origin, ref)
-
-    x0, _, x1, _ = camera.footprint(0.0)
+    x0, fy0, x1, fy1 = camera.footprint(0.0)
     band = 0.42 * cfg.height
+    if cfg.camera == "row":  # one row filling the canvas height (the original scene)
+        rows, canopy = [0.0], None
+        canvas = cotton_canvas(bg_rng, shape, origin, ref)
+    else:  # rows ~1.3 frame heights apart: furrows between them, the next row in a wide view
+        pitch, canopy = 1.3 * cfg.height, 0.46 * cfg.height
+        k0, k1 = int(np.ceil((fy0 - canopy) / pitch)), int(np.floor((fy1 + canopy) / pitch))
+        rows = [k * pitch for k in range(k0, k1 + 1)] or [0.0]
+        canvas = cotton_canvas(bg_rng, shape, origin, ref, rows=rows, band=canopy)
+
     r_max = 26 * ref
     n = max(1, round(cfg.density * (x1 - x0 + 2 * r_max) / cfg.width))
-    pts = _jittered_grid(obj_rng, (x0 - r_max, -band, x1 + r_max, band), n)
+    pts = np.vstack(
+        [_jittered_grid(obj_rng, (x0 - r_max, yc - band, x1 + r_max, yc + band), n) for yc in rows]
+    )
     radii = obj_rng.uniform(14, 26, len(pts)) * ref
     bolls = [cotton_boll(obj_rng, float(r)) for r in radii]
     amp = np.full((len(pts), 2), 1.0 * ref * d)
@@ -167,7 +208,7 @@ def build_cotton(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
         canvas=canvas,
         origin=origin,
         camera=camera,
-        lighting=lighting(light_rng, cfg.n_frames, cfg.fps, d),
+        lighting=lighting(light_rng, cfg.n_base_frames, cfg.fps, d),
         sprites=bolls + leaves,
         n_objects=len(bolls),
         pos=pos,
@@ -184,17 +225,8 @@ def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
     cam_rng, bg_rng, obj_rng, occ_rng, light_rng = rngs
     ref, d = cfg.ref, cfg.difficulty
     yaw = float(cam_rng.choice([-1.0, 1.0]) * cam_rng.uniform(0.1, 0.28))
-    camera = camera_path(
-        cam_rng,
-        width=cfg.width,
-        height=cfg.height,
-        n_frames=cfg.n_frames,
-        fps=cfg.fps,
-        speed=170 * ref,
-        difficulty=d,
-        ref=ref,
-        yaw=yaw,
-        zoom=0.04 + 0.1 * d,
+    camera = _camera(
+        cfg, cam_rng, speed=170 * ref, box=70 * ref, overhead=False, yaw=yaw, zoom=0.04 + 0.1 * d
     )
     origin, shape = _canvas_box(camera, 8)
     canvas = vineyard_canvas(bg_rng, shape, origin, ref)
@@ -239,7 +271,7 @@ def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
         canvas=canvas,
         origin=origin,
         camera=camera,
-        lighting=lighting(light_rng, cfg.n_frames, cfg.fps, d),
+        lighting=lighting(light_rng, cfg.n_base_frames, cfg.fps, d),
         sprites=bunches + leaves,
         n_objects=n,
         pos=pos,

@@ -59,6 +59,26 @@ class Sprite:
         fx, fy = size[0] / w, size[1] / h
         return Sprite(premult, inv_alpha, body, (self.anchor[0] * fx, self.anchor[1] * fy))
 
+    def rotated(self, degrees: float) -> Sprite:
+        """This sprite turned `degrees` clockwise on screen about its anchor (canvas grows).
+
+        Clockwise because image y points down: a camera whose view turns by +a (world x seen
+        at angle a) shows its objects turned by +a too.
+        """
+        h, w = self.shape
+        m = cv2.getRotationMatrix2D(self.anchor, -degrees, 1.0)
+        corners = np.array([[0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], np.float64) @ m.T
+        lo, hi = np.floor(corners.min(axis=0)), np.ceil(corners.max(axis=0))
+        m[:, 2] -= lo
+        size = (int(hi[0] - lo[0]), int(hi[1] - lo[1]))
+        warp = {"dsize": size, "flags": cv2.INTER_LINEAR, "borderMode": cv2.BORDER_CONSTANT}
+        premult = cv2.warpAffine(self.premult, m, borderValue=(0, 0, 0), **warp)
+        inv_alpha = cv2.warpAffine(self.inv_alpha, m, borderValue=(255, 255, 255), **warp)
+        warp["flags"] = cv2.INTER_NEAREST
+        body = cv2.warpAffine(self.body.view(np.uint8), m, borderValue=0, **warp) > 0
+        anchor = (self.anchor[0] - float(lo[0]), self.anchor[1] - float(lo[1]))
+        return Sprite(premult, inv_alpha, body, anchor)
+
 
 def _finish(
     color: np.ndarray,

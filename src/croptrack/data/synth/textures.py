@@ -131,11 +131,19 @@ def finish(img: np.ndarray, rng: np.random.Generator, grain: float, cell: float)
 
 
 def cotton_canvas(
-    rng: np.random.Generator, shape: tuple[int, int], origin: tuple[float, float], ref: float
+    rng: np.random.Generator,
+    shape: tuple[int, int],
+    origin: tuple[float, float],
+    ref: float,
+    *,
+    rows: list[float] | None = None,
+    band: float | None = None,
 ) -> np.ndarray:
-    """Overhead cotton row: soil furrows at the sides, layered palmate leaves, dry leaves, stems.
+    """Overhead cotton rows: soil furrows between them, layered palmate leaves, dry leaves, stems.
 
-    The row's centre line is world y = 0; the canopy spans about +-0.45 of a frame height.
+    `rows` are the rows' centre lines (world y; default one row at y = 0) and `band` the
+    canopy half-width (default 0.46 of the canvas height, about +-0.45 of a frame height for a
+    camera that follows the row).
     """
     h, w = shape
     oy = origin[1]
@@ -148,12 +156,13 @@ def cotton_canvas(
     tones = rng.uniform(0.6, 1.35, n_clods)
     for (x, y), r, t in zip(clods, radii, tones, strict=True):
         cv2.circle(img, (int(x), int(y)), int(r), (62 * t, 92 * t, 122 * t), -1)
-    band = 0.46 * h  # canopy half-width: the row fills the frame, soil shows at its edges
-    centre_row = -oy
+    if band is None:
+        band = 0.46 * h  # canopy half-width: the row fills the frame, soil shows at its edges
+    centres = [-oy] if rows is None else [r - oy for r in rows]
     leaf = 34 * ref
     area = w * 2 * band
     layers = ((0.55, 1.4), (0.8, 1.0), (1.05, 0.7))  # (brightness, count factor)
-    for bright, count in layers:
+    for (bright, count), centre_row in ((lay, c) for lay in layers for c in centres):
         n = int(area / (leaf * leaf) * count)
         pts = scatter(rng, (0, centre_row - band, w, centre_row + band), n)
         # leaves thin out towards the furrows

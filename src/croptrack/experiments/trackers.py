@@ -1,0 +1,52 @@
+"""What the runner and the adapters share, so that neither imports the other: the sequence a
+tracker is built for, and the timing wrapper every tracker runs in (the protocol itself is
+`croptrack.pipeline.FrameTracker`, the frame loop's)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from croptrack.pipeline import FrameTracker
+
+
+@dataclass(frozen=True)
+class SequenceContext:
+    """What a tracker factory may need to know about the sequence it will run on."""
+
+    name: str
+    frame_rate: float
+    width: int
+    height: int
+    features: bool = False  # whether appearance features come with the detections
+    frames: bool = False  # whether BGR frames come with every update (CMC on where there is one)
+
+
+class TimedTracker:
+    """A tracker that adds up the time spent in its `update` calls.
+
+    This is what ms/frame measures: the tracker's own work per frame (for external trackers
+    including the conversion to and from their packages' types), not reading or decoding
+    frames, slicing cached features or writing results, which the loop around it does.
+    """
+
+    def __init__(self, tracker: FrameTracker) -> None:
+        self.tracker = tracker
+        self.seconds = 0.0
+
+    def update(
+        self,
+        dets: np.ndarray,
+        features: np.ndarray | None = None,
+        frame: np.ndarray | None = None,
+    ) -> np.ndarray:
+        started = time.perf_counter()
+        try:
+            return self.tracker.update(dets, features=features, frame=frame)
+        finally:
+            self.seconds += time.perf_counter() - started
+
+    def reset(self) -> None:
+        self.tracker.reset()
