@@ -84,7 +84,7 @@ def test_registered_factories_build_frame_estimators():
     for key, cls in ESTIMATORS.items():
         est = CAMERA_MOTION[key]()
         assert isinstance(est, cls) and isinstance(est, CameraMotion)
-        assert est.needs_frames is True
+        assert est.uses_frames is True
 
 
 def test_recovers_known_warp(name):

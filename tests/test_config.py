@@ -7,8 +7,8 @@ from croptrack.config import search_space
 from croptrack.errors import ConfigError
 
 
-def test_paper_defaults():
-    c = TrackerConfig()
+def test_paper_preset():
+    c = TrackerConfig.preset("croptrack")
     assert (c.track_high_thresh, c.track_low_thresh, c.delta_first, c.first_iou_thresh) == (
         0.6,
         0.1,
@@ -17,7 +17,29 @@ def test_paper_defaults():
     )
     assert (c.track_buffer, c.appearance_weight, c.alphas) == (30, 0.75, (0.1, 0.5, 0.9))
     assert (c.k1, c.k2, c.lambda_r, c.nsa, c.first_association) == (20, 6, 0.3, "paper", "greedy")
-    assert TrackerConfig.preset("croptrack") == c
+    assert (c.camera_motion, c.third_on_lost, c.unconfirmed_first) == ("none", False, False)
+    assert (c.third_thresh, c.unconfirmed_thresh, c.iou_buffer, c.lost_motion) == (
+        0.5,
+        0.7,
+        0.0,
+        "own",
+    )
+
+
+def test_default_is_the_paper_with_the_field_departures():
+    """TrackerConfig() = preset `default` = the paper's CropTrack with exactly these changes."""
+    assert TrackerConfig.preset("default") == TrackerConfig()
+    departures = {
+        "track_high_thresh": 0.5,
+        "new_track_thresh": 0.7,
+        "first_iou_thresh": 0.9,
+        "third_thresh": 0.9,
+        "third_on_lost": True,
+        "unconfirmed_thresh": 0.9,
+        "unconfirmed_first": True,
+        "camera_motion": "auto",
+    }
+    assert TrackerConfig.preset("croptrack").replace(**departures) == TrackerConfig()
 
 
 def test_ladder_switches_one_thing_at_a_time():

@@ -103,12 +103,12 @@ def test_noise_levels_and_report(data: Path, tmp_path: Path) -> None:
     _invoke("noise", data, "-o", out, "--embedder", "none", "--cache", tmp_path / "c")
     rows = _table(out)
     assert [(r["level"], r["tracker"]) for r in rows] == [
-        (lv, t) for lv in "ABCD" for t in ("croptrack", "bytetrack")
+        (lv, t) for lv in "ABCD" for t in ("default", "croptrack", "bytetrack")
     ]
     assert (out / "noise.png").stat().st_size > 0
     level_a = out / "level-A"
     scores = evaluate(level_a / "data", level_a / "results" / "bytetrack")[COMBINED]
-    assert float(rows[1]["HOTA"]) == pytest.approx(scores["HOTA"])
+    assert float(rows[2]["HOTA"]) == pytest.approx(scores["HOTA"])
     md, images = tmp_path / "docs" / "results.md", tmp_path / "docs" / "images"
     _invoke("report", out, "-o", md, "--images", images)
     text = md.read_text()

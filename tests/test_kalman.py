@@ -128,3 +128,29 @@ def test_gating_distance_is_variance_scaled_squared_residual():
     var_y = cov[0, kalman.VAR, 1] + (h / 20) ** 2
     assert d2.shape == (1, 1)
     assert d2[0, 0] == pytest.approx(9.0 / var_x + 16.0 / var_y)
+
+
+def test_warp_moves_prediction_by_a_hand_computed_affine():
+    # Rotation by 90 degrees, scale 2, shift (10, 5): centre (100, 50) -> (-2*50 + 10, 2*100 + 5).
+    mean, cov = kalman.initiate(np.array([[100.0, 50.0, 0.5, 40.0]]))
+    mean[0, 4:] = [2.0, 1.0, 0.0, 0.5]
+    affine = np.array([[0.0, -2.0, 10.0], [2.0, 0.0, 5.0], [0.0, 0.0, 1.0]])
+    moved, moved_cov = kalman.warp(mean, cov, affine)
+    # velocity (2, 1) -> (-2, 4); height and its velocity x2; aspect ratio kept.
+    assert moved[0].tolist() == pytest.approx([-90.0, 205.0, 0.5, 80.0, -2.0, 4.0, 0.0, 1.0])
+    # x-y blocks scale by s^2 = 4, the height's too, the aspect ratio's not at all.
+    np.testing.assert_allclose(moved_cov[0][:, :2], 4 * cov[0][:, :2])
+    np.testing.assert_allclose(moved_cov[0][:, 2], cov[0][:, 2])
+    np.testing.assert_allclose(moved_cov[0][:, 3], 4 * cov[0][:, 3])
+
+
+def test_warp_with_a_homography_maps_the_centre_projectively():
+    mean, cov = kalman.initiate(np.array([[300.0, 200.0, 1.0, 50.0], [10.0, 20.0, 1.0, 30.0]]))
+    h = np.array([[1.01, 0.02, 5.0], [-0.01, 0.99, -3.0], [1e-5, 2e-5, 1.0]])
+    moved, _ = kalman.warp(mean, cov, h)
+    for (x, y), (u, v) in zip(mean[:, :2], moved[:, :2], strict=True):
+        w = h[2] @ [x, y, 1.0]
+        assert u == pytest.approx((h[0] @ [x, y, 1.0]) / w)
+        assert v == pytest.approx((h[1] @ [x, y, 1.0]) / w)
+    identity, _ = kalman.warp(mean, cov, np.eye(3))
+    np.testing.assert_array_equal(identity, mean)

@@ -67,3 +67,12 @@ def test_nearest_prototype_is_the_pairwise_minimum_cosine_distance():
     # 1 - max(0.6, 0.8); 1 - max(-1, 0); a bank never filled has no appearance
     np.testing.assert_allclose(got[:2], [0.2, 1.0], atol=1e-6)
     assert np.isnan(got[2])
+
+
+def test_unit_features_plain_division_equals_the_masked_one():
+    """Without all-zero rows the division is unmasked; the rows come out bit for bit the same."""
+    feats = np.random.default_rng(0).normal(size=(24, 64)).astype(np.float32)
+    unit, has = unit_features(feats)
+    masked, _ = unit_features(np.concatenate([feats, np.zeros((1, 64), np.float32)]))
+    assert has.all()
+    np.testing.assert_array_equal(unit, masked[:-1])

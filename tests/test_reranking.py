@@ -164,3 +164,39 @@ def test_sparse_path_equals_dense_path(monkeypatch):
     sparse = k_reciprocal_distance(q, g)
     np.testing.assert_allclose(sparse, dense, atol=1e-12, rtol=0)
     np.testing.assert_allclose(sparse, zhong_loops(q, g, 20, 6, 0.3), atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("dense_up_to", [reranking.DENSE_UP_TO, 0])
+def test_scored_pairs_are_the_full_matrix_entries(monkeypatch, dense_up_to):
+    """`pairs` (the tracker's path) scores only those entries, nan elsewhere, dense or sparse;
+    they are the whole matrix's d* (which sums its L1 distances in float64, hence atol)."""
+    monkeypatch.setattr(reranking, "DENSE_UP_TO", dense_up_to)
+    rng = np.random.default_rng(8)
+    feats = np.concatenate([_unit(rng, 12, 16, np.float32), _unit(rng, 40, 16, np.float32)])
+    dist = original_distance(feats, feats)
+    full = reranking.rerank(dist, 12)
+    pairs = rng.random((12, 40)) < 0.2
+    got = reranking.rerank(dist, 12, pairs=pairs)
+    assert got.dtype == np.float32 and np.isnan(got[~pairs]).all()
+    np.testing.assert_allclose(got[pairs], full[pairs], atol=1e-6, rtol=0)
+    assert np.isnan(reranking.rerank(dist, 12, pairs=np.zeros_like(pairs))).all()
+
+
+def test_neighbour_sets_sort_and_partition_agree(monkeypatch):
+    """Short rows are fully sorted, long ones partitioned first: the same sets, ties included."""
+    rng = np.random.default_rng(9)
+    x = _unit(rng, 60, 8, np.float32)
+    x[10:20] = x[0]  # ties at the k-th distance
+    dist = original_distance(x, x)
+    ks = (20, 10, 5, 100)
+    by_sort = reranking._neighbour_sets(dist, ks)
+    monkeypatch.setattr(reranking, "DENSE_UP_TO", 0)
+    by_partition = reranking._neighbour_sets(dist, ks)
+    assert by_sort.shape == (4, 60, 60)
+    np.testing.assert_array_equal(by_sort, by_partition)
+    assert by_sort[:, np.arange(60), np.arange(60)].all() and by_sort[3].all()
+
+
+def test_original_distance_in_place_is_the_formula():
+    x = _unit(np.random.default_rng(10), 30, 16, np.float32)
+    np.testing.assert_array_equal(original_distance(x, x), np.clip(0.5 - 0.5 * (x @ x.T), 0, 1))

@@ -27,20 +27,32 @@ OutputBox = Literal["detection", "kalman"]
 SecondGate = Literal["none", "mahalanobis"]
 LostMotion = Literal["own", "static", "neighbours"]
 
-PRESETS = ("croptrack", "bytetrack", "reid", "reranking", "greedy", "hungarian", "reference")
+PRESETS = (
+    "default",
+    "croptrack",
+    "bytetrack",
+    "reid",
+    "reranking",
+    "greedy",
+    "hungarian",
+    "reference",
+)
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """All tracker parameters. Defaults are the paper's CropTrack (spec page, Algorithm 1)."""
+    """All tracker parameters. The defaults are the best configuration measured on field-like
+    video (moving camera, 5-30 fps, noisy detections; docs/results.md): the paper's CropTrack
+    (the `croptrack` preset, Algorithm 1) with camera-motion compensation and looser gates.
+    Each departure from the paper is marked where it is set."""
 
     # Detection split (Algorithm 1, lines 3-10) and track birth.
-    track_high_thresh: float = 0.6  # tau: D_high has score > tau
+    track_high_thresh: float = 0.5  # tau: D_high has score > tau (paper 0.6)
     track_low_thresh: float = 0.1  # ByteTrack's floor: detections at or below it are dropped
-    new_track_thresh: float = 0.6  # unmatched D_high at or above this start tracks
+    new_track_thresh: float = 0.7  # unmatched D_high at or above this start tracks (paper 0.6)
     # First association: ByteTrack IoU ('iou') or the paper's one-to-many with greedy resolution.
     first_association: FirstAssociation = "greedy"
-    first_iou_thresh: float = 0.8  # candidate pairs have IoU distance below this (IoU > 0.2)
+    first_iou_thresh: float = 0.9  # candidates have IoU distance below this (IoU > 0.1; paper 0.2)
     fuse_score_first: bool = False  # ByteTrack multiplies IoU similarity by the score
     # Appearance: which distance the appearance steps use ('none' = motion only, ByteTrack).
     appearance_metric: AppearanceMetric = "reranking"
@@ -56,9 +68,10 @@ class TrackerConfig:
     second_gate: SecondGate = "mahalanobis"  # also gate pairs by the Kalman prediction
     fuse_score_second: bool = False
     # Third association (ByteTrack's low-score step) and unconfirmed tracks, IoU distance.
-    third_thresh: float = 0.5
-    third_on_lost: bool = False  # low-score detections may also revive lost tracks (roboflow)
-    unconfirmed_thresh: float = 0.7
+    third_thresh: float = 0.9  # IoU distance (paper 0.5)
+    third_on_lost: bool = True  # low-score detections may also revive lost tracks (paper: no)
+    unconfirmed_thresh: float = 0.9  # IoU distance (paper 0.7)
+    unconfirmed_first: bool = True  # unconfirmed tracks join the first association (paper: no)
     iou_buffer: float = 0.0  # C-BIoU: boxes grown by this fraction of w, h per side before IoU
     # EMA prototype bank (eq. 7).
     alphas: tuple[float, ...] = (0.1, 0.5, 0.9)
@@ -71,7 +84,7 @@ class TrackerConfig:
     track_buffer: int = 30  # frames at 30 fps; scaled by frame_rate / 30
     frame_rate: float = 30.0
     duplicate_iou: float = 0.15  # tracked/lost pairs closer than this IoU distance are merged
-    camera_motion: str = "none"  # camera-motion estimator (croptrack.cmc): none, detections, ...
+    camera_motion: str = "auto"  # estimator (croptrack.cmc): frames, else boxes (paper: none)
     # Output.
     output_box: OutputBox = "detection"
     class_aware: bool = False  # only match detections and tracks of the same class
@@ -119,13 +132,14 @@ class TrackerConfig:
     @classmethod
     def preset(cls, name: str) -> TrackerConfig:
         """One of PRESETS: the ablation ladder, its variants and the public code's departures."""
-        return cls(**{k: v["default"] for k, v in preset_spec(name).items()})
+        spec = preset_spec(name)
+        return cls(**{k: v["default"] for k, v in spec.items() if "default" in v})
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], *, source: str = "configuration") -> TrackerConfig:
         """Build from plain data; `preset: NAME` picks the base, unknown keys are rejected."""
         values = dict(values)
-        base = values.pop("preset", "croptrack")
+        base = values.pop("preset", "default")
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:

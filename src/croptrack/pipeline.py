@@ -221,7 +221,7 @@ def track_sequence(
     embed = embedder is not None and features is None
     tracker = CropTrack(config, embedder=embedder if embed else None)
     camera = tracker.camera
-    use_frames = embed or (camera is not None and camera.needs_frames and has_images(seq_dir))
+    use_frames = embed or (camera is not None and camera.uses_frames and has_images(seq_dir))
     with open_frames(seq_dir) if use_frames else nullcontext() as frames:
         stream = track_stream(tracker, ((f, d) for f, d, _ in per_frame), frames, feats)
         if progress:
@@ -409,7 +409,7 @@ class TrackOptions:
     """What `croptrack track` and each source of `croptrack batch` are run with (plain data)."""
 
     config: TrackerConfig = TrackerConfig()
-    config_name: str = "croptrack"
+    config_name: str = "default"
     embedder: str = "mobilenet"
     crop_size: str | None = None
     detector: str | None = None

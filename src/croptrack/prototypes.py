@@ -25,7 +25,10 @@ def unit_features(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             raise ValueError("features contain NaN or inf")
         norm = np.sqrt(np.einsum("nd,nd->n", features, features, dtype=np.float64))
     has = norm > 1e-12
-    unit = np.divide(features, norm[:, None], out=np.zeros_like(features), where=has[:, None])
+    if has.all():  # the usual case: a plain division, no masked write into a zeroed array
+        unit = features / norm[:, None]
+    else:
+        unit = np.divide(features, norm[:, None], out=np.zeros_like(features), where=has[:, None])
     return unit.astype(np.float32, copy=False), has
 
 

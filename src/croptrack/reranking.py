@@ -32,8 +32,13 @@ from scipy.spatial.distance import cdist
 
 
 def original_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Squared Euclidean distance of unit vectors divided by 4: (1 - cos) / 2, in [0, 1]."""
-    d = 0.5 - 0.5 * (a @ b.T)
+    """Squared Euclidean distance of unit vectors divided by 4: (1 - cos) / 2, in [0, 1].
+
+    In place on the product (the same roundings as 0.5 - 0.5 * a @ b.T, no temporaries).
+    """
+    d = a @ b.T
+    d *= -0.5
+    d += 0.5
     return np.clip(d, 0.0, 1.0, out=d)
 
 
@@ -46,20 +51,24 @@ def _tolerance(dtype: np.dtype) -> float:
     return 10 * float(np.finfo(dtype).resolution)
 
 
-def _neighbour_sets(dist: np.ndarray, ks: tuple[int, ...]) -> list[np.ndarray]:
+def _neighbour_sets(dist: np.ndarray, ks: tuple[int, ...]) -> np.ndarray:
     """For each k, boolean (n, n): j is among the k + 1 nearest of i (self included).
 
     Ties at the k-th distance (equal to within rounding) are all neighbours, so the sets never
     depend on sample order: identical features are each other's neighbours wherever they stand.
+    One sort finds every k-th distance and one comparison builds all the sets, stacked as
+    (len(ks), n, n): a frame's matrices are small enough that numpy's per-call cost dominates.
     """
     n = dist.shape[1]
-    k_max = min(max(ks), n - 1)
-    nearest = np.partition(dist, k_max, axis=1)[:, : k_max + 1]
-    nearest.sort(axis=1)
-    tol = _tolerance(dist.dtype)
-    sets = [dist <= nearest[:, min(k, n - 1), None] + tol for k in ks]
-    for s in sets:  # a sample is its own nearest neighbour even when not of unit length
-        s.flat[:: n + 1] = True
+    if n <= DENSE_UP_TO:  # numpy's vectorised sort beats partition + sort on short rows
+        nearest = np.sort(dist, axis=1)
+    else:
+        nearest = np.partition(dist, min(max(ks), n - 1), axis=1)[:, : max(ks) + 1]
+        nearest.sort(axis=1)
+    kth = nearest[:, np.minimum(ks, n - 1)]  # (n, len(ks))
+    sets = dist <= (kth.T + _tolerance(dist.dtype))[:, :, None]
+    # a sample is its own nearest neighbour even when not of unit length
+    sets.reshape(len(ks), -1)[:, :: n + 1] = True
     return sets
 
 
@@ -108,41 +117,72 @@ def rerank(
     nq = n_query
     if nq == 0 or nq == n:
         return np.empty((nq, n - nq), dtype=dist.dtype)
-    nn_k1, nn_half, nn_k2 = _neighbour_sets(dist, (k1, int(np.around(k1 / 2)), k2 - 1))
+    v = _encodings(dist, k1, k2)
+    if pairs is None:
+        dense = v.toarray() if isinstance(v, csr_array) else v
+        l1 = cdist(dense[:nq], dense[nq:], "cityblock")
+        return _combine(l1, dist[:nq, nq:], lambda_)
+    out = np.full((nq, n - nq), np.nan, dtype=dist.dtype)
+    q, g = np.nonzero(pairs)
+    if len(q):
+        l1 = _pair_l1(v, q, nq + g, dist.dtype)
+        out[q, g] = _combine(l1, dist[q, nq + g], lambda_)
+    return out
 
-    # k-reciprocal sets R(i, k1), expanded by every member c whose R(c, k1/2) overlaps R(i, k1)
-    # by more than two thirds of R(c, k1/2). Set sizes are counted by products of 0/1 matrices
-    # (exact in floating point), dense for the few hundred samples of a frame, sparse beyond.
-    recip = nn_k1 & nn_k1.T
-    half = nn_half & nn_half.T
+
+def _pair_l1(
+    v: np.ndarray | csr_array, a: np.ndarray, b: np.ndarray, dtype: np.dtype
+) -> np.ndarray:
+    """L1 distance of the encodings of samples a[i] and b[i]: pair by pair, with no (Nq, Ng)
+    matrix (the tracker scores a few pairs per detection, not all of them)."""
+    if isinstance(v, csr_array):  # dense rows of just the samples that the pairs read
+        rows = np.unique(np.concatenate([a, b]))
+        v = v[rows].toarray()
+        a, b = np.searchsorted(rows, a), np.searchsorted(rows, b)
+    l1 = np.empty(len(a), dtype=dtype)
+    step = max(1, 2_000_000 // v.shape[1])  # bounded memory for thousands of boxes
+    for s in range(0, len(a), step):
+        part = slice(s, s + step)
+        l1[part] = np.abs(v[a[part]] - v[b[part]]).sum(axis=1)
+    return l1
+
+
+def _combine(l1: np.ndarray, original: np.ndarray, lambda_: float) -> np.ndarray:
+    """d* from the L1 distance of encodings: sum(min) = 1 - L1 / 2 since every row sums to one."""
+    shared = 1.0 - 0.5 * l1
+    jaccard = 1.0 - shared / (2.0 - shared)
+    final = (1.0 - lambda_) * jaccard + lambda_ * original
+    return np.clip(final, 0.0, 1.0).astype(original.dtype, copy=False)
+
+
+def _encodings(dist: np.ndarray, k1: int, k2: int) -> np.ndarray | csr_array:
+    """Query-expanded k-reciprocal encodings V (n, n) of every sample, rows summing to one."""
+    n = dist.shape[0]
+    sets = _neighbour_sets(dist, (k1, int(np.around(k1 / 2)), k2 - 1))
+
+    # k-reciprocal sets R(i, k1) and R_half(i, k1/2) (symmetric: row c is column c), and R(i)
+    # expanded by every member c whose R_half(c) overlaps R(i) by more than two thirds of
+    # R_half(c). Set sizes are counted by products of 0/1 matrices (exact in floating point),
+    # dense for the few hundred samples of a frame, sparse beyond.
+    sym = sets[:2] & sets[:2].transpose(0, 2, 1)
+    recip, half = sym
     as_matrix = _dense if n <= DENSE_UP_TO else _sparse
-    recip_m, half_m = as_matrix(recip, dist.dtype), as_matrix(half, dist.dtype)
-    overlap = _product(recip_m, half_m.T)  # [i, c] = |R(i) & R_half(c)|
-    take = recip & (overlap > (2.0 / 3.0) * half.sum(axis=1)[None, :])
+    if as_matrix is _dense:
+        recip_m, half_m = sym.astype(dist.dtype)  # one cast for both
+        size = half_m.sum(axis=1)
+    else:
+        recip_m, half_m = _sparse(recip, dist.dtype), _sparse(half, dist.dtype)
+        size = half.sum(axis=1)
+    overlap = _product(recip_m, half_m)  # [i, c] = |R(i) & R_half(c)|
+    # overlap is a whole number, so "> 2/3 |R_half(c)|" is "> floor(2/3 |R_half(c)|)", which
+    # compares without casting the matrix to float64
+    more = np.floor((2.0 / 3.0) * size.astype(np.float64)).astype(dist.dtype)
+    take = recip & (overlap > more)
     expanded = recip | (_product(as_matrix(take, dist.dtype), half_m) > 0)
 
     # Gaussian-weighted encoding V, rows summing to one, then local query expansion over the
     # k2 nearest neighbours.
-    v = _encoding(expanded, dist, nn_k2 if k2 > 1 else None, sparse=as_matrix is _sparse)
-
-    # Jaccard distance of encodings: sum(min) = 1 - L1 / 2 since every row sums to one.
-    if pairs is None:
-        dense = v.toarray() if isinstance(v, csr_array) else v
-        l1 = cdist(dense[:nq], dense[nq:], "cityblock")
-    else:
-        l1 = np.full((nq, n - nq), np.nan, dtype=dist.dtype)
-        q, g = np.nonzero(pairs)
-        rows = np.unique(np.concatenate([q, nq + g]))
-        needed = _dense_rows(v, rows)
-        qi, gi = np.searchsorted(rows, q), np.searchsorted(rows, nq + g)
-        step = max(1, 2_000_000 // n)  # bounded memory for thousands of boxes
-        for s in range(0, len(q), step):
-            part = slice(s, s + step)
-            l1[q[part], g[part]] = np.abs(needed[qi[part]] - needed[gi[part]]).sum(axis=1)
-    shared = 1.0 - 0.5 * l1
-    jaccard = 1.0 - shared / (2.0 - shared)
-    final = (1.0 - lambda_) * jaccard + lambda_ * dist[:nq, nq:]
-    return np.clip(final, 0.0, 1.0).astype(dist.dtype, copy=False)
+    return _encoding(expanded, dist, sets[2] if k2 > 1 else None, sparse=as_matrix is _sparse)
 
 
 def _encoding(
@@ -154,10 +194,12 @@ def _encoding(
     temporaries would cost far more than the work.
     """
     if not sparse:
-        weights = np.where(expanded, np.exp(-dist), 0.0).astype(dist.dtype, copy=False)
-        v = weights / weights.sum(axis=1, keepdims=True)
-        if nn_k2 is not None:
-            v = (nn_k2.astype(dist.dtype) @ v) / nn_k2.sum(axis=1, keepdims=True)
+        v = np.exp(-dist)
+        v *= expanded  # exp(-d) is finite: times 0/1 is where(expanded, exp(-d), 0)
+        v /= v.sum(axis=1, keepdims=True)
+        if nn_k2 is not None:  # averaged in float64, as dividing by the integer counts gives
+            count = np.count_nonzero(nn_k2, axis=1).astype(np.float64)
+            v = np.divide(nn_k2.astype(dist.dtype) @ v, count[:, None])
         return v
     r, c = np.nonzero(expanded)
     w = np.exp(-dist[r, c])
@@ -167,11 +209,6 @@ def _encoding(
         v = (csr_array(nn_k2, dtype=dist.dtype) @ v).tocsr()
         v.data /= np.repeat(nn_k2.sum(axis=1), np.diff(v.indptr)).astype(dist.dtype)
     return v
-
-
-def _dense_rows(v: np.ndarray | csr_array, rows: np.ndarray) -> np.ndarray:
-    """Rows of V as a dense array."""
-    return v[rows].toarray() if isinstance(v, csr_array) else v[rows]
 
 
 def _dense(mask: np.ndarray, dtype: np.dtype) -> np.ndarray:

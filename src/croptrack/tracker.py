@@ -128,8 +128,10 @@ class CropTrack:
         self._compensate(dets, frame, warp)
         t = self.tracks
         t.det_index[:] = -1
-        pool = np.flatnonzero(t.activated)
-        unconfirmed = np.flatnonzero(~t.activated)
+        if cfg.unconfirmed_first:  # roboflow: new tracks compete with the others from the start
+            pool, unconfirmed = np.arange(len(t)), np.empty(0, np.intp)
+        else:  # ByteTrack: they only get the high detections the other steps left
+            pool, unconfirmed = np.flatnonzero(t.activated), np.flatnonzero(~t.activated)
 
         # IoU distance of every predicted track box to every detection, sliced by each step.
         self._iou = iou_distance(
@@ -319,9 +321,10 @@ class CropTrack:
         )
         p, dim = t.banks.shape[1:]
         joint = np.empty((len(det_idx) + len(owner), dim), np.float32)
-        np.take(feats, det_idx, axis=0, out=joint[: len(det_idx)])
+        # mode="clip": the indices are valid, and take(out=) with mode="raise" copies via a buffer
+        np.take(feats, det_idx, axis=0, out=joint[: len(det_idx)], mode="clip")
         flat = t.banks.reshape(-1, dim)  # a view: prototype slot r of track i is row i*P + r
-        np.take(flat, tracks[owner] * p + protos, axis=0, out=joint[len(det_idx) :])
+        np.take(flat, tracks[owner] * p + protos, axis=0, out=joint[len(det_idx) :], mode="clip")
         dist = original_distance(joint, joint)
         self._frame_gram = (self.frame_id, det_idx, tracks[owner], dist)
         return dist, owner

@@ -39,7 +39,7 @@ def batch_command(
     ] = None,
     config: Annotated[
         str, typer.Option(help=f"Preset ({', '.join(PRESETS)}) or a YAML file.")
-    ] = "croptrack",
+    ] = "default",
     embedder: Annotated[
         str, typer.Option(help=f"Appearance embedder: {', '.join(EMBEDDERS)}.")
     ] = DEFAULT_EMBEDDER,

@@ -31,8 +31,8 @@ from croptrack.pipeline import open_source, track_source
 from croptrack.sinks import MotSink, Sink, VideoSink
 from croptrack.tracker import CropTrack
 
-PRESETS = ("bytetrack", "croptrack")
-VIDEO_PRESET = "croptrack"
+PRESETS = ("bytetrack", "croptrack", "default")
+VIDEO_PRESET = "default"
 PLOT_KEYS = ("HOTA", "AssA", "IDF1", "MOTA")
 
 

@@ -40,7 +40,7 @@ def track_command(
     ] = None,
     config: Annotated[
         str, typer.Option(help=f"Preset ({', '.join(PRESETS)}) or a YAML file.")
-    ] = "croptrack",
+    ] = "default",
     embedder: Annotated[
         str, typer.Option(help=f"Appearance embedder: {', '.join(EMBEDDERS)}.")
     ] = DEFAULT_EMBEDDER,

@@ -29,7 +29,7 @@ def tune_command(
     preset: Annotated[
         str,
         typer.Option(help=f"Preset whose defaults and ranges are searched: {', '.join(PRESETS)}."),
-    ] = "croptrack",
+    ] = "default",
     metric: Annotated[
         str, typer.Option(help=f"Metric to optimise: {', '.join(METRIC_KEYS)}.")
     ] = "HOTA",

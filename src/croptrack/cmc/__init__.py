@@ -29,7 +29,7 @@ from croptrack.errors import ConfigError
 class CameraMotion(Protocol):
     """Estimates the camera's motion between consecutive frames."""
 
-    needs_frames: bool  # True: uses images (None frames give None); False: boxes only
+    uses_frames: bool  # reads images when given them (the pipeline then decodes frames)
 
     def estimate(
         self, frame: np.ndarray | None, dets: np.ndarray, tracks: np.ndarray
@@ -92,4 +92,4 @@ def as_homography(warp: np.ndarray) -> np.ndarray:
 
 def _load_builtin() -> None:
     """Import the built-in estimator modules (they register themselves)."""
-    from croptrack.cmc import detections, frames  # noqa: F401
+    from croptrack.cmc import auto, detections, frames  # noqa: F401

@@ -27,7 +27,7 @@ _EMPTY_PTS = np.empty((0, 1, 2), dtype=np.float32)
 class _FrameMotion:
     """Shared parts: frame preparation, the detection mask, the fit and its sanity checks."""
 
-    needs_frames = True
+    uses_frames = True
 
     def __init__(
         self,

@@ -16,7 +16,7 @@ from croptrack.experiments.report import Summary, write_outputs
 from croptrack.experiments.runner import run_trackers
 from croptrack.io.mot import read_gt, read_seqinfo, write_det
 
-NOISE_TRACKERS = ("croptrack", "bytetrack")
+NOISE_TRACKERS = ("default", "croptrack", "bytetrack")
 
 
 def gt_sequences(root: Path) -> list[Path]:

@@ -35,3 +35,4 @@ camera_motion: {default: "none", type: choice, options: ["none", detections]}
 third_on_lost: {default: false, type: choice, options: [false, true]}
 iou_buffer: {default: 0.0, type: uniform, range: [0.0, 0.5]}
 lost_motion: {default: own, type: choice, options: [own, static, neighbours]}
+unconfirmed_first: {default: false, type: choice, options: [false, true]}

@@ -54,10 +54,13 @@ def _turn_steps(angle: np.ndarray, step: float) -> np.ndarray:
 class _SpriteCache:
     """The current resized (and turned) copy of each sprite, redone only when a step changes."""
 
-    def __init__(self, sprites: list[Sprite], steps: np.ndarray, turns: np.ndarray) -> None:
+    def __init__(
+        self, sprites: list[Sprite], steps: np.ndarray, turns: np.ndarray, fast: bool = False
+    ) -> None:
         self._base = sprites
         self._steps = steps
         self._turns = turns
+        self._fast = fast  # see Sprite.scaled
         self._cache: dict[int, tuple[int, Sprite]] = {}
         self._turned: dict[int, tuple[tuple[int, int], Sprite]] = {}
 
@@ -78,7 +81,8 @@ class _SpriteCache:
             return self._base[i]
         hit = self._cache.get(i)
         if hit is None or hit[0] != step:
-            hit = (step, self._base[i].scaled(float(np.exp(step * self._steps[i]))))
+            factor = float(np.exp(step * self._steps[i]))
+            hit = (step, self._base[i].scaled(factor, fast=self._fast))
             self._cache[i] = hit
         return hit[1]
 
@@ -118,7 +122,8 @@ class _Renderer:
         is_object = np.arange(n) < scene.n_objects
         steps = np.where(is_object, _OBJECT_STEP, _LEAF_STEP)
         turns = np.where(is_object, _OBJECT_TURN, _LEAF_TURN)
-        self.cache = _SpriteCache(scene.sprites, steps, turns)
+        moving = scene.camera.rot is not None  # robot / drone: sprites re-scale often
+        self.cache = _SpriteCache(scene.sprites, steps, turns, fast=moving)
         angle = scene.camera.image_angles()
         self.turn = np.where(
             is_object[None, :],

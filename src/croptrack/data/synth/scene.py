@@ -101,10 +101,14 @@ def _leaves(
     base: tuple[float, float, float],
     y_range: tuple[float, float] | None,
     oversample: float,
+    pool: int | None = None,
 ) -> tuple[list[Sprite], np.ndarray, np.ndarray, np.ndarray]:
     """Foreground leaves covering about `coverage` of the frame: sprites, (n, 3) pos, scales, radii.
 
     `depth` is relative to the camera distance (e.g. -0.35 .. -0.12: a third nearer).
+    `pool`: draw at most this many distinct leaves and make the rest resized, re-tinted copies
+    of them. A long robot or drone path needs hundreds of leaves and drawing one costs up to
+    0.1 s; as occluders their coverage matters, not their individuality.
     """
     d0 = float(camera.dist[0])
     x0, y0, x1, y1 = camera.footprint(depth[1] * d0)
@@ -119,9 +123,19 @@ def _leaves(
     colors = jitter_colors(rng, base, n, 0.08, (0.8, 1.15))
     dry = rng.random(n) < 0.1
     colors[dry] = jitter_colors(rng, (60, 150, 160), int(dry.sum()), 0.1, (0.8, 1.1))
-    sprites = [
-        leaf(rng, float(r * s), kind, c) for r, s, c in zip(r_world, scale, colors, strict=True)
-    ]
+    if pool is None or n <= pool:
+        sprites = [
+            leaf(rng, float(r * s), kind, c) for r, s, c in zip(r_world, scale, colors, strict=True)
+        ]
+    else:
+        size = r_world * scale  # image radius each leaf is drawn at
+        drawn = float(np.percentile(size, 75))  # mostly shrink copies (sharper than growing)
+        templates = [leaf(rng, drawn, kind, colors[j]) for j in range(pool)]
+        pick = np.concatenate([np.arange(pool), rng.integers(0, pool, n - pool)])
+        sprites = [  # leaf i: template k at leaf i's size and colour (k = i for the first)
+            templates[k].scaled(float(size[i] / drawn)).tinted(colors[i] / colors[k])
+            for i, k in enumerate(pick)
+        ]
     return sprites, np.column_stack([pts, dep]), scale, r_world
 
 
@@ -199,6 +213,7 @@ def build_cotton(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
         base=(50, 145, 85),
         y_range=None,
         oversample=1.0,
+        pool=None if cfg.camera == "row" else 32,
     )
     l_amp = l_r[:, None] * occ_rng.uniform(0.1, 0.6, (len(leaves), 2)) * (0.3 + d)
     l_amp, l_freq, l_phase = _sway(occ_rng, len(leaves), l_amp, (0.8, 2.5), cfg.fps)
@@ -262,6 +277,7 @@ def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
         base=(45, 135, 85),
         y_range=(-0.7 * unit, 0.35 * unit),
         oversample=1.25,
+        pool=None if cfg.camera == "row" else 32,
     )
     l_amp = l_r[:, None] * occ_rng.uniform(0.05, 0.35, (len(leaves), 2)) * (0.3 + d)
     l_amp, l_freq, l_phase = _sway(occ_rng, len(leaves), l_amp, (1.0, 3.0), cfg.fps)
