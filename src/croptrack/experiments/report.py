@@ -20,9 +20,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from croptrack.io.mot import atomic_write_text  # noqa: E402
 
-TABLE_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDP", "IDsw", "Frag")
+TABLE_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDP", "IDsw", "Frag", "CountErr")
 NOISE_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDsw", "Frag")
-LOWER_IS_BETTER = {"IDsw", "Frag"}
+LOWER_IS_BETTER = {"IDsw", "Frag", "CountErr"}
+FIELD_KEYS = ("HOTA", "IDF1", "IDsw", "CountErr")  # the field-video summary's columns
 PACKAGES = ("croptrack", "trackeval", "numpy", "onnxruntime", "trackers", "boxmot", "dask")
 
 # The paper's CropTrack minus ByteTrack (its Tables "tracker benchmarks" and "ablation", and
@@ -204,7 +205,7 @@ def verdict(rows: list[dict[str, Any]], ours: str, base: str, paper: str | None)
     b = next((r for r in rows if r["tracker"] == base), None)
     if a is None or b is None:
         return ""
-    keys = [k for k in TABLE_KEYS if k in a]
+    keys = [k for k in TABLE_KEYS if k in a and k in b]
     better = [k for k in keys if (a[k] < b[k] if k in LOWER_IS_BETTER else a[k] > b[k])]
     worse = [k for k in keys if (a[k] > b[k] if k in LOWER_IS_BETTER else a[k] < b[k])]
     deltas = ", ".join(f"{k} {_delta(a[k], b[k])}" for k in keys)
@@ -240,6 +241,8 @@ def section(summary: Summary, image: str | None) -> str:
         out.append(verdict(summary.rows, "croptrack", "hungarian", None) + "\n")
     else:
         out.append(verdict(summary.rows, "croptrack", "bytetrack", summary.paper) + "\n")
+        if any(r["tracker"] == "default" for r in summary.rows):
+            out.append(verdict(summary.rows, "default", "croptrack", None) + "\n")
     out += [f"{n}\n" for n in summary.notes]
     if image:
         out.append(f"![{summary.title}]({image})\n")
@@ -264,10 +267,71 @@ def write_outputs(summary: Summary, folder: Path) -> None:
     summary.save(folder)
 
 
+def load_run(spec: Path) -> tuple[Summary, str]:
+    """A run folder's summary with each tracker's count error added from its result files;
+    `A+B` (run folders joined by '+', e.g. our presets and the peers run separately on one
+    dataset) merges their rows into one table. Returns the summary and a name for its plot."""
+    folders = [Path(part) for part in str(spec).split("+")]
+    parts = [Summary.load(f) for f in folders]
+    first = parts[0]
+    if any(p.dataset != first.dataset or p.kind != first.kind for p in parts[1:]):
+        raise ValueError(f"{spec}: merged runs must be of one kind on one dataset")
+    rows = [
+        _with_count(r, folder, p) for folder, p in zip(folders, parts, strict=True) for r in p.rows
+    ]
+    notes = list(dict.fromkeys(n for p in parts for n in p.notes))
+    merged = Summary(
+        **{
+            **asdict(first),
+            "rows": rows,
+            "notes": notes,
+            "command": "` and `".join(p.command for p in parts),
+        }
+    )
+    return merged, folders[0].name
+
+
+def _with_count(row: dict[str, Any], folder: Path, summary: Summary) -> dict[str, Any]:
+    """The row with `CountErr` (NTrack's |counted - true| / true, tracks of at least the default
+    minimum length) computed from the run's result files, if it lacks one."""
+    if "CountErr" in row or summary.kind != "compare":
+        return row
+    from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH
+    from croptrack.eval.counting import count_sequences
+
+    results = folder / "results" / str(row["tracker"]).replace(":", "-")
+    if not results.is_dir():
+        return row
+    counts = count_sequences(summary.dataset, results, summary.sequences, DEFAULT_MIN_TRACK_LENGTH)
+    return {**row, "CountErr": counts["COMBINED"]["CountErr"]}
+
+
+def field_summary(summaries: list[Summary], ours: str = "default") -> str:
+    """One line per compare run: `ours` against the best peer (external tracker) on each of
+    FIELD_KEYS, and whether it is at least as good."""
+    head = ["set", *(f"{ours} {k}" for k in FIELD_KEYS), *(f"best peer {k}" for k in FIELD_KEYS)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in summaries:
+        mine = next((r for r in s.rows if r["tracker"] == ours), None)
+        peers = [r for r in s.rows if ":" in str(r["tracker"])]
+        if mine is None or not peers:
+            continue
+        cells, best_cells = [s.title], []
+        for k in FIELD_KEYS:
+            pick = min if k in LOWER_IS_BETTER else max
+            best = pick(peers, key=lambda r, k=k: r.get(k, float("nan")))
+            won = mine[k] <= best[k] if k in LOWER_IS_BETTER else mine[k] >= best[k]
+            cells.append(("**" + _cell(mine[k]) + "**") if won else _cell(mine[k]))
+            best_cells.append(f"{_cell(best[k])} ({best['tracker']})")
+        lines.append("| " + " | ".join(cells + best_cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_report(
     runs: list[Path], out: Path, images: Path, *, preamble: str = "", command: str = ""
 ) -> None:
-    """docs/results.md from run folders: versions, each section, plots copied to `images`."""
+    """docs/results.md from run folders (`A+B` merges runs of one dataset): versions, a
+    field-video summary of the compare runs, each section, plots copied to `images`."""
     lines = ["# Results\n", "<!-- generated by `croptrack experiment report`; do not edit -->\n"]
     if command:
         lines.append(f"Generated by `{command}`.\n")
@@ -277,11 +341,20 @@ def write_report(
     if preamble:
         lines.append(preamble.rstrip() + "\n")
     images.mkdir(parents=True, exist_ok=True)
-    for folder in runs:
-        summary = Summary.load(folder)
+    loaded = [load_run(spec) for spec in runs]
+    compares = [s for s, _ in loaded if s.kind == "compare"]
+    if any(any(":" in str(r["tracker"]) for r in s.rows) for s in compares):
+        lines.append(
+            "## Field video: the default configuration against the best peer\n\n"
+            "Bold: the default is at least as good as the best of the external trackers "
+            "(roboflow `trackers` and BoxMOT) on that metric; the best peer is named per metric. "
+            "CountErr is |counted - true| / true with tracks of at least 5 frames.\n"
+        )
+        lines.append(field_summary(compares))
+    for summary, name in loaded:
         image = None
         if summary.plot:
-            target = images / f"results-{folder.name}.png"
+            target = images / f"results-{name}.png"
             draw_plot(summary, target)
             image = os.path.relpath(target, out.parent)
         lines.append(section(summary, image))
