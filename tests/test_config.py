@@ -31,7 +31,7 @@ def test_default_is_the_paper_with_the_field_departures():
     assert TrackerConfig.preset("default") == TrackerConfig()
     departures = {
         "track_high_thresh": 0.5,
-        "new_track_thresh": 0.7,
+        "track_buffer": 60,
         "first_iou_thresh": 0.9,
         "third_thresh": 0.9,
         "third_on_lost": True,
@@ -62,8 +62,9 @@ def test_ladder_switches_one_thing_at_a_time():
 
 
 def test_track_buffer_follows_frame_rate():
-    assert TrackerConfig().max_time_lost == 30
-    assert TrackerConfig(frame_rate=10).max_time_lost == 10
+    assert TrackerConfig(track_buffer=30).max_time_lost == 30
+    assert TrackerConfig(frame_rate=10, track_buffer=30).max_time_lost == 10
+    assert TrackerConfig(frame_rate=10).max_time_lost == 20
     assert TrackerConfig(frame_rate=60, track_buffer=30).max_time_lost == 60
 
 

@@ -49,7 +49,7 @@ class TrackerConfig:
     # Detection split (Algorithm 1, lines 3-10) and track birth.
     track_high_thresh: float = 0.5  # tau: D_high has score > tau (paper 0.6)
     track_low_thresh: float = 0.1  # ByteTrack's floor: detections at or below it are dropped
-    new_track_thresh: float = 0.7  # unmatched D_high at or above this start tracks (paper 0.6)
+    new_track_thresh: float = 0.6  # unmatched D_high at or above this start tracks
     # First association: ByteTrack IoU ('iou') or the paper's one-to-many with greedy resolution.
     first_association: FirstAssociation = "greedy"
     first_iou_thresh: float = 0.9  # candidates have IoU distance below this (IoU > 0.1; paper 0.2)
@@ -81,7 +81,7 @@ class TrackerConfig:
     # Motion.
     nsa: NSAMode = "paper"
     lost_motion: LostMotion = "own"  # a lost track moves by: own velocity, none, its neighbours'
-    track_buffer: int = 30  # frames at 30 fps; scaled by frame_rate / 30
+    track_buffer: int = 60  # frames at 30 fps (2 s; paper 30), scaled by frame_rate / 30
     frame_rate: float = 30.0
     duplicate_iou: float = 0.15  # tracked/lost pairs closer than this IoU distance are merged
     camera_motion: str = "auto"  # estimator (croptrack.cmc): frames, else boxes (paper: none)
