@@ -21,12 +21,12 @@ def test_demo_writes_video_metrics_counts_and_plot(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     assert "bytetrack" in result.output and "croptrack" in result.output
     metrics = json.loads((out / "metrics.json").read_text())
-    assert list(metrics) == ["bytetrack", "croptrack"]
+    assert list(metrics) == ["bytetrack", "croptrack", "default"]
     assert set(metrics["croptrack"]) >= {*METRIC_KEYS, "true", "predicted", "CountErr", "fps"}
-    cap = cv2.VideoCapture(str(out / "cotton-demo-croptrack.mp4"))
+    cap = cv2.VideoCapture(str(out / "cotton-demo-default.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 20
     rows = list(csv.DictReader((out / "counts.csv").open()))
-    assert [r["preset"] for r in rows] == ["bytetrack", "croptrack"]
+    assert [r["preset"] for r in rows] == ["bytetrack", "croptrack", "default"]
     assert int(rows[1]["objects"]) == metrics["croptrack"]["predicted"]
     assert (out / "metrics.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for preset in ("bytetrack", "croptrack"):

@@ -19,7 +19,8 @@ import croptrack.experiments
 from croptrack import TrackerConfig
 from croptrack.cli import app
 from croptrack.data.synth import render_split
-from croptrack.eval import COMBINED, evaluate, evaluate_arrays
+from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate, evaluate_arrays
+from croptrack.eval.counting import count_sequences
 from croptrack.experiments.ablation import ASSOCIATION, LADDER
 from croptrack.experiments.adapters import EXTERNAL, External
 from croptrack.experiments.report import TABLE_KEYS
@@ -69,7 +70,11 @@ def test_compare_table_comes_from_trackeval_and_features_are_cached(
         results = out / "results" / row["tracker"]
         combined = evaluate(data, results)[COMBINED]
         for key in TABLE_KEYS:
-            assert float(row[key]) == pytest.approx(combined[key])
+            if key != "CountErr":
+                assert float(row[key]) == pytest.approx(combined[key])
+        seqs = ["cotton-00", "cotton-01"]
+        counts = count_sequences(data, results, seqs, DEFAULT_MIN_TRACK_LENGTH)
+        assert float(row["CountErr"]) == pytest.approx(counts[COMBINED]["CountErr"])
         seq = data / "cotton-00"
         single = evaluate_arrays(
             read_gt(seq / "gt" / "gt.txt"),

@@ -135,7 +135,7 @@ def test_empty_frames_and_a_track_coming_back():
 
 def test_track_buffer_scales_with_frame_rate():
     def gap_then_return(frame_rate, gap):
-        tracker = CropTrack(TrackerConfig(frame_rate=frame_rate))
+        tracker = CropTrack(TrackerConfig(frame_rate=frame_rate, track_buffer=30))
         tracker.update(np.array([box(10, 10) + [0.9]]))
         for _ in range(gap):
             tracker.update(np.empty((0, 5)))

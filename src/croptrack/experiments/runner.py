@@ -29,7 +29,8 @@ from tqdm.auto import tqdm
 from croptrack.appearance import get_embedder
 from croptrack.config import PRESETS, TrackerConfig
 from croptrack.errors import InputError
-from croptrack.eval import COMBINED, evaluate
+from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate
+from croptrack.eval.counting import count_sequences
 from croptrack.experiments.adapters import (
     check_external,
     external_has_cmc,
@@ -328,6 +329,11 @@ def run_trackers(
     gt_root = seqs[0].parent
     names = [s.name for s in seqs]
     scores = {t: evaluate(gt_root, results / t.replace(":", "-"), names) for t in trackers}
+    for t in trackers:  # counting error (NTrack's measure) beside TrackEval's scores
+        counts = count_sequences(
+            gt_root, results / t.replace(":", "-"), names, DEFAULT_MIN_TRACK_LENGTH
+        )
+        scores[t][COMBINED]["CountErr"] = counts[COMBINED]["CountErr"]
     run = ExperimentRun(
         trackers=list(trackers),
         scores=scores,
