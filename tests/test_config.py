@@ -32,6 +32,7 @@ def test_default_is_the_paper_with_the_field_departures():
     departures = {
         "track_high_thresh": 0.5,
         "track_buffer": 60,
+        "appearance_weight": 0.5,
         "first_iou_thresh": 0.9,
         "third_thresh": 0.9,
         "third_on_lost": True,

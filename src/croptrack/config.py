@@ -56,7 +56,7 @@ class TrackerConfig:
     fuse_score_first: bool = False  # ByteTrack multiplies IoU similarity by the score
     # Appearance: which distance the appearance steps use ('none' = motion only, ByteTrack).
     appearance_metric: AppearanceMetric = "reranking"
-    appearance_weight: float = 0.75  # lambda in C = lambda C_a + (1 - lambda) C_m
+    appearance_weight: float = 0.5  # lambda in C = lambda C_a + (1 - lambda) C_m (paper 0.75)
     appearance_gate: float = 0.5  # cosine distance above which a pair's appearance is ignored
     delta_first: float = 600.0  # spatial gate (px) on the first association
     delta_second: float = 600.0  # spatial gate (px) on the second association

@@ -45,7 +45,7 @@ class DetectionShift:
         tolerance: float = 0.3,
         min_inliers: int = 3,
         min_fraction: float = 0.3,
-        max_hypotheses: int = 64,
+        max_hypotheses: int = 32,
         max_tracks: int = 64,
         hold: int = 30,
     ) -> None:
@@ -85,61 +85,63 @@ class DetectionShift:
     def shift(self, dets: np.ndarray, tracks: np.ndarray) -> np.ndarray | None:
         """The (2,) common displacement of `tracks` onto `dets` (x1y1x2y2 rows), or None.
 
-        Points are complex numbers (x + iy), so every distance is one `abs` over an array
-        instead of a sum over a length-2 axis (several times faster in numpy).
+        Squared distances on separate x and y arrays throughout: at 24 boxes a frame the cost
+        is in the number of numpy calls, and complex `abs` (hypot) or a sum over a length-2
+        axis are several times slower than two products and an add.
         """
         n_t, n_d = len(tracks), len(dets)
         if min(n_t, n_d) < self.min_inliers:
             return None
         if n_t > self.max_tracks:  # a camera's shift needs dozens of boxes, not hundreds
             tracks = tracks[np.linspace(0, n_t - 1, self.max_tracks).astype(np.intp)]
-        wh = np.concatenate([dets[:, 2:4] - dets[:, :2], tracks[:, 2:4] - tracks[:, :2]])
-        size = float(np.median(np.sqrt(np.clip(wh[:, 0] * wh[:, 1], 0.0, None))))
+        area = (dets[:, 2] - dets[:, 0]) * (dets[:, 3] - dets[:, 1])
+        size = float(np.sqrt(np.clip(area, 0.0, None)).mean())  # the frame's box size
         if size <= 0:
             return None
-        ct = _complex((tracks[:, :2] + tracks[:, 2:4]) / 2.0)
-        cd = _complex((dets[:, :2] + dets[:, 2:4]) / 2.0)
-        prior = complex(*self.prior)
-        shifts = cd[None, :] - ct[:, None]  # (T, N)
-        ti, di = np.nonzero(np.abs(shifts - prior) <= self.radius * size)  # sorted by track
-        starts = np.flatnonzero(np.r_[True, ti[1:] != ti[:-1]])  # first pair of each track
+        sx = ((dets[:, 0] + dets[:, 2]) - (tracks[:, 0:1] + tracks[:, 2:3])) / 2.0  # (T, N)
+        sy = ((dets[:, 1] + dets[:, 3]) - (tracks[:, 1:2] + tracks[:, 3:4])) / 2.0
+        px, py = self.prior
+        ti, di = np.nonzero((sx - px) ** 2 + (sy - py) ** 2 <= (self.radius * size) ** 2)
+        starts = np.flatnonzero(np.diff(ti, prepend=-1))  # first pair of each track (sorted)
         if len(starts) < self.min_inliers:
             return None
-        pair = shifts[ti, di]  # (K,)
-        hyp = pair[:: max(1, len(pair) // self.max_hypotheses)]  # (H,)
-        tol = self.tolerance * size
-        close = np.abs(hyp[:, None] - pair[None, :]) <= tol  # (H, K)
+        kx, ky = sx[ti, di], sy[ti, di]  # (K,) candidate shifts
+        step = max(1, len(kx) // self.max_hypotheses)
+        hx, hy = kx[::step], ky[::step]  # (H,) hypotheses
+        tol2 = (self.tolerance * size) ** 2
+        dx, dy = hx[:, None] - kx[None, :], hy[:, None] - ky[None, :]
+        close = dx * dx + dy * dy <= tol2  # (H, K)
         votes = np.logical_or.reduceat(close, starts, axis=1).sum(axis=1)  # tracks per hyp
         # Most tracks first; among equals, the shift nearest the previous one (self-similar rows
         # of crops alias at one plant spacing, and the camera does not jump).
-        best = np.lexsort((np.abs(hyp - prior), -votes))[0]
-        shift, inliers = self._refine(hyp[best], pair, ti, starts, tol)
+        dist = (hx - px) ** 2 + (hy - py) ** 2
+        best = int(np.argmax(votes - dist / (dist.max() + 1.0)))  # ties: nearest the prior
+        shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, tol2)
         if inliers < max(self.min_inliers, self.min_fraction * min(n_t, n_d)):
             return None
-        return np.array([shift.real, shift.imag])
+        return shift
 
     @staticmethod
     def _refine(
-        shift: complex, pair: np.ndarray, ti: np.ndarray, starts: np.ndarray, tol: float
-    ) -> tuple[complex, int]:
-        """Mean of each inlier track's best pair shift, twice (least squares on the inliers);
-        returns it with the number of inlier tracks."""
-        inliers = 0
-        for _ in range(2):
-            resid = np.abs(pair - shift)
-            best = np.minimum.reduceat(resid, starts)
-            keep = (resid <= np.repeat(best, np.diff(np.r_[starts, len(pair)]))) & (resid <= tol)
-            # One pair per track (the first of its ties), so a track counts once.
-            first = np.r_[True, ti[keep][1:] != ti[keep][:-1]]
-            chosen = pair[keep][first]
-            if len(chosen) == 0:
-                break
-            shift, inliers = complex(chosen.mean()), len(chosen)
+        x: float,
+        y: float,
+        kx: np.ndarray,
+        ky: np.ndarray,
+        ti: np.ndarray,
+        starts: np.ndarray,
+        tol2: float,
+    ) -> tuple[np.ndarray, int]:
+        """Mean of each inlier track's best pair shift (least squares on the inliers), with the
+        number of inlier tracks. One pass (see the module docstring for its error)."""
+        rank = np.cumsum(np.diff(ti, prepend=-1) != 0) - 1  # each pair's track, 0..tracks-1
+        resid = (kx - x) ** 2 + (ky - y) ** 2
+        best = np.minimum.reduceat(resid, starts)
+        keep = np.flatnonzero((resid <= best[rank]) & (resid <= tol2))
+        keep = keep[np.flatnonzero(np.diff(ti[keep], prepend=-1))]  # one pair per track
+        if len(keep) == 0:
+            return np.array([x, y]), 0
+        shift, inliers = np.array([kx[keep].mean(), ky[keep].mean()]), len(keep)
         return shift, inliers
-
-
-def _complex(points: np.ndarray) -> np.ndarray:
-    return points[:, 0] + 1j * points[:, 1]
 
 
 @register("detections")
