@@ -80,6 +80,14 @@ def test_ties_on_a_regular_row_go_to_the_shift_nearest_the_last_one():
     np.testing.assert_allclose(warp[:2, 2], [30, 0])
 
 
+@pytest.mark.parametrize(
+    "options", [{"radius": 0}, {"min_inliers": 0}, {"hold": -1}, {"min_fraction": 2.0}]
+)
+def test_estimator_options_are_validated(options):
+    with pytest.raises(ConfigError, match="DetectionShift"):
+        DetectionShift(**options)
+
+
 def test_registry_and_config_validation():
     assert {"none", "detections", "sparse-flow", "orb", "auto"} <= set(camera_motion_names())
     assert get_camera_motion("none") is None

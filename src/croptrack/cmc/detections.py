@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from croptrack.cmc import register
+from croptrack.errors import ConfigError
 
 
 class DetectionShift:
@@ -49,6 +50,16 @@ class DetectionShift:
         max_tracks: int = 64,
         hold: int = 30,
     ) -> None:
+        for name, value in (("radius", radius), ("tolerance", tolerance)):
+            if not value > 0:
+                raise ConfigError(f"DetectionShift {name} must be > 0, got {value!r}")
+        for name, value in (("min_inliers", min_inliers), ("max_hypotheses", max_hypotheses)):
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigError(f"DetectionShift {name} must be an integer >= 1, got {value!r}")
+        if not (isinstance(max_tracks, int) and max_tracks >= 2) or not 0 <= min_fraction <= 1:
+            raise ConfigError("DetectionShift max_tracks must be >= 2, min_fraction in [0, 1]")
+        if not (isinstance(hold, int) and hold >= 0):
+            raise ConfigError(f"DetectionShift hold must be an integer >= 0, got {hold!r}")
         self.radius = radius
         self.tolerance = tolerance
         self.min_inliers = min_inliers
