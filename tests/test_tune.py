@@ -66,7 +66,8 @@ def test_tune_with_an_embedder_caches_features(dataset: Path, tmp_path: Path) ->
         "cotton-21.npy",
     ]
     trials = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
-    assert [t["params"] for t in trials if t["trial"] == 0] == [{"appearance_weight": 0.75}]
+    default = TrackerConfig().appearance_weight  # trial 0 is the default configuration
+    assert [t["params"] for t in trials if t["trial"] == 0] == [{"appearance_weight": default}]
     assert len(trials) == 3
     other = _tune(dataset, "--out", out, "--embedder", "none", "--trials", 2)
     assert other.exit_code == 2 and "another search" in other.output
