@@ -125,7 +125,7 @@ def test_low_frame_rate_pan_is_lost_by_the_old_gates_and_kept_with_camera_motion
     # The old gates: every track is lost on frame 2 and every new one (born at rest) on its
     # second frame; lost tracks only catch the next crop of the row as it passes. 20 of 160.
     old = TrackerConfig.preset("croptrack")
-    ids, rows = _ids(old, _row_scene(60.0))
+    _, rows = _ids(old, _row_scene(60.0))
     assert rows <= 20
     # With the detections' common shift: one id per crop, every box of every frame.
     for config in (old.replace(camera_motion="detections"), TrackerConfig()):

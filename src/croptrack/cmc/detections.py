@@ -113,7 +113,8 @@ class DetectionShift:
         sy = ((dets[:, 1] + dets[:, 3]) - (tracks[:, 1:2] + tracks[:, 3:4])) / 2.0
         px, py = self.prior
         ti, di = np.nonzero((sx - px) ** 2 + (sy - py) ** 2 <= (self.radius * size) ** 2)
-        starts = np.flatnonzero(np.diff(ti, prepend=-1))  # first pair of each track (sorted)
+        first = np.diff(ti, prepend=-1) != 0  # the first pair of each track (ti is sorted)
+        starts = np.flatnonzero(first)
         if len(starts) < self.min_inliers:
             return None
         kx, ky = sx[ti, di], sy[ti, di]  # (K,) candidate shifts
@@ -127,7 +128,8 @@ class DetectionShift:
         # of crops alias at one plant spacing, and the camera does not jump).
         dist = (hx - px) ** 2 + (hy - py) ** 2
         best = int(np.argmax(votes - dist / (dist.max() + 1.0)))  # ties: nearest the prior
-        shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, tol2)
+        rank = np.cumsum(first) - 1  # each pair's track, 0 .. tracks - 1
+        shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, rank, tol2)
         if inliers < max(self.min_inliers, self.min_fraction * min(n_t, n_d)):
             return None
         return shift
@@ -140,11 +142,11 @@ class DetectionShift:
         ky: np.ndarray,
         ti: np.ndarray,
         starts: np.ndarray,
+        rank: np.ndarray,
         tol2: float,
     ) -> tuple[np.ndarray, int]:
         """Mean of each inlier track's best pair shift (least squares on the inliers), with the
         number of inlier tracks. One pass (see the module docstring for its error)."""
-        rank = np.cumsum(np.diff(ti, prepend=-1) != 0) - 1  # each pair's track, 0..tracks-1
         resid = (kx - x) ** 2 + (ky - y) ** 2
         best = np.minimum.reduceat(resid, starts)
         keep = np.flatnonzero((resid <= best[rank]) & (resid <= tol2))
