@@ -137,7 +137,7 @@ def test_parse_overrides_reads_yaml_values_but_keeps_choice_words():
     for bad, message in [
         ("k1", "expected KEY=VALUE"),
         ("nope=1", "unknown tracker parameter 'nope'"),
-        ("k1=abc", "k1 must be a finite number"),
+        ("k1=abc", "k1 must be an integer"),
         ("second_gate=maybe", "second_gate must be one of"),
     ]:
         with pytest.raises(ConfigError, match=message):

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable
+import numbers
+import types
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, get_args, get_origin, get_type_hints
+from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -90,19 +92,15 @@ class TrackerConfig:
     class_aware: bool = False  # only match detections and tracks of the same class
 
     def __post_init__(self) -> None:
-        try:
-            object.__setattr__(self, "alphas", tuple(float(a) for a in self.alphas))
-        except (TypeError, ValueError):
-            raise ConfigError(f"alphas must be a list of numbers, got {self.alphas!r}") from None
+        # Each value is stored as its annotated type (20.0 -> 20 for an int field): a float
+        # where an int belongs passes range checks and only fails mid-run, as an array index.
         for f in dataclasses.fields(self):
-            _check_field(f, getattr(self, f.name))
+            object.__setattr__(self, f.name, _check_value(f.name, getattr(self, f.name)))
         if self.track_low_thresh > self.track_high_thresh:
             raise ConfigError(
                 f"track_low_thresh ({self.track_low_thresh}) must not exceed "
                 f"track_high_thresh ({self.track_high_thresh})"
             )
-        if not self.alphas:
-            raise ConfigError("alphas must hold at least one momentum")
 
     @property
     def max_time_lost(self) -> int:
@@ -136,18 +134,30 @@ class TrackerConfig:
         return cls(**{k: v["default"] for k, v in spec.items() if "default" in v})
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any], *, source: str = "configuration") -> TrackerConfig:
-        """Build from plain data; `preset: NAME` picks the base, unknown keys are rejected."""
+    def from_dict(
+        cls,
+        values: Mapping[str, Any],
+        *,
+        source: str = "configuration",
+        lines: Mapping[str, int] | None = None,
+    ) -> TrackerConfig:
+        """Build from plain data; `preset: NAME` picks the base, unknown keys are rejected.
+
+        `lines` (key -> line of `source`) lets a value's error point at its line.
+        """
         values = dict(values)
         base = values.pop("preset", "default")
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - known)
+        unknown = sorted(str(k) for k in set(values) - known)
         if unknown:
             raise ConfigError(f"{source}: unknown key(s) {', '.join(unknown)}")
-        plain = {
-            k: (v["default"] if isinstance(v, dict) and "default" in v else v)
-            for k, v in values.items()
-        }
+        plain = {}
+        for key, value in values.items():
+            where = f"{source}:{lines[key]}" if lines and key in lines else source
+            try:
+                plain[key] = _check_value(key, _spec_default(key, value))
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: {exc}") from None
         try:
             return cls.preset(base).replace(**plain)
         except ConfigError as exc:
@@ -157,13 +167,12 @@ class TrackerConfig:
     def from_yaml(cls, path: str | Path) -> TrackerConfig:
         """Load a user's YAML file (plain `key: value`, or BoxMOT's `key: {default: ...}`)."""
         path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        data, lines = _parse_yaml(_read_config_text(path), str(path))
+        if data is None:
+            data = {}
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: expected a mapping of parameter names to values")
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(data, source=str(path), lines=lines)
 
     @classmethod
     def load(cls, preset_or_path: str | Path) -> TrackerConfig:
@@ -191,11 +200,21 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
     for item in items:
         key, sep, text = (part.strip() for part in item.partition("="))
         if not sep or not key:
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+            raise ConfigError(f"--set {_show(item)}: expected KEY=VALUE")
         if key not in _TYPES:
-            raise ConfigError(f"--set {item!r}: unknown tracker parameter {key!r}")
+            raise ConfigError(f"--set {_show(item)}: unknown tracker parameter {key!r}")
+        if key in out:  # last-wins would silently drop the first
+            raise ConfigError(f"--set {_show(item)}: {key} is set twice")
         literal = get_origin(_TYPES[key]) is Literal or _TYPES[key] is str
-        out[key] = text if literal else yaml.safe_load(text)
+        try:
+            value = text if literal else _compose(text)[0]
+            value = _check_value(key, value)
+        except yaml.YAMLError as exc:
+            problem = _yaml_problem(exc, text)[1]
+            raise ConfigError(f"--set {_show(item)}: not a YAML value ({problem})") from None
+        except ConfigError as exc:
+            raise ConfigError(f"--set {_show(item)}: {exc}") from None
+        out[key] = list(value) if isinstance(value, tuple) else value  # plain data, as YAML gives
     TrackerConfig().replace(**out)  # validate once, before any work
     return out
 
@@ -204,12 +223,21 @@ def preset_spec(name: str) -> dict[str, dict[str, Any]]:
     """The preset's keys as BoxMOT-style specs `{default, type?, range?/options?}`, inherited."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-    text = resources.files("croptrack.presets").joinpath(f"{name}.yaml").read_text()
-    raw = yaml.safe_load(text) or {}
+    source = f"croptrack/presets/{name}.yaml"
+    text = resources.files("croptrack.presets").joinpath(f"{name}.yaml").read_text("utf-8-sig")
+    raw, lines = _parse_yaml(text, source)
+    raw = raw if raw is not None else {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: expected a mapping of parameter names to specs")
     parent = raw.pop("inherit", None)
     spec = preset_spec(parent) if parent else {}
     for key, value in raw.items():
+        if key not in _TYPES:
+            raise ConfigError(f"{source}:{lines[key]}: unknown tracker parameter {key!r}")
         entry = value if isinstance(value, dict) else {"default": value}
+        if not set(entry) <= _SPEC_KEYS:
+            extra = ", ".join(sorted(set(entry) - _SPEC_KEYS))
+            raise ConfigError(f"{source}:{lines[key]}: {key}: unknown spec key(s) {extra}")
         spec[key] = {**spec.get(key, {}), **entry}
     return spec
 
@@ -219,40 +247,184 @@ def search_space(name: str) -> dict[str, dict[str, Any]]:
     return {k: v for k, v in preset_spec(name).items() if "range" in v or "options" in v}
 
 
-def _check_field(f: dataclasses.Field, value: Any) -> None:
-    name = f.name
+def _check_value(name: str, value: Any) -> Any:
+    """`value` for field `name` as its annotated type, within bounds; ConfigError naming it.
+
+    Strict on purpose: YAML and `--set` give `20.0`, `'0'` or `{0.2: a}` as readily as the
+    intended value, and a wrong type passes a range check only to fail mid-run.
+    """
     kind = _TYPES[name]
-    if kind in (float, int):
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise ConfigError(f"{name} must be a finite number, got {value!r}")
-        if kind is int and int(value) != value:
-            raise ConfigError(f"{name} must be an integer, got {value!r}")
+    if get_origin(kind) is tuple:
+        return _check_items(name, get_args(kind)[0], value)
+    value = _as_type(name, kind, value)
+    if isinstance(value, int | float) and not isinstance(value, bool):
         lo, hi = _BOUNDS.get(name, (-math.inf, math.inf))
         if not lo <= value <= hi:
-            raise ConfigError(f"{name} must be in [{lo}, {hi}], got {value!r}")
-    elif kind is bool:
+            raise ConfigError(f"{name} must be in [{lo}, {hi}], got {_show(value)}")
+    return value
+
+
+def _check_items(name: str, kind: Any, value: Any) -> tuple[Any, ...]:
+    """A `tuple[kind, ...]` field: a list or tuple (not a string or mapping) of `kind`."""
+    if not isinstance(value, list | tuple):
+        raise ConfigError(f"{name} must be a list of numbers, got {_show(value)}")
+    lo, hi = _LENGTHS.get(name, (0, 1000))
+    if not lo <= len(value) <= hi:
+        raise ConfigError(f"{name} must hold {lo} to {hi} values, got {len(value)}")
+    items = tuple(_as_type(name, kind, v) for v in value)
+    low, high = _ITEM_BOUNDS.get(name, (-math.inf, math.inf))
+    if any(not low <= v < high for v in items):
+        raise ConfigError(f"{name} must each be in [{low:g}, {high:g}), got {_show(list(items))}")
+    return items
+
+
+def _as_type(name: str, kind: Any, value: Any) -> Any:
+    """`value` as a plain bool, int, float, str or choice; an integral float becomes an int."""
+    if get_origin(kind) in (Union, types.UnionType):  # an optional field: None or the type
+        if value is None and type(None) in get_args(kind):
+            return None
+        (kind,) = (a for a in get_args(kind) if a is not type(None))
+    if kind is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{name} must be true or false, got {value!r}")
+            raise ConfigError(f"{name} must be true or false, got {_show(value)}")
+        return value
+    if kind in (int, float):
+        number = _finite(value)
+        if kind is float:
+            if number is None:
+                raise ConfigError(f"{name} must be a finite number, got {_show(value)}")
+            return number
+        if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+            return int(value)
+        if number is None or not number.is_integer():
+            raise ConfigError(f"{name} must be an integer, got {_show(value)}")
+        return int(number)
+    if get_origin(kind) is Literal:
+        choices: tuple[str, ...] | None = get_args(kind)
     elif kind is str:
-        choices = _STRING_CHOICES[name]()
-        if value not in choices:
-            raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
-    elif kind == tuple[float, ...]:
-        if any(not 0.0 <= a < 1.0 for a in value):
-            raise ConfigError(f"alphas must each be in [0, 1), got {list(value)}")
-    else:  # a Literal
-        choices = get_args(kind)
-        if value not in choices:
-            raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+        choices = _STRING_CHOICES[name]() if name in _STRING_CHOICES else None
+    else:
+        raise TypeError(f"{name}: no validation for a field of type {kind!r}")
+    if not isinstance(value, str) or (choices is not None and value not in choices):
+        # YAML reads unquoted off/no/none/null as false or null
+        hint = " (quote it in YAML)" if value is None or isinstance(value, bool) else ""
+        expected = f"one of {', '.join(choices)}" if choices is not None else "a string"
+        raise ConfigError(f"{name} must be {expected}, got {_show(value)}{hint}")
+    return value
+
+
+def _finite(value: Any) -> float | None:
+    """`value` as a finite float if it is a real number (not a bool or string), else None."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return None
+    try:
+        number = float(value)
+    except (OverflowError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _spec_default(key: str, value: Any) -> Any:
+    """A user value given plainly or as BoxMOT's `{default: VALUE, ...}` -> the value."""
+    if not isinstance(value, dict):
+        return value
+    if "default" not in value or not set(value) <= _SPEC_KEYS:
+        raise ConfigError(f"{key}: expected a value or {{default: VALUE}}, got {_show(value)}")
+    return value["default"]
+
+
+def _show(value: Any) -> str:
+    """repr(value), cut short: a message stays one readable line whatever the input."""
+    text = repr(value)
+    return text if len(text) <= 80 else f"{text[:76]}...{text[-1]}"
+
+
+class _KeyProblem(yaml.constructor.ConstructorError):
+    """A mapping key that is not a string, or appears twice."""
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader whose mappings have string keys, each once: YAML's last-wins would silently
+    drop the first of two values, and `1: 2` or `~: 2` cannot name a parameter."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[str, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            line = key_node.start_mark.line + 1
+            if key_node.tag != "tag:yaml.org,2002:str":
+                shown = key_node.value if isinstance(key_node, yaml.ScalarNode) else key_node.id
+                raise _KeyProblem(None, None, f"key {shown!r} is not a string", key_node.start_mark)
+            if key_node.value in seen:
+                problem = f"duplicate key {key_node.value!r} (first on line {seen[key_node.value]})"
+                raise _KeyProblem(None, None, problem, key_node.start_mark)
+            seen[key_node.value] = line
+        return super().construct_mapping(node, deep)
+
+
+def _compose(text: str) -> tuple[Any, yaml.Node | None]:
+    """(data, root node) of one YAML document, read with _StrictLoader."""
+    loader = _StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        return (loader.construct_document(node) if node is not None else None), node
+    except RecursionError:
+        raise yaml.YAMLError("nested too deeply") from None
+    finally:
+        loader.dispose()
+
+
+def _yaml_problem(exc: yaml.YAMLError, text: str) -> tuple[int | None, str]:
+    """(line, one-line problem) of a YAML error (PyYAML's own message spans several lines)."""
+    if isinstance(exc, yaml.MarkedYAMLError) and exc.problem:
+        line = exc.problem_mark.line + 1 if exc.problem_mark is not None else None
+        return line, exc.problem
+    if isinstance(exc, yaml.reader.ReaderError):
+        line = text.count("\n", 0, exc.position) + 1
+        return line, f"unacceptable character #x{exc.character:04x}"
+    return None, (str(exc).splitlines() or ["not valid YAML"])[0]
+
+
+def _parse_yaml(text: str, source: str) -> tuple[Any, dict[str, int]]:
+    """(data, line of each top-level key) of a configuration's YAML; ConfigError at file:line."""
+    try:
+        data, node = _compose(text)
+    except yaml.YAMLError as exc:
+        line, problem = _yaml_problem(exc, text)
+        where = f"{source}:{line}" if line is not None else source
+        prefix = "" if isinstance(exc, _KeyProblem) else "not valid YAML: "
+        raise ConfigError(f"{where}: {prefix}{problem}") from None
+    lines = {}
+    if isinstance(node, yaml.MappingNode):
+        lines = {k.value: k.start_mark.line + 1 for k, _ in node.value}
+    return data, lines
+
+
+def _read_config_text(path: Path) -> str:
+    """A configuration file's text: UTF-8 (a BOM is allowed), at most _MAX_CONFIG_BYTES."""
+    try:
+        with path.open("rb") as fh:
+            raw = fh.read(_MAX_CONFIG_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if len(raw) > _MAX_CONFIG_BYTES:
+        raise ConfigError(f"{path}: larger than {_MAX_CONFIG_BYTES} bytes; not a configuration")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ConfigError(f"{path}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x})") from None
 
 
 _TYPES: dict[str, Any] = get_type_hints(TrackerConfig)
 # Fields whose choices are a registry's names (a new entry there needs no change here).
 _STRING_CHOICES: dict[str, Any] = {"camera_motion": camera_motion_names}
+_SPEC_KEYS = frozenset({"default", "type", "range", "options"})  # BoxMOT's per-key spec
+_MAX_CONFIG_BYTES = 1 << 20  # a configuration is a few hundred bytes; refuse to parse a dump
+# Sequence fields: length bounds, and each item in [low, high) (a momentum of 1 never learns).
+_LENGTHS: dict[str, tuple[int, int]] = {"alphas": (1, 16)}
+_ITEM_BOUNDS: dict[str, tuple[float, float]] = {"alphas": (0.0, 1.0)}
 
 _UNIT = (0.0, 1.0)
 _BOUNDS: dict[str, tuple[float, float]] = {

@@ -49,6 +49,10 @@ class SynthConfig:
     frame_step: int = 1
 
     def __post_init__(self) -> None:
+        for name in ("preset", "noise", "camera"):  # a choice word, never a number or list
+            value = getattr(self, name)
+            if not isinstance(value, str):
+                raise ConfigError(f"{name} must be a string, got {value!r}")
         if self.preset not in PRESETS:
             raise ConfigError(
                 f"unknown preset {self.preset!r} (choose one of {', '.join(PRESETS)})"
@@ -71,10 +75,12 @@ class SynthConfig:
             value = getattr(self, name)
             if not (_number(value) and low < value <= high):
                 raise ConfigError(f"{name} must be in ({low:g}, {high:g}], got {value!r}")
+            object.__setattr__(self, name, float(value))  # a plain float (not a Fraction)
         for name in ("difficulty", "min_visibility"):
             value = getattr(self, name)
             if not (_number(value) and 0.0 <= value <= 1.0):
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
+            object.__setattr__(self, name, float(value))
         if self.camera not in CAMERA_MODES:
             raise ConfigError(
                 f"unknown camera {self.camera!r} (choose one of {', '.join(CAMERA_MODES)})"
