@@ -13,6 +13,10 @@ re-ranking runs on every frame, the tracker's slowest regime.
     .venv/bin/python benchmarks/track_speed.py [--presets croptrack,bytetrack] [--repeats 3]
 
 Targets (issue 2): croptrack median <= 1.0 ms/frame on TexCot22 vid09_01, <= 3x bytetrack.
+
+The last rows are degenerate frames (issue 11): 1000 identical boxes with identical features,
+every box overlapping every track. Before candidate lists and neighbour sets were bounded, one
+such frame took 24-28 s for `croptrack` and over 200 s for `reference`.
 """
 
 from __future__ import annotations
@@ -83,11 +87,28 @@ def time_preset(preset: str, stream: list, repeats: int) -> np.ndarray:
     return best * 1000.0
 
 
+def degenerate(preset: str, n_boxes: int, same_features: bool) -> float:
+    """Seconds for the third frame of n identical boxes (tracks exist by then)."""
+    rng = np.random.default_rng(0)
+    dets = np.tile([100.0, 100.0, 150.0, 150.0, 0.9, 0.0], (n_boxes, 1))
+    if same_features:
+        feats = np.tile(rng.normal(size=FEATURE_DIM).astype(np.float32), (n_boxes, 1))
+    else:
+        feats = rng.normal(size=(n_boxes, FEATURE_DIM)).astype(np.float32)
+    tracker = CropTrack(TrackerConfig.preset(preset))
+    tracker.update(dets, feats)
+    tracker.update(dets, feats)
+    t0 = time.perf_counter()
+    tracker.update(dets, feats)
+    return time.perf_counter() - t0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", default=",".join(PRESETS))
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--sequences", default="", help="comma-separated names (default: all)")
+    parser.add_argument("--no-degenerate", action="store_true", help="skip the degenerate rows")
     args = parser.parse_args()
     presets = [p for p in args.presets.split(",") if p]
     if "bytetrack" not in presets:
@@ -118,6 +139,14 @@ def main() -> int:
             for t in ms.values()
         ]
         print(f"{name:28s} {boxes:7.1f}" + "".join(f" {c:>22s}" for c in cells), flush=True)
+    if not args.no_degenerate:
+        print("\ndegenerate frame: 1000 identical boxes, s for one frame (x bytetrack)")
+        for same in (True, False):
+            names = ("bytetrack", "default", "croptrack", "reference")
+            sec = {p: degenerate(p, 1000, same) for p in names}
+            cells = [f"{p} {t:6.2f} s ({t / sec['bytetrack']:5.1f}x)" for p, t in sec.items()]
+            label = "identical features" if same else "random features"
+            print(f"{label:28s} " + "  ".join(cells), flush=True)
     return 0
 
 

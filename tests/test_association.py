@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from croptrack import association
 from croptrack.association import (
     fuse_costs,
     fuse_score,
@@ -60,6 +61,27 @@ def test_greedy_equals_sequential_greedy_and_never_reuses(seed):
     assert len(set(r.tolist())) == len(r) and len(set(c.tolist())) == len(c)
     assert valid[r, c].all()
     assert sorted(zip(r.tolist(), c.tolist(), strict=True)) == _sequential_greedy(cost, valid)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_greedy_after_the_rounds_run_out_is_still_the_sequential_greedy(monkeypatch, seed):
+    # One vectorised round, then the in-order scan: the answer must not change.
+    monkeypatch.setattr(association, "GREEDY_ROUNDS", 1)
+    rng = np.random.default_rng(100 + seed)
+    n, m = rng.integers(2, 15, size=2)
+    cost = np.round(rng.uniform(size=(n, m)), 1)
+    valid = rng.uniform(size=(n, m)) < 0.7
+    r, c = greedy_match(cost, valid)
+    assert sorted(zip(r.tolist(), c.tolist(), strict=True)) == _sequential_greedy(cost, valid)
+
+
+def test_greedy_on_identical_boxes_pairs_each_track_with_its_own_index():
+    # 400 identical boxes: every pair ties, so (cost, track, detection) order gives the diagonal;
+    # mutual minima accept one pair a round, the scan finishes the other 392 in one pass.
+    cost = np.zeros((400, 400))
+    r, c = greedy_match(cost, np.ones_like(cost, bool))
+    assert sorted(r.tolist()) == list(range(400))
+    assert (r == c).all()
 
 
 def test_greedy_empty():

@@ -42,22 +42,29 @@ def fuse_costs(appearance: np.ndarray, motion: np.ndarray, weight: float) -> np.
     return np.where(np.isnan(appearance), motion, fused)
 
 
+GREEDY_ROUNDS = 8  # vectorised rounds before the sequential scan takes over
+
+
 def greedy_match(cost: np.ndarray, valid: np.ndarray) -> Matches:
     """Greedy conflict resolution: accept the cheapest valid pair, drop its row and column, repeat.
 
     Vectorised as rounds of mutual minima: a pair that is the cheapest of both its row and its
     column is exactly one the sequential greedy would accept, and removing those rows and columns
     leaves the greedy problem of what remains. Ties are broken by (cost, track, detection).
+    A real frame needs two or three rounds; a degenerate one (hundreds of identical boxes, every
+    row preferring the same column) accepts one pair per round, so after `GREEDY_ROUNDS` the
+    remaining pairs are scanned once in order instead: the same result, O(pairs) work.
     """
     rows, cols = np.nonzero(valid)
     if len(rows) == 0:
         return _empty_matches()
     order = np.lexsort((cols, rows, cost[rows, cols]))
-    rank = np.full(cost.shape, np.iinfo(np.int64).max, dtype=np.int64)
-    rank[rows[order], cols[order]] = np.arange(len(order))
+    rows, cols = rows[order], cols[order]  # the sequential greedy's visiting order
     unset = np.iinfo(np.int64).max
+    rank = np.full(cost.shape, unset, dtype=np.int64)
+    rank[rows, cols] = np.arange(len(rows))
     out_r, out_c = [], []
-    while True:
+    for _ in range(GREEDY_ROUNDS):
         best_c = rank.argmin(axis=1)
         best_r = rank.argmin(axis=0)
         live = rank[np.arange(len(rank)), best_c] != unset
@@ -69,7 +76,27 @@ def greedy_match(cost: np.ndarray, valid: np.ndarray) -> Matches:
         out_c.append(c)
         rank[r, :] = unset
         rank[:, c] = unset
-    return np.concatenate(out_r), np.concatenate(out_c)
+    else:
+        left = np.flatnonzero(rank[rows, cols] != unset)
+        r, c = _sequential_greedy(rows[left], cols[left], cost.shape)
+        out_r.append(r)
+        out_c.append(c)
+    if not out_r:
+        return _empty_matches()
+    return np.concatenate(out_r).astype(np.intp), np.concatenate(out_c).astype(np.intp)
+
+
+def _sequential_greedy(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> Matches:
+    """The textbook greedy over pairs already in order; only degenerate frames get here."""
+    row_free = np.ones(shape[0], bool)
+    col_free = np.ones(shape[1], bool)
+    out_r, out_c = [], []
+    for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
+        if row_free[r] and col_free[c]:
+            row_free[r] = col_free[c] = False
+            out_r.append(r)
+            out_c.append(c)
+    return np.array(out_r, np.intp), np.array(out_c, np.intp)
 
 
 def linear_assignment(cost: np.ndarray, thresh: float) -> Matches:

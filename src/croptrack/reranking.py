@@ -67,9 +67,29 @@ def _neighbour_sets(dist: np.ndarray, ks: tuple[int, ...]) -> np.ndarray:
         nearest.sort(axis=1)
     kth = nearest[:, np.minimum(ks, n - 1)]  # (n, len(ks))
     sets = dist <= (kth.T + _tolerance(dist.dtype))[:, :, None]
+    _cap_ties(sets, dist, ks)
     # a sample is its own nearest neighbour even when not of unit length
     sets.reshape(len(ks), -1)[:, :: n + 1] = True
     return sets
+
+
+TIES_UP_TO = 4  # a neighbour set holds at most this many times k + 1 samples
+
+
+def _cap_ties(sets: np.ndarray, dist: np.ndarray, ks: tuple[int, ...]) -> None:
+    """Bound each set at TIES_UP_TO * (k + 1) samples, the nearest (ties: any), plus itself.
+
+    Ties only outgrow the bound in degenerate frames (hundreds of identical features, where
+    every sample ties with every other): there, all-ties sets would make every encoding dense
+    and re-ranking cubic in the frame's boxes. Below the bound nothing changes.
+    """
+    for j, k in enumerate(ks):
+        cap = TIES_UP_TO * (k + 1)
+        rows = np.flatnonzero(np.count_nonzero(sets[j], axis=1) > cap)
+        if len(rows):
+            keep = np.argpartition(dist[rows], cap - 1, axis=1)[:, :cap]
+            sets[j, rows] = False
+            sets[j, rows[:, None], keep] = True
 
 
 def k_reciprocal_distance(

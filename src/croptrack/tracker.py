@@ -203,6 +203,7 @@ class CropTrack:
         candidates = (motion < cfg.first_iou_thresh) & self._near(
             tracks, det_idx, dets, cfg.delta_first
         )
+        candidates = _cap_candidates(candidates, motion)
         appearance = self._appearance_cost(tracks, det_idx, feats, candidates)
         cost = fuse_costs(appearance, motion, cfg.appearance_weight)
         valid = candidates & np.isfinite(cost)
@@ -230,6 +231,7 @@ class CropTrack:
         if not allowed.any():
             return _lift(_no_matches(), tracks, det_idx)
         motion = self._motion_cost(tracks, det_idx, dets)
+        allowed = _cap_candidates(allowed, motion)
         appearance = self._appearance_cost(tracks, det_idx, feats, allowed)
         appearance[~allowed] = np.inf
         if cfg.fuse_score_second:
@@ -534,6 +536,33 @@ def _neighbour_velocity(
     k = min(k, d2.shape[1])
     nearest = np.argpartition(d2, k - 1, axis=1)[:, :k]
     return np.median(mean[tracked, 4:6][nearest], axis=1)
+
+
+CANDIDATES_PER_DETECTION = 16
+
+
+def _cap_candidates(pairs: np.ndarray, motion: np.ndarray) -> np.ndarray:
+    """`pairs` (tracks, dets) with each detection keeping its 16 closest tracks by motion cost.
+
+    Real frames never come near the bound (a box overlaps a handful of predictions); it is what
+    keeps a degenerate frame (hundreds of boxes on one spot) from making re-ranking and greedy
+    resolution score every track against every box. Ties go to the tracks that follow the
+    detection's own position in order, so that identical boxes keep spread-out, not identical,
+    candidate lists (otherwise they all compete for the same 16 tracks).
+    """
+    cap = CANDIDATES_PER_DETECTION
+    over = np.flatnonzero(np.count_nonzero(pairs, axis=0) > cap)
+    if len(over) == 0:
+        return pairs
+    sub = np.where(pairs[:, over], motion[:, over], np.inf)
+    n_tracks = len(pairs)
+    spread = (np.arange(n_tracks)[:, None] - over[None, :]) % n_tracks
+    keep = np.lexsort((spread.T, sub.T), axis=-1)[:, :cap]  # (len(over), cap)
+    capped = np.zeros(sub.shape, bool)
+    np.put_along_axis(capped, keep.T, True, axis=0)
+    pairs = pairs.copy()
+    pairs[:, over] &= capped
+    return pairs
 
 
 def _no_matches() -> Matches:
