@@ -144,6 +144,22 @@ def test_warp_moves_prediction_by_a_hand_computed_affine():
     np.testing.assert_allclose(moved_cov[0][:, 3], 4 * cov[0][:, 3])
 
 
+def test_a_shift_warp_moves_only_the_centres_as_the_general_path_does():
+    mean, cov = kalman.initiate(np.array([[100.0, 50.0, 0.5, 40.0], [7.0, 9.0, 2.0, 3.0]]))
+    mean[:, 4:] = [[2.0, 1.0, 0.0, 0.5], [-1.0, 0.0, 0.01, 0.0]]
+    shift = np.array([[1.0, 0.0, 12.5], [0.0, 1.0, -4.0], [0.0, 0.0, 1.0]])
+    moved, moved_cov = kalman.warp(mean, cov, shift)
+    assert moved[:, :2].tolist() == [[112.5, 46.0], [19.5, 5.0]]
+    np.testing.assert_array_equal(moved[:, 2:], mean[:, 2:])
+    np.testing.assert_array_equal(moved_cov, cov)
+    # the general (homography) path gives the same for a near-identity linear part
+    almost = shift.copy()
+    almost[0, 0] = 1.0 + 1e-12
+    general, general_cov = kalman.warp(mean, cov, almost)
+    np.testing.assert_allclose(general, moved, rtol=1e-9)
+    np.testing.assert_allclose(general_cov, cov, rtol=1e-9)
+
+
 def test_warp_with_a_homography_maps_the_centre_projectively():
     mean, cov = kalman.initiate(np.array([[300.0, 200.0, 1.0, 50.0], [10.0, 20.0, 1.0, 30.0]]))
     h = np.array([[1.01, 0.02, 5.0], [-0.01, 0.99, -3.0], [1e-5, 2e-5, 1.0]])

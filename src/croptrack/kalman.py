@@ -155,6 +155,11 @@ def warp(
     if len(mean) == 0:
         return mean, cov
     h = np.asarray(homography, dtype=np.float64)
+    if (h[:2, :2] == np.eye(2)).all() and (h[2] == (0.0, 0.0, 1.0)).all():
+        # A pure shift (the detection estimator's warp): J = I, so only the centres move.
+        new_mean = mean.copy()
+        new_mean[:, :2] += h[:2, 2]
+        return new_mean, cov
     centre = mean[:, :2]
     w = centre @ h[2, :2] + h[2, 2]  # (T,) projective depth, 1 for an affine warp
     moved = (centre @ h[:2, :2].T + h[:2, 2]) / w[:, None]

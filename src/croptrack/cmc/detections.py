@@ -113,7 +113,7 @@ class DetectionShift:
         sy = ((dets[:, 1] + dets[:, 3]) - (tracks[:, 1:2] + tracks[:, 3:4])) / 2.0
         px, py = self.prior
         ti, di = np.nonzero((sx - px) ** 2 + (sy - py) ** 2 <= (self.radius * size) ** 2)
-        first = np.diff(ti, prepend=-1) != 0  # the first pair of each track (ti is sorted)
+        first = _starts(ti)  # the first pair of each track (ti is sorted)
         starts = np.flatnonzero(first)
         if len(starts) < self.min_inliers:
             return None
@@ -150,11 +150,18 @@ class DetectionShift:
         resid = (kx - x) ** 2 + (ky - y) ** 2
         best = np.minimum.reduceat(resid, starts)
         keep = np.flatnonzero((resid <= best[rank]) & (resid <= tol2))
-        keep = keep[np.flatnonzero(np.diff(ti[keep], prepend=-1))]  # one pair per track
+        keep = keep[_starts(ti[keep])]  # one pair per track
         if len(keep) == 0:
             return np.array([x, y]), 0
-        shift, inliers = np.array([kx[keep].mean(), ky[keep].mean()]), len(keep)
-        return shift, inliers
+        return np.array([kx[keep].sum(), ky[keep].sum()]) / len(keep), len(keep)
+
+
+def _starts(sorted_ids: np.ndarray) -> np.ndarray:
+    """Mask of each run's first element (np.diff with prepend costs a concatenation)."""
+    first = np.empty(len(sorted_ids), bool)
+    first[:1] = True
+    np.not_equal(sorted_ids[1:], sorted_ids[:-1], out=first[1:])
+    return first
 
 
 @register("detections")
