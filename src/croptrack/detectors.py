@@ -17,33 +17,65 @@ import numpy as np
 
 from croptrack.errors import ConfigError, InputError
 
-__all__ = ["Detector", "YoloDetector", "as_detections", "checked", "load_detector"]
+__all__ = [
+    "Detector",
+    "DetectorError",
+    "YoloDetector",
+    "as_detections",
+    "checked",
+    "load_detector",
+]
 
 Detector = Callable[[np.ndarray], np.ndarray]
 
 
+class DetectorError(ConfigError):
+    """A detector plug-in raised or returned something that is not detections: one line that
+    names the plug-in, not a traceback through the frame loop. A ConfigError, as the output
+    checks always raised, so that callers catching that still do."""
+
+
 def as_detections(out: Any, source: str = "detector") -> np.ndarray:
-    """A detector's output as a finite float64 (N, 6) array; ConfigError naming `source` if not."""
+    """A detector's output as a finite float64 (N, 6) array; DetectorError naming `source`
+    if it is not one (wrong shape, strings or objects, NaN)."""
+    what = f"{type(out).__name__} of {out.dtype}" if isinstance(out, np.ndarray) else None
     try:
-        dets = np.asarray(out, dtype=np.float64)
+        raw = np.asarray(out)
+        if raw.dtype.kind not in "biuf":  # strings, objects, complex: not box coordinates
+            raise TypeError(raw.dtype)
+        dets = raw.astype(np.float64)
     except (TypeError, ValueError):
-        raise ConfigError(f"{source} returned {type(out).__name__}, not an array") from None
+        what = what or type(out).__name__
+        raise DetectorError(f"{source} returned {what}, not a numeric (N, 6) array") from None
     if dets.size == 0:
         return np.empty((0, 6))
     if dets.ndim != 2 or dets.shape[1] not in (5, 6):
-        raise ConfigError(f"{source} must return (N, 6) x1,y1,x2,y2,score,cls; got {dets.shape}")
+        raise DetectorError(f"{source} must return (N, 6) x1,y1,x2,y2,score,cls; got {dets.shape}")
     if not np.isfinite(dets).all():
-        raise ConfigError(f"{source} returned NaN or inf")
+        raise DetectorError(f"{source} returned NaN or inf")
     if dets.shape[1] == 5:
         dets = np.column_stack([dets, np.zeros(len(dets))])
     return dets
 
 
 def checked(detector: Detector, source: str = "detector") -> Detector:
-    """`detector` with its output checked and normalised by `as_detections` on every frame."""
+    """`detector` with its output checked and normalised by `as_detections` on every frame.
+
+    An exception inside the plug-in becomes a DetectorError naming it and the frame (its calls
+    counted from 1); Ctrl-C (KeyboardInterrupt) passes through, so a run still stops cleanly.
+    """
+    calls = 0
 
     def detect(frame: np.ndarray) -> np.ndarray:
-        return as_detections(detector(frame), source)
+        nonlocal calls
+        calls += 1
+        try:
+            out = detector(frame)
+        except Exception as exc:
+            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            where = f"{source} failed on frame {calls}"
+            raise DetectorError(f"{where}: {reason.splitlines()[0]}") from exc
+        return as_detections(out, f"{source} on frame {calls}")
 
     return detect
 

@@ -10,6 +10,7 @@ and `embed_detections` uses it to pair frames with detections for cached feature
 
 from __future__ import annotations
 
+import itertools
 import logging
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -27,9 +28,11 @@ from croptrack.detectors import Detector, load_detector
 from croptrack.errors import ConfigError, InputError
 from croptrack.io.frames import BlankFrames, FrameSource, open_frames
 from croptrack.io.mot import (
+    MAX_SIDE,
     SeqInfo,
     check_frames,
     frame_index,
+    frames_without_images,
     load_sequence,
     read_det,
     read_seqinfo,
@@ -83,7 +86,7 @@ def frame_detections(
     """(frame number, (N, 6) x1y1x2y2 score cls, row indices into det) for frames 1..n_frames.
 
     Frames without detections yield empty arrays, so the tracker sees every frame (lost tracks
-    age correctly).
+    age correctly). Lazy: consumers stop at their last image, whatever n_frames says.
     """
     index = frame_index(det[:, 0]) if len(det) else {}
     last = n_frames if n_frames is not None else (int(det[:, 0].max()) if len(det) else 0)
@@ -140,13 +143,24 @@ def _with_frames(
         yield f, image, dets
 
 
+def detection_streams(
+    per_frame: Iterable[tuple[int, np.ndarray, np.ndarray]], features: np.ndarray | None
+) -> tuple[Iterator[tuple[int, np.ndarray]], Iterator[np.ndarray] | None]:
+    """`frame_detections` as (frame, dets) and each frame's rows of det-aligned `features`:
+    two lazy streams for `track_stream`, which takes them in step (no list of every frame)."""
+    if features is None:
+        return ((f, d) for f, d, _ in per_frame), None
+    steps, rows = itertools.tee(per_frame)
+    return ((f, d) for f, d, _ in steps), (features[r] for _, _, r in rows)
+
+
 class _Embedding:
     """A `FrameTracker` that only embeds each frame's boxes (and tracks nothing), so that
     features pair frames with detections exactly as tracking does."""
 
     def __init__(self, embedder: Embedder) -> None:
         self.embedder = embedder
-        self.parts: list[np.ndarray] = []
+        self.part = np.empty((0, 0), np.float32)  # the last frame's features
 
     def update(
         self,
@@ -157,13 +171,13 @@ class _Embedding:
         if frame is None:
             raise ValueError("embedding needs frames")
         if len(dets):  # frames without boxes cost nothing
-            self.parts.append(np.asarray(self.embedder.embed(frame, dets[:, :4]), np.float32))
+            self.part = np.asarray(self.embedder.embed(frame, dets[:, :4]), np.float32)
         else:
-            self.parts.append(np.empty((0, 0), np.float32))
+            self.part = np.empty((0, 0), np.float32)
         return NO_TRACKS
 
     def reset(self) -> None:
-        self.parts.clear()
+        self.part = np.empty((0, 0), np.float32)
 
 
 def embed_detections(
@@ -176,16 +190,16 @@ def embed_detections(
 
     Rows of frames past the last image stay zero; D is 0 when nothing was embedded.
     """
-    per_frame = list(frame_detections(det, n_frames))
+    steps, rows_of = itertools.tee(frame_detections(det, n_frames))
     recorder = _Embedding(embedder)
-    for _ in track_stream(recorder, ((f, d) for f, d, _ in per_frame), frames):
-        pass
-    pairs = zip((rows for _, _, rows in per_frame), recorder.parts, strict=False)
-    done = [(rows, part) for rows, part in pairs if len(rows)]
-    out = np.zeros((len(det), done[0][1].shape[1] if done else 0), np.float32)
-    for rows, part in done:
-        out[rows] = part
-    return out
+    stream = track_stream(recorder, ((f, d) for f, d, _ in steps), frames)
+    out: np.ndarray | None = None
+    for _, (_, _, rows) in zip(stream, rows_of, strict=False):  # in step: tee holds one frame
+        if len(rows):
+            if out is None:
+                out = np.zeros((len(det), recorder.part.shape[1]), np.float32)
+            out[rows] = recorder.part
+    return out if out is not None else np.zeros((len(det), 0), np.float32)
 
 
 def results_rows(results: Iterable[FrameResult]) -> np.ndarray:
@@ -215,17 +229,21 @@ def track_sequence(
     config = config if config is not None else TrackerConfig()
     if seq.info is not None:
         config = config.replace(frame_rate=float(seq.info.frame_rate))
-    n_frames = seq.info.seq_length if seq.info is not None else None
-    per_frame = list(frame_detections(seq.det, n_frames))
-    feats = [features[rows] for _, _, rows in per_frame] if features is not None else None
     embed = embedder is not None and features is None
     tracker = CropTrack(config, embedder=embedder if embed else None)
     camera = tracker.camera
     use_frames = embed or (camera is not None and camera.uses_frames and has_images(seq_dir))
+    if use_frames:  # the images bound the run
+        n_frames = seq.info.seq_length if seq.info is not None else None
+    else:
+        det_file, ini = seq.path / "det" / "det.txt", seq.path / "seqinfo.ini"
+        n_frames = frames_without_images(seq.det, det_file, seq.info, ini)
+    dets, feats = detection_streams(frame_detections(seq.det, n_frames), features)
     with open_frames(seq_dir) if use_frames else nullcontext() as frames:
-        stream = track_stream(tracker, ((f, d) for f, d, _ in per_frame), frames, feats)
+        stream = track_stream(tracker, dets, frames, feats)
         if progress:
-            stream = tqdm(stream, total=len(per_frame), unit="frame", desc=Path(seq_dir).name)
+            total = n_frames if n_frames is not None else int(seq.det[:, 0].max(initial=0))
+            stream = tqdm(stream, total=total, unit="frame", desc=Path(seq_dir).name)
         return results_rows(stream)
 
 
@@ -256,9 +274,10 @@ def run_sinks(
 
     The sinks are closed however the loop ends; after Ctrl-C or an error they are closed with
     `interrupted=True` (so what was tracked so far is written) and the exception propagates.
+    After an error, sinks that have a `fail(reason)` method (the summary) are told why first.
     """
     bar = tqdm(total=total, unit="frame", desc=desc, disable=not progress, dynamic_ncols=True)
-    frames, interrupted = 0, True
+    frames, interrupted, error = 0, True, None
     started = time.perf_counter()
     try:
         for r in results:
@@ -267,10 +286,15 @@ def run_sinks(
             frames += 1
             bar.update()
         interrupted = False
+    except Exception as exc:  # not Ctrl-C: that one is "interrupted", not "failed"
+        error = str(exc) or type(exc).__name__
+        raise
     finally:
         bar.close()
         seconds = time.perf_counter() - started
         for sink in sinks:
+            if error is not None and callable(fail := getattr(sink, "fail", None)):
+                fail(error)
             sink.close(interrupted=interrupted)
     return RunStats(frames, seconds)
 
@@ -293,15 +317,24 @@ class Source:
         return max(self.frames.n_frames or 0, last_det)
 
 
-def _frame_size(det: np.ndarray | None) -> tuple[int, int]:
-    """The smallest of COMMON_SIZES that holds every box (else the boxes' extent, even)."""
+def _frame_size(det: np.ndarray | None, det_path: Path | None = None) -> tuple[int, int]:
+    """The smallest of COMMON_SIZES that holds every box (else the boxes' extent, even, at
+    most MAX_SIDE: one stray box must not size a frame that cannot be allocated)."""
     if det is None or not len(det):
         return COMMON_SIZES[0]
     x2, y2 = float((det[:, 2] + det[:, 4]).max()), float((det[:, 3] + det[:, 5]).max())
     for w, h in COMMON_SIZES:
         if x2 <= w and y2 <= h:
             return w, h
-    return int(np.ceil(x2 / 2) * 2), int(np.ceil(y2 / 2) * 2)
+    if max(x2, y2) > MAX_SIDE:
+        log.warning(
+            "%s: boxes reach %gx%g; blank frames are at most %d px a side (give the size)",
+            det_path,
+            x2,
+            y2,
+            MAX_SIDE,
+        )
+    return min(int(np.ceil(x2 / 2) * 2), MAX_SIDE), min(int(np.ceil(y2 / 2) * 2), MAX_SIDE)
 
 
 def open_source(
@@ -319,7 +352,8 @@ def open_source(
     Detections come from `dets`, else from a sequence folder's det/det.txt (`need_dets=False`
     when a detector supplies them instead). `images=False` runs on blank frames of
     `width` x `height` (default: seqinfo.ini's size, else the smallest common video size that
-    holds every box) for detections without images. The frame rate is `fps`, else the
+    holds every box) for detections without images, for seqLength frames (else det.txt's last
+    frame; see `frames_without_images` for the bound). The frame rate is `fps`, else the
     source's, else seqinfo.ini's, else 30.
     """
     source = Path(source)
@@ -343,10 +377,13 @@ def open_source(
     else:
         if det is None:
             raise InputError(source, "--no-images needs detections from a det.txt")
-        size = (info.width, info.height) if info is not None else _frame_size(det)
-        n_frames = (
-            info.seq_length if info is not None else (int(det[:, 0].max()) if len(det) else 0)
-        )
+        if info is not None:
+            size = (info.width, info.height)
+        elif width is None or height is None:
+            size = _frame_size(det, det_path)
+        else:
+            size = (width, height)
+        n_frames = frames_without_images(det, det_path, info, source / "seqinfo.ini")
         frames = BlankFrames(width or size[0], height or size[1], n_frames, fps)
     rate = fps or frames.fps or (info.frame_rate if info is not None else None)
     if rate is None:
@@ -393,12 +430,9 @@ def track_source(
         if src.det is None:
             raise ValueError("track_source needs det.txt detections or a detector")
         total = src.n_frames
-        per_frame = list(frame_detections(src.det, total))
-        detections = ((f, d) for f, d, _ in per_frame)
-        if features is not None:
-            if len(features) != len(src.det):
-                raise InputError(src.det_path or src.name, "features do not match the det rows")
-            feats = (features[rows] for _, _, rows in per_frame)
+        if features is not None and len(features) != len(src.det):
+            raise InputError(src.det_path or src.name, "features do not match the det rows")
+        detections, feats = detection_streams(frame_detections(src.det, total), features)
     with src.frames as frames:
         stream = track_stream(tracker, detections, frames, feats)
         return run_sinks(stream, sinks, total=total, progress=progress, desc=src.name)
@@ -431,10 +465,12 @@ def track_to_folder(
     embedder: Callable[[str, Source], Embedder | None] | None = None,
     features: np.ndarray | None = None,
     progress: bool = False,
+    overwrite: bool = True,
 ) -> tuple[dict, RunStats, Source]:
     """Track one source into `out` (<name>.txt, <name>.mp4, counts.csv, summary.json).
 
     `embedder(name, source)` builds the embedder (default: `get_embedder`); `features` replace it.
+    Earlier results in `out` are replaced, or refused unless `overwrite` (see `output_sinks`).
     Returns the summary, the run's statistics and the opened source.
     """
     if options.dets is not None and options.detector is not None:
@@ -476,6 +512,7 @@ def track_to_folder(
         min_track_length=options.min_track_length,
         video=options.video,
         summary=summary,
+        overwrite=overwrite,
     )
     stats = track_source(
         src,

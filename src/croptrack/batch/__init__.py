@@ -7,8 +7,9 @@ bookkeeping (`manifest.json`, `trials.jsonl`), atomically, so a stopped run resu
 stopped; each worker writes only its own source's output folder, published by a rename.
 
 Modules: `sources` (what IN holds), `jobs` (the functions the workers run), `manifest` (per-source
-status, resume), `runner` (the Dask client and its progress bar), `run` (a batch end to end),
-`tune` (search space sampling, trials store, best trial).
+status, resume), `lock` (one batch at a time per OUT), `runner` (the Dask client and its progress
+bar), `quiet` (a local cluster's workers keep our task errors to one line), `run` (a batch end to
+end), `tune` (search space sampling, trials store, best trial).
 
 Embedding on other workers: with `embed_resources` (CLI `--embed-resources GPU=1`) each source
 becomes two tasks, `embed_features` (constrained to workers started with

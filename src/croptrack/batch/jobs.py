@@ -14,6 +14,7 @@ import numpy as np
 
 from croptrack import pipeline
 from croptrack.appearance import Embedder, get_embedder
+from croptrack.batch.lock import OutputLock
 from croptrack.errors import ConfigError, CropTrackError
 from croptrack.pipeline import Source, TrackOptions, embed_detections, open_source
 
@@ -118,7 +119,10 @@ def publish(staging: Path, final: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
-def remove_stale(out: Path) -> None:
-    """Staging folders left by a run that was killed: never published, never to be."""
-    for p in out.glob(f".*{STAGING}*"):
+def remove_stale(lock: OutputLock) -> None:
+    """Staging folders left by a run that was killed: never published, never to be.
+
+    Takes the folder's held lock: without it, these could be a live run's staging folders.
+    """
+    for p in lock.out.glob(f".*{STAGING}*"):
         shutil.rmtree(p, ignore_errors=True)

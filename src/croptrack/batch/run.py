@@ -3,16 +3,20 @@
 
 from __future__ import annotations
 
+import os
 import uuid
 from collections.abc import Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from croptrack.batch.jobs import TrackOptions, embed_features, remove_stale, track_to_folder
-from croptrack.batch.manifest import Manifest
+from croptrack.batch.lock import OutputLock, locked
+from croptrack.batch.manifest import MANIFEST, Manifest
 from croptrack.batch.runner import completed
 from croptrack.batch.sources import BatchSource, Skipped
+from croptrack.errors import ConfigError
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -38,16 +42,38 @@ def run_batch(
     skipped: Sequence[Skipped] = (),
     embed_resources: dict[str, float] | None = None,
     progress: bool = True,
+    overwrite: bool = False,
+    lock: OutputLock | None = None,
 ) -> BatchResult:
     """Track every source not yet done into OUT/<name>/; the manifest is saved after each one.
 
     With `embed_resources` features are computed by a separate task that needs those worker
     resources (a GPU worker) and sent to the tracking task. A failed source is recorded with
-    its error and the others go on.
+    its error and the others go on. OUT is locked for the run (`lock`, if the caller already
+    holds it); an OUT/<name> the manifest does not record as this batch's is refused unless
+    `overwrite`.
     """
     out = Path(out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    remove_stale(out)
+    if lock is not None and lock.out != out:
+        raise ValueError(f"the lock given is for {lock.out}, not {out}")
+    with nullcontext(lock) if lock is not None else locked(out) as held:
+        return _run(client, sources, held, options, skipped, embed_resources, progress, overwrite)
+
+
+def _run(
+    client: Client,
+    sources: list[BatchSource],
+    lock: OutputLock,
+    options: TrackOptions,
+    skipped: Sequence[Skipped],
+    embed_resources: dict[str, float] | None,
+    progress: bool,
+    overwrite: bool,
+) -> BatchResult:
+    """run_batch's work, while holding the lock of OUT."""
+    out = lock.out
+    remove_stale(lock)
+    check_out(lock, sources, overwrite=overwrite)
     manifest = Manifest.load(out)
     for s in skipped:
         manifest.set(s.name, "skipped", source=str(s.path), error=s.reason, save=False)
@@ -91,3 +117,27 @@ def run_batch(
             done.append(s.name)
         fut.release()
     return BatchResult(manifest, done, failed, resumed, [s.name for s in skipped])
+
+
+def check_out(lock: OutputLock, sources: Sequence[BatchSource], *, overwrite: bool) -> None:
+    """ConfigError if OUT/<name> exists for a source still to track but is not this batch's
+    output (no pending, done or failed record in the manifest), unless `overwrite`: publishing
+    would delete it. A rerun resuming its own manifest passes. Cheap: call it before starting
+    a cluster."""
+    if overwrite:
+        return
+    out, manifest = lock.out, Manifest.load(lock.out)
+    ours = ("pending", "done", "failed")
+    foreign = [
+        s.name
+        for s in sources
+        if not manifest.is_done(s.name)
+        and os.path.lexists(out / s.name)
+        and manifest.status(s.name) not in ours
+    ]
+    if foreign:
+        more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+        raise ConfigError(
+            f"{out}: holds {', '.join(foreign[:3])}{more}, not results recorded in its "
+            f"{MANIFEST}; pass --overwrite to replace them, or choose another --out"
+        )

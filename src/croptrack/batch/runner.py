@@ -3,6 +3,7 @@ cluster (`--scheduler tcp://HOST:PORT`), and a progress bar over finished future
 
 from __future__ import annotations
 
+import socket
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
@@ -13,6 +14,13 @@ from croptrack.errors import ConfigError
 
 if TYPE_CHECKING:  # distributed is imported when a batch starts, not with the CLI
     from distributed import Client, Future
+
+# Schemes of a remote scheduler's address; inproc:// only exists inside one process.
+SCHEMES = ("tcp", "tls", "ws", "wss")
+NO_SOCKETS_HINT = (
+    "run the workers as threads of this process with --no-processes "
+    "(no sockets), or give --scheduler tcp://HOST:PORT"
+)
 
 
 @contextmanager
@@ -35,27 +43,68 @@ def dask_client(
     if scheduler is not None:
         if workers is not None or resources:
             raise ConfigError("--workers and worker resources are for the local cluster only")
+        check_scheduler_address(scheduler)
         try:
             client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
             raise ConfigError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
         with client:
             yield client
         return
     from dask.system import CPU_COUNT
 
-    with (
-        LocalCluster(
+    if processes:
+        check_loopback()
+    try:
+        cluster = LocalCluster(
             n_workers=workers or max(1, CPU_COUNT // threads_per_worker),
             threads_per_worker=threads_per_worker,
             processes=processes,
             host="127.0.0.1" if processes else None,  # threads talk in-process, no sockets
             dashboard_address="127.0.0.1:8787",
             resources=resources,
-        ) as cluster,
-        Client(cluster) as client,
-    ):
+        )
+    except (OSError, RuntimeError, TimeoutError) as exc:
+        raise ConfigError(f"cannot start a local Dask cluster ({exc}); {NO_SOCKETS_HINT}") from None
+    from croptrack.batch.quiet import QuietTaskErrors
+
+    with cluster, Client(cluster) as client:
+        client.register_plugin(QuietTaskErrors(), name="croptrack-quiet-task-errors")
         yield client
+
+
+def check_scheduler_address(address: str) -> None:
+    """ConfigError unless `address` is SCHEME://HOST:PORT: Dask raises a traceback on some
+    malformed addresses and hangs on others (a port above 65535)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address, strict=False)
+        host, port = parse_host_port(location)
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme {scheme}:// is not one of {', '.join(SCHEMES)}")
+        if not host or not 0 < int(port) < 65536:
+            raise ValueError("expected a host and a port from 1 to 65535")
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(
+            f"--scheduler {address!r}: not a Dask scheduler address like tcp://HOST:PORT ({exc})"
+        ) from None
+
+
+def check_loopback() -> None:
+    """Local worker processes talk over 127.0.0.1: with the loopback interface down, fail now
+    with a hint instead of after Dask's 30 s connect timeout and its traceback."""
+    try:
+        with socket.socket() as server, socket.socket() as client:
+            server.bind(("127.0.0.1", 0))
+            server.listen(1)
+            client.settimeout(5)
+            client.connect(server.getsockname())
+    except OSError as exc:
+        raise ConfigError(
+            f"cannot start a local Dask cluster: 127.0.0.1 is unreachable ({exc}); is the "
+            f"loopback interface up? Or {NO_SOCKETS_HINT}"
+        ) from None
 
 
 def dashboard(client: Client) -> str | None:

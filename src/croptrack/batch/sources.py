@@ -6,10 +6,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from croptrack.batch.lock import LOCK
+from croptrack.batch.manifest import MANIFEST
 from croptrack.errors import ConfigError, InputError
 
 # Files of an IN folder taken as videos; any other file is recorded as skipped.
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm", ".wmv")
+# Names the batch itself writes into OUT; hidden names (staging folders, the lock, temporary
+# files) are refused as a whole. Compared case-insensitively, as some file systems do.
+RESERVED = frozenset(n.casefold() for n in (MANIFEST, LOCK))
 
 
 @dataclass(frozen=True)
@@ -72,9 +77,16 @@ def _read_list(path: Path) -> list[BatchSource]:
 
 
 def _check_names(sources: list[BatchSource]) -> None:
-    """Two sources with one name would write into one output folder."""
+    """Two sources with one name would write into one output folder; a source named like the
+    batch's own files (manifest.json, a hidden staging folder) would replace them."""
     seen: dict[str, Path] = {}
     for s in sources:
+        if not s.name or s.name.startswith(".") or s.name.casefold() in RESERVED:
+            raise ConfigError(
+                f"source {s.path}: its output name {s.name!r} is reserved for the batch's own "
+                f"files in the output folder ({MANIFEST}, {LOCK}, hidden staging folders); "
+                "rename the source"
+            )
         if s.name in seen:
             raise ConfigError(
                 f"sources {seen[s.name]} and {s.path} share the output name {s.name!r}"

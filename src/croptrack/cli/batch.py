@@ -12,9 +12,20 @@ from croptrack.cli._common import user_errors
 from croptrack.config import PRESETS, TrackerConfig
 from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH
 
-SCHEDULER_HELP = "Address of a running Dask scheduler (tcp://HOST:PORT); default: a local cluster."
+SCHEDULER_HELP = (
+    "Address of a running Dask scheduler, tcp://HOST:PORT (or tls://, ws://, wss://); "
+    "default: a local cluster."
+)
 WORKERS_HELP = "Local cluster workers (default: one per core)."
-PROCESSES_HELP = "Local workers as processes (parallel tracking) or threads of this process."
+PROCESSES_HELP = (
+    "Local workers as processes (parallel tracking) or threads of this process (no sockets: "
+    "also where the loopback interface is down)."
+)
+OVERWRITE_HELP = (
+    "Replace OUT/<source> folders that OUT/manifest.json does not record as this batch's "
+    "(another tool's or run's results). Not needed to resume: a rerun skips the sources done "
+    "and redoes the pending and failed ones."
+)
 
 
 @user_errors
@@ -71,15 +82,19 @@ def batch_command(
             "(workers started with `dask worker --resources GPU=1`)."
         ),
     ] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar over sources.")] = True,
 ) -> None:
     """Track every source of SOURCES into OUT/<name>/ (the outputs of `croptrack track`).
 
     OUT/manifest.json records each source's status; a rerun skips the done ones. A failing
     source is recorded with its error and the others go on; the exit code is 1 if any failed.
+    One batch at a time per OUT: OUT/.croptrack.lock holds the running one's pid.
     """
     from croptrack.batch import TrackOptions, dask_client, find_sources, parse_resources, run_batch
-    from croptrack.batch.runner import dashboard
+    from croptrack.batch.lock import locked
+    from croptrack.batch.run import check_out
+    from croptrack.batch.runner import check_scheduler_address, dashboard
 
     options = TrackOptions(
         config=TrackerConfig.load(config),
@@ -97,25 +112,32 @@ def batch_command(
     resources = parse_resources(embed_resources)
     # a local cluster's workers all offer the resources; a running cluster's are its own
     local_resources = resources if scheduler is None else None
-    with dask_client(
-        scheduler, workers=workers, processes=processes, resources=local_resources
-    ) as client:
-        link = dashboard(client)
-        if link is not None:
-            typer.echo(f"Dask dashboard: {link}", err=True)
-        try:
-            result = run_batch(
-                client,
-                found,
-                out,
-                options,
-                skipped=skipped,
-                embed_resources=resources,
-                progress=progress,
-            )
-        except KeyboardInterrupt:
-            typer.echo(f"interrupted: rerun the same command to resume ({out}/manifest.json)")
-            raise typer.Exit(code=130) from None
+    if scheduler is not None:
+        check_scheduler_address(scheduler)  # before OUT is made for the lock
+    # locked and checked before the cluster starts: a second run on OUT fails at once
+    with locked(out) as lock:
+        check_out(lock, found, overwrite=overwrite)
+        with dask_client(
+            scheduler, workers=workers, processes=processes, resources=local_resources
+        ) as client:
+            link = dashboard(client)
+            if link is not None:
+                typer.echo(f"Dask dashboard: {link}", err=True)
+            try:
+                result = run_batch(
+                    client,
+                    found,
+                    out,
+                    options,
+                    skipped=skipped,
+                    embed_resources=resources,
+                    progress=progress,
+                    overwrite=overwrite,
+                    lock=lock,
+                )
+            except KeyboardInterrupt:
+                typer.echo(f"interrupted: rerun the same command to resume ({out}/manifest.json)")
+                raise typer.Exit(code=130) from None
     for name in result.failed:
         typer.echo(f"failed: {name}: {result.manifest.sources[name]['error']}", err=True)
     typer.echo(

@@ -74,6 +74,14 @@ def track_command(
         int, typer.Option(min=1, help="Frames a track needs to be counted as an object.")
     ] = DEFAULT_MIN_TRACK_LENGTH,
     no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated video.")] = False,
+    overwrite: Annotated[
+        bool,
+        typer.Option(
+            "--overwrite",
+            help="Replace an earlier run's results in OUT (<name>.txt, <name>.mp4, counts.csv, "
+            "summary.json); without it such a folder is refused.",
+        ),
+    ] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Track SOURCE; write <name>.txt (MOTChallenge), <name>.mp4, counts.csv and summary.json.
@@ -95,7 +103,9 @@ def track_command(
         video=not no_video,
     )
     try:
-        _, stats, src = track_to_folder(source, out, name, options, progress=progress)
+        _, stats, src = track_to_folder(
+            source, out, name, options, progress=progress, overwrite=overwrite
+        )
     except KeyboardInterrupt:
         typer.echo(f"interrupted: kept the frames tracked so far in {out}/", err=True)
         raise typer.Exit(code=130) from None

@@ -55,13 +55,19 @@ def _as_table(a: np.ndarray, min_cols: int, what: str) -> np.ndarray:
 
 
 def _sequence_data(gt: np.ndarray, res: np.ndarray, num_timesteps: int, name: str) -> dict:
-    """TrackEval's per-sequence data dict (see _BaseDataset.get_preprocessed_seq_data)."""
+    """TrackEval's per-sequence data dict (see _BaseDataset.get_preprocessed_seq_data).
+
+    Only frames with gt or result rows become timesteps: a frame with neither changes no
+    metric (TrackEval skips it), and so work scales with the rows, not with seqLength or the
+    largest frame number. `num_timesteps` is still reported (CLEAR's CLR_Frames).
+    """
     gt_by_frame, res_by_frame = frame_index(gt[:, 0]), frame_index(res[:, 0])
     none = np.empty(0, dtype=np.int64)
     gt_rows: list[np.ndarray] = []
     res_rows: list[np.ndarray] = []
     similarity: list[np.ndarray] = []
-    for t in range(1, num_timesteps + 1):
+    frames = sorted(t for t in gt_by_frame.keys() | res_by_frame.keys() if 1 <= t <= num_timesteps)
+    for t in frames:
         g, r = gt_by_frame.get(t, none), res_by_frame.get(t, none)
         ious = _BaseDataset._calculate_box_ious(gt[g, 2:6], res[r, 2:6], box_format="xywh")
         ignored = gt[g, 6] == 0

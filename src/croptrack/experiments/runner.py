@@ -17,7 +17,7 @@ import hashlib
 import itertools
 import json
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,10 +39,18 @@ from croptrack.experiments.adapters import (
 )
 from croptrack.experiments.trackers import SequenceContext, TimedTracker
 from croptrack.io.frames import open_frames
-from croptrack.io.mot import SeqInfo, atomic_write_bytes, load_sequence, write_results
+from croptrack.io.mot import (
+    MAX_SIDE,
+    SeqInfo,
+    atomic_write_bytes,
+    frames_without_images,
+    load_sequence,
+    write_results,
+)
 from croptrack.pipeline import (
     FrameResult,
     FrameTracker,
+    detection_streams,
     embed_detections,
     frame_detections,
     has_images,
@@ -102,7 +110,7 @@ def cached_features(seq_dir: Path, embedder: str, cache: Path) -> tuple[np.ndarr
         return None, False
     path = feature_path(cache, seq_dir, embedder)
     if path.is_file():
-        return np.load(path), False
+        return np.load(path, allow_pickle=False), False
     feats = compute_features(seq_dir, embedder)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.npy")
@@ -193,18 +201,10 @@ def _context(
         rate, width, height = float(info.frame_rate), info.width, info.height
     else:
         rate = 30.0
-        width = int(np.ceil((det[:, 2] + det[:, 4]).max(initial=1.0)))
-        height = int(np.ceil((det[:, 3] + det[:, 5]).max(initial=1.0)))
+        # the boxes' extent, at most MAX_SIDE: adapters allocate a blank frame of this size
+        width = min(int(np.ceil((det[:, 2] + det[:, 4]).max(initial=1.0))), MAX_SIDE)
+        height = min(int(np.ceil((det[:, 3] + det[:, 5]).max(initial=1.0))), MAX_SIDE)
     return SequenceContext(name, rate, width, height, features, frames)
-
-
-def _per_frame_features(
-    features: np.ndarray | None, per_frame: list[tuple[int, np.ndarray, np.ndarray]]
-) -> Iterator[np.ndarray] | None:
-    """Each frame's rows of the det.txt-aligned features (None: the tracker takes none)."""
-    if features is None:
-        return None
-    return (features[rows] for _, _, rows in per_frame)
 
 
 def run_sequence(
@@ -229,9 +229,14 @@ def run_sequence(
     need = embedder != "none" and any(uses_features(t, overrides) for t in trackers)
     features, computed = cached_features(seq_dir, embedder, cache) if need else (None, False)
     feature_seconds = time.perf_counter() - started
-    n_frames = seq.info.seq_length if seq.info is not None else None
-    per_frame = list(frame_detections(seq.det, n_frames))
     images = has_images(seq_dir, seq.info)
+    if images:  # the images bound the run
+        n_frames = seq.info.seq_length if seq.info is not None else None
+    else:
+        det_file, ini = seq_dir / "det" / "det.txt", seq_dir / "seqinfo.ini"
+        n_frames = frames_without_images(seq.det, det_file, seq.info, ini)
+    # one lazy pass over the frames per tracker, in step (no list of every frame)
+    per_frame = itertools.tee(frame_detections(seq.det, n_frames), len(trackers))
     ctx = _context(seq_dir.name, seq.info, seq.det, features is not None, images)
     timed = [TimedTracker(make_tracker(name, ctx, overrides)) for name in trackers]
     collected: list[list[FrameResult]] = [[] for _ in trackers]
@@ -240,13 +245,9 @@ def run_sequence(
         streams = []
         for i, (name, tracker) in enumerate(zip(trackers, timed, strict=True)):
             feats = features if uses_features(name, overrides) else None
+            dets, feat_stream = detection_streams(per_frame[i], feats)
             streams.append(
-                track_stream(
-                    tracker,
-                    ((f, d) for f, d, _ in per_frame),
-                    copies[i] if copies is not None else None,
-                    _per_frame_features(feats, per_frame),
-                )
+                track_stream(tracker, dets, copies[i] if copies is not None else None, feat_stream)
             )
         for step in zip(*streams, strict=True):
             for out, r in zip(collected, step, strict=True):

@@ -10,6 +10,7 @@ import numpy as np
 from croptrack.errors import InputError
 from croptrack.io.mot import (
     SeqInfo,
+    _check_integers,
     _check_values,
     _data_lines,
     _first_bad_field,
@@ -25,7 +26,8 @@ _LAYOUT = "frame,class,id,x,y,w,h[,-1,-1,-1,0]"
 
 
 def _parse_named_class(src: Path) -> tuple[np.ndarray, list[str], list[int]]:
-    """(rows (N, 6) frame,id,x,y,w,h, class name per row, line numbers) of a named-class file."""
+    """(rows (N, 6) frame,id,x,y,w,h, class name per row, line numbers) of a named-class file,
+    with every value checked."""
     lines, numbers = _data_lines(src, "ground truth")
     if not lines:
         raise InputError(src, "no boxes to convert")
@@ -50,6 +52,8 @@ def _parse_named_class(src: Path) -> tuple[np.ndarray, list[str], list[int]]:
         # re-scan the original lines so that column numbers match the file
         _first_bad_field(src, [",".join(p[:7]) for p in fields], numbers, skip=1)
         raise InputError(src, f"cannot parse numbers ({exc})") from None
+    _check_values(src, rows, numbers, file_cols=(1, 3, 4, 5, 6, 7))
+    _check_integers(src, numeric, numbers, rows)
     return rows, names, numbers
 
 
@@ -71,7 +75,6 @@ def convert_named_class_gt(
     src = Path(src_gt)
     out = Path(out_seq_dir)
     rows, names, numbers = _parse_named_class(src)
-    _check_values(src, rows, numbers, file_cols=(1, 3, 4, 5, 6, 7))
     dup = find_duplicate_ids(rows[:, 0], rows[:, 1])
     if dup is not None:
         raise InputError(

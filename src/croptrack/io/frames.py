@@ -15,8 +15,8 @@ from types import TracebackType
 import cv2
 import numpy as np
 
-from croptrack.errors import InputError
-from croptrack.io.mot import SeqInfo, read_seqinfo
+from croptrack.errors import ConfigError, InputError
+from croptrack.io.mot import MAX_SIDE, SeqInfo, read_seqinfo
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -168,9 +168,9 @@ class BlankFrames(FrameSource):
     """Black frames, for motion-only runs on detections that have no images."""
 
     def __init__(self, width: int, height: int, n_frames: int, fps: float | None = None) -> None:
-        if width < 1 or height < 1 or n_frames < 0:
-            raise ValueError(
-                f"BlankFrames needs width, height >= 1, n_frames >= 0: got "
+        if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE and n_frames >= 0):
+            raise ConfigError(
+                f"BlankFrames needs width, height >= 1 and <= {MAX_SIDE}, n_frames >= 0: got "
                 f"{width}x{height}, {n_frames} frames"
             )
         self.width, self.height, self.n_frames, self.fps = width, height, n_frames, fps

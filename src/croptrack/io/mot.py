@@ -13,6 +13,7 @@ import os
 import re
 import tempfile
 from dataclasses import dataclass
+from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ __all__ = [
     "read_features",
     "load_sequence",
     "check_frames",
+    "frames_without_images",
     "find_duplicate_ids",
     "tlwh_to_xyxy",
     "xyxy_to_tlwh",
@@ -41,6 +43,15 @@ __all__ = [
     "atomic_write_text",
     "atomic_write_bytes",
 ]
+
+
+# Limits that keep work and memory proportional to a file's rows, not to the numbers in it.
+MAX_FRAMES = 10_000_000  # frame numbers and seqLength: 92 hours at 30 fps
+MAX_SIDE = 16_384  # pixels: imWidth and imHeight, and frame sizes guessed from boxes
+EXACT_INT = 2**53  # float64 holds every integer of smaller magnitude exactly, not all larger
+# A run without images steps through every frame (empty ones too, so that lost tracks age):
+# it may ask for this many frames, plus this many per detection row.
+BLANK_FRAMES_FREE, BLANK_FRAMES_PER_ROW = 10_000, 100
 
 
 # --------------------------------------------------------------------------- atomic writes
@@ -113,14 +124,22 @@ def _seqinfo_problem(info: SeqInfo) -> tuple[str, str] | None:
     """First (ini key, problem) that makes `info` invalid, or None."""
     if not info.name.strip():
         return "name", "name is empty"
+    if any(c in info.name for c in "/\\\0") or info.name.strip() in (".", ".."):
+        return "name", f"name={info.name!r} is not a plain name (it names output files)"
     if not (np.isfinite(info.frame_rate) and info.frame_rate > 0):
         return "frameRate", f"frameRate must be > 0, got {info.frame_rate:g}"
     if info.seq_length < 1:
         return "seqLength", f"seqLength must be >= 1, got {info.seq_length}"
-    if info.width < 1:
-        return "imWidth", f"imWidth must be > 0, got {info.width}"
-    if info.height < 1:
-        return "imHeight", f"imHeight must be > 0, got {info.height}"
+    if info.seq_length > MAX_FRAMES:
+        return "seqLength", f"seqLength must be at most {MAX_FRAMES}, got {info.seq_length}"
+    for key, value in (("imWidth", info.width), ("imHeight", info.height)):
+        if value < 1:
+            return key, f"{key} must be > 0, got {value}"
+        if value > MAX_SIDE:
+            return key, f"{key} must be at most {MAX_SIDE}, got {value}"
+    im_dir = Path(info.im_dir)
+    if im_dir.is_absolute() or ".." in im_dir.parts:
+        return "imDir", f"imDir={info.im_dir!r} is not a folder inside the sequence folder"
     return None
 
 
@@ -133,11 +152,21 @@ def _key_line(text: str, key: str) -> int | None:
     return None
 
 
+def _continuation_line(text: str, key: str, value: str) -> int | None:
+    """1-based line of the indented line that configparser joined to `key`'s value."""
+    start = _key_line(text, key) or 0
+    second = value.split("\n")[1].strip()
+    for number, line in enumerate(text.splitlines()[start:], start=start + 1):
+        if line[:1].isspace() and line.strip() == second:
+            return number
+    return start + 1 if start else None
+
+
 def read_seqinfo(path: str | Path) -> SeqInfo:
     """Read seqinfo.ini (`path` is the file or the sequence folder); InputError if invalid."""
     file = _seqinfo_file(path)
     text = _read_text(file, "seqinfo.ini")
-    parser = configparser.ConfigParser(interpolation=None)
+    parser = configparser.ConfigParser(interpolation=None, empty_lines_in_values=False)
     try:
         parser.read_string(text, source=str(file))
     except configparser.MissingSectionHeaderError as exc:
@@ -152,6 +181,13 @@ def read_seqinfo(path: str | Path) -> SeqInfo:
     if not parser.has_section("Sequence"):
         raise InputError(file, "missing [Sequence] section")
     section = parser["Sequence"]
+    for key, value in section.items():
+        if "\n" in value:  # an indented line continues a value: name=a + "  b" is "a\nb"
+            raise InputError(
+                file,
+                f"indented line continues {key}= (values are one line; unindent it)",
+                line=_continuation_line(text, key, value),
+            )
     values: dict[str, object] = {}
     for key, field, kind in _SEQINFO_KEYS:
         if key not in section:
@@ -221,11 +257,11 @@ _RESULTS = _Layout(
 
 
 def _read_text(path: Path, what: str) -> str:
-    """File text, with a missing or non-text file reported as InputError."""
+    """File text (a UTF-8 byte order mark is dropped); a missing or non-text file is InputError."""
     if not path.is_file():
         raise InputError(path, f"{what} file not found")
     try:
-        return path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputError(path, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
 
@@ -279,6 +315,7 @@ def _parse_numbers(
 _VALUE_CHECKS = (
     (0, lambda v: v != np.round(v), "frame {:g} is not an integer"),
     (0, lambda v: v < 1, "frame {:g} is < 1 (MOTChallenge frames start at 1)"),
+    (0, lambda v: v > MAX_FRAMES, f"frame {{:.0f}} is above the limit of {MAX_FRAMES} frames"),
     (1, lambda v: v != np.round(v), "id {:g} is not an integer"),
     (4, lambda v: v <= 0, "width {:g} is not positive"),
     (5, lambda v: v <= 0, "height {:g} is not positive"),
@@ -304,6 +341,40 @@ def _check_values(
         if bad.any():
             row = int(np.argmax(bad))
             raise InputError(path, problem.format(rows[row, col]), line=numbers[row])
+
+
+def _is_integer(text: str) -> bool:
+    try:
+        value = Decimal(text)
+    except InvalidOperation:
+        return False
+    return value == value.to_integral_value()
+
+
+def _check_integers(path: Path, lines: list[str], numbers: list[int], rows: np.ndarray) -> None:
+    """Frames and ids (the first two fields) judged on their text, which float64 may round.
+
+    Ids of 2^53 and more would merge (9007199254740993 reads as ...992), and a long field such
+    as 1.0000000000000001 would pass as an integer; run after `_check_values`.
+    """
+    huge = np.abs(rows[:, 1]) >= EXACT_INT
+    if huge.any():
+        row = int(np.argmax(huge))
+        text = lines[row].split(",")[1].strip()
+        raise InputError(
+            path, f"id {text} is too large (ids must be below 2^53 = {EXACT_INT})", numbers[row]
+        )
+    try:  # plain integers are exact (below 2^53): the common case, in one numpy call
+        np.loadtxt(lines, delimiter=",", comments=None, usecols=(0, 1), dtype=np.int64, ndmin=2)
+        return
+    except ValueError:
+        pass
+    for line, number in zip(lines, numbers, strict=True):
+        for what, text in zip(("frame", "id"), line.split(",", 2)[:2], strict=True):
+            text = text.strip()
+            # up to 15 characters hold up to 15 significant digits: float64 judged them exactly
+            if len(text) > 15 and not _is_integer(text):
+                raise InputError(path, f"{what} {text} is not an integer", line=number)
 
 
 def find_duplicate_ids(frames: np.ndarray, ids: np.ndarray) -> tuple[int, int] | None:
@@ -342,6 +413,7 @@ def _read_table(path: str | Path, layout: _Layout) -> np.ndarray:
     fill = np.concatenate([np.zeros(layout.min_cols), layout.pad])
     out = _parse_numbers(path, lines, numbers, ncols, fill)
     _check_values(path, out, numbers)
+    _check_integers(path, lines, numbers, out)
     if layout.unique_ids:
         dup = find_duplicate_ids(out[:, 0], out[:, 1])
         if dup is not None:
@@ -432,8 +504,8 @@ def read_features(path: str | Path, n_rows: int, det_path: str | Path | None = N
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "features file not found")
-    try:
-        feats = np.load(path, allow_pickle=False)
+    try:  # memory-mapped: a header promising more rows than the file holds allocates nothing
+        feats = np.load(path, allow_pickle=False, mmap_mode="r")
     except (ValueError, OSError, EOFError) as exc:
         raise InputError(path, f"not a readable .npy array ({exc})") from None
     if not isinstance(feats, np.ndarray):  # an .npz archive
@@ -453,7 +525,7 @@ def read_features(path: str | Path, n_rows: int, det_path: str | Path | None = N
     if bad.any():
         row = int(np.argmax(bad))
         raise InputError(path, f"feature row {row} (0-based) has NaN or inf")
-    return np.ascontiguousarray(feats, dtype=np.float32)
+    return np.array(feats, dtype=np.float32, order="C")  # a copy: the file is not kept open
 
 
 # --------------------------------------------------------------------------- sequences
@@ -484,6 +556,34 @@ def check_frames(
     raise InputError(
         path, f"frame {frames[row]:g} is beyond seqLength={seq_length} of {seqinfo_path}", line=line
     )
+
+
+def frames_without_images(
+    det: np.ndarray, det_path: str | Path, info: SeqInfo | None, seqinfo_path: str | Path
+) -> int:
+    """Frames a run without images steps through: seqLength of `info` (read from
+    `seqinfo_path`), else det's last frame.
+
+    Each costs a tracker update even when empty, so one large number must not ask for a long
+    run of nothing: more than BLANK_FRAMES_FREE + BLANK_FRAMES_PER_ROW per row of `det` is an
+    InputError at the line that asked (seqinfo's seqLength, else det's largest frame).
+    """
+    last = int(det[:, 0].max()) if len(det) else 0
+    n_frames = info.seq_length if info is not None else last
+    limit = BLANK_FRAMES_FREE + BLANK_FRAMES_PER_ROW * len(det)
+    if n_frames <= limit:
+        return n_frames
+    problem = (
+        f"a run without images of {n_frames} frames for {len(det)} detection rows (at most "
+        f"{BLANK_FRAMES_FREE} + {BLANK_FRAMES_PER_ROW} per row = {limit} frames)"
+    )
+    if info is not None:
+        file = _seqinfo_file(seqinfo_path)
+        line = _key_line(_read_text(file, "seqinfo.ini"), "seqLength")  # error path: read again
+        raise InputError(file, f"seqLength={n_frames} asks for {problem}", line=line)
+    row = int(np.argmax(det[:, 0]))
+    line = _data_lines(Path(det_path), "detection")[1][row]
+    raise InputError(det_path, f"frame {n_frames} asks for {problem}", line=line)
 
 
 def load_sequence(seq_dir: str | Path) -> MotSequence:

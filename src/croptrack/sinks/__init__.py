@@ -12,6 +12,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from croptrack.errors import ConfigError
 from croptrack.sinks.counts import CountsSink
 from croptrack.sinks.mot import MotSink, mot_rows
 from croptrack.sinks.summary import SummarySink
@@ -19,9 +20,15 @@ from croptrack.sinks.video import VideoSink
 
 __all__ = ["CountsSink", "MotSink", "Sink", "SummarySink", "VideoSink", "mot_rows", "output_sinks"]
 
+SUMMARY = "summary.json"
+
 
 class Sink(Protocol):
-    """Receives a run frame by frame; `close` writes its file(s)."""
+    """Receives a run frame by frame; `close` writes its file(s).
+
+    A sink may also have `fail(reason)`, called before `close` when the run stopped on an
+    error (SummarySink records it as "failed").
+    """
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None: ...
 
@@ -36,10 +43,13 @@ def output_sinks(
     min_track_length: int,
     video: bool = True,
     summary: dict[str, Any] | None = None,
+    overwrite: bool = True,
 ) -> list[Sink]:
     """The outputs of `croptrack track` in `out`: <name>.txt, <name>.mp4, counts.csv, summary.json.
 
-    The summary comes last so that it is written after (and lists) the other files.
+    The summary comes last so that it is written after (and lists) the other files. Files of
+    these names already in `out` are an earlier run's results: ConfigError unless `overwrite`,
+    else removed now, so that the summary never lists an earlier run's video as this one's.
     """
     out = Path(out)
     sinks: list[Sink] = [MotSink(out / f"{name}.txt")]
@@ -47,6 +57,18 @@ def output_sinks(
         sinks.append(VideoSink(out / f"{name}.mp4", fps=fps, min_track_length=min_track_length))
     sinks.append(CountsSink(out / "counts.csv", min_track_length=min_track_length))
     outputs = [p.name for p in (getattr(s, "path", None) for s in sinks) if p is not None]
-    meta = {**(summary or {}), "outputs": [*outputs, "summary.json"]}
-    sinks.append(SummarySink(out / "summary.json", min_track_length=min_track_length, meta=meta))
+    meta = {**(summary or {}), "outputs": [*outputs, SUMMARY]}
+    _clear_earlier(out, meta["outputs"], overwrite)
+    sinks.append(SummarySink(out / SUMMARY, min_track_length=min_track_length, meta=meta))
     return sinks
+
+
+def _clear_earlier(out: Path, names: list[str], overwrite: bool) -> None:
+    earlier = [n for n in names if (out / n).is_file()]
+    if earlier and not overwrite:
+        raise ConfigError(
+            f"{out}: holds the results of an earlier run ({', '.join(earlier)}); "
+            "pass --overwrite to replace them, or choose another --out"
+        )
+    for n in earlier:
+        (out / n).unlink()
