@@ -74,14 +74,31 @@ def test_ties_on_a_regular_row_go_to_the_shift_nearest_the_last_one():
     # A row of look-alikes 100 px apart moved by 30 px: shifts of 30 and of 30 - 100 explain
     # all but one box; the search starts at the last motion (35), so 30 wins.
     centres = np.column_stack([np.arange(10) * 100.0 + 100, np.full(10, 300.0)])
-    est = DetectionShift()
+    est = DetectionShift(prior_weight=0.0)
     est.remember(np.array([35.0, 0.0]))
     warp = est.estimate(None, _dets(_boxes(centres + [30, 0])), _boxes(centres))
     np.testing.assert_allclose(warp[:2, 2], [30, 0])
 
 
+def test_the_last_shift_weighs_as_prior_weight_more_inliers():
+    # 10 tracks agree on (30, 0); the last shift (20, 6) counts as 3 more: (300 + 60) / 13 and
+    # 18 / 13. With 4 agreeing tracks it pulls harder: (120 + 60) / 7. No prior after a reset.
+    centres = _scattered(10)
+    est = DetectionShift()
+    est.remember(np.array([20.0, 6.0]))
+    warp = est.estimate(None, _dets(_boxes(centres + [30, 0])), _boxes(centres))
+    np.testing.assert_allclose(warp[:2, 2], [360 / 13, 18 / 13])
+    est.remember(np.array([20.0, 6.0]))
+    warp = est.estimate(None, _dets(_boxes(centres[:4] + [30, 0])), _boxes(centres[:4]))
+    np.testing.assert_allclose(warp[:2, 2], [180 / 7, 18 / 7])
+    est.reset()
+    warp = est.estimate(None, _dets(_boxes(centres + [30, 0])), _boxes(centres))
+    np.testing.assert_allclose(warp[:2, 2], [30, 0])
+
+
 @pytest.mark.parametrize(
-    "options", [{"radius": 0}, {"min_inliers": 0}, {"hold": -1}, {"min_fraction": 2.0}]
+    "options",
+    [{"radius": 0}, {"min_inliers": 0}, {"hold": -1}, {"min_fraction": 2.0}, {"prior_weight": -1}],
 )
 def test_estimator_options_are_validated(options):
     with pytest.raises(ConfigError, match="DetectionShift"):

@@ -57,7 +57,7 @@ class TrackerConfig:
     first_iou_thresh: float = 0.9  # candidates have IoU distance below this (IoU > 0.1; paper 0.2)
     fuse_score_first: bool = False  # ByteTrack multiplies IoU similarity by the score
     # Appearance: which distance the appearance steps use ('none' = motion only, ByteTrack).
-    appearance_metric: AppearanceMetric = "reranking"
+    appearance_metric: AppearanceMetric = "cosine"  # paper: reranking (as good, 2.5x slower)
     appearance_weight: float = 0.5  # lambda in C = lambda C_a + (1 - lambda) C_m (paper 0.75)
     appearance_gate: float = 0.5  # cosine distance above which a pair's appearance is ignored
     delta_first: float = 600.0  # spatial gate (px) on the first association

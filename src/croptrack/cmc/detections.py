@@ -16,6 +16,12 @@ fewer than 3) holding for 30 frames took motion-only HOTA at one third of the fr
 47.2 to 51.9 (level A) and IDsw from 65 to 40; `min_inliers` 3 rather than 2 cut IDsw at level A
 30 fps from 21 to 14.
 
+An estimate is also pulled towards the last shift, which counts as `prior_weight` (3) more
+inliers: a frame with three noisy boxes moves the camera less than one with thirty. On aiwei_1,
+motion only, that took HOTA / IDsw at 30 fps from 76.71 / 14 to 78.03 / 6 (level B) and
+83.55 / 13 to 83.66 / 10 (C), and at 10 fps levels A-D HOTA from 52.42 / 70.01 / 77.98 / 86.37
+to 52.59 / 70.22 / 78.27 / 86.66; weights 1, 6 and 10 gave the same within 0.5 HOTA.
+
 Vectorised over candidate pairs: the hypotheses are the shifts of (track, detection) pairs
 inside the search window (at most `max_hypotheses` of them), each scored against all pairs in
 one (H, K) array. No peer tracker has this; it is what makes a moving camera trackable from
@@ -49,6 +55,7 @@ class DetectionShift:
         max_hypotheses: int = 32,
         max_tracks: int = 64,
         hold: int = 30,
+        prior_weight: float = 3.0,
     ) -> None:
         for name, value in (("radius", radius), ("tolerance", tolerance)):
             if not value > 0:
@@ -60,6 +67,8 @@ class DetectionShift:
             raise ConfigError("DetectionShift max_tracks must be >= 2, min_fraction in [0, 1]")
         if not (isinstance(hold, int) and hold >= 0):
             raise ConfigError(f"DetectionShift hold must be an integer >= 0, got {hold!r}")
+        if not prior_weight >= 0:
+            raise ConfigError(f"DetectionShift prior_weight must be >= 0, got {prior_weight!r}")
         self.radius = radius
         self.tolerance = tolerance
         self.min_inliers = min_inliers
@@ -67,15 +76,18 @@ class DetectionShift:
         self.max_hypotheses = max_hypotheses
         self.max_tracks = max_tracks
         self.hold = hold
+        self.prior_weight = prior_weight
         self.reset()
 
     def reset(self) -> None:
         self.prior = np.zeros(2)  # the last accepted shift: where this frame's search starts
         self._since = 0  # frames since it was accepted
+        self._known = False  # whether there is a last shift at all (none after a reset)
 
     def remember(self, shift: np.ndarray) -> None:
         """Take `shift` (from another source, e.g. the frames) as the camera's last motion."""
         self.prior, self._since = np.asarray(shift, dtype=np.float64), 0
+        self._known = True
 
     def estimate(
         self, frame: np.ndarray | None, dets: np.ndarray, tracks: np.ndarray
@@ -88,7 +100,7 @@ class DetectionShift:
                 return None
             shift = self.prior
         else:
-            self.prior, self._since = shift, 0
+            self.prior, self._since, self._known = shift, 0, True
         out = np.eye(3)
         out[:2, 2] = shift
         return out
@@ -132,7 +144,10 @@ class DetectionShift:
         shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, rank, tol2)
         if inliers < max(self.min_inliers, self.min_fraction * min(n_t, n_d)):
             return None
-        return shift
+        # The previous shift counts as `prior_weight` more inliers: the camera's motion changes
+        # smoothly, and a frame with 3 noisy boxes should move it less than one with 30.
+        weight = self.prior_weight if self._known and self._since <= self.hold else 0.0
+        return (inliers * shift + weight * self.prior) / (inliers + weight)
 
     @staticmethod
     def _refine(
