@@ -26,7 +26,7 @@ def test_recovers_a_common_shift_within_noise():
     centres = _scattered(20)
     tracks = _boxes(centres)
     noise = np.random.default_rng(1).normal(0, 2.0, (20, 4))
-    est = DetectionShift()
+    est = DetectionShift(prior_weight=0.0)  # the vote and refinement alone
     warp = est.estimate(None, _dets(_boxes(centres + [30, -12]) + noise), tracks)
     # The mean of 20 inliers with 2 px box noise (centre noise 1.4 px): within 1.5 px.
     assert warp[:2, :2].tolist() == [[1, 0], [0, 1]]
@@ -53,14 +53,14 @@ def test_outliers_do_not_pull_the_shift():
     centres = _scattered(15)
     moved = _boxes(centres + [25, 10])
     outliers = _boxes(_scattered(10, seed=9))  # false boxes: a third of the frame
-    est = DetectionShift()
+    est = DetectionShift(prior_weight=0.0)  # the vote and refinement alone
     warp = est.estimate(None, _dets(np.vstack([moved, outliers])), _boxes(centres))
     np.testing.assert_allclose(warp[:2, 2], [25, 10], atol=1e-9)
 
 
 def test_holds_the_last_motion_then_gives_up():
     centres = _scattered(10)
-    est = DetectionShift(hold=2)
+    est = DetectionShift(hold=2, prior_weight=0.0)
     assert est.estimate(None, _dets(_boxes(centres + [15, 0])), _boxes(centres)) is not None
     empty = np.empty((0, 5))
     for _ in range(2):  # two frames without boxes: the camera keeps moving by (15, 0)
@@ -82,7 +82,7 @@ def test_ties_on_a_regular_row_go_to_the_shift_nearest_the_last_one():
 
 def test_the_last_shift_weighs_as_prior_weight_more_inliers():
     # 10 tracks agree on (30, 0); the last shift (20, 6) counts as 3 more: (300 + 60) / 13 and
-    # 18 / 13. With 4 agreeing tracks it pulls harder: (120 + 60) / 7. No prior after a reset.
+    # 18 / 13. With 4 agreeing tracks it pulls harder: (120 + 60) / 7.
     centres = _scattered(10)
     est = DetectionShift()
     est.remember(np.array([20.0, 6.0]))
@@ -91,9 +91,9 @@ def test_the_last_shift_weighs_as_prior_weight_more_inliers():
     est.remember(np.array([20.0, 6.0]))
     warp = est.estimate(None, _dets(_boxes(centres[:4] + [30, 0])), _boxes(centres[:4]))
     np.testing.assert_allclose(warp[:2, 2], [180 / 7, 18 / 7])
-    est.reset()
+    est.reset()  # a camera at rest until the boxes say otherwise: 300 / 13
     warp = est.estimate(None, _dets(_boxes(centres + [30, 0])), _boxes(centres))
-    np.testing.assert_allclose(warp[:2, 2], [30, 0])
+    np.testing.assert_allclose(warp[:2, 2], [300 / 13, 0])
 
 
 @pytest.mark.parametrize(

@@ -82,12 +82,10 @@ class DetectionShift:
     def reset(self) -> None:
         self.prior = np.zeros(2)  # the last accepted shift: where this frame's search starts
         self._since = 0  # frames since it was accepted
-        self._known = False  # whether there is a last shift at all (none after a reset)
 
     def remember(self, shift: np.ndarray) -> None:
         """Take `shift` (from another source, e.g. the frames) as the camera's last motion."""
         self.prior, self._since = np.asarray(shift, dtype=np.float64), 0
-        self._known = True
 
     def estimate(
         self, frame: np.ndarray | None, dets: np.ndarray, tracks: np.ndarray
@@ -100,7 +98,7 @@ class DetectionShift:
                 return None
             shift = self.prior
         else:
-            self.prior, self._since, self._known = shift, 0, True
+            self.prior, self._since = shift, 0
         out = np.eye(3)
         out[:2, 2] = shift
         return out
@@ -144,10 +142,11 @@ class DetectionShift:
         shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, rank, tol2)
         if inliers < max(self.min_inliers, self.min_fraction * min(n_t, n_d)):
             return None
-        # The previous shift counts as `prior_weight` more inliers: the camera's motion changes
-        # smoothly, and a frame with 3 noisy boxes should move it less than one with 30.
-        weight = self.prior_weight if self._known and self._since <= self.hold else 0.0
-        return (inliers * shift + weight * self.prior) / (inliers + weight)
+        # The camera's last motion (zero after a reset) counts as `prior_weight` more inliers:
+        # the motion changes smoothly, and a frame with 3 noisy boxes should move it less than
+        # one with 30.
+        w = self.prior_weight
+        return (inliers * shift + w * self.prior) / (inliers + w)
 
     @staticmethod
     def _refine(
