@@ -1,14 +1,18 @@
 """Detector plug-ins for `croptrack track --detector`: frame in, (N, 6) detections out.
 
 A plug-in is any callable `frame (H, W, 3) BGR uint8 -> (N, 6) x1, y1, x2, y2, score, cls`
-(an (N, 5) array means class 0), named `module:callable` and imported from sys.path. An
-ultralytics YOLO model is adapted by `YoloDetector` (`--detector yolo:weights.pt`) when the
-user has ultralytics installed; CropTrack itself does not depend on it.
+(an (N, 5) array means class 0), named `module:callable` and imported from sys.path or the
+current folder. Built-in kinds are looked up by prefix in DETECTORS: `onnx:MODEL.onnx[?opts]`
+runs a YOLO export with onnxruntime (croptrack.onnx_detector, offline, no torch), and
+`yolo:weights.pt` adapts an ultralytics model (`YoloDetector`) when the user has ultralytics
+installed; CropTrack itself does not depend on it.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -18,6 +22,8 @@ import numpy as np
 from croptrack.errors import ConfigError, InputError
 
 __all__ = [
+    "DETECTORS",
+    "CheckedDetector",
     "Detector",
     "DetectorError",
     "YoloDetector",
@@ -58,26 +64,39 @@ def as_detections(out: Any, source: str = "detector") -> np.ndarray:
     return dets
 
 
-def checked(detector: Detector, source: str = "detector") -> Detector:
+class CheckedDetector:
     """`detector` with its output checked and normalised by `as_detections` on every frame.
 
     An exception inside the plug-in becomes a DetectorError naming it and the frame (its calls
     counted from 1); Ctrl-C (KeyboardInterrupt) passes through, so a run still stops cleanly.
+    A class, not a closure, so that the plug-in's class `names` stay reachable.
     """
-    calls = 0
 
-    def detect(frame: np.ndarray) -> np.ndarray:
-        nonlocal calls
-        calls += 1
+    def __init__(self, detector: Detector, source: str = "detector") -> None:
+        self.detector = detector
+        self.source = source
+        self.calls = 0
+
+    @property
+    def names(self) -> dict[int, str] | None:
+        """{class id: name} where the detector has them (e.g. an ONNX model's metadata)."""
+        names = getattr(self.detector, "names", None)
+        return names if isinstance(names, dict) else None
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        self.calls += 1
         try:
-            out = detector(frame)
+            out = self.detector(frame)
         except Exception as exc:
             reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-            where = f"{source} failed on frame {calls}"
+            where = f"{self.source} failed on frame {self.calls}"
             raise DetectorError(f"{where}: {reason.splitlines()[0]}") from exc
-        return as_detections(out, f"{source} on frame {calls}")
+        return as_detections(out, f"{self.source} on frame {self.calls}")
 
-    return detect
+
+def checked(detector: Detector, source: str = "detector") -> CheckedDetector:
+    """`detector` wrapped in a CheckedDetector (one-line errors naming `source`)."""
+    return CheckedDetector(detector, source)
 
 
 class YoloDetector:
@@ -119,18 +138,57 @@ def _numpy(x: Any) -> np.ndarray:
     return np.asarray(x, dtype=np.float64)
 
 
-def load_detector(spec: str) -> Detector:
-    """`module:callable` (imported from sys.path) or `yolo:WEIGHTS`, output-checked."""
-    module_name, sep, attr = spec.partition(":")
-    if not sep or not module_name or not attr:
-        raise ConfigError(f"--detector {spec!r}: expected module:callable or yolo:WEIGHTS")
-    if module_name == "yolo":
-        return checked(YoloDetector.from_weights(attr), spec)
+def _onnx(rest: str) -> Detector:
+    from croptrack.onnx_detector import from_spec  # cv2 + onnxruntime only when asked for
+
+    return from_spec(rest)
+
+
+# Built-in detector kinds: `PREFIX:REST` -> the factory given REST. Anything else is a plug-in.
+DETECTORS: dict[str, Callable[[str], Detector]] = {
+    "onnx": _onnx,
+    "yolo": YoloDetector.from_weights,
+}
+
+
+def _import_plugin(name: str) -> Any:
+    """Import plug-in module `name` from sys.path, else from the current folder.
+
+    The `croptrack` script's sys.path holds its own bin folder, not the folder it is run in
+    (unlike `python -m`), so `detect.py` beside the user's video was not found without
+    PYTHONPATH. The folder is put first only for this import and taken away after, so that a
+    stray file there (`cv2.py`) cannot shadow a library imported later; installed modules win
+    because sys.path is tried first.
+    """
     try:
-        module = importlib.import_module(module_name)
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        cwd = os.getcwd()
+        if exc.name != name.partition(".")[0] or cwd in sys.path:
+            raise
+    sys.path.insert(0, cwd)
+    try:
+        importlib.invalidate_caches()  # a file written since the last import is seen
+        return importlib.import_module(name)
+    finally:
+        if cwd in sys.path:
+            sys.path.remove(cwd)
+
+
+def load_detector(spec: str) -> CheckedDetector:
+    """`onnx:MODEL.onnx[?opts]`, `yolo:WEIGHTS` or a `module:callable` plug-in, output-checked."""
+    prefix, sep, rest = spec.partition(":")
+    if not sep or not prefix or not rest:
+        raise ConfigError(
+            f"--detector {spec!r}: expected module:callable, onnx:MODEL.onnx or yolo:WEIGHTS"
+        )
+    if prefix in DETECTORS:
+        return checked(DETECTORS[prefix](rest), spec)
+    try:
+        module = _import_plugin(prefix)
     except ImportError as exc:
-        raise ConfigError(f"--detector {spec!r}: cannot import {module_name!r} ({exc})") from None
-    detector = getattr(module, attr, None)
+        raise ConfigError(f"--detector {spec!r}: cannot import {prefix!r} ({exc})") from None
+    detector = getattr(module, rest, None)
     if not callable(detector):
-        raise ConfigError(f"--detector {spec!r}: {module_name} has no callable {attr!r}")
+        raise ConfigError(f"--detector {spec!r}: {prefix} has no callable {rest!r}")
     return checked(detector, spec)

@@ -44,8 +44,8 @@ def batch_command(
     detector: Annotated[
         str | None,
         typer.Option(
-            help="Detector plug-in instead of each sequence's det/det.txt: module:callable "
-            "or yolo:WEIGHTS."
+            help="Detector instead of each sequence's det/det.txt: onnx:MODEL.onnx[?opts], "
+            "module:callable or yolo:WEIGHTS (as track's --detector)."
         ),
     ] = None,
     config: Annotated[

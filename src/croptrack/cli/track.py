@@ -34,8 +34,11 @@ def track_command(
     detector: Annotated[
         str | None,
         typer.Option(
-            help="Detector plug-in instead of a det.txt: module:callable (frame -> (N, 6) "
-            "x1,y1,x2,y2,score,cls) or yolo:WEIGHTS (needs ultralytics)."
+            help="Detector instead of a det.txt: onnx:MODEL.onnx (a YOLOv5/v8/11 ONNX export, "
+            "run offline; options after ?, e.g. ?conf=0.3&iou=0.5, keys conf iou classes size "
+            "max_det layout device threads), module:callable (frame -> (N, 6) "
+            "x1,y1,x2,y2,score,cls; found in the current folder too) or yolo:WEIGHTS "
+            "(needs ultralytics)."
         ),
     ] = None,
     config: Annotated[
