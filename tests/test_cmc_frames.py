@@ -82,7 +82,7 @@ def name(request) -> str:
 
 def test_registered_factories_build_frame_estimators():
     for key, cls in ESTIMATORS.items():
-        est = CAMERA_MOTION[key]()
+        est = CAMERA_MOTION[key](30.0)
         assert isinstance(est, cls) and isinstance(est, CameraMotion)
         assert est.uses_frames is True
 

@@ -71,7 +71,7 @@ class CropTrack:
         self._blas = ThreadpoolController() if blas_threads is not None else None
         self._blas_threads = blas_threads
         self._alphas = np.asarray(self.config.alphas, dtype=np.float32)
-        self.camera = get_camera_motion(self.config.camera_motion)
+        self.camera = get_camera_motion(self.config.camera_motion, self.config.frame_rate)
         self.reset()
 
     def reset(self) -> None:

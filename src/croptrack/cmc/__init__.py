@@ -11,7 +11,7 @@ frame t; the tracker applies it to every track's predicted state before any asso
 - from detections alone (`detections`): the common shift of the frame's boxes against the
   predicted tracks, for users who have a det.txt and no images.
 
-`get_camera_motion(name)` builds one by name from `CAMERA_MOTION` (a registry: add an
+`get_camera_motion(name, frame_rate)` builds one by name from `CAMERA_MOTION` (a registry: add an
 estimator by registering its factory there).
 """
 
@@ -47,21 +47,23 @@ class CameraMotion(Protocol):
         ...
 
 
-CAMERA_MOTION: dict[str, Callable[[], CameraMotion]] = {}
+Factory = Callable[[float], CameraMotion]  # frame rate (fps) -> a fresh estimator
+CAMERA_MOTION: dict[str, Factory] = {}
 
 
-def register(name: str) -> Callable[[Callable[[], CameraMotion]], Callable[[], CameraMotion]]:
-    """Decorator: make a camera-motion factory available as `name`."""
+def register(name: str) -> Callable[[Factory], Factory]:
+    """Decorator: make a camera-motion factory (called with the video's frame rate) `name`."""
 
-    def add(factory: Callable[[], CameraMotion]) -> Callable[[], CameraMotion]:
+    def add(factory: Factory) -> Factory:
         CAMERA_MOTION[name] = factory
         return factory
 
     return add
 
 
-def get_camera_motion(name: str) -> CameraMotion | None:
-    """A fresh estimator called `name` (see CAMERA_MOTION), or None for "none"."""
+def get_camera_motion(name: str, frame_rate: float = 30.0) -> CameraMotion | None:
+    """A fresh estimator called `name` (see CAMERA_MOTION) for a video at `frame_rate` fps, or
+    None for "none"."""
     _load_builtin()
     if name == "none":
         return None
@@ -69,7 +71,7 @@ def get_camera_motion(name: str) -> CameraMotion | None:
         raise ConfigError(
             f"unknown camera motion {name!r}; choose one of none, {', '.join(CAMERA_MOTION)}"
         )
-    return CAMERA_MOTION[name]()
+    return CAMERA_MOTION[name](frame_rate)
 
 
 def camera_motion_names() -> tuple[str, ...]:

@@ -15,9 +15,9 @@ class AutoMotion:
 
     uses_frames = True  # when there are frames; boxes alone otherwise
 
-    def __init__(self) -> None:
+    def __init__(self, frame_rate: float = 30.0) -> None:
         self.frames = SparseFlowMotion()
-        self.boxes = DetectionShift()
+        self.boxes = DetectionShift(frame_rate=frame_rate)
 
     def reset(self) -> None:
         self.frames.reset()
@@ -35,5 +35,5 @@ class AutoMotion:
 
 
 @register("auto")
-def _auto() -> AutoMotion:
-    return AutoMotion()
+def _auto(frame_rate: float = 30.0) -> AutoMotion:
+    return AutoMotion(frame_rate)

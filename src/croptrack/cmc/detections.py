@@ -16,11 +16,13 @@ fewer than 3) holding for 30 frames took motion-only HOTA at one third of the fr
 47.2 to 51.9 (level A) and IDsw from 65 to 40; `min_inliers` 3 rather than 2 cut IDsw at level A
 30 fps from 21 to 14.
 
-An estimate is also pulled towards the last shift, which counts as `prior_weight` (3) more
-inliers: a frame with three noisy boxes moves the camera less than one with thirty. On aiwei_1,
-motion only, that took HOTA / IDsw at 30 fps from 76.71 / 14 to 78.03 / 6 (level B) and
-83.55 / 13 to 83.66 / 10 (C), and at 10 fps levels A-D HOTA from 52.42 / 70.01 / 77.98 / 86.37
-to 52.59 / 70.22 / 78.27 / 86.66; weights 1, 6 and 10 gave the same within 0.5 HOTA.
+An estimate is also pulled towards the last shift, which counts as `prior_weight` (3 at 30 fps,
+scaled down with the frame rate: 1 at 10 fps, 0.5 at 5) more inliers: a frame with three noisy
+boxes moves the camera less than one with thirty. On aiwei_1, motion only, HOTA / IDsw at 30 fps
+went from 76.71 / 14 to 78.03 / 6 (level B), 83.55 / 13 to 83.66 / 10 (C), 93.78 / 9 to 93.81 / 6
+(D), and at 10 fps HOTA A-D from 52.42 / 70.01 / 77.98 / 86.37 to 52.59 / 70.82 / 78.09 / 86.05.
+A weight of 3 at every frame rate cost rendered grapes with a drone camera at 5 fps (frames where
+optical flow fails fall back to the boxes) 1.1 HOTA (67.00 to 65.87); scaled, 0.2 (66.79).
 
 Vectorised over candidate pairs: the hypotheses are the shifts of (track, detection) pairs
 inside the search window (at most `max_hypotheses` of them), each scored against all pairs in
@@ -56,6 +58,7 @@ class DetectionShift:
         max_tracks: int = 64,
         hold: int = 30,
         prior_weight: float = 3.0,
+        frame_rate: float = 30.0,
     ) -> None:
         for name, value in (("radius", radius), ("tolerance", tolerance)):
             if not value > 0:
@@ -69,6 +72,8 @@ class DetectionShift:
             raise ConfigError(f"DetectionShift hold must be an integer >= 0, got {hold!r}")
         if not prior_weight >= 0:
             raise ConfigError(f"DetectionShift prior_weight must be >= 0, got {prior_weight!r}")
+        if not frame_rate > 0:
+            raise ConfigError(f"DetectionShift frame_rate must be > 0, got {frame_rate!r}")
         self.radius = radius
         self.tolerance = tolerance
         self.min_inliers = min_inliers
@@ -76,7 +81,9 @@ class DetectionShift:
         self.max_hypotheses = max_hypotheses
         self.max_tracks = max_tracks
         self.hold = hold
-        self.prior_weight = prior_weight
+        # the camera's motion changes by its acceleration times the frame interval: the last
+        # shift says less about this one at 5 fps than at 30
+        self.prior_weight = prior_weight * min(frame_rate, 30.0) / 30.0
         self.reset()
 
     def reset(self) -> None:
@@ -179,5 +186,5 @@ def _starts(sorted_ids: np.ndarray) -> np.ndarray:
 
 
 @register("detections")
-def _detection_shift() -> DetectionShift:
-    return DetectionShift()
+def _detection_shift(frame_rate: float = 30.0) -> DetectionShift:
+    return DetectionShift(frame_rate=frame_rate)

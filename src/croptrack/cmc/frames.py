@@ -428,12 +428,15 @@ class OrbMotion(_FrameMotion):
 
 
 @register("sparse-flow")
-def sparse_flow() -> SparseFlowMotion:
-    """The default frame estimator: corners + Lucas-Kanade, partial affine."""
+def sparse_flow(frame_rate: float = 30.0) -> SparseFlowMotion:
+    """The default frame estimator: corners + Lucas-Kanade, partial affine (any frame rate:
+    registration compares two frames)."""
+    del frame_rate
     return SparseFlowMotion()
 
 
 @register("orb")
-def orb() -> OrbMotion:
-    """ORB matching, partial affine."""
+def orb(frame_rate: float = 30.0) -> OrbMotion:
+    """ORB matching, partial affine (any frame rate)."""
+    del frame_rate
     return OrbMotion()
