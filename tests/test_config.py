@@ -30,7 +30,6 @@ def test_default_is_the_paper_with_the_field_departures():
     """TrackerConfig() = preset `default` = the paper's CropTrack with exactly these changes."""
     assert TrackerConfig.preset("default") == TrackerConfig()
     departures = {
-        "track_high_thresh": 0.5,
         "track_buffer": 60,
         "appearance_weight": 0.5,
         "first_iou_thresh": 0.9,

@@ -49,7 +49,7 @@ class TrackerConfig:
     Each departure from the paper is marked where it is set."""
 
     # Detection split (Algorithm 1, lines 3-10) and track birth.
-    track_high_thresh: float = 0.5  # tau: D_high has score > tau (paper 0.6)
+    track_high_thresh: float = 0.6  # tau: D_high has score > tau
     track_low_thresh: float = 0.1  # ByteTrack's floor: detections at or below it are dropped
     new_track_thresh: float = 0.6  # unmatched D_high at or above this start tracks
     # First association: ByteTrack IoU ('iou') or the paper's one-to-many with greedy resolution.
