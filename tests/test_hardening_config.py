@@ -111,7 +111,10 @@ def test_yaml_float_k1_loads_as_int_and_runs_a_few_frames_with_features(tmp_path
         (b"k1: 10\n# caf\xe9\n", r"mine\.yaml:2: not UTF-8 text \(byte 0xe9\)$"),
         (b"k1: 10\nk2: [1,\n", r"mine\.yaml:3: not valid YAML: expected the node content"),
         (b"k1: 1\nk2: \x00\n", r"mine\.yaml:2: not valid YAML: unacceptable character #x0000$"),
-        (b"k1: " + b"[" * 5000 + b"]" * 5000, r"mine\.yaml: not valid YAML: nested too deeply$"),
+        (
+            b"k1: " + b"[" * 5000 + b"]" * 5000,
+            r"mine\.yaml:1: not valid YAML: nested too deeply \(more than 20",
+        ),
         (b"k1: {default: 3, rnage: [1, 9]}\n", r"mine\.yaml:1: k1: expected a value or \{default"),
     ],
 )
@@ -131,7 +134,7 @@ def test_a_folder_or_a_huge_file_is_a_config_error(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="cannot read"):  # before: IsADirectoryError
         TrackerConfig.from_yaml(tmp_path)
     path = _write(tmp_path, b"#" * (2 << 20))
-    with pytest.raises(ConfigError, match=r"mine\.yaml: larger than 1048576 bytes"):
+    with pytest.raises(ConfigError, match=r"mine\.yaml: larger than 65536 bytes"):
         TrackerConfig.from_yaml(path)
 
 

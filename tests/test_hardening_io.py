@@ -3,6 +3,7 @@ file makes work or memory grow, and precision or format quirks give a clear `fil
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import pickle
@@ -16,11 +17,17 @@ import cv2
 import numpy as np
 import pytest
 from trackeval.datasets._base_dataset import _BaseDataset
+from typer.testing import CliRunner
 
+import croptrack.cli.experiment as experiment_cli
 import croptrack.experiments.runner as runner
 import croptrack.pipeline as pipeline
 from croptrack import CropTrack, TrackerConfig
 from croptrack.appearance.torch_weights import LEGACY_MAGIC, read_legacy_state_dict
+from croptrack.batch.sources import find_sources
+from croptrack.batch.tune import TrialStore
+from croptrack.cli import app
+from croptrack.data.synth import read_camera_motion
 from croptrack.errors import ConfigError, CropTrackError, InputError
 from croptrack.eval import evaluate
 from croptrack.io import (
@@ -378,6 +385,51 @@ def test_utf8_byte_order_mark_is_accepted(tmp_path: Path) -> None:
     src.write_text(f"{bom}1,leaf,4,{BOX}\n", encoding="utf-8")
     assert convert_named_class_gt(src, tmp_path / "conv") == {"leaf": 1}
     assert read_gt(tmp_path / "conv" / "gt" / "gt.txt")[0, :2].tolist() == [1, 4]
+
+
+def test_other_text_readers_accept_a_bom_and_name_a_file_that_is_not_utf8(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Source lists, trial logs, camera.txt and report preambles (before: the BOM became part
+    of the first name, JSON line, number or heading, and other bytes a UnicodeDecodeError)."""
+    bom, bad = b"\xef\xbb\xbf", b"caf\xe9\n"
+    listing = tmp_path / "sources.txt"
+    listing.write_bytes(bom + b"a.mp4\n# note\nb\n")
+    assert [s.name for s in find_sources(listing)[0]] == ["a", "b"]
+    listing.write_bytes(bad)
+    _raises(listing, None, "not UTF-8 text", lambda: find_sources(listing))
+
+    trials, search = tmp_path / "trials.jsonl", {"preset": "default"}
+    record = {"trial": 0, "params": {}, "status": "ok", "metrics": {"HOTA": 1.0}}
+    trials.write_bytes(bom + json.dumps({**record, "search": search}).encode() + b"\n")
+    assert TrialStore(trials, search).scored() == {"{}": {**record, "search": search}}
+    trials.write_bytes(bad)
+    _raises(trials, None, "not UTF-8 text", lambda: TrialStore(trials, search))
+    for line in (b"[1]", b'{"params": {}, "status": "ok"}', b'{"params": 1, "status": "failed"}'):
+        first = json.dumps({"params": {}, "status": "failed", "search": search}).encode()
+        trials.write_bytes(first + b"\n" + line + b"\n")
+        _raises(trials, 2, "not a trial record", lambda: TrialStore(trials, search))
+
+    camera = tmp_path / "camera.txt"
+    camera.write_bytes(bom + b"1,1,0,0,0,1,0,0,0,1\n")
+    assert list(read_camera_motion(camera)) == [1]
+    camera.write_bytes(bad)
+    _raises(camera, None, "not UTF-8 text", lambda: read_camera_motion(camera))
+
+    seen: dict[str, str] = {}
+    monkeypatch.setattr(experiment_cli, "write_report", lambda *a, **kw: seen.update(kw))
+    preamble = tmp_path / "preamble.md"
+    args = ["experiment", "report", tmp_path, "-o", tmp_path / "r.md", "--preamble", preamble]
+    preamble.write_bytes(bom + b"# Notes\n")
+    result = CliRunner().invoke(app, [str(a) for a in args])
+    assert result.exit_code == 0 and seen["preamble"] == "# Notes\n", result.output
+    preamble.write_bytes(bad)
+    result = CliRunner().invoke(app, [str(a) for a in args])
+    assert result.exit_code == 2, result.output
+    assert (
+        result.output.strip() == f"error: {preamble}: not UTF-8 text (invalid continuation "
+        "byte at byte 3)"
+    )
 
 
 @pytest.mark.parametrize("im_dir", ["../../..", "img1/../../x", "/etc"])

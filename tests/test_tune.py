@@ -40,7 +40,7 @@ def _hota(dataset: Path, config: TrackerConfig, tmp: Path) -> float:
 
 def test_tune_finds_at_least_the_default_and_writes_it(dataset: Path, tmp_path: Path) -> None:
     out = tmp_path / "tune"
-    result = _tune(dataset, "--out", out, "--trials", 8, "--seed", 1)
+    result = _tune(dataset, "--out", out, "--trials", 8, "--seed", 1, "--embedder", "none")
     assert result.exit_code == 0, result.output
     trials = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
     assert len(trials) == 8 and all(t["status"] == "ok" for t in trials)
@@ -52,7 +52,7 @@ def test_tune_finds_at_least_the_default_and_writes_it(dataset: Path, tmp_path: 
     (tmp_path / "res").mkdir()
     assert _hota(dataset, config, tmp_path / "res") == pytest.approx(best)
     # A rerun scores nothing again.
-    again = _tune(dataset, "--out", out, "--trials", 8, "--seed", 1)
+    again = _tune(dataset, "--out", out, "--trials", 8, "--seed", 1, "--embedder", "none")
     assert again.exit_code == 0 and len((out / "trials.jsonl").read_text().splitlines()) == 8
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import reprlib
 import types
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -130,8 +131,11 @@ class TrackerConfig:
     @classmethod
     def preset(cls, name: str) -> TrackerConfig:
         """One of PRESETS: the ablation ladder, its variants and the public code's departures."""
-        spec = preset_spec(name)
-        return cls(**{k: v["default"] for k, v in spec.items() if "default" in v})
+        spec = preset_spec(name)  # each default is checked there, at its line
+        try:
+            return cls(**{k: v["default"] for k, v in spec.items() if "default" in v})
+        except ConfigError as exc:  # defaults that conflict (track_low_thresh > high)
+            raise ConfigError(f"{_preset_source(name)}: {exc}") from None
 
     @classmethod
     def from_dict(
@@ -221,23 +225,43 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
 
 def preset_spec(name: str) -> dict[str, dict[str, Any]]:
     """The preset's keys as BoxMOT-style specs `{default, type?, range?/options?}`, inherited."""
-    if name not in PRESETS:
-        raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-    source = f"croptrack/presets/{name}.yaml"
-    text = resources.files("croptrack.presets").joinpath(f"{name}.yaml").read_text("utf-8-sig")
-    raw, lines = _parse_yaml(text, source)
+    return _preset_spec(name, ())
+
+
+def _preset_source(name: str) -> str:
+    return f"croptrack/presets/{name}.yaml"
+
+
+def _preset_spec(name: Any, chain: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+    """`preset_spec(name)`, reached from the presets in `chain` by `inherit` (a cycle would
+    recurse until Python's limit)."""
+    if not isinstance(name, str) or name not in PRESETS:
+        via = f"{_preset_source(chain[-1])}: inherit: " if chain else ""
+        raise ConfigError(f"{via}unknown preset {_show(name)}; choose one of {', '.join(PRESETS)}")
+    source = _preset_source(name)
+    if name in chain:  # named by the file whose `inherit` closes the cycle
+        cycle = " -> ".join((*chain, name))
+        raise ConfigError(f"{_preset_source(chain[-1])}: inherit cycle {cycle}")
+    raw_bytes = resources.files("croptrack.presets").joinpath(f"{name}.yaml").read_bytes()
+    raw, lines = _parse_yaml(_decode(raw_bytes, source), source)
     raw = raw if raw is not None else {}
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: expected a mapping of parameter names to specs")
     parent = raw.pop("inherit", None)
-    spec = preset_spec(parent) if parent else {}
+    spec = _preset_spec(parent, (*chain, name)) if parent is not None else {}
     for key, value in raw.items():
+        where = f"{source}:{lines[key]}" if key in lines else source  # merged (<<) keys: none
         if key not in _TYPES:
-            raise ConfigError(f"{source}:{lines[key]}: unknown tracker parameter {key!r}")
+            raise ConfigError(f"{where}: unknown tracker parameter {_show(key)}")
         entry = value if isinstance(value, dict) else {"default": value}
         if not set(entry) <= _SPEC_KEYS:
             extra = ", ".join(sorted(set(entry) - _SPEC_KEYS))
-            raise ConfigError(f"{source}:{lines[key]}: {key}: unknown spec key(s) {extra}")
+            raise ConfigError(f"{where}: {key}: unknown spec key(s) {extra}")
+        if "default" in entry:
+            try:
+                _check_value(key, entry["default"])
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: {exc}") from None
         spec[key] = {**spec.get(key, {}), **entry}
     return spec
 
@@ -334,8 +358,12 @@ def _spec_default(key: str, value: Any) -> Any:
 
 
 def _show(value: Any) -> str:
-    """repr(value), cut short: a message stays one readable line whatever the input."""
-    text = repr(value)
+    """repr(value), cut short: a message stays one readable line whatever the input, and a
+    YAML alias bomb (a few lines naming 9^n shared items) is not walked whole to show it."""
+    try:
+        text = _REPR.repr(value)
+    except ValueError:  # an int past Python's 4300-digit str() limit
+        text = f"<{type(value).__name__} too long to show>"
     return text if len(text) <= 80 else f"{text[:76]}...{text[-1]}"
 
 
@@ -347,6 +375,50 @@ class _StrictLoader(yaml.SafeLoader):
     """SafeLoader whose mappings have string keys, each once: YAML's last-wins would silently
     drop the first of two values, and `1: 2` or `~: 2` cannot name a parameter."""
 
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self.nodes, self.depth = 0, 0
+
+    def fetch_flow_collection_start(self, token_class: type[yaml.Token]) -> None:
+        """Stop at the nesting limit while scanning: the scanner looks up to 1024 characters
+        ahead at a cost that grows with the depth (3,000 `[` took 3 s, 45 s traced)."""
+        if self.flow_level >= _MAX_CONFIG_DEPTH:
+            problem = f"nested too deeply (more than {_MAX_CONFIG_DEPTH} levels)"
+            raise yaml.scanner.ScannerError(None, None, problem, self.get_mark())
+        super().fetch_flow_collection_start(token_class)
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        """Count nodes and depth as they are read: PyYAML spends ~50 us on a node, so a long
+        list would take seconds, and deep block nesting would recurse to Python's limit."""
+        self.nodes += 1
+        problem = None
+        if self.nodes > _MAX_CONFIG_NODES:
+            problem = f"more than {_MAX_CONFIG_NODES} values; not a configuration"
+        elif self.depth >= _MAX_CONFIG_DEPTH:
+            problem = f"nested too deeply (more than {_MAX_CONFIG_DEPTH} levels)"
+        if problem is not None:
+            raise yaml.composer.ComposerError(None, None, problem, self.peek_event().start_mark)
+        self.depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
+
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        """Only plain values, lists and mappings: other tags (`!!set`, `!!binary`, `!!python/...`)
+        are no parameter's type, and a scalar PyYAML cannot convert (`2001-13-45`, `!!bool
+        maybe`, a 5000-digit int) raises ValueError, KeyError or AttributeError, not YAMLError."""
+        kind = _NODE_KINDS.get(node.tag)
+        tag = node.tag.replace("tag:yaml.org,2002:", "!!")
+        if kind is None or not isinstance(node, kind):
+            problem = f"tag {_show(tag)} on a {node.id} is not allowed in a configuration"
+            raise yaml.constructor.ConstructorError(None, None, problem, node.start_mark)
+        try:
+            return super().construct_object(node, deep)
+        except (ValueError, KeyError, AttributeError, TypeError, OverflowError) as exc:
+            problem = f"cannot read {_show(node.value)} as {tag} ({_show(str(exc))[1:-1]})"
+            raise yaml.constructor.ConstructorError(None, None, problem, node.start_mark) from None
+
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: dict[str, int] = {}
         for key_node, _ in node.value:
@@ -355,9 +427,11 @@ class _StrictLoader(yaml.SafeLoader):
             line = key_node.start_mark.line + 1
             if key_node.tag != "tag:yaml.org,2002:str":
                 shown = key_node.value if isinstance(key_node, yaml.ScalarNode) else key_node.id
-                raise _KeyProblem(None, None, f"key {shown!r} is not a string", key_node.start_mark)
+                problem = f"key {_show(shown)} is not a string"
+                raise _KeyProblem(None, None, problem, key_node.start_mark)
             if key_node.value in seen:
-                problem = f"duplicate key {key_node.value!r} (first on line {seen[key_node.value]})"
+                first = seen[key_node.value]
+                problem = f"duplicate key {_show(key_node.value)} (first on line {first})"
                 raise _KeyProblem(None, None, problem, key_node.start_mark)
             seen[key_node.value] = line
         return super().construct_mapping(node, deep)
@@ -408,20 +482,40 @@ def _read_config_text(path: Path) -> str:
             raw = fh.read(_MAX_CONFIG_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    return _decode(raw, str(path))
+
+
+def _decode(raw: bytes, source: str) -> str:
+    """A configuration's bytes as UTF-8 text (a BOM is allowed), at most _MAX_CONFIG_BYTES;
+    else ConfigError naming `source`."""
     if len(raw) > _MAX_CONFIG_BYTES:
-        raise ConfigError(f"{path}: larger than {_MAX_CONFIG_BYTES} bytes; not a configuration")
+        raise ConfigError(f"{source}: larger than {_MAX_CONFIG_BYTES} bytes; not a configuration")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = raw.count(b"\n", 0, exc.start) + 1
-        raise ConfigError(f"{path}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x})") from None
+        problem = f"not UTF-8 text (byte 0x{raw[exc.start]:02x})"
+        raise ConfigError(f"{source}:{line}: {problem}") from None
 
 
 _TYPES: dict[str, Any] = get_type_hints(TrackerConfig)
+_REPR = reprlib.Repr()  # bounded work: at most 6 items a level, 3 levels deep
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 3, 80, 80
 # Fields whose choices are a registry's names (a new entry there needs no change here).
 _STRING_CHOICES: dict[str, Any] = {"camera_motion": camera_motion_names}
 _SPEC_KEYS = frozenset({"default", "type", "range", "options"})  # BoxMOT's per-key spec
-_MAX_CONFIG_BYTES = 1 << 20  # a configuration is a few hundred bytes; refuse to parse a dump
+# YAML tags a configuration may hold, and the node each belongs on (`!!map [1]` is a TypeError).
+_NODE_KINDS: dict[str, type[yaml.Node]] = {
+    **{
+        f"tag:yaml.org,2002:{t}": yaml.ScalarNode
+        for t in ("str", "int", "float", "bool", "null", "timestamp")
+    },
+    "tag:yaml.org,2002:seq": yaml.SequenceNode,
+    "tag:yaml.org,2002:map": yaml.MappingNode,
+}
+# A configuration is a few hundred bytes and values, three levels deep; refuse to parse a dump
+# (PyYAML reads about a megabyte, or 20,000 values, a second).
+_MAX_CONFIG_BYTES, _MAX_CONFIG_NODES, _MAX_CONFIG_DEPTH = 1 << 16, 1_000, 20  # presets: <= 273
 # Sequence fields: length bounds, and each item in [low, high) (a momentum of 1 never learns).
 _LENGTHS: dict[str, tuple[int, int]] = {"alphas": (1, 16)}
 _ITEM_BOUNDS: dict[str, tuple[float, float]] = {"alphas": (0.0, 1.0)}

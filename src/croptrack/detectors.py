@@ -24,12 +24,15 @@ from croptrack.errors import ConfigError, InputError
 __all__ = [
     "DETECTORS",
     "CheckedDetector",
+    "ClassFilter",
     "Detector",
     "DetectorError",
     "YoloDetector",
     "as_detections",
     "checked",
+    "keep_classes",
     "load_detector",
+    "parse_classes",
 ]
 
 Detector = Callable[[np.ndarray], np.ndarray]
@@ -192,3 +195,36 @@ def load_detector(spec: str) -> CheckedDetector:
     if not callable(detector):
         raise ConfigError(f"--detector {spec!r}: {prefix} has no callable {rest!r}")
     return checked(detector, spec)
+
+
+def parse_classes(text: str, names: dict[int, str] | None = None) -> tuple[int, ...]:
+    """`--classes 0,2` (or names the detector has, `--classes cotton,weed`) as class ids."""
+    by_name = {v: k for k, v in (names or {}).items()}
+    ids = []
+    for token in (t.strip() for t in text.split(",")):
+        if token.lstrip("-").isdigit() and int(token) >= 0:
+            ids.append(int(token))
+        elif token in by_name:
+            ids.append(by_name[token])
+        else:
+            known = f"; the detector's: {', '.join(by_name)}" if by_name else ""
+            raise ConfigError(f"--classes {text!r}: {token!r} is not a class id{known}")
+    return tuple(dict.fromkeys(ids))
+
+
+class ClassFilter(CheckedDetector):
+    """A checked detector that keeps only some classes' boxes, before the tracker sees them."""
+
+    def __init__(self, detector: CheckedDetector, keep: tuple[int, ...]) -> None:
+        super().__init__(detector.detector, detector.source)
+        self.classes = keep
+        self._keep = np.asarray(keep, dtype=np.float64)
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        dets = super().__call__(frame)
+        return dets[np.isin(dets[:, 5], self._keep)]
+
+
+def keep_classes(detector: CheckedDetector, classes: str) -> ClassFilter:
+    """`detector` keeping only the `--classes` it names (ids, or its class names)."""
+    return ClassFilter(detector, parse_classes(classes, detector.names))

@@ -14,7 +14,7 @@ import itertools
 import logging
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import nullcontext
+from contextlib import closing, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -23,10 +23,18 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from croptrack.appearance import get_embedder
+from croptrack.background import ReadAhead
 from croptrack.config import TrackerConfig
-from croptrack.detectors import Detector, load_detector
+from croptrack.detectors import ClassFilter, Detector, keep_classes, load_detector
 from croptrack.errors import ConfigError, InputError
-from croptrack.io.frames import BlankFrames, FrameSource, open_frames
+from croptrack.io.frames import (
+    BlankFrames,
+    FrameSource,
+    StreamFrames,
+    VideoFrames,
+    camera_or_stream,
+    open_frames,
+)
 from croptrack.io.mot import (
     MAX_SIDE,
     SeqInfo,
@@ -38,7 +46,7 @@ from croptrack.io.mot import (
     read_seqinfo,
     tlwh_to_xyxy,
 )
-from croptrack.sinks import Sink, mot_rows, output_sinks
+from croptrack.sinks import Sink, feed, mot_rows, output_sinks
 from croptrack.tracker import CropTrack, Embedder
 
 log = logging.getLogger(__name__)
@@ -47,6 +55,11 @@ log = logging.getLogger(__name__)
 # real detectors are clipped to the image, so the smallest one holding every box is the size.
 COMMON_SIZES = ((640, 480), (1280, 720), (1920, 1080), (2560, 1440), (3840, 2160))
 DEFAULT_FPS = 30.0
+# onnxruntime threads of the embedder `track_to_folder` builds. It has a pipeline thread of its
+# own (see track_stream) beside decoding, tracking and video writing: on two cores one thread
+# per stage does more than two threads in one stage, which spend half their time waiting
+# (measured: the same features, half the CPU time per frame).
+EMBEDDER_THREADS = 1
 
 
 class FrameTracker(Protocol):
@@ -102,6 +115,8 @@ def track_stream(
     detections: Iterable[tuple[int, np.ndarray]] | Detector,
     frames: Iterable[tuple[int, np.ndarray]] | None = None,
     features: Iterable[np.ndarray | None] | None = None,
+    *,
+    read_ahead: bool = False,
 ) -> Iterator[FrameResult]:
     """Streaming tracking for a robot's loop: (frame, dets) in, that frame's tracks out.
 
@@ -111,21 +126,70 @@ def track_stream(
     trackers' CMC); `features` gives precomputed per-detection features. All are consumed in
     step; the stream ends when the detections or the frames end. A stream is one video: the
     tracker is reset before its first frame.
+
+    `read_ahead` overlaps the stages on two background threads, a few frames ahead of this
+    loop (`croptrack.background.ReadAhead`): one decodes `frames`, the other pairs them with
+    the detections (or runs the detector) and computes CropTrack's appearance features with
+    its own embedder, exactly as `update` would have; tracking stays here, frame by frame, in
+    order, with the same results. Errors from those threads are raised here, at their frame.
+    Close the stream (`contextlib.closing`) before closing the frame source: closing stops
+    and joins the threads.
     """
-    if callable(detections):
-        if frames is None:
-            raise ValueError("a detector callable needs frames to run on")
-        detector = detections
-        inputs: Iterator[tuple[int, np.ndarray | None, np.ndarray]] = (
-            (f, image, detector(image)) for f, image in frames
-        )
-    else:
-        inputs = _with_frames(detections, frames)
+    stages: list[ReadAhead] = []
+    try:
+        if read_ahead and frames is not None:
+            frames = ReadAhead(frames, name="croptrack-decode")
+            stages.append(frames)
+        if callable(detections):
+            if frames is None:
+                raise ValueError("a detector callable needs frames to run on")
+            detector = detections
+            inputs: Iterator[tuple[int, np.ndarray | None, np.ndarray]] = (
+                (f, image, detector(image)) for f, image in frames
+            )
+        else:
+            inputs = _with_frames(detections, frames)
+        steps = _steps(inputs, features, _embedder_ahead(tracker) if read_ahead else None)
+        if read_ahead:
+            steps = ReadAhead(steps, name="croptrack-detect-embed")
+            stages.append(steps)
+        tracker.reset()
+        for f, image, dets, feats in steps:
+            yield FrameResult(f, tracker.update(dets, features=feats, frame=image), image)
+    finally:
+        for stage in reversed(stages):  # the pairing thread reads the decoding one: stop it first
+            stage.close()
+
+
+def _embedder_ahead(tracker: FrameTracker) -> Embedder | None:
+    """The embedder CropTrack's `update` would run on each frame (features are then computed
+    before it, on a reader thread), or None: another tracker, no embedder, appearance off."""
+    if isinstance(tracker, CropTrack) and tracker.config.appearance_metric != "none":
+        return tracker.embedder
+    return None
+
+
+def _steps(
+    inputs: Iterable[tuple[int, np.ndarray | None, np.ndarray]],
+    features: Iterable[np.ndarray | None] | None,
+    embedder: Embedder | None,
+) -> Iterator[tuple[int, np.ndarray | None, np.ndarray, np.ndarray | None]]:
+    """(frame, image, dets, features): the given features in step, else `embedder`'s.
+
+    The embedder sees what `CropTrack.update` gives it (the boxes of well-formed dets as
+    float64); malformed dets get no features, so that `update` reports them as it always did.
+    """
     feat_iter = iter(features) if features is not None else None
-    tracker.reset()
     for f, image, dets in inputs:
         feats = next(feat_iter) if feat_iter is not None else None
-        yield FrameResult(f, tracker.update(dets, features=feats, frame=image), image)
+        if feat_iter is None and embedder is not None and image is not None:
+            try:
+                d = np.asarray(dets, dtype=np.float64)
+            except (TypeError, ValueError):
+                d = np.empty(0)
+            if d.ndim == 2 and d.shape[1] in (5, 6) and len(d):
+                feats = embedder.embed(image, d[:, :4])
+        yield f, image, dets, feats
 
 
 def _with_frames(
@@ -275,14 +339,16 @@ def run_sinks(
     The sinks are closed however the loop ends; after Ctrl-C or an error they are closed with
     `interrupted=True` (so what was tracked so far is written) and the exception propagates.
     After an error, sinks that have a `fail(reason)` method (the summary) are told why first.
+    A sink whose `close` raises (the video's writer thread failed on a last frame) does not
+    keep the later sinks from closing; the sinks after it are told, and its error is raised
+    after all are closed (when the loop itself ended without one).
     """
     bar = tqdm(total=total, unit="frame", desc=desc, disable=not progress, dynamic_ncols=True)
     frames, interrupted, error = 0, True, None
     started = time.perf_counter()
     try:
         for r in results:
-            for sink in sinks:
-                sink.add(r.frame, r.image, r.tracks)
+            feed(sinks, r.frame, r.image, r.tracks)
             frames += 1
             bar.update()
         interrupted = False
@@ -292,10 +358,20 @@ def run_sinks(
     finally:
         bar.close()
         seconds = time.perf_counter() - started
+        late: BaseException | None = None  # the first error of a sink's close
         for sink in sinks:
-            if error is not None and callable(fail := getattr(sink, "fail", None)):
-                fail(error)
-            sink.close(interrupted=interrupted)
+            try:
+                if error is not None and callable(fail := getattr(sink, "fail", None)):
+                    fail(error)
+                sink.close(interrupted=interrupted)
+            except BaseException as exc:
+                late = late or exc
+                if error is None and isinstance(exc, Exception):
+                    error = str(exc) or type(exc).__name__
+        if late is not None:
+            if not interrupted:
+                raise late
+            log.warning("closing the outputs also failed: %s", late)
     return RunStats(frames, seconds)
 
 
@@ -309,6 +385,8 @@ class Source:
     det_path: Path | None
     fps: float
     images: bool
+    fps_from: str = "the default"  # where the frame rate came from, for the user
+    size_from: str | None = None  # where blank frames' size came from (--no-images)
 
     @property
     def n_frames(self) -> int:
@@ -354,8 +432,12 @@ def open_source(
     `width` x `height` (default: seqinfo.ini's size, else the smallest common video size that
     holds every box) for detections without images, for seqLength frames (else det.txt's last
     frame; see `frames_without_images` for the bound). The frame rate is `fps`, else the
-    source's, else seqinfo.ini's, else 30.
+    source's, else seqinfo.ini's (also the one above an img1/ folder), else 30. A webcam
+    index ("0") or a stream URL (rtsp://, http(s)://) is read live (`camera_or_stream`).
     """
+    target = camera_or_stream(source)
+    if target is not None:
+        return _live_source(target, dets=dets, need_dets=need_dets, images=images, fps=fps)
     source = Path(source)
     if not source.exists():
         raise InputError(source, "no such video file, image folder or sequence folder")
@@ -370,6 +452,7 @@ def open_source(
     det = read_det(det_path) if det_path is not None else None
     if det is not None and info is not None:
         check_frames(det_path, det[:, 0], info.seq_length, source / "seqinfo.ini")
+    size_from: str | None = None  # blank frames' size: where it came from
     if images:
         if source.is_dir() and (source / "det").is_dir() and not has_images(source, info):
             raise InputError(source, "sequence has no images; use --no-images (motion only)")
@@ -377,24 +460,65 @@ def open_source(
     else:
         if det is None:
             raise InputError(source, "--no-images needs detections from a det.txt")
-        if info is not None:
-            size = (info.width, info.height)
-        elif width is None or height is None:
-            size = _frame_size(det, det_path)
+        if width is not None and height is not None:
+            size, size_from = (width, height), "--width, --height"
+        elif info is not None:
+            size, size_from = (info.width, info.height), str(source / "seqinfo.ini")
         else:
-            size = (width, height)
+            size, size_from = _frame_size(det, det_path), "the smallest video size of the boxes"
+        if (width is None) != (height is None):
+            size_from += ", --width" if width is not None else ", --height"
         n_frames = frames_without_images(det, det_path, info, source / "seqinfo.ini")
         frames = BlankFrames(width or size[0], height or size[1], n_frames, fps)
-    rate = fps or frames.fps or (info.frame_rate if info is not None else None)
-    if rate is None:
-        log.warning("%s: no frame rate in the source, assuming %g fps", source, DEFAULT_FPS)
-        rate = DEFAULT_FPS
+    ini = source / "seqinfo.ini" if info is not None else _seqinfo_above(source)
+    rate, rate_from = _frame_rate(source, fps, frames, ini)
     name = (
         info.name
         if info is not None
         else (source.parent.name if source.name == "img1" else source.stem)
     )
-    return Source(name, frames, det, det_path, float(rate), images)
+    return Source(name, frames, det, det_path, rate, images, rate_from, size_from)
+
+
+def _seqinfo_above(folder: Path) -> Path | None:
+    """The seqinfo.ini of the sequence whose image folder (imDir, img1/) `folder` is."""
+    ini = folder.parent / "seqinfo.ini"
+    if not folder.is_dir() or not ini.is_file():
+        return None
+    im_dir = ini.parent / read_seqinfo(ini).im_dir
+    return ini if im_dir.resolve() == folder.resolve() else None
+
+
+def _frame_rate(
+    source: str | Path, fps: float | None, frames: FrameSource, ini: Path | None
+) -> tuple[float, str]:
+    """The run's frame rate and where it came from (said by `croptrack track`): --fps, else the
+    video container's or the stream's, else seqinfo.ini `ini`, else DEFAULT_FPS."""
+    if fps is not None:
+        return float(fps), "--fps"
+    if isinstance(frames, VideoFrames | StreamFrames) and frames.fps:
+        kind = "the video container" if isinstance(frames, VideoFrames) else "the stream"
+        return float(frames.fps), kind
+    if ini is not None:
+        return float(read_seqinfo(ini).frame_rate), str(ini)
+    log.warning("%s: no frame rate in the source, assuming %g fps", source, DEFAULT_FPS)
+    return DEFAULT_FPS, "the default: the source has none"
+
+
+def _live_source(
+    target: int | str, *, dets: str | Path | None, need_dets: bool, images: bool, fps: float | None
+) -> Source:
+    """A webcam or network stream, read as it comes; detections usually from a detector."""
+    label = f"camera {target}" if isinstance(target, int) else target
+    if not images:
+        raise ConfigError(f"{label}: --no-images is for detections without images")
+    det_path = Path(dets) if dets is not None else None
+    if det_path is None and need_dets:
+        raise ConfigError(f"{label}: a camera or stream needs --detector")
+    det = read_det(det_path) if det_path is not None else None
+    frames = StreamFrames(target, fps=fps)
+    rate, rate_from = _frame_rate(frames.label, fps, frames, None)
+    return Source(frames.name, frames, det, det_path, rate, True, rate_from)
 
 
 def has_images(seq_dir: str | Path, info: SeqInfo | None = None) -> bool:
@@ -414,11 +538,14 @@ def track_source(
     detector: Detector | None = None,
     features: np.ndarray | None = None,
     progress: bool = False,
+    read_ahead: bool = True,
 ) -> RunStats:
     """Track `src` into `sinks`; see `run_sinks`.
 
     Detections are its det.txt, or `detector` run on its frames. `features` (one row per det.txt
-    row, e.g. computed on a GPU worker) replace the tracker's embedder.
+    row, e.g. computed on a GPU worker) replace the tracker's embedder. With `read_ahead`
+    (and real images) decoding, detection and embedding run ahead of tracking on threads
+    (see `track_stream`); False runs every stage in turn on this thread (same results).
     """
     feats = None
     if detector is not None:
@@ -433,9 +560,11 @@ def track_source(
         if features is not None and len(features) != len(src.det):
             raise InputError(src.det_path or src.name, "features do not match the det rows")
         detections, feats = detection_streams(frame_detections(src.det, total), features)
+    ahead = read_ahead and src.images
     with src.frames as frames:
-        stream = track_stream(tracker, detections, frames, feats)
-        return run_sinks(stream, sinks, total=total, progress=progress, desc=src.name)
+        stream = track_stream(tracker, detections, frames, feats, read_ahead=ahead)
+        with closing(stream):  # its threads stop before the frame source is released
+            return run_sinks(stream, sinks, total=total, progress=progress, desc=src.name)
 
 
 @dataclass(frozen=True)
@@ -454,6 +583,8 @@ class TrackOptions:
     fps: float | None = None
     min_track_length: int = 5
     video: bool = True
+    classes: str | None = None  # --classes: detector classes to keep (ids or names)
+    show: bool = False  # a live window (after sinks.show.display_problem found a display)
 
 
 def track_to_folder(
@@ -466,16 +597,22 @@ def track_to_folder(
     features: np.ndarray | None = None,
     progress: bool = False,
     overwrite: bool = True,
+    on_source: Callable[[Source], None] | None = None,
 ) -> tuple[dict, RunStats, Source]:
     """Track one source into `out` (<name>.txt, <name>.mp4, counts.csv, summary.json).
 
     `embedder(name, source)` builds the embedder (default: `get_embedder`); `features` replace it.
     Earlier results in `out` are replaced, or refused unless `overwrite` (see `output_sinks`).
-    Returns the summary, the run's statistics and the opened source.
+    `on_source(src)` is told what was opened before the first frame (the CLI says the frame
+    rate). Returns the summary, the run's statistics and the opened source.
     """
     if options.dets is not None and options.detector is not None:
         raise ConfigError("give --dets or --detector, not both")
     detect = load_detector(options.detector) if options.detector is not None else None
+    if options.classes is not None:
+        if detect is None:
+            raise ConfigError("--classes keeps a --detector's classes; det.txt boxes have none")
+        detect = keep_classes(detect, options.classes)
     src = open_source(
         source,
         dets=options.dets,
@@ -485,6 +622,8 @@ def track_to_folder(
         height=options.height,
         fps=options.fps,
     )
+    if on_source is not None:
+        on_source(src)
     cfg = options.config.replace(frame_rate=src.fps)
     emb, embedder_used = None, "none"
     if cfg.appearance_metric != "none" and src.images:
@@ -495,7 +634,12 @@ def track_to_folder(
                 emb = embedder(options.embedder, src)
             else:
                 extra = {"det": src.det_path} if options.embedder == "precomputed" else {}
-                emb = get_embedder(options.embedder, crop_size=options.crop_size, **extra)
+                emb = get_embedder(
+                    options.embedder,
+                    crop_size=options.crop_size,
+                    threads=EMBEDDER_THREADS,
+                    **extra,
+                )
             embedder_used = options.embedder if emb is not None else "none"
     summary = {
         "source": str(source),
@@ -503,6 +647,8 @@ def track_to_folder(
         "images": src.images,
         "config": options.config_name,
         "embedder": embedder_used,
+        "frame_rate_from": src.fps_from,
+        **({"classes": list(detect.classes)} if isinstance(detect, ClassFilter) else {}),
         "tracker": cfg.to_dict(),
     }
     sinks = output_sinks(
@@ -513,6 +659,8 @@ def track_to_folder(
         video=options.video,
         summary=summary,
         overwrite=overwrite,
+        class_names=detect.names if detect is not None else None,
+        show=options.show,
     )
     stats = track_source(
         src,

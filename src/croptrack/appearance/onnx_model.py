@@ -54,7 +54,8 @@ def ort_errors() -> tuple[type[BaseException], ...]:
 
 
 def make_session(model: bytes | str | Path, *, threads: int = 2, device: str = "auto") -> Any:
-    """An InferenceSession with `threads` intra-op threads (sequential ops; one batch a frame).
+    """An InferenceSession with `threads` intra-op threads (sequential ops; one batch a frame;
+    idle threads do not spin).
 
     Raises onnxruntime's own errors for an unreadable model; callers turn them into InputError.
     """
@@ -67,6 +68,9 @@ def make_session(model: bytes | str | Path, *, threads: int = 2, device: str = "
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     opts.log_severity_level = 3  # errors only: provider fallbacks are not the user's problem
+    # Idle intra-op threads sleep instead of spinning: in the pipeline the other cores decode,
+    # track and encode, and a spinning thread takes their time (same results either way).
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     source = str(model) if isinstance(model, Path) else model
     return ort.InferenceSession(source, sess_options=opts, providers=providers(device))
 

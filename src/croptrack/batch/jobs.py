@@ -35,6 +35,8 @@ def as_task_error(func: Callable[P, R]) -> Callable[P, R]:
     def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
         try:
             return func(*args, **kwargs)
+        except TaskError:  # a task calling another: its message is already the one line
+            raise
         except CropTrackError as exc:
             raise TaskError(str(exc)) from None
         except Exception as exc:

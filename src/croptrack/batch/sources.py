@@ -9,6 +9,7 @@ from pathlib import Path
 from croptrack.batch.lock import LOCK
 from croptrack.batch.manifest import MANIFEST
 from croptrack.errors import ConfigError, InputError
+from croptrack.io.mot import read_text
 
 # Files of an IN folder taken as videos; any other file is recorded as skipped.
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm", ".wmv")
@@ -61,10 +62,8 @@ def find_sources(path: str | Path) -> tuple[list[BatchSource], list[Skipped]]:
 
 
 def _read_list(path: Path) -> list[BatchSource]:
-    try:
-        lines = path.read_text().splitlines()
-    except UnicodeDecodeError:
-        raise InputError(path, "not a text list of sources (one path a line)") from None
+    """The sources a list file names (UTF-8, a BOM allowed: the first name would keep it)."""
+    lines = read_text(path, "list of sources").splitlines()
     sources = []
     for line in lines:
         line = line.strip()

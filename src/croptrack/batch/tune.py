@@ -19,8 +19,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import yaml
 
-from croptrack.batch.jobs import as_task_error, embed_features
+from croptrack.batch.jobs import TaskError, as_task_error, embed_features
 from croptrack.batch.runner import completed
 from croptrack.config import TrackerConfig, search_space
 from croptrack.errors import ConfigError, InputError
@@ -30,9 +31,10 @@ from croptrack.io.mot import (
     atomic_write_text,
     read_det,
     read_features,
+    read_text,
     write_results,
 )
-from croptrack.pipeline import TrackOptions, track_sequence
+from croptrack.pipeline import TrackOptions, has_images, track_sequence
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -153,6 +155,15 @@ def _plain(value: Any) -> Any:
 # --------------------------------------------------------------------------- trials store
 
 
+def _is_trial(record: Any) -> bool:
+    """Whether a trial log line holds what scored() and the best-trial search read."""
+    if not isinstance(record, dict) or not isinstance(record.get("params"), dict):
+        return False
+    if record.get("status") == "ok":
+        return isinstance(record.get("metrics"), dict)
+    return record.get("status") == "failed"
+
+
 class TrialStore:
     """OUT/trials.jsonl: one JSON line per finished trial, rewritten atomically on each append.
 
@@ -165,13 +176,15 @@ class TrialStore:
         self.search = search
         self.records: list[dict[str, Any]] = []
         if path.is_file():
-            for n, line in enumerate(path.read_text().splitlines(), 1):
+            for n, line in enumerate(read_text(path, "trial log").splitlines(), 1):
                 if not line.strip():
                     continue
                 try:
                     record = json.loads(line)
                 except ValueError:
                     raise InputError(path, "not a JSON line of a trial", line=n) from None
+                if not _is_trial(record):  # a hand-edited line would fail later, mid-run
+                    raise InputError(path, "not a trial record (params, status)", line=n)
                 if record.get("search") != search:
                     raise ConfigError(
                         f"{path} holds trials of another search ({record.get('search')}); "
@@ -269,17 +282,26 @@ def run_tune(
     params: list[str] | None = None,
     embedder: str = "none",
     progress: bool = True,
+    overrides: Params | None = None,
 ) -> TuneResult:
-    """Score the planned trials not yet in OUT/trials.jsonl; write the best as OUT/best.yaml."""
+    """Score the planned trials not yet in OUT/trials.jsonl; write the best as OUT/best.yaml.
+
+    `overrides` (`--set`) fix parameters of the preset: they are not searched. A preset
+    without appearance (bytetrack) embeds nothing, whatever `embedder` says.
+    """
     if metric not in METRIC_KEYS:
         raise ConfigError(f"unknown metric {metric!r}; choose one of {', '.join(METRIC_KEYS)}")
     dataset, out = Path(dataset).resolve(), Path(out).resolve()
     seqs = find_dataset(dataset)
-    base = TrackerConfig.preset(preset)
-    plan = plan_trials(
-        base, tuning_space(preset, params), n_trials, grid=grid, grid_points=grid_points, seed=seed
-    )
+    overrides = dict(overrides or {})
+    base = TrackerConfig.preset(preset).replace(**overrides)
+    space = _unfixed(tuning_space(preset, params), overrides, searched=params is not None)
+    plan = plan_trials(base, space, n_trials, grid=grid, grid_points=grid_points, seed=seed)
+    if base.appearance_metric == "none":
+        embedder = "none"
     search = {"preset": preset, "embedder": embedder, "dataset": str(dataset), "seqs": seqs}
+    if overrides:  # only then: trials.jsonl written before --set existed still resume
+        search["set"] = overrides
     out.mkdir(parents=True, exist_ok=True)
     store = TrialStore(out / TRIALS, search)
     features = _features(client, dataset, seqs, embedder, out, progress)
@@ -312,8 +334,27 @@ def run_tune(
         if better(metric, r["metrics"][metric], best["metrics"][metric]):
             best = r
     best_yaml = out / BEST
-    base.replace(**best["params"]).to_yaml(best_yaml)
+    write_best(best_yaml, preset, {**overrides, **best["params"]})
     return TuneResult(trials[0], best, trials, best_yaml, metric)
+
+
+def _unfixed(
+    space: dict[str, dict[str, Any]], fixed: Params, *, searched: bool
+) -> dict[str, dict[str, Any]]:
+    """`space` without the keys `--set` fixes; naming one in --params too is a contradiction."""
+    both = [k for k in space if k in fixed]
+    if both and searched:
+        raise ConfigError(f"--set fixes {', '.join(both)}; it cannot be searched (--params) too")
+    left = {k: v for k, v in space.items() if k not in fixed}
+    if space and not left:
+        raise ConfigError("--set fixes every tunable parameter: nothing is left to search")
+    return left
+
+
+def write_best(path: Path, preset: str, params: Params) -> None:
+    """best.yaml: the preset and the parameters tuning chose or was given, nothing else, so it
+    reads as what tuning found (and later preset defaults still apply to the rest)."""
+    atomic_write_text(path, yaml.safe_dump({"preset": preset, **params}, sort_keys=False))
 
 
 def _features(
@@ -324,6 +365,12 @@ def _features(
         return None
     if embedder == "precomputed":
         return {s: str(dataset / s / "det" / "det.npy") for s in seqs}
+    bare = [s for s in seqs if not has_images(dataset / s)]
+    if bare:  # detections-only data: say so before any task, not as a worker's traceback
+        raise ConfigError(
+            f"{dataset / bare[0]}: no images to embed ({len(bare)} of {len(seqs)} sequences); "
+            "give --embedder none to tune motion only"
+        )
     folder = out / "features" / re.sub(r"[^A-Za-z0-9_.-]+", "_", embedder)
     futures = {
         client.submit(cache_features, str(dataset / s), embedder, str(folder / f"{s}.npy")): s
@@ -331,5 +378,8 @@ def _features(
     }
     paths = {}
     for fut in completed(futures, total=len(futures), desc="features", progress=progress):
-        paths[futures[fut]] = fut.result()
+        try:
+            paths[futures[fut]] = fut.result()
+        except TaskError as exc:
+            raise ConfigError(f"features of {futures[fut]}: {exc}") from None
     return paths

@@ -1,17 +1,49 @@
-"""Shared CLI plumbing: one-line errors with a non-zero exit code."""
+"""Shared CLI plumbing: one-line errors with a non-zero exit code, the `--set` option."""
 
 from __future__ import annotations
 
 import functools
 import os
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
 
-from croptrack.errors import CropTrackError
+from croptrack.errors import ConfigError, CropTrackError
+
+if TYPE_CHECKING:
+    from croptrack.config import TrackerConfig
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+Sets = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        metavar="KEY=VALUE",
+        help="Tracker parameter over --config (repeatable), e.g. --set track_high_thresh=0.4; "
+        "unknown keys and bad values are refused.",
+    ),
+]
+
+
+def parse_sets(sets: list[str] | None) -> dict[str, Any]:
+    """`--set KEY=VALUE` items, checked against TrackerConfig (one-line error naming the key).
+
+    frame_rate is refused: every command takes it from the source (or --fps), so a --set
+    value would be silently replaced.
+    """
+    from croptrack.config import parse_overrides  # not at import: keeps --help fast
+
+    overrides = parse_overrides(sets or [])
+    if "frame_rate" in overrides:
+        raise ConfigError("--set frame_rate: the frame rate comes from the source or --fps")
+    return overrides
+
+
+def with_sets(config: TrackerConfig, sets: list[str] | None) -> TrackerConfig:
+    """`config` with the `--set` overrides (validated together with it)."""
+    return config.replace(**parse_sets(sets))
 
 
 def user_errors(func: F) -> F:

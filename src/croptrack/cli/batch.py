@@ -8,8 +8,9 @@ from typing import Annotated
 import typer
 
 from croptrack.appearance import DEFAULT_EMBEDDER, EMBEDDERS
-from croptrack.cli._common import user_errors
+from croptrack.cli._common import Sets, user_errors, with_sets
 from croptrack.config import PRESETS, TrackerConfig
+from croptrack.errors import ConfigError
 from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH
 
 SCHEDULER_HELP = (
@@ -51,6 +52,11 @@ def batch_command(
     config: Annotated[
         str, typer.Option(help=f"Preset ({', '.join(PRESETS)}) or a YAML file.")
     ] = "default",
+    sets: Sets = None,
+    classes: Annotated[
+        str | None,
+        typer.Option(help="Detector classes to keep (ids or names, e.g. 0,2; needs --detector)."),
+    ] = None,
     embedder: Annotated[
         str, typer.Option(help=f"Appearance embedder: {', '.join(EMBEDDERS)}.")
     ] = DEFAULT_EMBEDDER,
@@ -96,8 +102,10 @@ def batch_command(
     from croptrack.batch.run import check_out
     from croptrack.batch.runner import check_scheduler_address, dashboard
 
+    if classes is not None and detector is None:
+        raise ConfigError("--classes keeps a --detector's classes; det.txt boxes have none")
     options = TrackOptions(
-        config=TrackerConfig.load(config),
+        config=with_sets(TrackerConfig.load(config), sets),
         config_name=config,
         embedder=embedder,
         detector=detector,
@@ -107,6 +115,7 @@ def batch_command(
         fps=fps,
         min_track_length=min_track_length,
         video=not no_video,
+        classes=classes,
     )
     found, skipped = find_sources(sources)
     resources = parse_resources(embed_resources)

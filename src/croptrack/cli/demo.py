@@ -16,7 +16,6 @@ from typing import Annotated
 
 import numpy as np
 import typer
-from matplotlib.figure import Figure
 from rich.console import Console
 from rich.measure import Measurement
 from rich.table import Table
@@ -25,11 +24,8 @@ from croptrack.appearance import DEFAULT_EMBEDDER, get_embedder
 from croptrack.cli._common import user_errors
 from croptrack.config import TrackerConfig
 from croptrack.data.synth import render_sequence
-from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH, METRIC_KEYS, count_scores, evaluate_arrays
+from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH, METRIC_KEYS, count_scores
 from croptrack.io.mot import atomic_write_bytes, atomic_write_text, read_gt
-from croptrack.pipeline import open_source, track_source
-from croptrack.sinks import MotSink, Sink, VideoSink
-from croptrack.tracker import CropTrack
 
 PRESETS = ("bytetrack", "croptrack", "default")
 VIDEO_PRESET = "default"
@@ -50,6 +46,8 @@ def _counted_by_frame(rows: np.ndarray, n_frames: int, min_track_length: int) ->
 
 def _plot(rows: dict[str, dict], counted: dict[str, np.ndarray], truth: np.ndarray) -> bytes:
     """PNG: the presets' main metrics side by side, and the running count against the truth."""
+    from matplotlib.figure import Figure  # not at import: keeps `croptrack --help` fast
+
     fig = Figure(figsize=(10, 4), dpi=100, layout="constrained")
     bars, curve = fig.subplots(1, 2)
     width = 0.8 / len(rows)
@@ -109,6 +107,11 @@ def demo_command(
 
     Writes the annotated CropTrack video, metrics.json, counts.csv and metrics.png to OUT.
     """
+    from croptrack.eval import evaluate_arrays  # the heavy parts: when the demo runs
+    from croptrack.pipeline import open_source, track_source
+    from croptrack.sinks import MotSink, Sink, VideoSink
+    from croptrack.tracker import CropTrack
+
     console = Console()
     started = time.perf_counter()
     seq = render_sequence("cotton", out / "data", name="cotton-demo", seed=seed, n_frames=frames)

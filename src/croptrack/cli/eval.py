@@ -21,7 +21,6 @@ from croptrack.eval import (
     DEFAULT_MIN_TRACK_LENGTH,
     METRIC_KEYS,
     count_sequences,
-    evaluate,
 )
 from croptrack.io import atomic_write_text
 
@@ -74,6 +73,8 @@ def eval_command(
     A second table gives the counting error |predicted - true| / true objects (NTrack's
     measure), predicted objects being result ids seen in >= --min-track-length frames.
     """
+    from croptrack.eval import evaluate  # TrackEval and SciPy: not at import (fast --help)
+
     names = [s.strip() for s in seqs.split(",") if s.strip()] if seqs else None
     scores = evaluate(gt, results, names)
     counts = count_sequences(gt, results, [s for s in scores if s != COMBINED], min_track_length)

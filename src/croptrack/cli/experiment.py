@@ -6,16 +6,18 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from croptrack.appearance import DEFAULT_EMBEDDER
-from croptrack.appearance.base import cache_dir
 from croptrack.cli._common import user_errors
 from croptrack.config import parse_overrides
-from croptrack.experiments import ablation, association, compare, noise, write_report
-from croptrack.experiments.report import PAPER_DELTAS, Summary, columns, markdown_table
+from croptrack.io.mot import read_text
+from croptrack.paper import PAPER_DELTAS
+
+if TYPE_CHECKING:
+    from croptrack.experiments.report import Summary
 
 app = typer.Typer(help="Reproduce the paper's experiments.", no_args_is_help=True)
 
@@ -48,6 +50,8 @@ def _command() -> str:
 
 
 def _cache(cache: Path | None) -> Path:
+    from croptrack.appearance.base import cache_dir  # it imports OpenCV
+
     return cache if cache is not None else cache_dir() / "features"
 
 
@@ -65,7 +69,43 @@ def _shared(
     }
 
 
+# The experiments (matplotlib, SciPy, TrackEval, Dask) are imported when a command runs, not
+# with the CLI: these stand in for them here (and tests can replace them).
+
+
+def compare(*args: Any, **kwargs: Any) -> Summary:
+    from croptrack.experiments import compare as run
+
+    return run(*args, **kwargs)
+
+
+def ablation(*args: Any, **kwargs: Any) -> Summary:
+    from croptrack.experiments import ablation as run
+
+    return run(*args, **kwargs)
+
+
+def association(*args: Any, **kwargs: Any) -> Summary:
+    from croptrack.experiments import association as run
+
+    return run(*args, **kwargs)
+
+
+def noise(*args: Any, **kwargs: Any) -> Summary:
+    from croptrack.experiments import noise as run
+
+    return run(*args, **kwargs)
+
+
+def write_report(*args: Any, **kwargs: Any) -> None:
+    from croptrack.experiments import write_report as run
+
+    run(*args, **kwargs)
+
+
 def _show(summary: Summary) -> None:
+    from croptrack.experiments.report import columns, markdown_table
+
     typer.echo(markdown_table(summary.rows, columns(summary)))
 
 
@@ -183,7 +223,7 @@ def report_command(
     ] = None,
 ) -> None:
     """Write docs/results.md from run folders (their summary.json and plots)."""
-    text = preamble.read_text() if preamble is not None else ""
+    text = read_text(preamble, "preamble") if preamble is not None else ""
     write_report(runs, out, images, preamble=text, command=_command())
     typer.echo(f"wrote {out}")
 

@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from croptrack.appearance import DEFAULT_EMBEDDER, EMBEDDERS
-from croptrack.cli._common import user_errors
+from croptrack.cli._common import Sets, user_errors, with_sets
 from croptrack.config import PRESETS, TrackerConfig
 from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH
-from croptrack.pipeline import TrackOptions, track_to_folder
+
+if TYPE_CHECKING:
+    from croptrack.pipeline import Source
 
 log = logging.getLogger(__name__)
 
@@ -20,10 +22,11 @@ log = logging.getLogger(__name__)
 @user_errors
 def track_command(
     source: Annotated[
-        Path,
+        str,
         typer.Argument(
-            help="A video file, an image folder, or a MOTChallenge sequence folder "
-            "(seqinfo.ini, img1/, det/det.txt).",
+            help="A video file, an image folder, a MOTChallenge sequence folder "
+            "(seqinfo.ini, img1/, det/det.txt), a webcam index (0) or a stream URL "
+            "(rtsp://, http(s)://).",
             show_default=False,
         ),
     ],
@@ -44,6 +47,14 @@ def track_command(
     config: Annotated[
         str, typer.Option(help=f"Preset ({', '.join(PRESETS)}) or a YAML file.")
     ] = "default",
+    sets: Sets = None,
+    classes: Annotated[
+        str | None,
+        typer.Option(
+            help="Detector classes to keep, before tracking: ids or the detector's names, "
+            "e.g. 0,2 (needs --detector)."
+        ),
+    ] = None,
     embedder: Annotated[
         str, typer.Option(help=f"Appearance embedder: {', '.join(EMBEDDERS)}.")
     ] = DEFAULT_EMBEDDER,
@@ -77,6 +88,14 @@ def track_command(
         int, typer.Option(min=1, help="Frames a track needs to be counted as an object.")
     ] = DEFAULT_MIN_TRACK_LENGTH,
     no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated video.")] = False,
+    show: Annotated[
+        bool,
+        typer.Option(
+            "--show",
+            help="Show the annotated frames live (q or Esc stops, as Ctrl-C). Without a "
+            "display: a one-line note, and tracking goes on without the window.",
+        ),
+    ] = False,
     overwrite: Annotated[
         bool,
         typer.Option(
@@ -91,8 +110,16 @@ def track_command(
 
     Ctrl-C stops cleanly, keeping the frames so far ("interrupted": true), exit code 130.
     """
+    if show:
+        from croptrack.sinks.show import display_problem
+
+        if (problem := display_problem()) is not None:
+            typer.echo(f"--show: {problem}; tracking goes on without a window", err=True)
+            show = False
+    from croptrack.pipeline import TrackOptions, track_to_folder  # not at import: fast --help
+
     options = TrackOptions(
-        config=TrackerConfig.load(config),
+        config=with_sets(TrackerConfig.load(config), sets),
         config_name=config,
         embedder=embedder,
         crop_size=crop_size,
@@ -104,14 +131,25 @@ def track_command(
         fps=fps,
         min_track_length=min_track_length,
         video=not no_video,
+        classes=classes,
+        show=show,
     )
+    opened: list[Source] = []
     try:
         _, stats, src = track_to_folder(
-            source, out, name, options, progress=progress, overwrite=overwrite
+            source,
+            out,
+            name,
+            options,
+            progress=progress,
+            overwrite=overwrite,
+            on_source=opened.append,
         )
     except KeyboardInterrupt:
+        _say_source(opened)
         typer.echo(f"interrupted: kept the frames tracked so far in {out}/", err=True)
         raise typer.Exit(code=130) from None
+    _say_source(opened)
     if detector is None and stats.frames < src.n_frames:
         log.warning(
             "%s: detections go up to frame %d, the source ended at frame %d",
@@ -120,6 +158,16 @@ def track_command(
             stats.frames,
         )
     typer.echo(f"tracked {stats.frames} frames at {stats.fps:.1f} frames/s; wrote {out}/")
+
+
+def _say_source(opened: list[Source]) -> None:
+    """Where the frame rate (and blank frames' size) came from: said after the run, so that an
+    error stays the one line of output."""
+    for src in opened:
+        typer.echo(f"frame rate {src.fps:g} fps (from {src.fps_from})", err=True)
+        if src.size_from is not None:
+            size = f"{src.frames.width}x{src.frames.height}"
+            typer.echo(f"--no-images: blank frames of {size} (from {src.size_from})", err=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -7,8 +7,8 @@ from typing import Annotated
 
 import typer
 
-from croptrack.appearance import EMBEDDERS
-from croptrack.cli._common import user_errors
+from croptrack.appearance import DEFAULT_EMBEDDER, EMBEDDERS
+from croptrack.cli._common import Sets, parse_sets, user_errors
 from croptrack.cli.batch import PROCESSES_HELP, SCHEDULER_HELP, WORKERS_HELP
 from croptrack.config import PRESETS
 from croptrack.eval import METRIC_KEYS
@@ -45,13 +45,14 @@ def tune_command(
         str | None,
         typer.Option(help="Comma-separated parameters to search (default: all tunable ones)."),
     ] = None,
+    sets: Sets = None,
     embedder: Annotated[
         str,
         typer.Option(
-            help=f"Appearance embedder ({', '.join(EMBEDDERS)}); 'none' tunes motion only, "
-            "others embed each sequence once and reuse the features."
+            help=f"Appearance embedder ({', '.join(EMBEDDERS)}), as track's default; each "
+            "sequence is embedded once and the features reused. 'none' tunes motion only."
         ),
-    ] = "none",
+    ] = DEFAULT_EMBEDDER,
     scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
     workers: Annotated[int | None, typer.Option(min=1, help=WORKERS_HELP)] = None,
     processes: Annotated[bool, typer.Option(help=PROCESSES_HELP)] = True,
@@ -60,13 +61,16 @@ def tune_command(
     """Grid or random search over the preset's search space, one Dask task per trial.
 
     Each trial's TrackEval metrics go to OUT/trials.jsonl (a rerun skips scored trials); the
-    best configuration on --metric is printed and written to OUT/best.yaml (--config of track).
+    best configuration on --metric is printed and written to OUT/best.yaml (--config of track):
+    the preset, the --set values and the searched parameters, nothing else. --set values are
+    fixed, not searched.
     """
     from croptrack.batch import dask_client
     from croptrack.batch.runner import dashboard
     from croptrack.batch.tune import run_tune
 
     keys = [k.strip() for k in params.split(",") if k.strip()] if params else None
+    overrides = parse_sets(sets)
     with dask_client(scheduler, workers=workers, processes=processes) as client:
         link = dashboard(client)
         if link is not None:
@@ -84,6 +88,7 @@ def tune_command(
             params=keys,
             embedder=embedder,
             progress=progress,
+            overrides=overrides,
         )
     default, best = result.default, result.best
     typer.echo(f"{len(result.trials)} trials scored ({out}/trials.jsonl)")

@@ -1,5 +1,10 @@
 """Evaluation: tracking metrics computed by TrackEval, and counting error."""
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from croptrack.eval.counting import (
     COUNT_KEYS,
     DEFAULT_MIN_TRACK_LENGTH,
@@ -8,7 +13,10 @@ from croptrack.eval.counting import (
     count_sequences,
     unique_objects,
 )
-from croptrack.eval.metrics import COMBINED, METRIC_KEYS, evaluate, evaluate_arrays
+from croptrack.eval.keys import COMBINED, METRIC_KEYS
+
+if TYPE_CHECKING:
+    from croptrack.eval.metrics import evaluate, evaluate_arrays
 
 __all__ = [
     "COMBINED",
@@ -22,3 +30,10 @@ __all__ = [
     "evaluate_arrays",
     "unique_objects",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """`evaluate`, `evaluate_arrays`: TrackEval and SciPy are imported on their first use."""
+    if name in ("evaluate", "evaluate_arrays"):
+        return getattr(importlib.import_module("croptrack.eval.metrics"), name)
+    raise AttributeError(f"module 'croptrack.eval' has no attribute {name!r}")

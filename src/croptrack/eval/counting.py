@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from croptrack.errors import InputError
-from croptrack.eval.metrics import COMBINED
+from croptrack.eval.keys import COMBINED
 from croptrack.io.mot import read_gt, read_results
 
 __all__ = [

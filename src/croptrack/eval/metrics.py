@@ -20,6 +20,7 @@ from trackeval.datasets._base_dataset import _BaseDataset
 from trackeval.metrics import CLEAR, HOTA, Identity
 
 from croptrack.errors import InputError
+from croptrack.eval.keys import COMBINED, METRIC_KEYS
 from croptrack.io.mot import (
     check_frames,
     find_duplicate_ids,
@@ -33,8 +34,6 @@ __all__ = ["METRIC_KEYS", "COMBINED", "evaluate", "evaluate_arrays"]
 
 log = logging.getLogger(__name__)
 
-METRIC_KEYS = ("HOTA", "DetA", "AssA", "MOTA", "IDF1", "IDP", "IDR", "IDsw", "Frag")
-COMBINED = "COMBINED"
 _MATCH_IOU = 0.5  # MOTChallenge's threshold, for CLEAR, Identity and ignored regions
 
 Metrics = dict[str, float | int]

@@ -1,7 +1,11 @@
 """Data in and out: MOTChallenge files, frame sources, dataset converters."""
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from croptrack.io.convert import convert_named_class_gt
-from croptrack.io.frames import BlankFrames, FrameSource, open_frames
 from croptrack.io.mot import (
     MotSequence,
     SeqInfo,
@@ -18,6 +22,7 @@ from croptrack.io.mot import (
     read_gt,
     read_results,
     read_seqinfo,
+    read_text,
     tlwh_to_xyxy,
     write_det,
     write_gt,
@@ -46,6 +51,7 @@ __all__ = [
     "read_gt",
     "read_results",
     "read_seqinfo",
+    "read_text",
     "tlwh_to_xyxy",
     "write_det",
     "write_gt",
@@ -53,3 +59,15 @@ __all__ = [
     "write_seqinfo",
     "xyxy_to_tlwh",
 ]
+
+if TYPE_CHECKING:
+    from croptrack.io.frames import BlankFrames, FrameSource, open_frames
+
+# Frame sources need OpenCV: imported on first use, so that reading a det.txt does not load it.
+_FRAMES = ("BlankFrames", "FrameSource", "open_frames")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _FRAMES:
+        return getattr(importlib.import_module("croptrack.io.frames"), name)
+    raise AttributeError(f"module 'croptrack.io' has no attribute {name!r}")

@@ -11,6 +11,7 @@ import re
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
+from urllib.parse import urlsplit
 
 import cv2
 import numpy as np
@@ -24,12 +25,15 @@ __all__ = [
     "VideoFrames",
     "ImageFolderFrames",
     "BlankFrames",
+    "StreamFrames",
+    "camera_or_stream",
     "open_frames",
 ]
 
 log = logging.getLogger(__name__)
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
+STREAM_PREFIXES = ("rtsp://", "rtsps://", "rtmp://", "http://", "https://")
 
 
 class FrameSource:
@@ -197,3 +201,66 @@ def open_frames(source: str | Path, *, seqinfo: SeqInfo | None = None) -> FrameS
     if is_sequence or (source / "img1").is_dir():
         source = source / (seqinfo.im_dir if seqinfo is not None else "img1")
     return ImageFolderFrames(source, seqinfo=seqinfo)
+
+
+def camera_or_stream(source: str | Path) -> int | str | None:
+    """What `cv2.VideoCapture` takes for a webcam index ("0") or a stream URL (rtsp://,
+    http(s)://), else None (a path). An existing file or folder named "0" stays a path, so a
+    source that worked before still does. A URL must come as a str: Path() folds its `//`."""
+    text = str(source).strip()
+    if isinstance(source, str) and text.lower().startswith(STREAM_PREFIXES):
+        return text
+    if text.isdigit() and not Path(text).exists():
+        return int(text)
+    return None
+
+
+def stream_name(target: int | str) -> str:
+    """The outputs' name for a live source: camera0, or the URL's last path part or host
+    (never its user:password)."""
+    if isinstance(target, int):
+        return f"camera{target}"
+    url = urlsplit(target)
+    name = Path(url.path).stem or url.hostname or "stream"
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+class StreamFrames(FrameSource):
+    """A webcam or network stream through `cv2.VideoCapture`: no frame count, runs until a read
+    fails (the stream ended or dropped) or the user stops it (Ctrl-C keeps the outputs)."""
+
+    def __init__(self, target: int | str, *, fps: float | None = None) -> None:
+        self.target = target
+        self.label = f"camera {target}" if isinstance(target, int) else str(target)
+        self.name = stream_name(target)
+        self._cap = cv2.VideoCapture(target)
+        if not self._cap.isOpened():
+            self._cap.release()
+            raise ConfigError(f"{self.label}: cannot open it (no such camera, or unreachable)")
+        ok, first = self._cap.read()
+        if not ok or first is None:
+            self._cap.release()
+            raise ConfigError(f"{self.label}: opened, but gave no frame")
+        self._first: np.ndarray | None = first
+        self.height, self.width = first.shape[:2]
+        rate = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        self.fps = fps if fps is not None else (rate if 0 < rate <= 1000 else None)
+        self.n_frames = None
+
+    def __iter__(self) -> Iterator[tuple[int, np.ndarray]]:
+        if self._first is None:  # a live feed cannot rewind: a second pass goes on from now
+            ok, frame = self._cap.read()
+            if not ok:
+                return
+        else:
+            frame, self._first = self._first, None
+        number = 1
+        while True:
+            yield number, frame
+            ok, frame = self._cap.read()
+            if not ok:
+                return
+            number += 1
+
+    def close(self) -> None:
+        self._cap.release()

@@ -15,6 +15,7 @@ import tempfile
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
+from tokenize import TokenError
 
 import numpy as np
 
@@ -24,6 +25,7 @@ __all__ = [
     "SeqInfo",
     "MotSequence",
     "read_seqinfo",
+    "read_text",
     "write_seqinfo",
     "read_det",
     "write_det",
@@ -52,6 +54,12 @@ EXACT_INT = 2**53  # float64 holds every integer of smaller magnitude exactly, n
 # A run without images steps through every frame (empty ones too, so that lost tracks age):
 # it may ask for this many frames, plus this many per detection row.
 BLANK_FRAMES_FREE, BLANK_FRAMES_PER_ROW = 10_000, 100
+
+
+def _short(text: str, limit: int = 60) -> str:
+    """`text` (a value from a file) cut in the middle to `limit` characters, so that a message
+    stays one short line whatever the file holds."""
+    return text if len(text) <= limit else f"{text[: limit - 20]}...{text[-17:]}"
 
 
 # --------------------------------------------------------------------------- atomic writes
@@ -125,21 +133,27 @@ def _seqinfo_problem(info: SeqInfo) -> tuple[str, str] | None:
     if not info.name.strip():
         return "name", "name is empty"
     if any(c in info.name for c in "/\\\0") or info.name.strip() in (".", ".."):
-        return "name", f"name={info.name!r} is not a plain name (it names output files)"
+        return "name", f"name={_short(repr(info.name))} is not a plain name (it names output files)"
     if not (np.isfinite(info.frame_rate) and info.frame_rate > 0):
         return "frameRate", f"frameRate must be > 0, got {info.frame_rate:g}"
     if info.seq_length < 1:
-        return "seqLength", f"seqLength must be >= 1, got {info.seq_length}"
+        return "seqLength", f"seqLength must be >= 1, got {_short(str(info.seq_length))}"
     if info.seq_length > MAX_FRAMES:
-        return "seqLength", f"seqLength must be at most {MAX_FRAMES}, got {info.seq_length}"
+        return (
+            "seqLength",
+            f"seqLength must be at most {MAX_FRAMES}, got {_short(str(info.seq_length))}",
+        )
     for key, value in (("imWidth", info.width), ("imHeight", info.height)):
         if value < 1:
-            return key, f"{key} must be > 0, got {value}"
+            return key, f"{key} must be > 0, got {_short(str(value))}"
         if value > MAX_SIDE:
-            return key, f"{key} must be at most {MAX_SIDE}, got {value}"
+            return key, f"{key} must be at most {MAX_SIDE}, got {_short(str(value))}"
     im_dir = Path(info.im_dir)
     if im_dir.is_absolute() or ".." in im_dir.parts:
-        return "imDir", f"imDir={info.im_dir!r} is not a folder inside the sequence folder"
+        return (
+            "imDir",
+            f"imDir={_short(repr(info.im_dir))} is not a folder inside the sequence folder",
+        )
     return None
 
 
@@ -165,19 +179,21 @@ def _continuation_line(text: str, key: str, value: str) -> int | None:
 def read_seqinfo(path: str | Path) -> SeqInfo:
     """Read seqinfo.ini (`path` is the file or the sequence folder); InputError if invalid."""
     file = _seqinfo_file(path)
-    text = _read_text(file, "seqinfo.ini")
+    text = read_text(file, "seqinfo.ini")
     parser = configparser.ConfigParser(interpolation=None, empty_lines_in_values=False)
     try:
         parser.read_string(text, source=str(file))
     except configparser.MissingSectionHeaderError as exc:
         raise InputError(file, "no [Sequence] section header", line=exc.lineno) from None
     except configparser.DuplicateOptionError as exc:
-        raise InputError(file, f"key {exc.option!r} appears twice", line=exc.lineno) from None
+        raise InputError(
+            file, f"key {_short(repr(exc.option))} appears twice", line=exc.lineno
+        ) from None
     except configparser.ParsingError as exc:
         lineno = exc.errors[0][0] if exc.errors else None
         raise InputError(file, "not an ini line (expected key=value)", line=lineno) from None
     except configparser.Error as exc:
-        raise InputError(file, f"not a valid ini file ({exc.message})") from None
+        raise InputError(file, f"not a valid ini file ({_short(exc.message, 120)})") from None
     if not parser.has_section("Sequence"):
         raise InputError(file, "missing [Sequence] section")
     section = parser["Sequence"]
@@ -185,7 +201,7 @@ def read_seqinfo(path: str | Path) -> SeqInfo:
         if "\n" in value:  # an indented line continues a value: name=a + "  b" is "a\nb"
             raise InputError(
                 file,
-                f"indented line continues {key}= (values are one line; unindent it)",
+                f"indented line continues {_short(key)}= (values are one line; unindent it)",
                 line=_continuation_line(text, key, value),
             )
     values: dict[str, object] = {}
@@ -198,7 +214,7 @@ def read_seqinfo(path: str | Path) -> SeqInfo:
         except ValueError:
             expected = "a number" if kind is float else "an integer"  # str() cannot fail
             raise InputError(
-                file, f"{key}={raw!r} is not {expected}", line=_key_line(text, key)
+                file, f"{key}={_short(repr(raw))} is not {expected}", line=_key_line(text, key)
             ) from None
     for key, field, default in _SEQINFO_OPTIONAL:
         values[field] = section.get(key, default).strip() or default
@@ -256,8 +272,10 @@ _RESULTS = _Layout(
 )
 
 
-def _read_text(path: Path, what: str) -> str:
-    """File text (a UTF-8 byte order mark is dropped); a missing or non-text file is InputError."""
+def read_text(path: str | Path, what: str) -> str:
+    """A user's text file (a UTF-8 byte order mark, as Windows editors write, is dropped); a
+    missing file (`what` names its kind) or one that is not UTF-8 is an InputError naming it."""
+    path = Path(path)
     if not path.is_file():
         raise InputError(path, f"{what} file not found")
     try:
@@ -268,7 +286,7 @@ def _read_text(path: Path, what: str) -> str:
 
 def _data_lines(path: Path, what: str) -> tuple[list[str], list[int]]:
     """Non-blank lines with trailing commas/whitespace removed, and their 1-based line numbers."""
-    cleaned = [s.rstrip(" \t\r,").lstrip(" \t") for s in _read_text(path, what).split("\n")]
+    cleaned = [s.rstrip(" \t\r,").lstrip(" \t") for s in read_text(path, what).split("\n")]
     numbers = [i + 1 for i, s in enumerate(cleaned) if s]
     return [cleaned[i - 1] for i in numbers], numbers
 
@@ -286,7 +304,7 @@ def _first_bad_field(path: Path, lines: list[str], numbers: list[int], skip: int
                 float(field)
             except ValueError:
                 raise InputError(
-                    path, f"column {column} ({field!r}) is not a number", line=number
+                    path, f"column {column} ({_short(repr(field))}) is not a number", line=number
                 ) from None
 
 
@@ -307,7 +325,7 @@ def _parse_numbers(
     except ValueError as exc:
         _first_bad_field(path, lines, numbers)
         # numpy refused a field that Python's float() accepts: pass on numpy's reason
-        raise InputError(path, f"cannot parse numbers ({exc})") from None
+        raise InputError(path, f"cannot parse numbers ({_short(str(exc), 120)})") from None
     return out
 
 
@@ -362,7 +380,9 @@ def _check_integers(path: Path, lines: list[str], numbers: list[int], rows: np.n
         row = int(np.argmax(huge))
         text = lines[row].split(",")[1].strip()
         raise InputError(
-            path, f"id {text} is too large (ids must be below 2^53 = {EXACT_INT})", numbers[row]
+            path,
+            f"id {_short(text)} is too large (ids must be below 2^53 = {EXACT_INT})",
+            numbers[row],
         )
     try:  # plain integers are exact (below 2^53): the common case, in one numpy call
         np.loadtxt(lines, delimiter=",", comments=None, usecols=(0, 1), dtype=np.int64, ndmin=2)
@@ -374,7 +394,7 @@ def _check_integers(path: Path, lines: list[str], numbers: list[int], rows: np.n
             text = text.strip()
             # up to 15 characters hold up to 15 significant digits: float64 judged them exactly
             if len(text) > 15 and not _is_integer(text):
-                raise InputError(path, f"{what} {text} is not an integer", line=number)
+                raise InputError(path, f"{what} {_short(text)} is not an integer", line=number)
 
 
 def find_duplicate_ids(frames: np.ndarray, ids: np.ndarray) -> tuple[int, int] | None:
@@ -499,17 +519,35 @@ def write_results(path: str | Path, rows: np.ndarray) -> None:
 # --------------------------------------------------------------------------- features
 
 
+# What np.load raises for a malformed file: its header is a Python literal, which numpy
+# tokenizes and evaluates (SyntaxError, TokenError), then checks (ValueError, TypeError).
+_NPY_ERRORS = (
+    ValueError,
+    TypeError,
+    OverflowError,
+    SyntaxError,
+    TokenError,
+    RecursionError,
+    OSError,
+    EOFError,
+)
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # what np.load takes for an .npz archive
+
+
 def read_features(path: str | Path, n_rows: int, det_path: str | Path | None = None) -> np.ndarray:
     """Appearance features (n_rows, D) float32 from .npy, row i belonging to detection row i."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "features file not found")
-    try:  # memory-mapped: a header promising more rows than the file holds allocates nothing
-        feats = np.load(path, allow_pickle=False, mmap_mode="r")
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(path, f"not a readable .npy array ({exc})") from None
-    if not isinstance(feats, np.ndarray):  # an .npz archive
+    with path.open("rb") as fh:
+        magic = fh.read(4)
+    if magic in _ZIP_MAGIC:  # np.load would open an .npz archive, and leak the file if corrupt
         raise InputError(path, "expected one .npy array, found an .npz archive")
+    try:  # memory-mapped: a header promising more rows than the file holds allocates nothing
+        with np.errstate(over="ignore"):  # memmap multiplies a huge shape; the size check fails
+            feats = np.load(path, allow_pickle=False, mmap_mode="r")
+    except _NPY_ERRORS as exc:
+        raise InputError(path, f"not a readable .npy array ({_short(str(exc), 120)})") from None
     if feats.ndim != 2:
         raise InputError(
             path, f"features must be a 2-D array (rows, dims), got shape {feats.shape}"
@@ -579,7 +617,7 @@ def frames_without_images(
     )
     if info is not None:
         file = _seqinfo_file(seqinfo_path)
-        line = _key_line(_read_text(file, "seqinfo.ini"), "seqLength")  # error path: read again
+        line = _key_line(read_text(file, "seqinfo.ini"), "seqLength")  # error path: read again
         raise InputError(file, f"seqLength={n_frames} asks for {problem}", line=line)
     row = int(np.argmax(det[:, 0]))
     line = _data_lines(Path(det_path), "detection")[1][row]

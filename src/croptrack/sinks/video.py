@@ -2,6 +2,13 @@
 
 The video is written to a hidden temporary name and renamed at close, so a file with the
 final name is always a complete, playable video (also after Ctrl-C: what was seen so far).
+
+Codec: mp4v (MPEG-4 Part 2) in .mp4. It is the fastest encoder OpenCV's own FFmpeg offers here:
+its pip wheels have no H.264 encoder (avc1/H264 open only a hardware encoder, absent on most
+machines) and MJPG does not go in .mp4; libx264 (through PyAV, measured at 1080p on one core)
+costs about 1.5 times mp4v's CPU time even at its ultrafast preset. Drawing and encoding run on a
+writer thread behind the frame loop (`threaded`), which OpenCV lets run beside it (it
+releases the GIL).
 """
 
 from __future__ import annotations
@@ -14,7 +21,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from croptrack.background import Behind
 from croptrack.errors import InputError
+from croptrack.sinks.counts import ClassCounter
 
 _GOLDEN = 0.618033988749895  # hue step: consecutive ids get well separated colours
 
@@ -26,21 +35,38 @@ def id_colour(track_id: int) -> tuple[int, int, int]:
 
 
 class VideoSink:
-    """Draws each frame's tracks and appends it to an mp4v video at `fps`."""
+    """Draws each frame's tracks and appends it to an mp4v video at `fps`.
+
+    With `threaded` (the default) frames are drawn and encoded on a writer thread, in order,
+    at most a few frames behind `add`; an error there is raised by the next `add` or by
+    `close`, which writes every frame handed over first. `add` keeps a reference to the image
+    until it is drawn: do not write into it afterwards (frame sources give a new array per
+    frame).
+    """
 
     def __init__(
-        self, path: str | Path, *, fps: float, min_track_length: int = 1, trail: int = 20
+        self,
+        path: str | Path,
+        *,
+        fps: float,
+        min_track_length: int = 1,
+        trail: int = 20,
+        class_names: dict[int, str] | None = None,
+        threaded: bool = True,
     ) -> None:
         self.path = Path(path)
         self.fps = float(fps)
+        self.threaded = threaded
+        self._behind: Behind | None = None  # the writer thread, from the first frame
         self.min_track_length = min_track_length
         self.trail = trail
+        self.class_names = class_names
+        self._counter = ClassCounter(min_track_length=min_track_length)
         self._tmp = self.path.with_name(f".{self.path.stem}.tmp{self.path.suffix}")
         self._writer: cv2.VideoWriter | None = None
         self._size: tuple[int, int] | None = None
         self._trails: dict[int, deque[tuple[int, int]]] = {}
         self._last_seen: dict[int, int] = {}
-        self._lengths: dict[int, int] = {}
 
     def _open(self, width: int, height: int) -> cv2.VideoWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -60,6 +86,15 @@ class VideoSink:
             self._writer = self._open(width, height)
         elif self._size != (width, height):
             raise InputError(self.path, f"frame {frame} is {width}x{height}, not {self._size}")
+        if not self.threaded:
+            self._write(frame, image, tracks)
+            return
+        if self._behind is None:
+            self._behind = Behind(name="croptrack-video-writer")
+        self._behind.submit(self._write, frame, image, tracks)
+
+    def _write(self, frame: int, image: np.ndarray, tracks: np.ndarray) -> None:
+        assert self._writer is not None
         self._writer.write(self.draw(frame, image, tracks))
 
     def draw(self, frame: int, image: np.ndarray, tracks: np.ndarray) -> np.ndarray:
@@ -68,7 +103,6 @@ class VideoSink:
         scale = max(1, round(min(out.shape[:2]) / 400))
         for x1, y1, x2, y2, tid, *_ in tracks:
             track_id = int(tid)
-            self._lengths[track_id] = self._lengths.get(track_id, 0) + 1
             self._last_seen[track_id] = frame
             self._trails.setdefault(track_id, deque(maxlen=self.trail)).append(
                 (int((x1 + x2) / 2), int((y1 + y2) / 2))
@@ -84,16 +118,35 @@ class VideoSink:
             p1, p2 = (int(x1), int(y1)), (int(x2), int(y2))
             cv2.rectangle(out, p1, p2, colour, scale)
             _label(out, str(int(tid)), p1, colour, scale)
-        counted = sum(n >= self.min_track_length for n in self._lengths.values())
-        _label(out, f"frame {frame}  tracks {len(tracks)}  count {counted}", (0, 0), None, scale)
+        self._counter.update(tracks)
+        text = header_text(frame, len(tracks), self._counter.counts(), self.class_names)
+        _label(out, text, (0, 0), None, scale)
         return out
 
     def close(self, interrupted: bool = False) -> None:
         if self._writer is None:
             return
-        self._writer.release()
-        self._writer = None
-        os.replace(self._tmp, self.path)
+        behind, self._behind = self._behind, None
+        try:
+            if behind is not None:
+                behind.finish()  # every frame handed over is written; raises a thread's error
+        finally:
+            self._writer.release()
+            self._writer = None
+            os.replace(self._tmp, self.path)
+
+
+def header_text(
+    frame: int, tracks: int, counts: dict[int, int], names: dict[int, str] | None = None
+) -> str:
+    """The video's top line: frame, tracks in view, objects counted and, where it says more
+    than the total (class names known, or several classes), the count of each class."""
+    text = f"frame {frame}  tracks {tracks}  count {sum(counts.values())}"
+    if counts and (names or len(counts) > 1):
+        label = (names or {}).get
+        parts = (f"{label(c) or f'class {c}'}: {n}" for c, n in counts.items())
+        text += f"  ({', '.join(parts)})"
+    return text
 
 
 def _label(

@@ -20,7 +20,6 @@ import numpy as np
 from croptrack.data.synth.camera import CAMERA_MODES
 from croptrack.data.synth.camera_file import read_camera_motion, write_camera_motion
 from croptrack.data.synth.config import DEFAULT_DENSITY, PRESETS, SynthConfig
-from croptrack.data.synth.render import render
 from croptrack.errors import ConfigError
 
 __all__ = [
@@ -75,6 +74,8 @@ def render_sequence(
         camera=camera,
         frame_step=frame_step,
     )
+    from croptrack.data.synth.render import render  # OpenCV: not needed to read the presets
+
     return render(cfg, out_dir, name=name or f"{preset}-{seed}", seed=seed, images=images)
 
 

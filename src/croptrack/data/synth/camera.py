@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 CAMERA_MODES = ("row", "robot", "drone")
@@ -373,6 +372,8 @@ class Lighting:
         tint = np.array([0.8, 1.0, 1.1], np.float32)  # shade is bluish
         dark = 1 - self.shadow_depth * inside[..., None] * tint
         small = (vignette[..., None] * dark * self.gain[t][None, None, :]).astype(np.float32)
+        import cv2  # here, not at import: `croptrack synth --help` reads CAMERA_MODES
+
         return cv2.resize(small, (width, height), interpolation=cv2.INTER_LINEAR)
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from croptrack.errors import InputError
-from croptrack.io.mot import atomic_write_text
+from croptrack.io.mot import atomic_write_text, read_text
 
 __all__ = ["read_camera_motion", "write_camera_motion"]
 
@@ -45,12 +45,7 @@ def read_camera_motion(path: str | Path) -> dict[int, np.ndarray]:
     path = Path(path)
     if path.is_dir():
         path = path / "camera.txt"
-    if not path.is_file():
-        raise InputError(path, "camera motion file not found")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(path, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    text = read_text(path, "camera motion")  # a BOM is dropped, not read into frame 1's field
     out: dict[int, np.ndarray] = {}
     first_line: dict[int, int] = {}
     for number, raw in enumerate(text.split("\n"), start=1):
