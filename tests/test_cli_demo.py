@@ -22,7 +22,13 @@ def test_demo_writes_video_metrics_counts_and_plot(tmp_path: Path) -> None:
     assert "bytetrack" in result.output and "croptrack" in result.output
     metrics = json.loads((out / "metrics.json").read_text())
     assert list(metrics) == ["bytetrack", "croptrack", "default"]
-    assert set(metrics["croptrack"]) >= {*METRIC_KEYS, "true", "predicted", "CountErr", "fps"}
+    speed = {"tracker_ms", "pipeline_fps"}
+    assert set(metrics["croptrack"]) >= {*METRIC_KEYS, "true", "predicted", "CountErr", *speed}
+    for preset in metrics.values():  # like with like: every preset timed the same two ways
+        assert preset["tracker_ms"] > 0 and preset["pipeline_fps"] > 0
+        # a frame's update takes less than the whole frame (decoding, embedding, writing)
+        assert preset["tracker_ms"] < 1000 / preset["pipeline_fps"]
+    assert "tracker ms/frame" in result.output and "pipeline frames/s" in result.output
     cap = cv2.VideoCapture(str(out / "cotton-demo-default.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 20
     rows = list(csv.DictReader((out / "counts.csv").open()))

@@ -12,7 +12,7 @@ import io
 import json
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import typer
@@ -27,9 +27,24 @@ from croptrack.data.synth import render_sequence
 from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH, METRIC_KEYS, count_scores
 from croptrack.io.mot import atomic_write_bytes, atomic_write_text, read_gt
 
+if TYPE_CHECKING:
+    from croptrack.tracker import CropTrack
+
 PRESETS = ("bytetrack", "croptrack", "default")
 VIDEO_PRESET = "default"
 PLOT_KEYS = ("HOTA", "AssA", "IDF1", "MOTA")
+SPEED_KEYS = ("tracker_ms", "pipeline_fps")
+HEADERS = {
+    "predicted": "count",
+    "tracker_ms": "tracker ms/frame",
+    "pipeline_fps": "pipeline frames/s",
+}
+SPEED_NOTE = (
+    "tracker ms/frame: the tracker's update() alone, median CPU time (association, Kalman "
+    "filter, camera motion; no decoding or embedding). pipeline frames/s: the whole run (reading "
+    "frames, embedding where the preset uses appearance, tracking, writing; the video only "
+    "for {video})"
+)
 
 
 def _counted_by_frame(rows: np.ndarray, n_frames: int, min_track_length: int) -> np.ndarray:
@@ -80,12 +95,37 @@ def _counts_csv(rows: dict[str, dict], min_track_length: int) -> str:
     return buf.getvalue()
 
 
+def _timed(tracker: CropTrack) -> list[float]:
+    """Record the CPU seconds of each `tracker.update` call in the returned list.
+
+    Tracking alone: the pipeline decodes and embeds ahead of `update` on a reader thread, and
+    the CPU time of this thread leaves out what those threads take from a 2-core machine.
+    """
+    seconds: list[float] = []
+    update = tracker.update
+
+    def timed_update(
+        dets: np.ndarray,
+        features: np.ndarray | None = None,
+        frame: np.ndarray | None = None,
+        warp: np.ndarray | None = None,
+    ) -> np.ndarray:
+        started = time.thread_time()
+        try:
+            return update(dets, features, frame, warp)
+        finally:
+            seconds.append(time.thread_time() - started)
+
+    tracker.update = timed_update  # type: ignore[method-assign]
+    return seconds
+
+
 def _table(rows: dict[str, dict], title: str) -> Table:
-    keys = (*METRIC_KEYS, "predicted", "CountErr", "fps")
+    keys = (*METRIC_KEYS, "predicted", "CountErr", *SPEED_KEYS)
     table = Table(title=title)
     table.add_column("preset")
     for key in keys:
-        table.add_column("count" if key == "predicted" else key, justify="right")
+        table.add_column(HEADERS.get(key, key), justify="right")
     for preset, r in rows.items():
         table.add_row(
             preset, *(str(r[k]) if isinstance(r[k], int) else f"{r[k]:.2f}" for k in keys)
@@ -130,16 +170,20 @@ def demo_command(
         if preset == VIDEO_PRESET:
             sinks.append(VideoSink(video, fps=src.fps, min_track_length=min_track_length))
         tracker = CropTrack(config.replace(frame_rate=src.fps), embedder=use)
+        update_seconds = _timed(tracker)
         stats = track_source(src, tracker, sinks, progress=True)
         scores = evaluate_arrays(gt, mot.rows, seq.name, num_frames=frames)[seq.name]
         counts = count_scores(gt, mot.rows, min_track_length)
-        rows[preset] = {**scores, **counts, "fps": round(stats.fps, 1)}
+        tracker_ms = 1000 * float(np.median(update_seconds)) if update_seconds else 0.0
+        speed = {"tracker_ms": round(tracker_ms, 2), "pipeline_fps": round(stats.fps, 1)}
+        rows[preset] = {**scores, **counts, **speed}
         counted[preset] = _counted_by_frame(mot.rows, frames, min_track_length)
     truth = _counted_by_frame(gt, frames, 1)
     table = _table(rows, f"{seq.name}: TrackEval and counting, embedder {embedder}")
     # numbers, not ellipses: let a wide table overflow a narrow terminal (as `croptrack eval`)
     natural = Measurement.get(console, console.options.update_width(10_000), table).maximum
     Console(width=max(natural, console.width)).print(table)
+    console.print(SPEED_NOTE.format(video=VIDEO_PRESET))
     console.print(f"true objects: {rows[PRESETS[0]]['true']}")
     atomic_write_text(out / "metrics.json", json.dumps(rows, indent=2) + "\n")
     atomic_write_text(out / "counts.csv", _counts_csv(rows, min_track_length))
