@@ -6,9 +6,8 @@ final name is always a complete, playable video (also after Ctrl-C: what was see
 Codec: mp4v (MPEG-4 Part 2) in .mp4. It is the fastest encoder OpenCV's own FFmpeg offers here:
 its pip wheels have no H.264 encoder (avc1/H264 open only a hardware encoder, absent on most
 machines) and MJPG does not go in .mp4; libx264 (through PyAV, measured at 1080p on one core)
-costs about 1.5 times mp4v's CPU time even at its ultrafast preset. Drawing and encoding run on a
-writer thread behind the frame loop (`threaded`), which OpenCV lets run beside it (it
-releases the GIL).
+costs about 1.5 times mp4v's CPU time even at its ultrafast preset. Encoding runs on a writer
+thread behind the frame loop (`threaded`), beside it: OpenCV releases the GIL while it encodes.
 """
 
 from __future__ import annotations
@@ -37,11 +36,9 @@ def id_colour(track_id: int) -> tuple[int, int, int]:
 class VideoSink:
     """Draws each frame's tracks and appends it to an mp4v video at `fps`.
 
-    With `threaded` (the default) frames are drawn and encoded on a writer thread, in order,
-    at most a few frames behind `add`; an error there is raised by the next `add` or by
-    `close`, which writes every frame handed over first. `add` keeps a reference to the image
-    until it is drawn: do not write into it afterwards (frame sources give a new array per
-    frame).
+    Frames are drawn in `add` (on a copy). With `threaded` (the default) they are encoded on
+    a writer thread, in order, at most a few frames behind `add`; an error there is raised by
+    the next `add` or by `close`, which first writes every frame handed over.
     """
 
     def __init__(
@@ -86,16 +83,13 @@ class VideoSink:
             self._writer = self._open(width, height)
         elif self._size != (width, height):
             raise InputError(self.path, f"frame {frame} is {width}x{height}, not {self._size}")
+        drawn = self.draw(frame, image, tracks)
         if not self.threaded:
-            self._write(frame, image, tracks)
+            self._writer.write(drawn)
             return
         if self._behind is None:
             self._behind = Behind(name="croptrack-video-writer")
-        self._behind.submit(self._write, frame, image, tracks)
-
-    def _write(self, frame: int, image: np.ndarray, tracks: np.ndarray) -> None:
-        assert self._writer is not None
-        self._writer.write(self.draw(frame, image, tracks))
+        self._behind.submit(self._writer.write, drawn)
 
     def draw(self, frame: int, image: np.ndarray, tracks: np.ndarray) -> np.ndarray:
         """A copy of `image` with this frame's tracks, their trails and the running count."""
