@@ -19,7 +19,7 @@ import sys
 import time
 import tracemalloc
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
@@ -269,6 +269,30 @@ def _check_message(label: str, exc: CropTrackError, names: str, root: Path | Non
     assert len(rest) <= MESSAGE_LIMIT, f"{label}: message of {len(rest)} characters: {rest[:200]}"
 
 
+def _fuzz_file(
+    path: Path,
+    mutants: Iterable[tuple[int, bytes]],
+    name: str,
+    check: Callable[[str, Any], None],
+    reader: Callable[..., Any],
+    *args: Any,
+) -> None:
+    """Write each mutant to `path` and read it with `reader(path, *args)`: a refusal must name
+    `path` in one short line, a value must pass `check(label, value)`, and both must occur."""
+    outcomes = {"read": 0, "refused": 0}
+    for case, data in mutants:
+        path.write_bytes(data)
+        label = f"{name} case {case}"
+        out = _call(label, reader, path, *args)
+        if isinstance(out, CropTrackError):
+            _check_message(label, out, str(path), path.parent)
+            outcomes["refused"] += 1
+        else:
+            check(label, out)
+            outcomes["read"] += 1
+    assert min(outcomes.values()) >= 10, outcomes  # the mutants reach both outcomes
+
+
 def _check_rows(label: str, rows: np.ndarray, width: int, unique_ids: bool) -> None:
     """What every table reader promises: (N, width) float64, finite, integer frames >= 1 and
     ids, positive sizes, and (gt, results) one row per id and frame."""
@@ -299,19 +323,11 @@ def _check_seqinfo(label: str, info: SeqInfo) -> None:
     ids=["det", "gt", "results"],
 )
 def test_table_readers(tmp_path: Path, reader, valid: str, width: int, unique_ids: bool) -> None:
-    path = tmp_path / "table.txt"
-    outcomes = {"read": 0, "refused": 0}
-    for case, data in _mutants(valid, 250, SEED, ","):
-        path.write_bytes(data)
-        label = f"{reader.__name__} case {case}"
-        out = _call(label, reader, path)
-        if isinstance(out, CropTrackError):
-            _check_message(label, out, str(path), tmp_path)
-            outcomes["refused"] += 1
-        else:
-            _check_rows(label, out, width, unique_ids)
-            outcomes["read"] += 1
-    assert min(outcomes.values()) >= 10, outcomes  # the mutants reach both outcomes
+    def check(label: str, rows: np.ndarray) -> None:
+        _check_rows(label, rows, width, unique_ids)
+
+    mutants = _mutants(valid, 250, SEED, ",")
+    _fuzz_file(tmp_path / "table.txt", mutants, reader.__name__, check, reader)
 
 
 # --------------------------------------------------------------------------- seqinfo.ini
@@ -344,19 +360,8 @@ def _ini_op(rng: random.Random, lines: list[str]) -> None:
 
 @pytest.mark.usefixtures("traced")
 def test_seqinfo_reader(tmp_path: Path) -> None:
-    path = tmp_path / "seqinfo.ini"
-    outcomes = {"read": 0, "refused": 0}
-    for case, data in _mutants(SEQINFO, 250, SEED + 1, "=", extra=(_ini_op,) * 3):
-        path.write_bytes(data)
-        label = f"read_seqinfo case {case}"
-        out = _call(label, read_seqinfo, path)
-        if isinstance(out, CropTrackError):
-            _check_message(label, out, str(path), tmp_path)
-            outcomes["refused"] += 1
-        else:
-            _check_seqinfo(label, out)
-            outcomes["read"] += 1
-    assert min(outcomes.values()) >= 10, outcomes
+    mutants = _mutants(SEQINFO, 250, SEED + 1, "=", extra=(_ini_op,) * 3)
+    _fuzz_file(tmp_path / "seqinfo.ini", mutants, "read_seqinfo", _check_seqinfo, read_seqinfo)
 
 
 # --------------------------------------------------------------------------- folders
@@ -481,21 +486,18 @@ def _feature_mutant(rng: random.Random) -> bytes:
 
 @pytest.mark.usefixtures("traced")
 def test_read_features(tmp_path: Path) -> None:
-    path, det = tmp_path / "det.npy", tmp_path / "det.txt"
     rng = random.Random(SEED + 4)
-    outcomes = {"read": 0, "refused": 0}
-    for case in range(200):
-        path.write_bytes(_whole_file(rng) if rng.random() < 0.05 else _feature_mutant(rng))
-        label = f"read_features case {case}"
-        out = _call(label, read_features, path, N_FEATURE_ROWS, det)
-        if isinstance(out, CropTrackError):
-            _check_message(label, out, str(path), tmp_path)
-            outcomes["refused"] += 1
-        else:
-            assert out.dtype == np.float32 and out.shape[0] == N_FEATURE_ROWS, label
-            assert out.ndim == 2 and np.isfinite(out).all(), label
-            outcomes["read"] += 1
-    assert min(outcomes.values()) >= 10, outcomes
+    mutants = (
+        (case, _whole_file(rng) if rng.random() < 0.05 else _feature_mutant(rng))
+        for case in range(200)
+    )
+
+    def check(label: str, out: np.ndarray) -> None:
+        assert out.dtype == np.float32 and out.shape[0] == N_FEATURE_ROWS, label
+        assert out.ndim == 2 and np.isfinite(out).all(), label
+
+    path, det = tmp_path / "det.npy", tmp_path / "det.txt"
+    _fuzz_file(path, mutants, "read_features", check, read_features, N_FEATURE_ROWS, det)
 
 
 def test_npz_archives_whole_or_cut_are_refused_and_closed(tmp_path: Path) -> None:
@@ -569,21 +571,13 @@ def _check_config(label: str, cfg: TrackerConfig) -> None:
 
 @pytest.mark.usefixtures("traced")
 def test_yaml_config_files(tmp_path: Path) -> None:
-    path = tmp_path / "mine.yaml"
     canary = tmp_path / "CANARY"
-    outcomes = {"read": 0, "refused": 0}
-    for case, data in _mutants(YAML, 160, SEED + 5, ": ", extra=(_yaml_op,) * 16):
-        path.write_bytes(data.replace(b"CANARY", str(canary).encode()))
-        label = f"from_yaml case {case}"
-        out = _call(label, TrackerConfig.load, path)
-        if isinstance(out, CropTrackError):
-            _check_message(label, out, str(path), tmp_path)
-            outcomes["refused"] += 1
-        else:
-            _check_config(label, out)
-            outcomes["read"] += 1
+    mutants = (
+        (case, data.replace(b"CANARY", str(canary).encode()))
+        for case, data in _mutants(YAML, 160, SEED + 5, ": ", extra=(_yaml_op,) * 16)
+    )
+    _fuzz_file(tmp_path / "mine.yaml", mutants, "from_yaml", _check_config, TrackerConfig.load)
     assert not canary.exists()
-    assert min(outcomes.values()) >= 10, outcomes
 
 
 def _wrong_values(kind: Any) -> list[str]:

@@ -81,9 +81,7 @@ def greedy_match(cost: np.ndarray, valid: np.ndarray) -> Matches:
         r, c = _sequential_greedy(rows[left], cols[left], cost.shape)
         out_r.append(r)
         out_c.append(c)
-    if not out_r:
-        return _empty_matches()
-    return np.concatenate(out_r).astype(np.intp), np.concatenate(out_c).astype(np.intp)
+    return np.concatenate(out_r), np.concatenate(out_c)  # intp: the first round always matches
 
 
 def _sequential_greedy(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> Matches:

@@ -21,7 +21,7 @@ from urllib.parse import parse_qsl
 import cv2
 import numpy as np
 
-from croptrack.appearance.onnx_model import DEVICES, make_session, ort_errors
+from croptrack.appearance.onnx_model import DEVICES, first_line, open_model, ort_errors
 from croptrack.errors import ConfigError, InputError
 
 __all__ = ["LAYOUTS", "OPTIONS", "OnnxDetector", "letterbox", "parse_names", "pick_layout"]
@@ -185,12 +185,7 @@ class OnnxDetector:
         self.path = Path(path)
         self.conf, self.iou, self.max_det = conf, iou, max_det
         self.classes = np.asarray(classes, dtype=np.int64) if classes else None
-        if not self.path.is_file():
-            raise InputError(self.path, "ONNX model file not found")
-        try:
-            self.session = make_session(self.path, threads=threads, device=device)
-        except ort_errors() as exc:
-            raise InputError(self.path, f"not a readable ONNX model ({_first_line(exc)})") from None
+        self.session = open_model(self.path, threads=threads, device=device)
         meta = self.session.get_modelmeta().custom_metadata_map
         self.names = parse_names(meta.get("names"))
         inputs = self.session.get_inputs()
@@ -228,7 +223,7 @@ class OnnxDetector:
             return self.session.run([self._output], {self._input.name: blob})[0]
         except ort_errors() as exc:
             raise InputError(
-                self.path, f"model failed on {blob.shape} ({_first_line(exc)})"
+                self.path, f"model failed on {blob.shape} ({first_line(exc)})"
             ) from None
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
@@ -268,11 +263,6 @@ class OnnxDetector:
         )
         idx = np.asarray(picked, dtype=np.intp).reshape(-1)[: self.max_det]
         return boxes[idx], scores[idx].astype(np.float64), cls[idx].astype(np.float64)
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0][:300] if text else type(exc).__name__
 
 
 def from_spec(rest: str) -> OnnxDetector:

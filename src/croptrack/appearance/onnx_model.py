@@ -75,6 +75,16 @@ def make_session(model: bytes | str | Path, *, threads: int = 2, device: str = "
     return ort.InferenceSession(source, sess_options=opts, providers=providers(device))
 
 
+def open_model(path: Path, *, threads: int = 2, device: str = "auto") -> Any:
+    """`make_session` on a model file, a missing or unreadable one being an InputError."""
+    if not path.is_file():
+        raise InputError(path, "ONNX model file not found")
+    try:
+        return make_session(path, threads=threads, device=device)
+    except ort_errors() as exc:
+        raise InputError(path, f"not a readable ONNX model ({first_line(exc)})") from None
+
+
 def _triple(name: str, value: tuple[float, ...] | list[float]) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float32).ravel()
     if arr.shape != (3,) or not np.isfinite(arr).all():
@@ -107,12 +117,7 @@ class OnnxEmbedder(CropEmbedder):
         if (self.std <= 0).any():
             raise ConfigError(f"onnx embedder: std must be positive, got {std!r}")
         self.rgb = bool(rgb)
-        if not self.path.is_file():
-            raise InputError(self.path, "ONNX model file not found")
-        try:
-            self.session = make_session(self.path, threads=threads, device=device)
-        except ort_errors() as exc:
-            raise InputError(self.path, f"not a readable ONNX model ({_first_line(exc)})") from None
+        self.session = open_model(self.path, threads=threads, device=device)
         self._input, self.batch_fixed, fixed_size = self._check_input()
         if fixed_size is not None and crop_size is not None:
             if parse_size(crop_size, DEFAULT_CROP) != fixed_size:
@@ -164,7 +169,7 @@ class OnnxEmbedder(CropEmbedder):
         except ort_errors() as exc:
             raise InputError(
                 self.path,
-                f"model failed on {x.shape[0]} crops of shape {x.shape[1:]} ({_first_line(exc)})",
+                f"model failed on {x.shape[0]} crops of shape {x.shape[1:]} ({first_line(exc)})",
             ) from None
         out = np.concatenate(outs).astype(np.float32)
         if out.ndim == 4:
@@ -176,6 +181,7 @@ class OnnxEmbedder(CropEmbedder):
         return out
 
 
-def _first_line(exc: BaseException) -> str:
+def first_line(exc: BaseException) -> str:
+    """`exc`'s first line (at most 300 characters), for a one-line error message."""
     text = str(exc).strip().splitlines()
     return text[0][:300] if text else type(exc).__name__

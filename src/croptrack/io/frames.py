@@ -62,6 +62,17 @@ class FrameSource:
         self.close()
 
 
+def _numbered(cap: cv2.VideoCapture, first: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
+    """(1, `first`), then `cap`'s next frames numbered on, until a read fails."""
+    number, frame = 1, first
+    while True:
+        yield number, frame
+        ok, frame = cap.read()
+        if not ok:
+            return
+        number += 1
+
+
 class VideoFrames(FrameSource):
     """Frames of a video file read with OpenCV; `n_frames` is the container's count (or None)."""
 
@@ -96,14 +107,7 @@ class VideoFrames(FrameSource):
                 return
         else:
             first, self._first = self._first, None
-        number = 1
-        frame = first
-        while True:
-            yield number, frame
-            ok, frame = self._cap.read()
-            if not ok:
-                return
-            number += 1
+        yield from _numbered(self._cap, first)
 
     def close(self) -> None:
         self._cap.release()
@@ -254,13 +258,7 @@ class StreamFrames(FrameSource):
                 return
         else:
             frame, self._first = self._first, None
-        number = 1
-        while True:
-            yield number, frame
-            ok, frame = self._cap.read()
-            if not ok:
-                return
-            number += 1
+        yield from _numbered(self._cap, frame)
 
     def close(self) -> None:
         self._cap.release()

@@ -30,15 +30,16 @@ class ClassCounter:
 
     def update(self, tracks: np.ndarray) -> None:
         """Count one frame's (M, 8) tracks (id in column 4, class in column 6)."""
-        for track_id, cls in zip(tracks[:, 4].astype(int), tracks[:, 6].astype(int), strict=True):
-            per_class = self._classes[int(track_id)]
-            per_class[int(cls)] += 1
+        ids, classes = tracks[:, 4].astype(int).tolist(), tracks[:, 6].astype(int).tolist()
+        for track_id, cls in zip(ids, classes, strict=True):
+            per_class = self._classes[track_id]
+            per_class[cls] += 1
             if per_class.total() >= self.min_track_length:
-                new, old = per_class.most_common(1)[0][0], self._counted.get(int(track_id))
+                new, old = per_class.most_common(1)[0][0], self._counted.get(track_id)
                 if new != old:
                     if old is not None:
                         self._totals[old] -= 1
-                    self._counted[int(track_id)] = new
+                    self._counted[track_id] = new
                     self._totals[new] += 1
 
     def counts(self) -> dict[int, int]:
