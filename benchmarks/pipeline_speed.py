@@ -9,7 +9,9 @@ annotated video on) in this process, twice per repeat, alternating:
   code otherwise;
 - pipelined: `track_to_folder`'s defaults: decoding, then detections + embedding, on reader
   threads ahead of tracking, encoding on a writer thread behind it, the embedder on
-  `EMBEDDER_THREADS` onnxruntime threads.
+  `EMBEDDER_THREADS` onnxruntime threads;
+- pipelined, OpenCV writer: the same with the video written by OpenCV's own mp4v writer
+  (cv2.VideoWriter, the writer before `sinks.video.Mpeg4Writer`), to show what the writer gains.
 
 It also reads the video alone (decode-only frames/s), a yardstick of the machine's speed at
 the time, measures how many cores are free before each run (2.0 on an idle 2-core machine),
@@ -55,6 +57,7 @@ from croptrack.io.frames import FrameSource
 from croptrack.pipeline import EMBEDDER_THREADS, open_source, track_source
 from croptrack.sinks import VideoSink, output_sinks
 
+MODES = {"serial": "serial loop", "pipelined": "pipelined", "opencv": "pipelined, OpenCV writer"}
 STAGES = ("decode", "detect-read", "embed", "track", "draw", "encode")
 THREAD_OF = {  # where each stage runs in the pipelined loop
     "decode": "reader 1",
@@ -127,14 +130,19 @@ class TimedFrames(FrameSource):
 
 
 class TimedWriter:
-    """cv2.VideoWriter whose writes are timed as "encode"."""
+    """A video writer whose writes are timed as "encode"."""
 
-    def __init__(self, writer: cv2.VideoWriter, clock: Clock) -> None:
+    def __init__(self, writer: Any, clock: Clock) -> None:
         self.writer = writer
         self.write = clock.timed("encode", writer.write)
 
     def release(self) -> None:
         self.writer.release()
+
+
+def opencv_writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
+    """OpenCV's own mp4v writer (BGR -> YUV in swscale, about 30 Mbit/s at 1080p)."""
+    return cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
 
 
 def make_video(args: argparse.Namespace, data: Path) -> tuple[Path, Path]:
@@ -174,8 +182,9 @@ def decode_only(video: Path) -> float:
     return n / (time.perf_counter() - start)
 
 
-def run(video: Path, det: Path, out: Path, *, pipelined: bool) -> dict[str, Any]:
-    """One `croptrack track` run as track_to_folder builds it; serial or pipelined."""
+def run(video: Path, det: Path, out: Path, *, mode: str) -> dict[str, Any]:
+    """One `croptrack track` run as track_to_folder builds it, in one of MODES."""
+    pipelined = mode != "serial"
     clock = Clock()
     src = open_source(video, dets=det)
     src = dataclasses.replace(src, frames=TimedFrames(src.frames, clock))
@@ -189,6 +198,8 @@ def run(video: Path, det: Path, out: Path, *, pipelined: bool) -> dict[str, Any]
             sink.threaded = pipelined
             sink.draw = clock.timed("draw", sink.draw)  # type: ignore[method-assign]
             open_writer = sink._open
+            if mode == "opencv":
+                open_writer = lambda w, h, s=sink: opencv_writer(s.path, s.fps, (w, h))  # noqa: E731
             sink._open = lambda w, h, o=open_writer: TimedWriter(o(w, h), clock)  # type: ignore[method-assign]
     detections = pipeline_module.frame_detections
     pipeline_module.frame_detections = lambda *a: clock.timed_iter("detect-read", detections(*a))
@@ -269,14 +280,14 @@ def main() -> None:
         decode, cores = 0.0, []
         for repeat in range(args.repeats):
             decode = max(decode, decode_only(video))
-            for mode in ("serial", "pipelined"):
+            for mode in MODES:
                 cores.append(free_cores())
                 out = Path(tmp) / f"{mode}-{repeat}"
-                result = run(video, det, out, pipelined=mode == "pipelined")
-                print(f"  {mode:9s} run {repeat + 1}: {result['fps']:5.1f} frames/s")
+                result = run(video, det, out, mode=mode)
+                print(f"  {MODES[mode]:25s} run {repeat + 1}: {result['fps']:5.1f} frames/s")
                 if mode not in best or result["fps"] > best[mode]["fps"]:
                     best[mode] = result
-    serial, piped = best["serial"], best["pipelined"]
+    serial, piped, opencv = best["serial"], best["pipelined"], best["opencv"]
     same_tracks = "yes" if serial["tracks"] == piped["tracks"] else "NO"
     same_video = "yes" if serial["video"] == piped["video"] else "NO"
     print()
@@ -284,20 +295,22 @@ def main() -> None:
         f"free cores        {min(cores):.1f}-{max(cores):.1f} of {os.cpu_count()} (before each run)"
     )
     print(f"decode only       {decode:6.1f} frames/s (the machine's yardstick)")
-    for label, r in (("serial loop", serial), ("pipelined", piped)):
-        print(f"{label:17s} {r['fps']:6.1f} frames/s, CPU {r['cpu_ms']:5.1f} ms/frame")
-    print(f"ratio             {piped['fps'] / serial['fps']:6.2f} x the serial loop")
+    for mode, r in best.items():
+        print(f"{MODES[mode]:25s} {r['fps']:6.1f} frames/s, CPU {r['cpu_ms']:5.1f} ms/frame")
+    print(f"ratio                     {piped['fps'] / serial['fps']:6.2f} x the serial loop")
+    print(f"writer                    {piped['fps'] / opencv['fps']:6.2f} x with OpenCV's writer")
     print(f"same tracks: {same_tracks}; same video frames: {same_video} ({piped['video'][0]})")
     print()
-    print(
-        f"{'stage':12s} {'serial ms/frame':>16s} {'share':>6s} {'pipelined ms/frame':>19s}  thread"
-    )
+    print("ms/frame per stage (pipelined: on its own thread, stages overlap)")
+    head = f"{'stage':12s} {'serial':>8s} {'share':>6s} {'pipelined':>10s} {'OpenCV writer':>14s}"
+    print(f"{head}  thread")
     total = sum(serial["stages"].values())
     for stage in STAGES:
-        s, p = serial["stages"][stage], piped["stages"][stage]
-        print(f"{stage:12s} {s:16.1f} {100 * s / total:5.0f}% {p:19.1f}  {THREAD_OF[stage]}")
-    wall_s, wall_p = 1000 / serial["fps"], 1000 / piped["fps"]
-    print(f"{'wall':12s} {wall_s:16.1f} {'':6s} {wall_p:19.1f}")
+        s, p, o = (r["stages"][stage] for r in (serial, piped, opencv))
+        share = 100 * s / total
+        print(f"{stage:12s} {s:8.1f} {share:5.0f}% {p:10.1f} {o:14.1f}  {THREAD_OF[stage]}")
+    walls = (1000 / r["fps"] for r in (serial, piped, opencv))
+    print(f"{'wall':12s} {next(walls):8.1f} {'':6s} {next(walls):10.1f} {next(walls):14.1f}")
 
 
 if __name__ == "__main__":

@@ -6,14 +6,16 @@ import csv
 import json
 from pathlib import Path
 
+import av
 import cv2
 import numpy as np
 import pytest
 
+from croptrack.errors import InputError
 from croptrack.io import read_results
 from croptrack.pipeline import FrameResult, run_sinks
 from croptrack.sinks import CountsSink, MotSink, SummarySink, VideoSink, output_sinks
-from croptrack.sinks.video import id_colour
+from croptrack.sinks.video import Mpeg4Writer, id_colour
 
 
 def _tracks(*rows: tuple[float, ...]) -> np.ndarray:
@@ -62,6 +64,44 @@ def test_video_sink_renames_a_complete_file_at_close(tmp_path: Path) -> None:
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 7
     assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (128, 96)
     assert [p.name for p in tmp_path.iterdir()] == ["run.mp4"]
+
+
+def test_mpeg4_writer_keeps_the_frames_codec_and_rate(tmp_path: Path) -> None:
+    # A smooth gradient that moves 2 px a frame: what comes back is the same picture (MPEG-4 at
+    # 0.25 bit/pixel leaves a mean absolute error of a few grey levels), as mp4v, at 12.5 fps.
+    x = np.arange(160, dtype=np.float64)
+    frames = [
+        np.dstack([np.tile(np.uint8(128 + 100 * np.sin((x + 2 * f) / 20)), (120, 1))] * 3)
+        for f in range(10)
+    ]
+    writer = Mpeg4Writer(tmp_path / "w.mp4", fps=12.5, size=(160, 120))
+    for frame in frames:
+        writer.write(frame)
+    writer.release()
+    writer.release()  # a second release is a no-op
+    with av.open(str(tmp_path / "w.mp4")) as container:
+        stream = container.streams.video[0]
+        assert (stream.codec_context.name, stream.codec_tag) == ("mpeg4", "mp4v")
+    cap = cv2.VideoCapture(str(tmp_path / "w.mp4"))
+    assert cap.get(cv2.CAP_PROP_FPS) == 12.5
+    back = [cap.read()[1] for _ in range(10)]
+    assert cap.read()[0] is False  # exactly the 10 frames written
+    errors = [np.abs(a.astype(int) - b).mean() for a, b in zip(frames, back, strict=True)]
+    assert max(errors) < 4.0
+
+
+def test_video_sink_pads_odd_frame_sizes_and_names_unwritable_files(tmp_path: Path) -> None:
+    sink = VideoSink(tmp_path / "odd.mp4", fps=10)
+    for f in range(1, 4):  # 4:2:0 needs even sizes: one column and one row are repeated
+        sink.add(f, np.full((45, 61, 3), 200, np.uint8), _tracks())
+    sink.close()
+    cap = cv2.VideoCapture(str(sink.path))
+    assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (62, 46)
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+    bad = VideoSink(tmp_path / "video.notaformat", fps=10)
+    with pytest.raises(InputError, match=r"video\.notaformat: cannot write an mp4v video"):
+        bad.add(1, np.zeros((8, 8, 3), np.uint8), _tracks())
+    assert list(tmp_path.glob("*notaformat*")) == []  # nothing left behind
 
 
 def test_video_sink_draws_boxes_in_the_id_colour(tmp_path: Path) -> None:

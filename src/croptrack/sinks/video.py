@@ -4,18 +4,23 @@ The video is written to a hidden temporary name and renamed at close (`croptrack
 so a file with the final name is always a complete, playable video (also after Ctrl-C: what was
 seen so far).
 
-Codec: mp4v (MPEG-4 Part 2) in .mp4. It is the fastest encoder OpenCV's own FFmpeg offers here:
-its pip wheels have no H.264 encoder (avc1/H264 open only a hardware encoder, absent on most
-machines) and MJPG does not go in .mp4; libx264 (through PyAV, measured at 1080p on one core)
-costs about 1.5 times mp4v's CPU time even at its ultrafast preset. Encoding runs on a writer
-thread behind the frame loop (`threaded`), beside it: OpenCV releases the GIL while it encodes.
+Codec: MPEG-4 Part 2 (FourCC mp4v) in .mp4, encoded by FFmpeg through PyAV at a bit rate
+proportional to the pixels per second (`BITS_PER_PIXEL`). It plays wherever OpenCV's own mp4v
+files play, and it is the cheapest encoder here: PyAV's wheels have libx264, but its ultrafast
+preset costs about 1.5 times the CPU at 1080p, and OpenCV's own mp4v writer (the one before,
+still readable by everything that read it) spends about 1.7 times the CPU of this one on the same
+frames: it converts BGR to YUV in swscale and encodes at about 30 Mbit/s. Conversion
+(OpenCV's SIMD BGR -> I420) and encoding run on a writer thread behind the frame loop
+(`threaded`), beside it: both release the GIL.
 """
 
 from __future__ import annotations
 
 import colorsys
 from collections import deque
+from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -26,12 +31,58 @@ from croptrack.files import AtomicFile
 from croptrack.sinks.counts import ClassCounter
 
 _GOLDEN = 0.618033988749895  # hue step: consecutive ids get well separated colours
+# Bits per pixel per frame: 15.6 Mbit/s at 1920x1080 and 30 fps. Measured on rendered cotton at
+# 1080p: PSNR 38.7 dB against the frames drawn (OpenCV's mp4v: 39.8 dB at twice the bits).
+BITS_PER_PIXEL = 0.25
 
 
 def id_colour(track_id: int) -> tuple[int, int, int]:
     """A bright BGR colour that is stable for an id across frames and runs."""
     r, g, b = colorsys.hsv_to_rgb((track_id * _GOLDEN) % 1.0, 0.85, 1.0)
     return int(b * 255), int(g * 255), int(r * 255)
+
+
+class Mpeg4Writer:
+    """BGR frames of one size -> an MPEG-4 Part 2 video file at `fps` (`write`, `release`).
+
+    YUV 4:2:0 needs even sizes: an odd last row or column is repeated (the video is then one
+    pixel wider or taller than the frames). Raises ValueError where FFmpeg cannot write `path`.
+    """
+
+    def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int]) -> None:
+        import av  # FFmpeg; only where a video is written
+
+        width, height = size
+        self._pad = (height % 2, width % 2)  # rows, columns to add
+        rate = Fraction(fps).limit_denominator(1001)
+        try:
+            self._container: Any = av.open(str(path), "w")
+            stream = self._container.add_stream("mpeg4", rate=rate)
+        except av.FFmpegError as exc:
+            raise ValueError(str(exc)) from None
+        stream.width, stream.height = width + self._pad[1], height + self._pad[0]
+        stream.pix_fmt = "yuv420p"
+        stream.bit_rate = int(BITS_PER_PIXEL * stream.width * stream.height * float(rate))
+        stream.thread_count = 1  # the writer thread is the parallelism; FFmpeg's own adds CPU
+        self._stream, self._frame_type = stream, av.VideoFrame
+
+    def write(self, image: np.ndarray) -> None:
+        if any(self._pad):
+            rows, cols = self._pad
+            image = cv2.copyMakeBorder(image, 0, rows, 0, cols, cv2.BORDER_REPLICATE)
+        i420 = cv2.cvtColor(image, cv2.COLOR_BGR2YUV_I420)
+        frame = self._frame_type.from_ndarray(i420, format="yuv420p")
+        self._container.mux(self._stream.encode(frame))
+
+    def release(self) -> None:
+        """Flush the encoder and close the file (once)."""
+        if self._container is None:
+            return
+        container, self._container = self._container, None
+        try:
+            container.mux(self._stream.encode(None))
+        finally:
+            container.close()
 
 
 class VideoSink:
@@ -61,19 +112,21 @@ class VideoSink:
         self.class_names = class_names
         self._counter = ClassCounter(min_track_length=min_track_length)
         self._file: AtomicFile | None = None  # the video's temporary file, from the first frame
-        self._writer: cv2.VideoWriter | None = None
+        self._writer: Mpeg4Writer | None = None
         self._size: tuple[int, int] | None = None
         self._trails: dict[int, deque[tuple[int, int]]] = {}
         self._last_seen: dict[int, int] = {}
 
-    def _open(self, width: int, height: int) -> cv2.VideoWriter:
-        file = AtomicFile(self.path)  # keeps .mp4: OpenCV picks the container by the name
-        writer = cv2.VideoWriter(
-            str(file.tmp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (width, height)
-        )
-        if not writer.isOpened():
+    def _open(self, width: int, height: int) -> Mpeg4Writer:
+        file = AtomicFile(self.path)  # keeps .mp4: the container is chosen by the name
+        try:
+            writer = Mpeg4Writer(file.tmp, fps=self.fps, size=(width, height))
+        except ValueError as exc:
             file.discard()
-            raise InputError(self.path, "cannot write an mp4v video here (OpenCV refused)")
+            raise InputError(self.path, f"cannot write an mp4v video here ({exc})") from None
+        except BaseException:
+            file.discard()
+            raise
         self._file, self._size = file, (width, height)
         return writer
 
