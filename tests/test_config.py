@@ -31,7 +31,6 @@ def test_default_is_the_paper_with_the_field_departures():
     assert TrackerConfig.preset("default") == TrackerConfig()
     departures = {
         "track_buffer": 60,
-        "appearance_weight": 0.5,
         "first_iou_thresh": 0.9,
         "third_thresh": 0.9,
         "third_on_lost": True,
@@ -40,6 +39,7 @@ def test_default_is_the_paper_with_the_field_departures():
         "camera_motion": "auto",
         "appearance_metric": "cosine",
         "unconfirmed_buffer": 6,
+        "first_association": "iou",
     }
     assert TrackerConfig.preset("croptrack").replace(**departures) == TrackerConfig()
 

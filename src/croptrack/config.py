@@ -65,13 +65,15 @@ class TrackerConfig:
     track_high_thresh: Unit = 0.6  # tau: D_high has score > tau
     track_low_thresh: Unit = 0.1  # ByteTrack's floor: detections at or below it are dropped
     new_track_thresh: Unit = 0.6  # unmatched D_high at or above this start tracks
-    # First association: ByteTrack IoU ('iou') or the paper's one-to-many with greedy resolution.
-    first_association: FirstAssociation = "greedy"
+    # First association: ByteTrack's IoU matching ('iou'), or the paper's one-to-many candidates
+    # with greedy ('greedy', paper) or Hungarian resolution of the fused appearance cost. On
+    # look-alike crops appearance there only adds swaps; it re-identifies lost tracks instead.
+    first_association: FirstAssociation = "iou"  # paper: greedy
     first_iou_thresh: Unit = 0.9  # candidates have IoU distance below this (IoU > 0.1; paper 0.2)
     fuse_score_first: bool = False  # ByteTrack multiplies IoU similarity by the score
     # Appearance: which distance the appearance steps use ('none' = motion only, ByteTrack).
     appearance_metric: AppearanceMetric = "cosine"  # paper: reranking (as good, 2.5x slower)
-    appearance_weight: Unit = 0.5  # lambda in C = lambda C_a + (1 - lambda) C_m (paper 0.75)
+    appearance_weight: Unit = 0.75  # lambda in C = lambda C_a + (1 - lambda) C_m
     appearance_gate: Distance2 = 0.5  # cosine distance above which appearance is ignored
     delta_first: Pixels = 600.0  # spatial gate (px) on the first association
     delta_second: Pixels = 600.0  # spatial gate (px) on the second association

@@ -4,9 +4,10 @@
 # Every default is written once, in TrackerConfig (config.py): a `default` here is where the
 # paper differs from it (the default configuration's departures, docs/results.md); `type` with
 # `range` or `options` is the search space of `croptrack tune`.
+first_association: {default: greedy}
 first_iou_thresh: {default: 0.8, type: uniform, range: [0.5, 0.95]}
 appearance_metric: {default: reranking}
-appearance_weight: {default: 0.75, type: uniform, range: [0.25, 0.95]}
+appearance_weight: {type: uniform, range: [0.25, 0.95]}
 third_thresh: {default: 0.5, type: uniform, range: [0.3, 0.8]}
 unconfirmed_thresh: {default: 0.7, type: uniform, range: [0.5, 0.9]}
 track_buffer: {default: 30, type: randint, range: [10, 90]}

@@ -2,6 +2,7 @@
 # once, in config.py); this file only declares the search space of `croptrack tune`.
 track_high_thresh: {type: uniform, range: [0.3, 0.8]}
 new_track_thresh: {type: uniform, range: [0.4, 0.9]}
+first_association: {type: choice, options: [iou, greedy, hungarian]}
 first_iou_thresh: {type: uniform, range: [0.5, 0.95]}
 appearance_weight: {type: uniform, range: [0.25, 0.95]}
 appearance_gate: {type: uniform, range: [0.1, 1.0]}
