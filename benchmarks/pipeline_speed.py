@@ -43,6 +43,7 @@ import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -140,9 +141,15 @@ class TimedWriter:
         self.writer.release()
 
 
-def opencv_writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
-    """OpenCV's own mp4v writer (BGR -> YUV in swscale, about 30 Mbit/s at 1080p)."""
-    return cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+def opencv_writer(
+    sink: VideoSink, open_writer: Callable[[int, int], Any], width: int, height: int
+) -> cv2.VideoWriter:
+    """OpenCV's own mp4v writer (BGR -> YUV in swscale, about 30 Mbit/s at 1080p) on the
+    sink's temporary file, in place of the writer the sink opens there."""
+    open_writer(width, height).release()  # the sink's own bookkeeping (file, size)
+    assert sink._file is not None
+    fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+    return cv2.VideoWriter(str(sink._file.tmp), fourcc, sink.fps, (width, height))
 
 
 def make_video(args: argparse.Namespace, data: Path) -> tuple[Path, Path]:
@@ -199,7 +206,7 @@ def run(video: Path, det: Path, out: Path, *, mode: str) -> dict[str, Any]:
             sink.draw = clock.timed("draw", sink.draw)  # type: ignore[method-assign]
             open_writer = sink._open
             if mode == "opencv":
-                open_writer = lambda w, h, s=sink: opencv_writer(s.path, s.fps, (w, h))  # noqa: E731
+                open_writer = partial(opencv_writer, sink, open_writer)
             sink._open = lambda w, h, o=open_writer: TimedWriter(o(w, h), clock)  # type: ignore[method-assign]
     detections = pipeline_module.frame_detections
     pipeline_module.frame_detections = lambda *a: clock.timed_iter("detect-read", detections(*a))

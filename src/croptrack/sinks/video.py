@@ -6,12 +6,11 @@ seen so far).
 
 Codec: MPEG-4 Part 2 (FourCC mp4v) in .mp4, encoded by FFmpeg through PyAV at a bit rate
 proportional to the pixels per second (`BITS_PER_PIXEL`). It plays wherever OpenCV's own mp4v
-files play, and it is the cheapest encoder here: PyAV's wheels have libx264, but its ultrafast
-preset costs about 1.5 times the CPU at 1080p, and OpenCV's own mp4v writer (the one before,
-still readable by everything that read it) spends about 1.7 times the CPU of this one on the same
-frames: it converts BGR to YUV in swscale and encodes at about 30 Mbit/s. Conversion
-(OpenCV's SIMD BGR -> I420) and encoding run on a writer thread behind the frame loop
-(`threaded`), beside it: both release the GIL.
+files play, and it is the cheapest encoder here. Measured at 1080p on one core: OpenCV's own mp4v
+writer (the one before) spends about 1.7 times its CPU on the same frames (it converts BGR to
+YUV in swscale and spends about 30 Mbit/s); libx264 (in PyAV's wheels) at its ultrafast preset
+1.5-2 times. Conversion (OpenCV's SIMD BGR -> I420) and encoding run on a writer thread behind
+the frame loop (`threaded`), beside it: both release the GIL.
 """
 
 from __future__ import annotations
@@ -31,8 +30,8 @@ from croptrack.files import AtomicFile
 from croptrack.sinks.counts import ClassCounter
 
 _GOLDEN = 0.618033988749895  # hue step: consecutive ids get well separated colours
-# Bits per pixel per frame: 15.6 Mbit/s at 1920x1080 and 30 fps. Measured on rendered cotton at
-# 1080p: PSNR 38.7 dB against the frames drawn (OpenCV's mp4v: 39.8 dB at twice the bits).
+# Bits per pixel per frame: 15.6 Mbit/s at 1920x1080 and 30 fps. On rendered cotton at 1080p:
+# PSNR 38.5 dB against the frames given (OpenCV's mp4v writer: 39.8 dB in 1.7 times the bytes).
 BITS_PER_PIXEL = 0.25
 
 
