@@ -102,6 +102,8 @@ def test_video_sink_pads_odd_frame_sizes_and_names_unwritable_files(tmp_path: Pa
     with pytest.raises(InputError, match=r"video\.notaformat: cannot write an mp4v video"):
         bad.add(1, np.zeros((8, 8, 3), np.uint8), _tracks())
     assert list(tmp_path.glob("*notaformat*")) == []  # nothing left behind
+    with pytest.raises(ValueError, match="frame rate must be > 0, got 0"):
+        VideoSink(tmp_path / "v.mp4", fps=0)
 
 
 def test_video_sink_draws_boxes_in_the_id_colour(tmp_path: Path) -> None:

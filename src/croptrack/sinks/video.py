@@ -16,6 +16,7 @@ the frame loop (`threaded`), beside it: both release the GIL.
 from __future__ import annotations
 
 import colorsys
+import math
 from collections import deque
 from fractions import Fraction
 from pathlib import Path
@@ -56,8 +57,12 @@ class Mpeg4Writer:
         rate = Fraction(fps).limit_denominator(1001)
         try:
             self._container: Any = av.open(str(path), "w")
-            stream = self._container.add_stream("mpeg4", rate=rate)
         except av.FFmpegError as exc:
+            raise ValueError(str(exc)) from None
+        try:
+            stream = self._container.add_stream("mpeg4", rate=rate)
+        except (av.FFmpegError, ValueError) as exc:
+            self._container.close()
             raise ValueError(str(exc)) from None
         stream.width, stream.height = width + self._pad[1], height + self._pad[0]
         stream.pix_fmt = "yuv420p"
@@ -104,6 +109,8 @@ class VideoSink:
     ) -> None:
         self.path = Path(path)
         self.fps = float(fps)
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"{self.path}: the video's frame rate must be > 0, got {fps!r}")
         self.threaded = threaded
         self._behind: Behind | None = None  # the writer thread, from the first frame
         self.min_track_length = min_track_length
