@@ -40,6 +40,8 @@ def test_default_is_the_paper_with_the_field_departures():
         "appearance_metric": "cosine",
         "unconfirmed_buffer": 6,
         "first_association": "iou",
+        "aspect_noise": 0.1,
+        "output_box": "kalman",
     }
     assert TrackerConfig.preset("croptrack").replace(**departures) == TrackerConfig()
 

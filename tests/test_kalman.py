@@ -46,6 +46,21 @@ def test_predict_is_f_p_ft_plus_q():
     np.testing.assert_allclose(kalman.full_covariance(again)[0], F @ (F @ p8 @ F.T + q) @ F.T + q2)
 
 
+def test_aspect_noise_sets_how_fast_the_aspect_follows_the_boxes():
+    # Only the aspect's process variance changes: 0.1^2 instead of ByteTrack's 0.01^2.
+    mean, cov = kalman.initiate(np.array([[10.0, 20.0, 0.5, 80.0]]))
+    slow = kalman.multi_predict(mean, cov)[1]
+    fast = kalman.multi_predict(mean, cov, aspect_std=0.1)[1]
+    np.testing.assert_allclose((fast - slow)[0, kalman.VAR], [0, 0, 0.1**2 - 0.01**2, 0])
+    assert (fast - slow)[0, kalman.COV :].tolist() == [[0] * 4, [0] * 4]
+    # Then the aspect measured as 0.7 (NSA off): var 1e-4 + 1e-2 against R = 1e-2 gives the
+    # gain 0.0101 / 0.0201 = 0.5025 (0.7 -> 0.6005); with 0.01, 0.0002 / 0.0102 (0.5039).
+    z = np.array([[10.0, 20.0, 0.7, 80.0]])
+    for std, expected in ((0.1, 0.5 + 0.2 * 0.0101 / 0.0201), (0.01, 0.5 + 0.2 * 0.0002 / 0.0102)):
+        m, c = kalman.multi_predict(mean, cov, aspect_std=std)
+        np.testing.assert_allclose(kalman.multi_update(m, c, z)[0][0, 2], expected)
+
+
 @pytest.mark.parametrize("score", [0.0, 0.3, 0.9, 1.0])
 def test_nsa_update_equals_closed_form(score):
     mean, cov = _track()

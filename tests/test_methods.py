@@ -146,7 +146,7 @@ def grace_run(**changes):
 
 
 def test_miss_grace_keeps_an_unmatched_track_tracked():
-    log = grace_run(miss_grace=2)
+    log = grace_run(miss_grace=2, output_box="detection")
     states = [s for _, s, _ in log]
     # Frames 4 and 5 (misses 1, 2) tracked, frame 6 (miss 3) lost.
     assert states == [TRACKED, TRACKED, TRACKED, TRACKED, TRACKED, LOST, LOST]

@@ -49,7 +49,8 @@ def test_frame_detections_yields_every_frame():
 
 def test_streaming_matches_batch_rows():
     det = np.array([[f, -1, 10 + 3 * f, 10, 40, 40, 0.9, -1, -1, -1] for f in range(1, 6)])
-    stream = track_stream(CropTrack(), ((f, d) for f, d, _ in frame_detections(det)))
+    tracker = CropTrack(TrackerConfig(output_box="detection"))  # rows = the detections' boxes
+    stream = track_stream(tracker, ((f, d) for f, d, _ in frame_detections(det)))
     out = list(stream)
     assert [r.frame for r in out] == [1, 2, 3, 4, 5]
     rows = results_rows(out)

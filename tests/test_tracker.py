@@ -178,7 +178,7 @@ def test_ids_per_instance_and_reset():
 
 
 def test_output_box_options():
-    det_mode, kal_mode = CropTrack(), CropTrack(TrackerConfig(output_box="kalman"))
+    det_mode, kal_mode = CropTrack(TrackerConfig(output_box="detection")), CropTrack()
     for x in (10, 14, 18, 25):
         dets = np.array([box(x, 10) + [0.7]])
         d, k = det_mode.update(dets), kal_mode.update(dets)

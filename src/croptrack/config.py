@@ -117,13 +117,20 @@ class TrackerConfig:
     motion_model: MotionModel = "velocity"  # 'position': no velocity of its own (AgriSORT)
     track_flow: bool = False  # each track moves by the dense optical flow in its box (NTrack)
     nsa: NSAMode = "paper"
+    # The aspect ratio's process noise (std a frame). ByteTrack's 0.01 suits a walking person;
+    # a crop's box changes shape as the camera turns, climbs or passes it (and as leaves cover
+    # it), and with 0.01 the filtered box lags behind: rendered grapes/drone 30 fps LocA of the
+    # filtered boxes 89.4 (0.01) -> 91.5 (0.1); see output_box.
+    aspect_noise: Annotated[float, Range(0.0, 1.0)] = 0.1  # paper (ByteTrack's filter): 0.01
     lost_motion: LostMotion = "own"  # a lost track moves by: own velocity, none, its neighbours'
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     frame_rate: Annotated[float, Range(1e-3, 10_000.0)] = 30.0
     duplicate_iou: Unit = 0.15  # tracked/lost pairs closer than this IoU distance are merged
     camera_motion: str = "auto"  # estimator (croptrack.cmc): frames, else boxes (paper: none)
     # Output.
-    output_box: OutputBox = "detection"
+    # The written box: the Kalman-filtered one smooths a noisy detector's jitter (under NSA a
+    # confident box moves it most). Paper: the matched detection's box.
+    output_box: OutputBox = "kalman"
     class_aware: bool = False  # only match detections and tracks of the same class
 
     def __post_init__(self) -> None:

@@ -31,6 +31,7 @@ NSAMode = Literal["off", "paper", "reference"]
 
 STD_WEIGHT_POSITION = 1.0 / 20.0
 STD_WEIGHT_VELOCITY = 1.0 / 160.0
+ASPECT_STD = 1e-2  # ByteTrack's process noise of the aspect ratio a frame (a pedestrian's)
 VAR, COV, VEL_VAR = 0, 1, 2  # rows of the (T, 3, 4) covariance
 
 
@@ -69,14 +70,17 @@ def _stds(h: np.ndarray, weight: float, aspect_std: float) -> np.ndarray:
     return std
 
 
-def multi_predict(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One constant-velocity step for every track (P <- F P F^T + Q, Q scaled by height)."""
+def multi_predict(
+    mean: np.ndarray, cov: np.ndarray, aspect_std: float = ASPECT_STD
+) -> tuple[np.ndarray, np.ndarray]:
+    """One constant-velocity step for every track (P <- F P F^T + Q, Q scaled by height;
+    `aspect_std` is the aspect ratio's process noise, which sets how fast it follows boxes)."""
     h = mean[:, 3]
     new_mean = mean.copy()
     new_mean[:, :4] += mean[:, 4:]
     p, pv, v = cov[:, VAR], cov[:, COV], cov[:, VEL_VAR]
     new_cov = np.empty_like(cov)
-    new_cov[:, VAR] = p + 2 * pv + v + _stds(h, STD_WEIGHT_POSITION, 1e-2) ** 2
+    new_cov[:, VAR] = p + 2 * pv + v + _stds(h, STD_WEIGHT_POSITION, aspect_std) ** 2
     new_cov[:, COV] = pv + v
     new_cov[:, VEL_VAR] = v + _stds(h, STD_WEIGHT_VELOCITY, 1e-5) ** 2
     return new_mean, new_cov

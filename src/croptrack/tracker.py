@@ -384,7 +384,7 @@ class CropTrack:
             mean[lost, 4:6] = _neighbour_velocity(mean, lost, ~lost)
         if shifts is not None:
             mean[:, 4:6] = 0.0  # NTrack: the flow, not the track's velocity, moves its centre
-        t.mean, t.cov = kalman.multi_predict(mean, t.cov)
+        t.mean, t.cov = kalman.multi_predict(mean, t.cov, self.config.aspect_noise)
         if shifts is not None:
             t.mean[:, :2] += shifts
 

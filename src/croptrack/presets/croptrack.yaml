@@ -26,7 +26,8 @@ k2: {type: randint, range: [1, 10]}
 lambda_r: {type: uniform, range: [0.0, 0.8]}
 second_thresh: {type: uniform, range: [0.4, 0.95]}
 nsa: {type: choice, options: ["off", paper]}
-output_box: {type: choice, options: [detection, kalman]}
+output_box: {default: detection, type: choice, options: [detection, kalman]}
 second_gate: {type: choice, options: ["none", mahalanobis]}
 iou_buffer: {type: uniform, range: [0.0, 0.5]}
 lost_motion: {type: choice, options: [own, static, neighbours]}
+aspect_noise: {default: 0.01}

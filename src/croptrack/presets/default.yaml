@@ -14,3 +14,5 @@ iou_buffer: {type: uniform, range: [0.0, 0.5]}
 track_buffer: {type: randint, range: [10, 90]}
 lost_motion: {type: choice, options: [own, static, neighbours]}
 camera_motion: {type: choice, options: ["none", detections, auto]}
+aspect_noise: {type: uniform, range: [0.01, 0.3]}
+output_box: {type: choice, options: [detection, kalman]}
