@@ -2,7 +2,7 @@
 
 Renders a cotton sequence (default 1920x1080, about 20 objects a frame), writes it as an mp4v
 video, and runs what `croptrack track VIDEO --dets det.txt --out OUT` runs (default embedder,
-annotated video on) in this process, twice per repeat, alternating:
+annotated video on) in this process, three ways per repeat, in turn:
 
 - serial: every stage in turn on one thread, the embedder on 2 onnxruntime threads: the loop
   as it was before the pipeline (issue 12: 25.5 frames/s when that issue was filed), today's
