@@ -17,6 +17,7 @@ import pytest
 from croptrack.cmc import CAMERA_MOTION, CameraMotion
 from croptrack.cmc.frames import OrbMotion, SparseFlowMotion
 from croptrack.errors import ConfigError
+from scenes import smooth_noise
 
 W, H = 640, 480
 TOLERANCE = {"sparse-flow": 1.0, "orb": 1.5}
@@ -27,10 +28,7 @@ NO_TRACKS = np.empty((0, 4))
 def texture(h: int, w: int, seed: int) -> np.ndarray:
     """Seeded BGR texture: smoothed noise at two scales plus random blobs."""
     rng = np.random.default_rng(seed)
-    grey = np.zeros((h, w), np.float32)
-    for sigma, amp in ((2.0, 35.0), (8.0, 50.0)):
-        noise = cv2.GaussianBlur(rng.normal(size=(h, w)).astype(np.float32), (0, 0), sigma)
-        grey += amp * noise / noise.std()
+    grey = smooth_noise(rng, h, w)
     for _ in range(h * w // 3000):
         centre = (int(rng.integers(w)), int(rng.integers(h)))
         cv2.circle(grey, centre, int(rng.integers(3, 12)), float(rng.uniform(-70, 70)), -1)

@@ -9,12 +9,12 @@ smoothed over the seam between them, so boxes keep >= 60 px from it).
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 
 from croptrack.cmc.flow import DenseFlow
 from croptrack.errors import ConfigError
+from scenes import smooth_noise
 
 W, H = 640, 360
 PAD = 40  # canvas margin around the first frame
@@ -23,10 +23,7 @@ PAD = 40  # canvas margin around the first frame
 def texture(h: int, w: int, seed: int) -> np.ndarray:
     """Seeded grey uint8 texture: smoothed noise at two scales."""
     rng = np.random.default_rng(seed)
-    grey = np.zeros((h, w), np.float32)
-    for sigma, amp in ((2.0, 35.0), (8.0, 50.0)):
-        noise = cv2.GaussianBlur(rng.normal(size=(h, w)).astype(np.float32), (0, 0), sigma)
-        grey += amp * noise / noise.std()
+    grey = smooth_noise(rng, h, w)
     return np.clip(grey + 128.0, 0, 255).astype(np.uint8)
 
 
