@@ -31,7 +31,8 @@ def test_default_is_the_paper_with_the_field_departures():
     assert TrackerConfig.preset("default") == TrackerConfig()
     departures = {
         "track_buffer": 60,
-        "first_iou_thresh": 0.9,
+        "loose_thresh": 0.9,
+        "noise_adaptation": 0.1,
         "third_thresh": 0.9,
         "third_on_lost": True,
         "unconfirmed_thresh": 0.9,

@@ -185,3 +185,48 @@ def test_warp_with_a_homography_maps_the_centre_projectively():
         assert v == pytest.approx((h[1] @ [x, y, 1.0]) / w)
     identity, _ = kalman.warp(mean, cov, np.eye(3))
     np.testing.assert_array_equal(identity, mean)
+
+
+def test_noise_scale_multiplies_the_position_and_velocity_noise_of_x_y_h():
+    mean, cov = kalman.initiate(np.array([[10.0, 20.0, 0.5, 80.0]]))
+    plain = kalman.multi_predict(mean, cov, aspect_std=0.1)[1]
+    doubled = kalman.multi_predict(mean, cov, aspect_std=0.1, noise_scale=2.0)[1]
+    # h = 80: position std 4 px -> 8 px (variance +48), velocity 0.5 -> 1 px/frame (+0.75);
+    # the aspect ratio's noise is aspect_noise's alone.
+    np.testing.assert_allclose((doubled - plain)[0, kalman.VAR], [48, 48, 0, 48])
+    np.testing.assert_allclose((doubled - plain)[0, kalman.VEL_VAR], [0.75, 0.75, 0, 0.75])
+    assert (doubled - plain)[0, kalman.COV].tolist() == [0] * 4
+
+
+def test_normalised_innovation_divides_the_residual_by_its_predicted_std():
+    mean, cov = kalman.initiate(np.array([[10.0, 20.0, 0.5, 80.0]]))
+    # variance 8^2 (initial spread) + 4^2 (measurement noise, h / 20) = 80 in x and y
+    z = np.array([[10.0 + 2 * np.sqrt(80), 20.0 - np.sqrt(80), 0.6, 81.0]])
+    np.testing.assert_allclose(kalman.normalised_innovation(mean, cov, z), [[2.0, -1.0]])
+
+
+def test_noise_scale_integrates_the_correlation_of_consecutive_innovations():
+    noise = kalman.NoiseScale(rate=0.1, max_scale=4.0)
+    assert noise.scale == 1.0
+    noise.observe(np.array([[1.0, 0.0]]), np.array([[1.0, 0.0]]))  # correlation 1 / 1
+    np.testing.assert_allclose(noise.log_scale, 0.1)
+    noise.observe(np.array([[1.0, 0.0]]), np.array([[-1.0, 0.0]]))
+    # sums forget 2 %: products 0.98 - 1 = -0.02, squares 0.98 + 1 = 1.98
+    np.testing.assert_allclose(noise.log_scale, 0.1 - 0.1 * 0.02 / 1.98)
+    noise.observe(np.empty((0, 2)), np.empty((0, 2)))  # nothing matched twice: no change
+    noise.observe(np.zeros((1, 2)), np.zeros((1, 2)))  # exact prediction: no information
+    np.testing.assert_allclose(noise.log_scale, 0.1 - 0.1 * 0.02 / 1.98)
+
+
+@pytest.mark.parametrize("sign, bound", [(1.0, 4.0), (-1.0, 0.25)])
+def test_noise_scale_stays_within_its_bounds(sign, bound):
+    noise = kalman.NoiseScale(rate=0.1, max_scale=4.0)
+    for _ in range(100):  # log 4 / 0.1: the bound is reached after 14 frames
+        noise.observe(np.array([[1.0, 1.0]]), np.array([[sign, sign]]))
+    np.testing.assert_allclose(noise.scale, bound)
+
+
+def test_noise_scale_with_rate_zero_is_bytetracks_fixed_noise():
+    noise = kalman.NoiseScale(rate=0.0, max_scale=4.0)
+    noise.observe(np.array([[1.0, 1.0]]), np.array([[1.0, 1.0]]))
+    assert noise.scale == 1.0

@@ -327,3 +327,67 @@ def test_frame_gram_is_sliced_for_subsets_and_rebuilt_otherwise():
     sub, _ = tracker._joint_distance(small_t, small_d, unit)
     assert tracker._frame_gram is wider_cache
     np.testing.assert_allclose(sub, expected(small_t, small_d), atol=1e-6)
+
+
+# A track's box, then two candidates as on rendered grapes at 30 fps (frame 60 of grapes-01): a
+# confident box of a neighbour coming out from behind it, IoU 21 * 103 / 15058 = 0.144, and the
+# track's own box scored under tau, IoU 72.2 * 133 / 12457 = 0.771.
+TRACK_BOX = [100.0, 100.0, 187.0, 233.0]
+NEIGHBOUR = [71.0, 130.0, 121.0, 243.0]
+OWN_LOW = [114.8, 96.8, 190.7, 235.0]
+
+
+def _after_five_frames(config, last_frame):
+    tracker = CropTrack(config)
+    for _ in range(5):
+        tracker.update(np.array([TRACK_BOX + [0.9, 0]]))
+    return tracker.update(np.array(last_frame))
+
+
+def test_a_poor_high_overlap_waits_for_the_low_score_step():
+    both = [NEIGHBOUR + [0.9, 0], OWN_LOW + [0.45, 0]]
+    out = _after_five_frames(TrackerConfig(camera_motion="none"), both)
+    assert out[:, 4].tolist() == [1] and out[0, 7] == 1  # its own low-score box
+    # One gate of IoU > 0.1 on the first association (the previous default) takes the
+    # neighbour's box: the swap seen on grapes.
+    loose_first = TrackerConfig(camera_motion="none", first_iou_thresh=0.9, loose_thresh=0.0)
+    out = _after_five_frames(loose_first, both)
+    assert out[:, 4].tolist() == [1] and out[0, 7] == 0
+
+
+def test_the_loose_pass_keeps_a_low_frame_rate_overlap():
+    # Alone, the IoU-0.144 box is the track's (what a low frame rate looks like): the loose pass
+    # takes it; the paper's gates (IoU > 0.2, no such pass) lose the track.
+    alone = [NEIGHBOUR + [0.9, 0]]
+    out = _after_five_frames(TrackerConfig(camera_motion="none"), alone)
+    assert out[:, 4].tolist() == [1] and out[0, 7] == 0
+    paper = TrackerConfig.preset("croptrack").replace(camera_motion="none")
+    assert len(_after_five_frames(paper, alone)) == 0
+
+
+def _noise_scale_after(config, box_at, frames=90):
+    tracker = CropTrack(config)
+    for f in range(frames):
+        tracker.update(np.array([box_at(f) + [0.9, 0]]))
+    return tracker
+
+
+def test_process_noise_adapts_to_the_video():
+    def accelerating(f):  # exact boxes, 0.1 px/frame^2: constant velocity lags behind
+        x = 100 + 0.05 * f * f
+        return [x, 100.0, x + 50, 200.0]
+
+    rng = np.random.default_rng(0)
+
+    def jittery(f):  # a static object, every corner jittered by 6 px (std)
+        return (np.array([300.0, 100.0, 350.0, 200.0]) + rng.normal(0, 6, 4)).tolist()
+
+    # Lagging innovations keep pointing the same way: the scale rises to its bound 2 (less
+    # smoothing); jitter alternates them: it falls to 1/2 (more smoothing).
+    assert _noise_scale_after(TrackerConfig(), accelerating).noise.scale == pytest.approx(2.0)
+    tracker = _noise_scale_after(TrackerConfig(), jittery)
+    assert tracker.noise.scale == pytest.approx(0.5)
+    tracker.reset()
+    assert tracker.noise.scale == 1.0
+    fixed = TrackerConfig(noise_adaptation=0.0)
+    assert _noise_scale_after(fixed, accelerating).noise.scale == 1.0

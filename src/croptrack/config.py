@@ -69,7 +69,7 @@ class TrackerConfig:
     # with greedy ('greedy', paper) or Hungarian resolution of the fused appearance cost. On
     # look-alike crops appearance there only adds swaps; it re-identifies lost tracks instead.
     first_association: FirstAssociation = "iou"  # paper: greedy
-    first_iou_thresh: Unit = 0.9  # candidates have IoU distance below this (IoU > 0.1; paper 0.2)
+    first_iou_thresh: Unit = 0.8  # candidates have IoU distance below this (IoU > 0.2)
     fuse_score_first: bool = False  # ByteTrack multiplies IoU similarity by the score
     # Appearance: which distance the appearance steps use ('none' = motion only, ByteTrack).
     appearance_metric: AppearanceMetric = "cosine"  # paper: reranking (as good, 2.5x slower)
@@ -89,6 +89,10 @@ class TrackerConfig:
     third_on_lost: bool = True  # low-score detections may also revive lost tracks (paper: no)
     unconfirmed_thresh: Unit = 0.9  # IoU distance (paper 0.7)
     unconfirmed_first: bool = True  # unconfirmed tracks join the first association (paper: no)
+    # Loose pass: tracks left after the low-score step take the high detections left, IoU
+    # distance below this (IoU > 0.1): a low frame rate's overlaps, after a better-overlapping
+    # low-score box could claim its track. 0 = no such pass (paper).
+    loose_thresh: Unit = 0.9
     iou_buffer: Annotated[float, Range(0.0, 2.0)] = 0.0  # C-BIoU: boxes grown by this share
     # EMA prototype bank (eq. 7): momenta in [0, 1) (a momentum of 1 never learns).
     alphas: Annotated[tuple[float, ...], Range(0.0, 1.0, length=(1, 16))] = (0.1, 0.5, 0.9)
@@ -122,6 +126,10 @@ class TrackerConfig:
     # it), and with 0.01 the filtered box lags behind: rendered grapes/drone 30 fps LocA of the
     # filtered boxes 89.4 (0.01) -> 91.5 (0.1); see output_box.
     aspect_noise: Annotated[float, Range(0.0, 1.0)] = 0.1  # paper (ByteTrack's filter): 0.01
+    # Process noise adapted to the video (kalman.NoiseScale): its scale's log moves this much a
+    # frame per unit of correlation between a track's consecutive innovations. Paper: 0 (fixed).
+    noise_adaptation: Unit = 0.1
+    noise_scale_max: Annotated[float, Range(1.0, 100.0)] = 2.0  # scale kept in [1/this, this]
     lost_motion: LostMotion = "own"  # a lost track moves by: own velocity, none, its neighbours'
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     frame_rate: Annotated[float, Range(1e-3, 10_000.0)] = 30.0

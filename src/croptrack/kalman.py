@@ -7,6 +7,8 @@ ratio's process noise is a parameter (`multi_predict(aspect_std=)`, from
 too stiff for a crop's box. The noise scale adaptive (NSA) variant from StrongSORT shrinks the
 measurement noise of confident detections: R' = (1 - c) R (the paper's formula). The authors'
 public code scales the standard deviation by 1 / max(c, 0.1) instead; that is `nsa="reference"`.
+`NoiseScale` (not in the paper) scales the position and velocity process noise to the video:
+up where the filter lags (exact boxes, accelerating objects), down for a jittery detector.
 
 With this motion model and diagonal noise (ByteTrack's), the 8-d filter is exactly four
 independent (value, velocity) filters: the covariance never couples two coordinates. So a
@@ -73,19 +75,71 @@ def _stds(h: np.ndarray, weight: float, aspect_std: float) -> np.ndarray:
 
 
 def multi_predict(
-    mean: np.ndarray, cov: np.ndarray, aspect_std: float = ASPECT_STD
+    mean: np.ndarray, cov: np.ndarray, aspect_std: float = ASPECT_STD, noise_scale: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """One constant-velocity step for every track (P <- F P F^T + Q, Q scaled by height;
-    `aspect_std` is the aspect ratio's process noise, which sets how fast it follows boxes)."""
+    `aspect_std` is the aspect ratio's process noise, which sets how fast it follows boxes;
+    `noise_scale` multiplies the position and velocity noise std of x, y, h: `NoiseScale`)."""
     h = mean[:, 3]
     new_mean = mean.copy()
     new_mean[:, :4] += mean[:, 4:]
     p, pv, v = cov[:, VAR], cov[:, COV], cov[:, VEL_VAR]
     new_cov = np.empty_like(cov)
-    new_cov[:, VAR] = p + 2 * pv + v + _stds(h, STD_WEIGHT_POSITION, aspect_std) ** 2
+    position = _stds(h, STD_WEIGHT_POSITION * noise_scale, aspect_std)
+    new_cov[:, VAR] = p + 2 * pv + v + position**2
     new_cov[:, COV] = pv + v
-    new_cov[:, VEL_VAR] = v + _stds(h, STD_WEIGHT_VELOCITY, 1e-5) ** 2
+    new_cov[:, VEL_VAR] = v + _stds(h, STD_WEIGHT_VELOCITY * noise_scale, 1e-5) ** 2
     return new_mean, new_cov
+
+
+def normalised_innovation(
+    mean: np.ndarray, cov: np.ndarray, measurements: np.ndarray
+) -> np.ndarray:
+    """(T, 2) centre residuals of matched measurements, each over its predicted std."""
+    var = cov[:, VAR, :2] + measurement_noise(mean, None, "off")[:, :2]
+    return (measurements[:, :2] - mean[:, :2]) / np.sqrt(var)
+
+
+WHITENESS_MEMORY = 0.98  # the correlation's sums forget 2 % a frame (about 50 frames' memory)
+
+
+class NoiseScale:
+    """Process noise that adapts to the video, by keeping the innovations white.
+
+    A Kalman filter whose noise is right has innovations uncorrelated from one frame to the
+    next (Mehra, IEEE TAC 1970). Too little process noise (exact boxes, or objects that
+    accelerate: at 10 fps, or along a real robot's row) and the filter lags, so consecutive
+    innovations of a track point the same way (correlation > 0); too much for a jittery
+    detector and the filter chases the jitter, so they alternate (< 0). The scale's logarithm
+    integrates the running correlation of consecutive innovations over all tracks, `rate` a
+    frame per unit of correlation, within [1 / max_scale, max_scale]. `rate` 0 keeps
+    ByteTrack's fixed noise.
+    """
+
+    def __init__(self, rate: float, max_scale: float) -> None:
+        self.rate = rate
+        self.bound = float(np.log(max_scale))
+        self.log_scale = 0.0
+        self._products = 0.0  # running sum of consecutive innovations' dot products
+        self._squares = 0.0  # running sum of their mean squared norm
+
+    @property
+    def scale(self) -> float:
+        return float(np.exp(self.log_scale))
+
+    def observe(self, previous: np.ndarray, current: np.ndarray) -> None:
+        """Consecutive normalised innovations (N, 2) of N tracks matched in both frames."""
+        if self.rate == 0.0 or len(current) == 0:
+            return
+        squares = 0.5 * float((previous**2).sum() + (current**2).sum())
+        if squares == 0.0:
+            return
+        self._products = WHITENESS_MEMORY * self._products + float((previous * current).sum())
+        self._squares = WHITENESS_MEMORY * self._squares + squares
+        correlation = self._products / self._squares
+        self.log_scale = float(
+            np.clip(self.log_scale + self.rate * correlation, -self.bound, self.bound)
+        )
 
 
 def measurement_noise(

@@ -43,6 +43,7 @@ class Tracks:
     occluded_at: np.ndarray  # (T,) frame an occlusion began, 0 if not occluded
     last_occluded: np.ndarray  # (T,) last frame the track was occluded, 0 if never
     velocities: np.ndarray  # (T, K, 4) velocities after the last K updates, oldest first
+    innovation: np.ndarray  # (T, 2) normalised centre innovation of the last match (nan: none)
 
     @classmethod
     def empty(cls, n_prototypes: int, dim: int = 0, history: int = 0) -> Tracks:
@@ -66,6 +67,7 @@ class Tracks:
             occluded_at=np.empty(0, np.int64),
             last_occluded=np.empty(0, np.int64),
             velocities=np.empty((0, history, 4)),
+            innovation=np.empty((0, 2)),
         )
 
     def __len__(self) -> int:

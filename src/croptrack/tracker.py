@@ -84,6 +84,7 @@ class CropTrack:
         self.tracks = Tracks.empty(len(self._alphas), history=self._history)
         self.frame_id = 0
         self._next_id = 1
+        self.noise = kalman.NoiseScale(self.config.noise_adaptation, self.config.noise_scale_max)
         self._said_motion_only = False
         self._said_no_frames = False
         self._frame_gram: _FrameGram | None = None  # this frame's re-ranking distances
@@ -170,6 +171,14 @@ class CropTrack:
         t_low, d_low_match = self._iou_association(t_re_remain, d_low, dets, cfg.third_thresh)
         free_t[t_low], free_d[d_low_match] = False, False
 
+        # Loose pass (not in the paper): a track that a poorly overlapping high box could only
+        # take at a low frame rate takes it now, after the low-score step had its chance.
+        d_remain = d_remain[free_d[d_remain]]
+        t_loose, d_loose = self._iou_association(
+            pool[free_t[pool]], d_remain, dets, cfg.loose_thresh
+        )
+        free_t[t_loose], free_d[d_loose] = False, False
+
         # ByteTrack: unconfirmed tracks get one chance at the high detections still unmatched.
         t_unc, d_unc = self._iou_association(
             unconfirmed, d_remain, dets, cfg.unconfirmed_thresh, cfg.fuse_score_first
@@ -182,8 +191,8 @@ class CropTrack:
         free_d[d_left] = False
 
         # Track management: update matched tracks (NSA Kalman filter, appearance prototypes).
-        matched_t = np.concatenate([t_match, t_rematch, t_low, t_unc, t_left])
-        matched_d = np.concatenate([d_match, d_rematch, d_low_match, d_unc, d_left])
+        matched_t = np.concatenate([t_match, t_rematch, t_low, t_loose, t_unc, t_left])
+        matched_d = np.concatenate([d_match, d_rematch, d_low_match, d_loose, d_unc, d_left])
         self._update_matched(
             matched_t, matched_d, dets, feats, is_high=scores > cfg.track_high_thresh
         )
@@ -384,7 +393,9 @@ class CropTrack:
             mean[lost, 4:6] = _neighbour_velocity(mean, lost, ~lost)
         if shifts is not None:
             mean[:, 4:6] = 0.0  # NTrack: the flow, not the track's velocity, moves its centre
-        t.mean, t.cov = kalman.multi_predict(mean, t.cov, self.config.aspect_noise)
+        t.mean, t.cov = kalman.multi_predict(
+            mean, t.cov, self.config.aspect_noise, self.noise.scale
+        )
         if shifts is not None:
             t.mean[:, :2] += shifts
 
@@ -426,6 +437,12 @@ class CropTrack:
         if len(tracks) == 0:
             return
         measurement = kalman.xyxy_to_xyah(dets[det_idx, :4])
+        innovation = kalman.normalised_innovation(t.mean[tracks], t.cov[tracks], measurement)
+        consecutive = (t.last_frame[tracks] == self.frame_id - 1) & ~np.isnan(
+            t.innovation[tracks, 0]
+        )
+        self.noise.observe(t.innovation[tracks[consecutive]], innovation[consecutive])
+        t.innovation[tracks] = innovation
         t.mean[tracks], t.cov[tracks] = kalman.multi_update(
             t.mean[tracks], t.cov[tracks], measurement, dets[det_idx, 4], cfg.nsa
         )
@@ -559,6 +576,7 @@ class CropTrack:
         new.occluded_at = np.zeros(n, np.int64)
         new.last_occluded = np.zeros(n, np.int64)
         new.velocities = np.zeros((n, self._history, 4))
+        new.innovation = np.full((n, 2), np.nan)
         new.banks = np.zeros((n, len(self._alphas), new.banks.shape[2]), np.float32)
         if feats is not None:
             has = self._has_feature[det_idx]

@@ -5,7 +5,7 @@
 # paper differs from it (the default configuration's departures, docs/results.md); `type` with
 # `range` or `options` is the search space of `croptrack tune`.
 first_association: {default: greedy}
-first_iou_thresh: {default: 0.8, type: uniform, range: [0.5, 0.95]}
+first_iou_thresh: {type: uniform, range: [0.5, 0.95]}
 appearance_metric: {default: reranking}
 appearance_weight: {type: uniform, range: [0.25, 0.95]}
 third_thresh: {default: 0.5, type: uniform, range: [0.3, 0.8]}
@@ -31,3 +31,5 @@ second_gate: {type: choice, options: ["none", mahalanobis]}
 iou_buffer: {type: uniform, range: [0.0, 0.5]}
 lost_motion: {type: choice, options: [own, static, neighbours]}
 aspect_noise: {default: 0.01}
+loose_thresh: {default: 0.0}
+noise_adaptation: {default: 0.0}

@@ -15,4 +15,7 @@ track_buffer: {type: randint, range: [10, 90]}
 lost_motion: {type: choice, options: [own, static, neighbours]}
 camera_motion: {type: choice, options: ["none", detections, auto]}
 aspect_noise: {type: uniform, range: [0.01, 0.3]}
+loose_thresh: {type: uniform, range: [0.0, 0.95]}
+noise_adaptation: {type: uniform, range: [0.0, 0.3]}
+noise_scale_max: {type: uniform, range: [1.0, 8.0]}
 output_box: {type: choice, options: [detection, kalman]}
