@@ -21,9 +21,16 @@ METHODS = ("agrisort", "pinesort", "ntrack", "fasttracker")
 
 
 def cfg(**changes):
-    """A motion-only tracker without camera-motion compensation and with ByteTrack's track life
-    (unconfirmed tracks removed on a miss): one mechanism at a time."""
-    base = {"camera_motion": "none", "appearance_metric": "none", "unconfirmed_buffer": 0}
+    """A motion-only tracker without camera-motion compensation, with ByteTrack's track life
+    (unconfirmed tracks removed on a miss), one IoU gate (no loose pass) and fixed process
+    noise: one mechanism at a time."""
+    base = {
+        "camera_motion": "none",
+        "appearance_metric": "none",
+        "unconfirmed_buffer": 0,
+        "loose_thresh": 0.0,
+        "noise_adaptation": 0.0,
+    }
     return TrackerConfig(**{**base, **changes})
 
 

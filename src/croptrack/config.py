@@ -57,7 +57,8 @@ Neighbours = Annotated[int, Range(1, 1000)]  # k of the k-reciprocal re-ranking
 class TrackerConfig:
     """All tracker parameters. The defaults are the best configuration measured on field-like
     video (moving camera, 5-30 fps, noisy detections; docs/results.md): the paper's CropTrack
-    (the `croptrack` preset, Algorithm 1) with camera-motion compensation and looser gates.
+    (the `croptrack` preset, Algorithm 1) with camera-motion compensation, looser gates and
+    process noise adapted to the video.
     Each departure from the paper is marked where it is set. Every default is written here
     once; a preset file (`croptrack/presets/`) holds only its differences and search ranges."""
 
