@@ -171,8 +171,9 @@ class CropTrack:
         t_low, d_low_match = self._iou_association(t_re_remain, d_low, dets, cfg.third_thresh)
         free_t[t_low], free_d[d_low_match] = False, False
 
-        # Loose pass (not in the paper): a track that a poorly overlapping high box could only
-        # take at a low frame rate takes it now, after the low-score step had its chance.
+        # Loose pass (not in the paper): tracks still unmatched take the high boxes left at the
+        # looser gate a low frame rate needs. It comes after the low-score step so that a
+        # neighbour's poorly overlapping confident box cannot take a track from its own weak one.
         d_remain = d_remain[free_d[d_remain]]
         t_loose, d_loose = self._iou_association(
             pool[free_t[pool]], d_remain, dets, cfg.loose_thresh
@@ -437,6 +438,7 @@ class CropTrack:
         if len(tracks) == 0:
             return
         measurement = kalman.xyxy_to_xyah(dets[det_idx, :4])
+        # The process noise follows the correlation of innovations in consecutive frames.
         innovation = kalman.normalised_innovation(t.mean[tracks], t.cov[tracks], measurement)
         consecutive = (t.last_frame[tracks] == self.frame_id - 1) & ~np.isnan(
             t.innovation[tracks, 0]
