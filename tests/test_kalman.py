@@ -216,6 +216,8 @@ def test_noise_scale_integrates_the_correlation_of_consecutive_innovations():
     noise.observe(np.empty((0, 2)), np.empty((0, 2)))  # nothing matched twice: no change
     noise.observe(np.zeros((1, 2)), np.zeros((1, 2)))  # exact prediction: no information
     np.testing.assert_allclose(noise.log_scale, 0.1 - 0.1 * 0.02 / 1.98)
+    noise.observe(np.array([[np.nan, 1.0]]), np.array([[np.inf, 1.0]]))  # degenerate: ignored
+    np.testing.assert_allclose(noise.log_scale, 0.1 - 0.1 * 0.02 / 1.98)
 
 
 @pytest.mark.parametrize("sign, bound", [(1.0, 4.0), (-1.0, 0.25)])

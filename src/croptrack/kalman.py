@@ -128,9 +128,12 @@ class NoiseScale:
         return float(np.exp(self.log_scale))
 
     def observe(self, previous: np.ndarray, current: np.ndarray) -> None:
-        """Consecutive normalised innovations (N, 2) of N tracks matched in both frames."""
+        """Consecutive normalised innovations (N, 2) of N tracks matched in both frames; rows
+        that are not finite (a degenerate box) are left out, so they cannot poison the scale."""
         if self.rate == 0.0 or len(current) == 0:
             return
+        finite = np.isfinite(previous).all(axis=1) & np.isfinite(current).all(axis=1)
+        previous, current = previous[finite], current[finite]
         squares = 0.5 * float((previous**2).sum() + (current**2).sum())
         if squares == 0.0:
             return
