@@ -206,7 +206,7 @@ def test_normalised_innovation_divides_the_residual_by_its_predicted_std():
 
 
 def test_noise_scale_integrates_the_correlation_of_consecutive_innovations():
-    noise = kalman.NoiseScale(rate=0.1, max_scale=4.0)
+    noise = kalman.NoiseScale(rate=0.1, min_scale=0.25, max_scale=4.0)
     assert noise.scale == 1.0
     noise.observe(np.array([[1.0, 0.0]]), np.array([[1.0, 0.0]]))  # correlation 1 / 1
     np.testing.assert_allclose(noise.log_scale, 0.1)
@@ -222,13 +222,13 @@ def test_noise_scale_integrates_the_correlation_of_consecutive_innovations():
 
 @pytest.mark.parametrize("sign, bound", [(1.0, 4.0), (-1.0, 0.25)])
 def test_noise_scale_stays_within_its_bounds(sign, bound):
-    noise = kalman.NoiseScale(rate=0.1, max_scale=4.0)
+    noise = kalman.NoiseScale(rate=0.1, min_scale=0.25, max_scale=4.0)
     for _ in range(100):  # log 4 / 0.1: the bound is reached after 14 frames
         noise.observe(np.array([[1.0, 1.0]]), np.array([[sign, sign]]))
     np.testing.assert_allclose(noise.scale, bound)
 
 
 def test_noise_scale_with_rate_zero_is_bytetracks_fixed_noise():
-    noise = kalman.NoiseScale(rate=0.0, max_scale=4.0)
+    noise = kalman.NoiseScale(rate=0.0, min_scale=0.25, max_scale=4.0)
     noise.observe(np.array([[1.0, 1.0]]), np.array([[1.0, 1.0]]))
     assert noise.scale == 1.0

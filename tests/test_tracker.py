@@ -382,11 +382,14 @@ def test_process_noise_adapts_to_the_video():
     def jittery(f):  # a static object, every corner jittered by 6 px (std)
         return (np.array([300.0, 100.0, 350.0, 200.0]) + rng.normal(0, 6, 4)).tolist()
 
-    # Lagging innovations keep pointing the same way: the scale rises to its bound 2 (less
-    # smoothing); jitter alternates them: it falls to 1/2 (more smoothing).
-    assert _noise_scale_after(TrackerConfig(), accelerating).noise.scale == pytest.approx(2.0)
+    # Jitter makes consecutive innovations alternate: the scale falls to its bound 1/2 (more
+    # smoothing). Lagging ones keep pointing the same way: it would rise (less smoothing), but
+    # the default keeps it at most ByteTrack's; allowed up to 2, it gets there.
     tracker = _noise_scale_after(TrackerConfig(), jittery)
     assert tracker.noise.scale == pytest.approx(0.5)
+    assert _noise_scale_after(TrackerConfig(), accelerating).noise.scale == 1.0
+    rising = TrackerConfig(noise_scale_max=2.0)
+    assert _noise_scale_after(rising, accelerating).noise.scale == pytest.approx(2.0)
     tracker.reset()
     assert tracker.noise.scale == 1.0
     fixed = TrackerConfig(noise_adaptation=0.0)

@@ -129,8 +129,11 @@ class TrackerConfig:
     aspect_noise: Annotated[float, Range(0.0, 1.0)] = 0.1  # paper (ByteTrack's filter): 0.01
     # Process noise adapted to the video (kalman.NoiseScale): its scale's log moves this much a
     # frame per unit of correlation between a track's consecutive innovations. Paper: 0 (fixed).
+    # The scale may fall to smooth a jittery detector, but not rise above ByteTrack's noise:
+    # following lagging boxes faster cost identities at 10-15 fps (docs/results.md).
     noise_adaptation: Unit = 0.1
-    noise_scale_max: Annotated[float, Range(1.0, 100.0)] = 2.0  # scale kept in [1/this, this]
+    noise_scale_min: Annotated[float, Range(0.01, 1.0)] = 0.5
+    noise_scale_max: Annotated[float, Range(1.0, 100.0)] = 1.0
     lost_motion: LostMotion = "own"  # a lost track moves by: own velocity, none, its neighbours'
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     frame_rate: Annotated[float, Range(1e-3, 10_000.0)] = 30.0

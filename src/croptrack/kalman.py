@@ -8,7 +8,7 @@ too stiff for a crop's box. The noise scale adaptive (NSA) variant from StrongSO
 measurement noise of confident detections: R' = (1 - c) R (the paper's formula). The authors'
 public code scales the standard deviation by 1 / max(c, 0.1) instead; that is `nsa="reference"`.
 `NoiseScale` (not in the paper) scales the position and velocity process noise to the video:
-up where the filter lags (exact boxes, accelerating objects), down for a jittery detector.
+down for a jittery detector, up (where allowed) where the filter lags.
 
 With this motion model and diagonal noise (ByteTrack's), the 8-d filter is exactly four
 independent (value, velocity) filters: the covariance never couples two coordinates. So a
@@ -112,13 +112,13 @@ class NoiseScale:
     innovations of a track point the same way (correlation > 0); too much for a jittery
     detector and the filter chases the jitter, so they alternate (< 0). The scale's logarithm
     integrates the running correlation of consecutive innovations over all tracks, `rate` a
-    frame per unit of correlation, within [1 / max_scale, max_scale]. `rate` 0 keeps
-    ByteTrack's fixed noise.
+    frame per unit of correlation, within [min_scale, max_scale]. `rate` 0 keeps ByteTrack's
+    fixed noise.
     """
 
-    def __init__(self, rate: float, max_scale: float) -> None:
+    def __init__(self, rate: float, min_scale: float, max_scale: float) -> None:
         self.rate = rate
-        self.bound = float(np.log(max_scale))
+        self.bounds = float(np.log(min_scale)), float(np.log(max_scale))
         self.log_scale = 0.0
         self._products = 0.0  # running sum of consecutive innovations' dot products
         self._squares = 0.0  # running sum of their mean squared norm
@@ -140,9 +140,7 @@ class NoiseScale:
         self._products = WHITENESS_MEMORY * self._products + float((previous * current).sum())
         self._squares = WHITENESS_MEMORY * self._squares + squares
         correlation = self._products / self._squares
-        self.log_scale = float(
-            np.clip(self.log_scale + self.rate * correlation, -self.bound, self.bound)
-        )
+        self.log_scale = float(np.clip(self.log_scale + self.rate * correlation, *self.bounds))
 
 
 def measurement_noise(

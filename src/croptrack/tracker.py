@@ -84,7 +84,10 @@ class CropTrack:
         self.tracks = Tracks.empty(len(self._alphas), history=self._history)
         self.frame_id = 0
         self._next_id = 1
-        self.noise = kalman.NoiseScale(self.config.noise_adaptation, self.config.noise_scale_max)
+        cfg = self.config
+        self.noise = kalman.NoiseScale(
+            cfg.noise_adaptation, cfg.noise_scale_min, cfg.noise_scale_max
+        )
         self._said_motion_only = False
         self._said_no_frames = False
         self._frame_gram: _FrameGram | None = None  # this frame's re-ranking distances

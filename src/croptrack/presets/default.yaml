@@ -17,5 +17,6 @@ camera_motion: {type: choice, options: ["none", detections, auto]}
 aspect_noise: {type: uniform, range: [0.01, 0.3]}
 loose_thresh: {type: uniform, range: [0.0, 0.95]}
 noise_adaptation: {type: uniform, range: [0.0, 0.3]}
-noise_scale_max: {type: uniform, range: [1.0, 8.0]}
+noise_scale_min: {type: uniform, range: [0.25, 1.0]}
+noise_scale_max: {type: uniform, range: [1.0, 4.0]}
 output_box: {type: choice, options: [detection, kalman]}
