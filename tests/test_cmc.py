@@ -96,16 +96,16 @@ def test_the_last_shift_weighs_as_prior_weight_more_inliers():
     np.testing.assert_allclose(warp[:2, 2], [300 / 13, 0])
 
 
-def test_the_prior_weighs_less_at_a_lower_frame_rate():
-    # 3 at 30 fps is 0.5 at 5 fps: (10 * 30 + 0.5 * 20) / 10.5; frame rates above 30 keep 3.
+def test_the_prior_weighs_the_same_at_every_frame_rate():
+    # 3 inliers' worth at 5 fps too: (10 * 30 + 3 * 20) / 13. Weighed less at low frame rates,
+    # the vote lost its anchor among noisy boxes (aiwei_1 level A, 15 fps).
     centres = _scattered(10)
-    est = DetectionShift(frame_rate=5.0)
+    est = get_camera_motion("detections", 5.0)
     est.remember(np.array([20.0, 0.0]))
     warp = est.estimate(None, _dets(_boxes(centres + [30, 0])), _boxes(centres))
-    np.testing.assert_allclose(warp[:2, 2], [310 / 10.5, 0])
-    assert DetectionShift(frame_rate=60.0).prior_weight == 3.0
-    assert get_camera_motion("detections", 10.0).prior_weight == pytest.approx(1.0)
-    assert get_camera_motion("auto", 10.0).boxes.prior_weight == pytest.approx(1.0)
+    np.testing.assert_allclose(warp[:2, 2], [360 / 13, 0])
+    assert get_camera_motion("detections", 60.0).prior_weight == 3.0
+    assert get_camera_motion("auto", 10.0).boxes.prior_weight == 3.0
 
 
 @pytest.mark.parametrize(
@@ -116,7 +116,6 @@ def test_the_prior_weighs_less_at_a_lower_frame_rate():
         {"hold": -1},
         {"min_fraction": 2.0},
         {"prior_weight": -1},
-        {"frame_rate": 0},
     ],
 )
 def test_estimator_options_are_validated(options):

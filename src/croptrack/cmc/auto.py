@@ -22,11 +22,11 @@ class AutoMotion:
 
     uses_frames = True  # when there are frames; boxes alone otherwise
 
-    def __init__(self, frame_rate: float = 30.0) -> None:
+    def __init__(self) -> None:
         self.frames = SparseFlowMotion()
         # ORB on the flow's own downscaled images: no image of its own to make every frame
         self.orb = OrbMotion(downscale=self.frames.downscale, min_side=self.frames.min_side)
-        self.boxes = DetectionShift(frame_rate=frame_rate)
+        self.boxes = DetectionShift()
         self._previous: tuple[np.ndarray, np.ndarray] | None = None  # ORB's grey image, boxes
 
     def reset(self) -> None:
@@ -59,4 +59,5 @@ class AutoMotion:
 
 @register("auto")
 def _auto(frame_rate: float = 30.0) -> AutoMotion:
-    return AutoMotion(frame_rate)
+    del frame_rate  # the same estimator at every frame rate
+    return AutoMotion()

@@ -58,7 +58,6 @@ class DetectionShift:
         max_tracks: int = 64,
         hold: int = 30,
         prior_weight: float = 3.0,
-        frame_rate: float = 30.0,
     ) -> None:
         for name, value in (("radius", radius), ("tolerance", tolerance)):
             if not value > 0:
@@ -72,8 +71,6 @@ class DetectionShift:
             raise ConfigError(f"DetectionShift hold must be an integer >= 0, got {hold!r}")
         if not prior_weight >= 0:
             raise ConfigError(f"DetectionShift prior_weight must be >= 0, got {prior_weight!r}")
-        if not frame_rate > 0:
-            raise ConfigError(f"DetectionShift frame_rate must be > 0, got {frame_rate!r}")
         self.radius = radius
         self.tolerance = tolerance
         self.min_inliers = min_inliers
@@ -81,9 +78,11 @@ class DetectionShift:
         self.max_hypotheses = max_hypotheses
         self.max_tracks = max_tracks
         self.hold = hold
-        # the camera's motion changes by its acceleration times the frame interval: the last
-        # shift says less about this one at 5 fps than at 30
-        self.prior_weight = prior_weight * min(frame_rate, 30.0) / 30.0
+        # The same weight at every frame rate. Scaled down with the frame interval (the camera's
+        # motion changes more between frames at 5 fps), the vote lost its anchor among a noisy
+        # detector's boxes: aiwei_1 level A at 15 fps HOTA / IDF1 57.12 / 71.98 -> 58.43 / 74.43
+        # without the scaling (docs/results.md).
+        self.prior_weight = prior_weight
         self.reset()
 
     def reset(self) -> None:
@@ -190,4 +189,5 @@ def _starts(sorted_ids: np.ndarray) -> np.ndarray:
 
 @register("detections")
 def _detection_shift(frame_rate: float = 30.0) -> DetectionShift:
-    return DetectionShift(frame_rate=frame_rate)
+    del frame_rate  # the same estimator at every frame rate
+    return DetectionShift()
