@@ -92,12 +92,17 @@ def multi_predict(
     return new_mean, new_cov
 
 
+def innovation_variance(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """(T, 4) variance of a measurement about each prediction, P + R (R without NSA)."""
+    return cov[:, VAR] + measurement_noise(mean, None, "off")
+
+
 def normalised_innovation(
     mean: np.ndarray, cov: np.ndarray, measurements: np.ndarray
 ) -> np.ndarray:
     """(T, 2) centre residuals of matched measurements, each over its predicted std."""
-    var = cov[:, VAR, :2] + measurement_noise(mean, None, "off")[:, :2]
-    return (measurements[:, :2] - mean[:, :2]) / np.sqrt(var)
+    std = np.sqrt(innovation_variance(mean, cov)[:, :2])
+    return (measurements[:, :2] - mean[:, :2]) / std
 
 
 WHITENESS_MEMORY = 0.98  # the correlation's sums forget 2 % a frame (about 50 frames' memory)
@@ -193,9 +198,8 @@ def gating_distance(
     four squared, variance-scaled residuals; compare with the chi-square 95 % point for 4
     degrees of freedom (9.4877) as DeepSORT does.
     """
-    var = cov[:, VAR] + measurement_noise(mean, None, "off")  # (T, 4)
     resid = measurements[None, :, :] - mean[:, None, :4]
-    return np.einsum("tnk,tk->tn", resid**2, 1.0 / var)
+    return np.einsum("tnk,tk->tn", resid**2, 1.0 / innovation_variance(mean, cov))
 
 
 CHI2_95_4DOF = 9.4877

@@ -441,13 +441,11 @@ class CropTrack:
         if len(tracks) == 0:
             return
         measurement = kalman.xyxy_to_xyah(dets[det_idx, :4])
-        # The process noise follows the correlation of innovations in consecutive frames.
-        innovation = kalman.normalised_innovation(t.mean[tracks], t.cov[tracks], measurement)
-        consecutive = (t.last_frame[tracks] == self.frame_id - 1) & ~np.isnan(
-            t.innovation[tracks, 0]
-        )
-        self.noise.observe(t.innovation[tracks[consecutive]], innovation[consecutive])
-        t.innovation[tracks] = innovation
+        if self.noise.rate:  # the process noise follows consecutive innovations' correlation
+            innovation = kalman.normalised_innovation(t.mean[tracks], t.cov[tracks], measurement)
+            consecutive = t.last_frame[tracks] == self.frame_id - 1  # (a new track's row: nan)
+            self.noise.observe(t.innovation[tracks[consecutive]], innovation[consecutive])
+            t.innovation[tracks] = innovation
         t.mean[tracks], t.cov[tracks] = kalman.multi_update(
             t.mean[tracks], t.cov[tracks], measurement, dets[det_idx, 4], cfg.nsa
         )
