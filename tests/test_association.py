@@ -113,12 +113,26 @@ def _extended_square(cost, thresh):
     return ext[r[keep], c[keep]].sum() + thresh * (n + m - 2 * keep.sum()) / 2.0
 
 
+def test_linear_assignment_without_conflicts_and_with_them():
+    # Each track has at most one detection under the threshold and vice versa: all are taken
+    # (the shortcut that skips the solver).
+    cost = np.array([[0.3, np.inf, 0.95], [0.9, 0.5, np.inf]])
+    r, c = linear_assignment(cost, 0.8)
+    assert list(zip(r.tolist(), c.tolist(), strict=True)) == [(0, 0), (1, 1)]
+    # Both tracks want detection 0: the optimum is 0.2 + 0.15 = 0.35, not the row-wise best
+    # choice (0, 0) that would leave track 1 with 0.9 (over the threshold, unmatched).
+    cost = np.array([[0.1, 0.2], [0.15, 0.9]])
+    r, c = linear_assignment(cost, 0.8)
+    assert list(zip(r.tolist(), c.tolist(), strict=True)) == [(0, 1), (1, 0)]
+
+
+@pytest.mark.parametrize("gated", [0.2, 0.85])  # 0.85: mostly conflict-free, the shortcut
 @pytest.mark.parametrize("seed", range(30))
-def test_linear_assignment_is_optimal_like_lapjv_extend_cost(seed):
+def test_linear_assignment_is_optimal_like_lapjv_extend_cost(seed, gated):
     rng = np.random.default_rng(seed)
     n, m = rng.integers(1, 10, size=2)
     cost = rng.uniform(0, 1.2, size=(n, m))
-    cost[rng.uniform(size=(n, m)) < 0.2] = np.inf
+    cost[rng.uniform(size=(n, m)) < gated] = np.inf
     thresh = 0.8
     r, c = linear_assignment(cost, thresh)
     assert (cost[r, c] < thresh).all()

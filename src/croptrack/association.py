@@ -46,11 +46,19 @@ def coverage(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _intersection(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, M) intersection areas of (N, 4) and (M, 4) x1y1x2y2 boxes."""
-    lt = np.maximum(a[:, None, :2], b[None, :, :2])
-    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    wh = np.clip(rb - lt, 0.0, None)
-    return wh[..., 0] * wh[..., 1]
+    """(N, M) intersection areas of (N, 4) and (M, 4) x1y1x2y2 boxes.
+
+    Width and height as separate (N, M) arrays: broadcasting over a trailing axis of 2 makes
+    numpy loop two elements at a time, several times slower at a frame's few dozen boxes.
+    """
+    w = np.minimum(a[:, 2, None], b[None, :, 2])
+    w -= np.maximum(a[:, 0, None], b[None, :, 0])
+    h = np.minimum(a[:, 3, None], b[None, :, 3])
+    h -= np.maximum(a[:, 1, None], b[None, :, 1])
+    np.maximum(w, 0.0, out=w)
+    np.maximum(h, 0.0, out=h)
+    w *= h
+    return w
 
 
 def _area(boxes: np.ndarray) -> np.ndarray:
@@ -100,7 +108,7 @@ def greedy_match(cost: np.ndarray, valid: np.ndarray) -> Matches:
         best_c = rank.argmin(axis=1)
         best_r = rank.argmin(axis=0)
         live = rank[np.arange(len(rank)), best_c] != unset
-        r = np.flatnonzero(live & (best_r[best_c] == np.arange(len(rank))))
+        r = (live & (best_r[best_c] == np.arange(len(rank)))).nonzero()[0]
         if len(r) == 0:
             break
         c = best_c[r]
@@ -109,7 +117,7 @@ def greedy_match(cost: np.ndarray, valid: np.ndarray) -> Matches:
         rank[r, :] = unset
         rank[:, c] = unset
     else:
-        left = np.flatnonzero(rank[rows, cols] != unset)
+        left = (rank[rows, cols] != unset).nonzero()[0]
         r, c = _sequential_greedy(rows[left], cols[left], cost.shape)
         out_r.append(r)
         out_c.append(c)
@@ -141,11 +149,15 @@ def linear_assignment(cost: np.ndarray, thresh: float) -> Matches:
     n, m = cost.shape
     if n == 0 or m == 0:
         return _empty_matches()
-    gain_cost = np.minimum(np.where(np.isfinite(cost), cost, thresh) - thresh, 0.0)
-    live_r = np.flatnonzero(gain_cost.min(axis=1) < 0)
-    live_c = np.flatnonzero(gain_cost.min(axis=0) < 0)
-    if len(live_r) == 0:
-        return _empty_matches()
+    gains = np.isfinite(cost) & (cost < thresh)
+    per_row, per_col = gains.sum(axis=1), gains.sum(axis=0)
+    if per_row.max() <= 1 and per_col.max() <= 1:
+        # No track or detection has two candidates (most of a real frame's pairs): taking
+        # every gaining pair is the optimum, with no solver to call.
+        r, c = np.nonzero(gains)
+        return r.astype(np.intp), c.astype(np.intp)
+    live_r, live_c = per_row.nonzero()[0], per_col.nonzero()[0]
+    gain_cost = np.where(gains, cost - thresh, 0.0)
     r, c = linear_sum_assignment(gain_cost[np.ix_(live_r, live_c)])
     r, c = live_r[r], live_c[c]
     ok = gain_cost[r, c] < 0

@@ -39,20 +39,29 @@ ASPECT_STD = 1e-2  # ByteTrack's process noise of the aspect ratio a frame (a pe
 VAR, COV, VEL_VAR = 0, 1, 2  # rows of the (T, 3, 4) covariance
 
 
+# Both conversions write their columns into one output array: called several times a frame on
+# a few dozen rows, np.stack's own overhead was most of their cost.
 def xyxy_to_xyah(boxes: np.ndarray) -> np.ndarray:
     """(N, 4) corners to centre x, centre y, aspect w / h, height."""
+    out = np.empty((len(boxes), 4))
     w = boxes[:, 2] - boxes[:, 0]
-    h = boxes[:, 3] - boxes[:, 1]
-    return np.stack([boxes[:, 0] + w / 2, boxes[:, 1] + h / 2, w / h, h], axis=1)
+    h = np.subtract(boxes[:, 3], boxes[:, 1], out=out[:, 3])
+    np.add(boxes[:, 0], w / 2, out=out[:, 0])
+    np.add(boxes[:, 1], h / 2, out=out[:, 1])
+    np.divide(w, h, out=out[:, 2])
+    return out
 
 
 def xyah_to_xyxy(xyah: np.ndarray) -> np.ndarray:
     """(N, >=4) centre, aspect, height to corners."""
+    out = np.empty((len(xyah), 4))
     h = xyah[:, 3]
     w = xyah[:, 2] * h
-    x1 = xyah[:, 0] - w / 2
-    y1 = xyah[:, 1] - h / 2
-    return np.stack([x1, y1, x1 + w, y1 + h], axis=1)
+    x1 = np.subtract(xyah[:, 0], w / 2, out=out[:, 0])
+    y1 = np.subtract(xyah[:, 1], h / 2, out=out[:, 1])
+    np.add(x1, w, out=out[:, 2])
+    np.add(y1, h, out=out[:, 3])
+    return out
 
 
 def initiate(measurements: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -69,7 +78,7 @@ def initiate(measurements: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _stds(h: np.ndarray, weight: float, aspect_std: float) -> np.ndarray:
     """(T, 4) standard deviations: weight * h for x, y, h and a constant for the aspect ratio."""
-    std = np.repeat((weight * h)[:, None], 4, axis=1)
+    std = h[:, None] * np.array([weight, weight, 0.0, weight])
     std[:, 2] = aspect_std
     return std
 
@@ -145,7 +154,8 @@ class NoiseScale:
         self._products = WHITENESS_MEMORY * self._products + float((previous * current).sum())
         self._squares = WHITENESS_MEMORY * self._squares + squares
         correlation = self._products / self._squares
-        self.log_scale = float(np.clip(self.log_scale + self.rate * correlation, *self.bounds))
+        low, high = self.bounds
+        self.log_scale = min(max(self.log_scale + self.rate * correlation, low), high)
 
 
 def measurement_noise(
@@ -157,7 +167,7 @@ def measurement_noise(
         return var
     if scores is None:
         raise ValueError("NSA needs the detection scores")
-    c = np.clip(np.asarray(scores, dtype=np.float64), 0.0, 1.0)[:, None]
+    c = np.minimum(np.maximum(np.asarray(scores, dtype=np.float64), 0.0), 1.0)[:, None]
     if nsa == "paper":
         return var * (1.0 - c)
     if nsa == "reference":

@@ -88,7 +88,7 @@ def nearest_prototype(
     nan; one seen once holds P copies of its feature, whose minimum is that feature's distance.
     """
     dots = np.matmul(banks[tracks], features[:, :, None])[..., 0]  # (K, P)
-    dist = np.clip(1.0 - dots.max(axis=1, initial=-np.inf), 0.0, 2.0)
+    dist = np.minimum(np.maximum(1.0 - dots.max(axis=1, initial=-np.inf), 0.0), 2.0)
     return np.where(counts[tracks] > 0, dist, np.nan)
 
 

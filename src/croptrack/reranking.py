@@ -85,7 +85,7 @@ def _cap_ties(sets: np.ndarray, dist: np.ndarray, ks: tuple[int, ...]) -> None:
     """
     for j, k in enumerate(ks):
         cap = TIES_UP_TO * (k + 1)
-        rows = np.flatnonzero(np.count_nonzero(sets[j], axis=1) > cap)
+        rows = (np.count_nonzero(sets[j], axis=1) > cap).nonzero()[0]
         if len(rows):
             keep = np.argpartition(dist[rows], cap - 1, axis=1)[:, :cap]
             sets[j, rows] = False

@@ -6,6 +6,7 @@ this one class with different `TrackerConfig` switches.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 
 import numpy as np
@@ -62,7 +63,7 @@ class CropTrack:
     ):
         self.config = config if config is not None else TrackerConfig()
         self.embedder = embedder
-        # A frame's matrices are a few hundred rows: multi-threaded BLAS spends more on
+        # Re-ranking's matrices are a few hundred rows: multi-threaded BLAS spends more on
         # synchronising threads than it saves (1.7 vs 2.1 ms/frame measured on TexCot22), and
         # batch runs put one tracker on each core anyway. None leaves BLAS as it is.
         self._blas = ThreadpoolController() if blas_threads is not None else None
@@ -117,26 +118,14 @@ class CropTrack:
         """
         if warp is not None:
             warp = as_homography(warp)
-        if self._blas is None:
-            return self._update(dets, features, frame, warp)
-        with self._blas.limit(limits=self._blas_threads, user_api="blas"):
-            return self._update(dets, features, frame, warp)
-
-    def _update(
-        self,
-        dets: np.ndarray,
-        features: np.ndarray | None,
-        frame: np.ndarray | None,
-        warp: np.ndarray | None,
-    ) -> np.ndarray:
         cfg = self.config
         dets, feats = self._check_inputs(dets, features, frame)
         self.frame_id += 1
         scores = dets[:, 4]
 
         # Lines 3-10: split by the score threshold tau (below the floor: dropped, as ByteTrack).
-        d_high = np.flatnonzero(scores > cfg.track_high_thresh)
-        d_low = np.flatnonzero((scores > cfg.track_low_thresh) & (scores <= cfg.track_high_thresh))
+        d_high = (scores > cfg.track_high_thresh).nonzero()[0]
+        d_low = ((scores > cfg.track_low_thresh) & (scores <= cfg.track_high_thresh)).nonzero()[0]
 
         # Lines 11-13: predict new locations of all tracks, tracked and lost, then move the
         # predictions by the camera's motion (CMC; not in the paper, see cmc/).
@@ -147,7 +136,7 @@ class CropTrack:
         if cfg.unconfirmed_first:  # roboflow: new tracks compete with the others from the start
             pool, unconfirmed = np.arange(len(t)), np.empty(0, np.intp)
         else:  # ByteTrack: they only get the high detections the other steps left
-            pool, unconfirmed = np.flatnonzero(t.activated), np.flatnonzero(~t.activated)
+            pool, unconfirmed = t.activated.nonzero()[0], (~t.activated).nonzero()[0]
 
         # IoU distance of every predicted track box to every detection, sliced by each step.
         self._iou = iou_distance(
@@ -292,7 +281,7 @@ class CropTrack:
     ) -> Matches:
         """Every track and every detection (high or low) no step matched, by DIoU distance."""
         cfg = self.config
-        tracks = np.flatnonzero(free_t)
+        tracks = free_t.nonzero()[0]
         det_idx = np.concatenate([d_high, d_low[free_d[d_low]]])
         if cfg.leftover_thresh == 0.0 or len(tracks) == 0 or len(det_idx) == 0:
             return _no_matches()
@@ -303,7 +292,7 @@ class CropTrack:
 
     def _motion_cost(self, tracks: np.ndarray, det_idx: np.ndarray) -> np.ndarray:
         """IoU distance of predicted track boxes to detections (other classes gated out)."""
-        return self._iou[np.ix_(tracks, det_idx)]
+        return self._iou.take(tracks, axis=0).take(det_idx, axis=1)  # np.ix_ costs more
 
     def _appearance_cost(
         self,
@@ -335,15 +324,23 @@ class CropTrack:
         if len(ti) == 0:
             return out
         if cfg.appearance_metric == "reranking":
-            dist, owner = self._joint_distance(tracks, det_idx, feats)
             wanted = np.zeros((len(det_idx), len(tracks)), bool)
             wanted[di, ti] = True
-            rer = rerank(dist, len(det_idx), cfg.k1, cfg.k2, cfg.lambda_r, wanted[:, owner])
+            with self._blas_limit():
+                dist, owner = self._joint_distance(tracks, det_idx, feats)
+                rer = rerank(dist, len(det_idx), cfg.k1, cfg.k2, cfg.lambda_r, wanted[:, owner])
             slots = prototype_slots(owner, len(tracks), len(self._alphas))
             out[ti, di] = min_over_prototypes(rer, slots)[ti, di]
         else:
             out[ti, di] = cosine
         return out
+
+    def _blas_limit(self) -> contextlib.AbstractContextManager:
+        """BLAS limited to `blas_threads` around re-ranking's matrix products (the only ones
+        big enough to thread); entering the limit costs more than any smaller step."""
+        if self._blas is None:
+            return contextlib.nullcontext()
+        return self._blas.limit(limits=self._blas_threads, user_api="blas")
 
     def _near(
         self, tracks: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, delta: float
@@ -441,13 +438,14 @@ class CropTrack:
         if len(tracks) == 0:
             return
         measurement = kalman.xyxy_to_xyah(dets[det_idx, :4])
+        mean, cov = t.mean[tracks], t.cov[tracks]
         if self.noise.rate:  # the process noise follows consecutive innovations' correlation
-            innovation = kalman.normalised_innovation(t.mean[tracks], t.cov[tracks], measurement)
+            innovation = kalman.normalised_innovation(mean, cov, measurement)
             consecutive = t.last_frame[tracks] == self.frame_id - 1  # (a new track's row: nan)
             self.noise.observe(t.innovation[tracks[consecutive]], innovation[consecutive])
             t.innovation[tracks] = innovation
         t.mean[tracks], t.cov[tracks] = kalman.multi_update(
-            t.mean[tracks], t.cov[tracks], measurement, dets[det_idx, 4], cfg.nsa
+            mean, cov, measurement, dets[det_idx, 4], cfg.nsa
         )
         revived = (t.state[tracks] == LOST) & t.activated[tracks]
         t.length[tracks] = np.where(revived, 0, t.length[tracks] + 1)
@@ -487,7 +485,7 @@ class CropTrack:
         going = unmatched & (t.state == TRACKED) & t.activated
         t.misses[unmatched] += 1
         if cfg.occlusion_cover < 1.0:
-            self._occlude(np.flatnonzero(going & (t.occluded_at == 0)), matched)
+            self._occlude((going & (t.occluded_at == 0)).nonzero()[0], matched)
         stay = t.misses <= cfg.frames(cfg.miss_grace)
         occluded = t.occluded_at > 0
         stay |= occluded & (self.frame_id - t.occluded_at < cfg.frames(cfg.occlusion_frames))
@@ -543,8 +541,8 @@ class CropTrack:
     def _remove_duplicates(self) -> None:
         """ByteTrack: a tracked and a lost track on the same box; keep the older one."""
         t = self.tracks
-        tracked = np.flatnonzero(t.state == TRACKED)
-        lost = np.flatnonzero(t.state == LOST)
+        tracked = (t.state == TRACKED).nonzero()[0]
+        lost = (t.state == LOST).nonzero()[0]
         if len(tracked) == 0 or len(lost) == 0:
             return
         boxes = kalman.xyah_to_xyxy(t.mean)
@@ -592,14 +590,15 @@ class CropTrack:
         show = (t.state == TRACKED) & t.activated
         if self.config.output_box == "detection":  # a track coasting unmatched has no detection
             show &= t.last_frame == self.frame_id
-        show = np.flatnonzero(show)
+        show = show.nonzero()[0]
+        out = np.empty((len(show), 8))
         if self.config.output_box == "kalman":
-            boxes = kalman.xyah_to_xyxy(t.mean[show])
+            out[:, :4] = kalman.xyah_to_xyxy(t.mean[show])
         else:
-            boxes = t.box[show]
-        return np.column_stack(
-            [boxes, t.ids[show], t.score[show], t.cls[show], t.det_index[show]]
-        ).astype(np.float64)
+            out[:, :4] = t.box[show]
+        out[:, 4], out[:, 5], out[:, 6] = t.ids[show], t.score[show], t.cls[show]
+        out[:, 7] = t.det_index[show]
+        return out
 
     # ------------------------------------------------------------------ input checks
     def _check_inputs(
@@ -641,7 +640,7 @@ def _checked_dets(dets: np.ndarray) -> np.ndarray:
     if dets.shape[1] == 5:
         dets = np.column_stack([dets, np.zeros(len(dets))])
     if not np.isfinite(dets).all():
-        bad = int(np.flatnonzero(~np.isfinite(dets).all(axis=1))[0])
+        bad = int((~np.isfinite(dets).all(axis=1)).nonzero()[0][0])
         raise ValueError(f"dets row {bad} is not finite: {dets[bad].tolist()}")
     degenerate = (dets[:, 2] <= dets[:, 0]) | (dets[:, 3] <= dets[:, 1])
     if degenerate.any():
@@ -666,7 +665,7 @@ def _slice_gram(
     qpos = np.minimum(np.searchsorted(all_dets, det_idx), len(all_dets) - 1)
     position = np.full(len(t), -1)
     position[tracks] = np.arange(len(tracks))
-    epos = np.flatnonzero(position[all_rows] >= 0)
+    epos = (position[all_rows] >= 0).nonzero()[0]
     owner = position[all_rows[epos]]
     banked = np.count_nonzero(t.n_features[tracks])
     if not np.array_equal(all_dets[qpos], det_idx) or len(np.unique(owner)) < banked:
@@ -710,7 +709,7 @@ def _cap_candidates(pairs: np.ndarray, motion: np.ndarray) -> np.ndarray:
     candidate lists (otherwise they all compete for the same 16 tracks).
     """
     cap = CANDIDATES_PER_DETECTION
-    over = np.flatnonzero(np.count_nonzero(pairs, axis=0) > cap)
+    over = (np.count_nonzero(pairs, axis=0) > cap).nonzero()[0]
     if len(over) == 0:
         return pairs
     sub = np.where(pairs[:, over], motion[:, over], np.inf)

@@ -16,13 +16,13 @@ fewer than 3) holding for 30 frames took motion-only HOTA at one third of the fr
 47.2 to 51.9 (level A) and IDsw from 65 to 40; `min_inliers` 3 rather than 2 cut IDsw at level A
 30 fps from 21 to 14.
 
-An estimate is also pulled towards the last shift, which counts as `prior_weight` (3 at 30 fps,
-scaled down with the frame rate: 1 at 10 fps, 0.5 at 5) more inliers: a frame with three noisy
-boxes moves the camera less than one with thirty. On aiwei_1, motion only, HOTA / IDsw at 30 fps
-went from 76.71 / 14 to 78.03 / 6 (level B), 83.55 / 13 to 83.66 / 10 (C), 93.78 / 9 to 93.81 / 6
-(D), and at 10 fps HOTA A-D from 52.42 / 70.01 / 77.98 / 86.37 to 52.59 / 70.82 / 78.09 / 86.05.
-A weight of 3 at every frame rate cost rendered grapes with a drone camera at 5 fps (frames where
-optical flow fails fall back to the boxes) 1.1 HOTA (67.00 to 65.87); scaled, 0.2 (66.79).
+An estimate is also pulled towards the last shift, which counts as `prior_weight` (3, at
+every frame rate) more inliers: a frame with three noisy boxes moves the camera less than one
+with thirty. On aiwei_1, motion only, HOTA / IDsw at 30 fps went from 76.71 / 14 to 78.03 / 6
+(level B), 83.55 / 13 to 83.66 / 10 (C), 93.78 / 9 to 93.81 / 6 (D). Scaled down with the frame
+rate (1 at 10 fps, 0.5 at 5) it gained rendered grapes at 5 fps under an earlier default (65.87
+to 66.79 HOTA) but lost aiwei_1 level A at 15 fps (58.43 to 57.12): the vote needs its anchor
+most among a noisy detector's boxes.
 
 Vectorised over candidate pairs: the hypotheses are the shifts of (track, detection) pairs
 inside the search window (at most `max_hypotheses` of them), each scored against all pairs in
@@ -78,11 +78,7 @@ class DetectionShift:
         self.max_hypotheses = max_hypotheses
         self.max_tracks = max_tracks
         self.hold = hold
-        # The same weight at every frame rate. Scaled down with the frame interval (the camera's
-        # motion changes more between frames at 5 fps), the vote lost its anchor among a noisy
-        # detector's boxes: aiwei_1 level A at 15 fps HOTA / IDF1 57.12 / 71.98 -> 58.43 / 74.43
-        # without the scaling (docs/results.md).
-        self.prior_weight = prior_weight
+        self.prior_weight = prior_weight  # the same at every frame rate (module docstring)
         self.reset()
 
     def reset(self) -> None:
@@ -125,7 +121,7 @@ class DetectionShift:
         if n_t > self.max_tracks:  # a camera's shift needs dozens of boxes, not hundreds
             tracks = tracks[np.linspace(0, n_t - 1, self.max_tracks).astype(np.intp)]
         area = (dets[:, 2] - dets[:, 0]) * (dets[:, 3] - dets[:, 1])
-        size = float(np.sqrt(np.clip(area, 0.0, None)).mean())  # the frame's box size
+        size = float(np.sqrt(np.maximum(area, 0.0)).sum()) / n_d  # the frame's box size (mean)
         if size <= 0:
             return None
         sx = ((dets[:, 0] + dets[:, 2]) - (tracks[:, 0:1] + tracks[:, 2:3])) / 2.0  # (T, N)
@@ -133,7 +129,7 @@ class DetectionShift:
         px, py = self.prior
         ti, di = np.nonzero((sx - px) ** 2 + (sy - py) ** 2 <= (self.radius * size) ** 2)
         first = _starts(ti)  # the first pair of each track (ti is sorted)
-        starts = np.flatnonzero(first)
+        starts = first.nonzero()[0]
         if len(starts) < self.min_inliers:
             return None
         kx, ky = sx[ti, di], sy[ti, di]  # (K,) candidate shifts
@@ -146,8 +142,8 @@ class DetectionShift:
         # Most tracks first; among equals, the shift nearest the previous one (self-similar rows
         # of crops alias at one plant spacing, and the camera does not jump).
         dist = (hx - px) ** 2 + (hy - py) ** 2
-        best = int(np.argmax(votes - dist / (dist.max() + 1.0)))  # ties: nearest the prior
-        rank = np.cumsum(first) - 1  # each pair's track, 0 .. tracks - 1
+        best = int((votes - dist / (dist.max() + 1.0)).argmax())  # ties: nearest the prior
+        rank = first.cumsum() - 1  # each pair's track, 0 .. tracks - 1
         shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, rank, tol2)
         if inliers < max(self.min_inliers, self.min_fraction * min(n_t, n_d)):
             return None
@@ -172,7 +168,7 @@ class DetectionShift:
         number of inlier tracks. One pass (see the module docstring for its error)."""
         resid = (kx - x) ** 2 + (ky - y) ** 2
         best = np.minimum.reduceat(resid, starts)
-        keep = np.flatnonzero((resid <= best[rank]) & (resid <= tol2))
+        keep = ((resid <= best[rank]) & (resid <= tol2)).nonzero()[0]
         keep = keep[_starts(ti[keep])]  # one pair per track
         if len(keep) == 0:
             return np.array([x, y]), 0
