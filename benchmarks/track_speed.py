@@ -13,6 +13,11 @@ re-ranking runs on every frame, the tracker's slowest regime.
     .venv/bin/python benchmarks/track_speed.py [--presets croptrack,bytetrack] [--repeats 3]
 
 Targets (issue 2): croptrack median <= 1.0 ms/frame on TexCot22 vid09_01, <= 3x bytetrack.
+Issue 10: the default <= 1.0 ms/frame on the look-alike row, where the default of that time
+(commit 2ba32c1) ran 1.66 ms, and <= 3x bytetrack. This machine's speed changes several-fold
+from day to day, so `--against 2ba32c1` times that commit's code in this process, frame by
+frame in turn with today's (the same frames, the same load): the absolute target is then the
+ratio 1.0 / 1.66 = 0.60 of that commit's default.
 
 The last rows are degenerate frames (issue 11): 1000 identical boxes with identical features,
 every box overlapping every track. Before candidate lists and neighbour sets were bounded, one
@@ -22,17 +27,25 @@ such frame took 24-28 s for `croptrack` and over 200 s for `reference`.
 from __future__ import annotations
 
 import argparse
+import importlib
+import io
 import os
+import re
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
 from croptrack import PRESETS, CropTrack, TrackerConfig
 from croptrack.io.mot import frame_index, read_det, tlwh_to_xyxy
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "public-detections"
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "data" / "public-detections"
 FEATURE_DIM = 1024
 
 
@@ -103,12 +116,63 @@ def degenerate(preset: str, n_boxes: int, same_features: bool) -> float:
     return time.perf_counter() - t0
 
 
+def load_commit(commit: str, into: Path) -> ModuleType:
+    """`croptrack` as it was at `commit` (from this repository's history), importable beside
+    today's under the name croptrack_<commit>: its own imports are renamed to match."""
+    archive = subprocess.run(
+        ["git", "-C", str(REPO), "archive", commit, "src/croptrack"],
+        check=True,
+        capture_output=True,
+    ).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(into, filter="data")
+    name = "croptrack_" + re.sub(r"\W", "_", commit)
+    package = into / name
+    (into / "src" / "croptrack").rename(package)
+    for path in package.rglob("*.py"):
+        text = path.read_text()
+        text = re.sub(r"\b(from|import) croptrack\b", rf"\1 {name}", text)
+        path.write_text(re.sub(r"([\"'])croptrack\.", rf"\1{name}.", text))
+    sys.path.insert(0, str(into))
+    return importlib.import_module(name)
+
+
+def against(commit: str, streams: list[tuple[str, list]], repeats: int) -> None:
+    """Today's default and bytetrack against `commit`'s, updated in turn on every frame."""
+    with tempfile.TemporaryDirectory() as tmp:
+        old = load_commit(commit, Path(tmp))
+        print(f"\nagainst commit {commit}, in this process, frame by frame in turn (median ms)")
+        for name, stream in streams:
+            trackers = {
+                f"{commit} default": old.CropTrack(old.TrackerConfig()),
+                f"{commit} bytetrack": old.CropTrack(old.TrackerConfig.preset("bytetrack")),
+                "default": CropTrack(TrackerConfig()),
+                "bytetrack": CropTrack(TrackerConfig.preset("bytetrack")),
+            }
+            best = {key: np.full(len(stream), np.inf) for key in trackers}
+            for _ in range(repeats):
+                for tracker in trackers.values():
+                    tracker.reset()
+                for i, (dets, feats) in enumerate(stream):
+                    for key, tracker in trackers.items():
+                        t0 = time.perf_counter()
+                        tracker.update(dets, feats)
+                        best[key][i] = min(best[key][i], time.perf_counter() - t0)
+            ms = {key: float(np.median(t)) * 1000.0 for key, t in best.items()}
+            cells = "  ".join(f"{key} {t:.3f}" for key, t in ms.items())
+            ratio = ms["default"] / ms[f"{commit} default"]
+            print(f"{name:28s} {cells}  default / {commit}'s: {ratio:.2f}", flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", default=",".join(PRESETS))
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--sequences", default="", help="comma-separated names (default: all)")
     parser.add_argument("--no-degenerate", action="store_true", help="skip the degenerate rows")
+    parser.add_argument(
+        "--against", default="", help="also time this commit's default and bytetrack (git)"
+    )
     args = parser.parse_args()
     presets = [p for p in args.presets.split(",") if p]
     if "bytetrack" not in presets:
@@ -139,6 +203,8 @@ def main() -> int:
             for t in ms.values()
         ]
         print(f"{name:28s} {boxes:7.1f}" + "".join(f" {c:>22s}" for c in cells), flush=True)
+    if args.against:
+        against(args.against, [r for r in rows if "vid09_01" in r[0]], args.repeats)
     if not args.no_degenerate:
         print("\ndegenerate frame: 1000 identical boxes, s for one frame (x bytetrack)")
         for same in (True, False):

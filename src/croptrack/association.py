@@ -23,8 +23,11 @@ def iou_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if len(a) == 0 or len(b) == 0:
         return np.ones((len(a), len(b)))
     inter = _intersection(a, b)
-    union = _area(a)[:, None] + _area(b)[None, :] - inter
-    return 1.0 - inter / np.maximum(union, 1e-12)
+    union = np.add.outer(_area(a), _area(b))  # in place from here: 500 x 500 at dense frames
+    union -= inter
+    np.maximum(union, 1e-12, out=union)
+    np.divide(inter, union, out=inter)
+    return np.subtract(1.0, inter, out=inter)
 
 
 def diou_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -52,9 +55,10 @@ def _intersection(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     numpy loop two elements at a time, several times slower at a frame's few dozen boxes.
     """
     w = np.minimum(a[:, 2, None], b[None, :, 2])
-    w -= np.maximum(a[:, 0, None], b[None, :, 0])
     h = np.minimum(a[:, 3, None], b[None, :, 3])
-    h -= np.maximum(a[:, 1, None], b[None, :, 1])
+    start = np.maximum(a[:, 0, None], b[None, :, 0])
+    w -= start
+    h -= np.maximum(a[:, 1, None], b[None, :, 1], out=start)
     np.maximum(w, 0.0, out=w)
     np.maximum(h, 0.0, out=h)
     w *= h
