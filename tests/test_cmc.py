@@ -80,6 +80,23 @@ def test_ties_on_a_regular_row_go_to_the_shift_nearest_the_last_one():
     np.testing.assert_allclose(warp[:2, 2], [30, 0])
 
 
+def test_a_shift_far_from_the_last_one_needs_more_votes():
+    # 8 tracks moved by (30, 0); 6 detections say (30, 0), and 7 false ones, placed 100 px to the
+    # left of 7 of the tracks, say (-70, 0): 7 votes against 6. The search starts at the last
+    # shift (30, 0) with a radius of 4 box sizes (160 px): (-70, 0) lies 100 px away and loses
+    # 3 * (100 / 160)^2 = 1.17 votes, so (30, 0) wins with 6 against 5.83. Without the penalty
+    # the alias wins.
+    centres = np.column_stack([np.arange(8) * 300.0 + 100, np.full(8, 300.0)])
+    true = _boxes(centres[:6] + [30, 0])
+    alias = _boxes(centres[1:] + [-70, 0])
+    dets = _dets(np.vstack([true, alias]))
+    for penalty, expected in ((3.0, [30, 0]), (0.0, [-70, 0])):
+        est = DetectionShift(prior_weight=0.0, jump_penalty=penalty, min_fraction=0.0)
+        est.remember(np.array([30.0, 0.0]))
+        warp = est.estimate(None, dets, _boxes(centres))
+        np.testing.assert_allclose(warp[:2, 2], expected)
+
+
 def test_the_last_shift_weighs_as_prior_weight_more_inliers():
     # 10 tracks agree on (30, 0); the last shift (20, 6) counts as 3 more: (300 + 60) / 13 and
     # 18 / 13. With 4 agreeing tracks it pulls harder: (120 + 60) / 7.
@@ -116,6 +133,7 @@ def test_the_prior_weighs_the_same_at_every_frame_rate():
         {"hold": -1},
         {"min_fraction": 2.0},
         {"prior_weight": -1},
+        {"jump_penalty": -0.5},
     ],
 )
 def test_estimator_options_are_validated(options):

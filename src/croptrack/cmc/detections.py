@@ -24,6 +24,16 @@ rate (1 at 10 fps, 0.5 at 5) it gained rendered grapes at 5 fps under an earlier
 to 66.79 HOTA) but lost aiwei_1 level A at 15 fps (58.43 to 57.12): the vote needs its anchor
 most among a noisy detector's boxes.
 
+The vote itself prefers shifts near the last one: a hypothesis loses `jump_penalty` (3) votes
+times its squared distance from the last shift over the squared search radius, so a shift at
+the window's edge needs three more tracks than one at its centre. Self-similar crops alias at
+one plant spacing, and with a few noisy boxes an aliased shift can gather one vote more than the
+true one. On aiwei_1 level A at 10 fps, motion only, one such frame (a shift of -48 px voted
+over the true +59) dragged the camera estimate for twenty frames: HOTA / IDF1 / IDsw 54.22 /
+69.31 / 44 -> 55.08 / 70.60 / 34 with the penalty. It changed no other of the 14 benchmark sets
+nor the 9 held-out ones (the six rendered sets run from their boxes alone included), and 3 to 30
+all gave these same results.
+
 Vectorised over candidate pairs: the hypotheses are the shifts of (track, detection) pairs
 inside the search window (at most `max_hypotheses` of them), each scored against all pairs in
 one (H, K) array. No peer tracker has this; it is what makes a moving camera trackable from
@@ -58,6 +68,7 @@ class DetectionShift:
         max_tracks: int = 64,
         hold: int = 30,
         prior_weight: float = 3.0,
+        jump_penalty: float = 3.0,
     ) -> None:
         for name, value in (("radius", radius), ("tolerance", tolerance)):
             if not value > 0:
@@ -69,8 +80,9 @@ class DetectionShift:
             raise ConfigError("DetectionShift max_tracks must be >= 2, min_fraction in [0, 1]")
         if not (isinstance(hold, int) and hold >= 0):
             raise ConfigError(f"DetectionShift hold must be an integer >= 0, got {hold!r}")
-        if not prior_weight >= 0:
-            raise ConfigError(f"DetectionShift prior_weight must be >= 0, got {prior_weight!r}")
+        for name, value in (("prior_weight", prior_weight), ("jump_penalty", jump_penalty)):
+            if not value >= 0:
+                raise ConfigError(f"DetectionShift {name} must be >= 0, got {value!r}")
         self.radius = radius
         self.tolerance = tolerance
         self.min_inliers = min_inliers
@@ -79,6 +91,7 @@ class DetectionShift:
         self.max_tracks = max_tracks
         self.hold = hold
         self.prior_weight = prior_weight  # the same at every frame rate (module docstring)
+        self.jump_penalty = jump_penalty
         self.reset()
 
     def reset(self) -> None:
@@ -139,10 +152,12 @@ class DetectionShift:
         dx, dy = hx[:, None] - kx[None, :], hy[:, None] - ky[None, :]
         close = dx * dx + dy * dy <= tol2  # (H, K)
         votes = np.logical_or.reduceat(close, starts, axis=1).sum(axis=1)  # tracks per hyp
-        # Most tracks first; among equals, the shift nearest the previous one (self-similar rows
-        # of crops alias at one plant spacing, and the camera does not jump).
+        # Most tracks, less the jump penalty (self-similar rows of crops alias at one plant
+        # spacing, and the camera does not jump); among equals, the shift nearest the last one.
         dist = (hx - px) ** 2 + (hy - py) ** 2
-        best = int((votes - dist / (dist.max() + 1.0)).argmax())  # ties: nearest the prior
+        penalty = self.jump_penalty * dist / (self.radius * size) ** 2
+        tie = 1e-3 * dist / (dist.max() + 1.0)  # less than any difference in votes
+        best = int((votes - penalty - tie).argmax())
         rank = first.cumsum() - 1  # each pair's track, 0 .. tracks - 1
         shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, rank, tol2)
         if inliers < max(self.min_inliers, self.min_fraction * min(n_t, n_d)):
