@@ -156,7 +156,7 @@ class DetectionShift:
         # spacing, and the camera does not jump); among equals, the shift nearest the last one.
         dist = (hx - px) ** 2 + (hy - py) ** 2
         penalty = self.jump_penalty * dist / (self.radius * size) ** 2
-        tie = 1e-3 * dist / (dist.max() + 1.0)  # less than any difference in votes
+        tie = 1e-3 * dist / (dist.max() + 1.0)  # with no penalty: equal votes go to the nearest
         best = int((votes - penalty - tie).argmax())
         rank = first.cumsum() - 1  # each pair's track, 0 .. tracks - 1
         shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, rank, tol2)
