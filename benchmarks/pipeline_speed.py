@@ -26,7 +26,7 @@ motion included); decode is the wait for the next frame (FFmpeg's own threads de
 even in the serial loop).
 
     .venv/bin/python benchmarks/pipeline_speed.py [--frames 150] [--width 1920 --height 1080]
-        [--density 22] [--repeats 2] [--data DIR]
+        [--density 22] [--repeats 2] [--data DIR] [--embedder NAME] [--video-width W]
 
 `--data DIR` keeps the rendered sequence and video there for the next run (else a temporary
 folder). 3840x2160 (TexCot22's frame size): `--width 3840 --height 2160 --frames 40`.
@@ -146,10 +146,10 @@ def opencv_writer(
 ) -> cv2.VideoWriter:
     """OpenCV's own mp4v writer (BGR -> YUV in swscale, about 30 Mbit/s at 1080p) on the
     sink's temporary file, in place of the writer the sink opens there."""
-    open_writer(width, height).release()  # the sink's own bookkeeping (file, size)
-    assert sink._file is not None
+    open_writer(width, height).release()  # the sink's own bookkeeping (file, sizes)
+    assert sink._file is not None and sink._scaled is not None
     fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-    return cv2.VideoWriter(str(sink._file.tmp), fourcc, sink.fps, (width, height))
+    return cv2.VideoWriter(str(sink._file.tmp), fourcc, sink.fps, sink._scaled)
 
 
 def make_video(args: argparse.Namespace, data: Path) -> tuple[Path, Path]:
@@ -189,17 +189,21 @@ def decode_only(video: Path) -> float:
     return n / (time.perf_counter() - start)
 
 
-def run(video: Path, det: Path, out: Path, *, mode: str) -> dict[str, Any]:
+def run(
+    video: Path, det: Path, out: Path, *, mode: str, embedder_name: str, video_width: int
+) -> dict[str, Any]:
     """One `croptrack track` run as track_to_folder builds it, in one of MODES."""
     pipelined = mode != "serial"
     clock = Clock()
     src = open_source(video, dets=det)
     src = dataclasses.replace(src, frames=TimedFrames(src.frames, clock))
-    embedder = get_embedder(DEFAULT_EMBEDDER, threads=EMBEDDER_THREADS if pipelined else 2)
+    embedder = get_embedder(embedder_name, threads=EMBEDDER_THREADS if pipelined else 2)
     embedder.embed = clock.timed("embed", embedder.embed)  # type: ignore[method-assign]
     tracker = CropTrack(TrackerConfig().replace(frame_rate=src.fps), embedder=embedder)
     tracker.update = clock.timed_update(tracker.update)  # type: ignore[method-assign]
-    sinks = output_sinks(out, video.stem, fps=src.fps, min_track_length=5, summary={})
+    sinks = output_sinks(
+        out, video.stem, fps=src.fps, min_track_length=5, summary={}, video_width=video_width
+    )
     for sink in sinks:
         if isinstance(sink, VideoSink):
             sink.threaded = pipelined
@@ -276,13 +280,18 @@ def main() -> None:
     parser.add_argument("--density", type=float, default=22.0, help="mean objects per frame")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--data", type=Path, default=None, help="keep the test video here")
+    parser.add_argument("--embedder", default=DEFAULT_EMBEDDER, help="as `track --embedder`")
+    parser.add_argument("--video-width", type=int, default=0, help="as `track --video-width`")
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory(prefix="croptrack-pipeline-") as tmp:
         data = args.data or Path(tmp) / "data"
         video, det = make_video(args, data)
         per_frame = len(np.loadtxt(det, delimiter=",", ndmin=2)) / args.frames
-        print(f"{video.name}: {args.frames} frames, {per_frame:.1f} boxes/frame")
+        print(
+            f"{video.name}: {args.frames} frames, {per_frame:.1f} boxes/frame, embedder "
+            f"{args.embedder}, video width {args.video_width or 'as the frames'}"
+        )
         best: dict[str, dict[str, Any]] = {}
         decode, cores = 0.0, []
         for repeat in range(args.repeats):
@@ -290,7 +299,14 @@ def main() -> None:
             for mode in MODES:
                 cores.append(free_cores())
                 out = Path(tmp) / f"{mode}-{repeat}"
-                result = run(video, det, out, mode=mode)
+                result = run(
+                    video,
+                    det,
+                    out,
+                    mode=mode,
+                    embedder_name=args.embedder,
+                    video_width=args.video_width,
+                )
                 print(f"  {MODES[mode]:25s} run {repeat + 1}: {result['fps']:5.1f} frames/s")
                 if mode not in best or result["fps"] > best[mode]["fps"]:
                     best[mode] = result

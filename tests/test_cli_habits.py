@@ -339,6 +339,21 @@ def test_frame_rate_of_a_video_comes_from_its_container(seq: Path, tmp_path: Pat
     assert _summary(tmp_path / "o")["frame_rate_from"] == "the video container"
 
 
+def test_video_width_shrinks_the_annotated_video_only(seq: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    result = _cli("track", seq, "--out", out, "--video-width", 160, *FAST)
+    assert result.exit_code == 0, result.output
+    cap = cv2.VideoCapture(str(out / f"{seq.name}.mp4"))
+    assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (160, 96)
+    full = tmp_path / "full"
+    assert _cli("track", seq, "--out", full, "--no-video", *FAST).exit_code == 0
+    np.testing.assert_array_equal(  # the tracks keep the frames' coordinates
+        read_results(out / f"{seq.name}.txt"), read_results(full / f"{seq.name}.txt")
+    )
+    _one_line_error(_cli("track", seq, "--out", tmp_path / "b", "--video-width", 20, *FAST),
+                    "--video-width must be 0", "at least 64 px, got 20")  # fmt: skip
+
+
 def test_no_images_says_the_blank_frame_size(seq: Path, tmp_path: Path) -> None:
     result = _cli("track", seq, "--no-images", "--out", tmp_path / "a", *FAST)
     assert result.exit_code == 0, result.output

@@ -11,9 +11,9 @@ import cv2
 import numpy as np
 import pytest
 
-from croptrack.errors import InputError
+from croptrack.errors import ConfigError, InputError
 from croptrack.io import read_results
-from croptrack.pipeline import FrameResult, run_sinks
+from croptrack.pipeline import FrameResult, TrackOptions, run_sinks
 from croptrack.sinks import CountsSink, MotSink, SummarySink, VideoSink, output_sinks
 from croptrack.sinks.video import Mpeg4Writer, id_colour
 
@@ -115,6 +115,41 @@ def test_video_sink_draws_boxes_in_the_id_colour(tmp_path: Path) -> None:
     assert id_colour(7) != id_colour(8)
     with pytest.raises(ValueError):
         sink.add(1, None, _tracks())
+
+
+def test_video_sink_shrinks_wide_frames_and_their_boxes(tmp_path: Path) -> None:
+    # 128 x 96 frames into a 64 px wide video: 64 x 48, and a box at (20, 40)-(80, 90) is drawn
+    # at half of it, (10, 20)-(40, 45). The caller's tracks keep their full-size coordinates.
+    sink = VideoSink(tmp_path / "small.mp4", fps=10, max_width=64)
+    seen = []
+    draw = sink.draw
+
+    def spy(frame: int, image: np.ndarray, tracks: np.ndarray) -> np.ndarray:
+        seen.append((image.shape, tracks.copy()))
+        return draw(frame, image, tracks)
+
+    sink.draw = spy  # type: ignore[method-assign]
+    tracks = _tracks((20, 40, 80, 90, 7, 0.9, 0, 0))
+    for f in range(1, 4):
+        sink.add(f, np.full((96, 128, 3), 90, np.uint8), tracks)
+    sink.close()
+    assert seen[0][0] == (48, 64, 3)
+    np.testing.assert_allclose(seen[0][1][0, :5], [10, 20, 40, 45, 7])
+    np.testing.assert_allclose(tracks[0, :4], [20, 40, 80, 90])
+    cap = cv2.VideoCapture(str(sink.path))
+    assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (64, 48)
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+    # Frames no wider than max_width are written as they are.
+    narrow = VideoSink(tmp_path / "as-is.mp4", fps=10, max_width=640)
+    narrow.add(1, np.zeros((96, 128, 3), np.uint8), _tracks())
+    narrow.close()
+    cap = cv2.VideoCapture(str(narrow.path))
+    assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (128, 96)
+    for bad in (10, -1, 2.5):
+        with pytest.raises(ConfigError, match="--video-width must be 0 .* or at least 64 px"):
+            VideoSink(tmp_path / "x.mp4", fps=10, max_width=bad)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="--video-width"):
+        TrackOptions(video_width=32)  # checked before a run (or a batch) starts
 
 
 def test_summary_sink(tmp_path: Path) -> None:

@@ -36,6 +36,7 @@ from croptrack.io.frames import open_frames
 from croptrack.io.mot import frame_index, frames_without_images, load_sequence, tlwh_to_xyxy
 from croptrack.io.source import Source, has_images, open_source
 from croptrack.sinks import Sink, feed, mot_rows, output_sinks
+from croptrack.sinks.video import check_video_width
 from croptrack.tracker import CropTrack, Embedder
 
 log = logging.getLogger(__name__)
@@ -433,8 +434,12 @@ class TrackOptions:
     fps: float | None = None
     min_track_length: int = 5
     video: bool = True
+    video_width: int = 0  # --video-width: frames wider are shrunk for the video (0: as they are)
     classes: str | None = None  # --classes: detector classes to keep (ids or names)
     show: bool = False  # a live window (after sinks.show.display_problem found a display)
+
+    def __post_init__(self) -> None:
+        check_video_width(self.video_width)  # before a batch starts, not at its first video
 
 
 def track_to_folder(
@@ -506,6 +511,7 @@ def track_to_folder(
         fps=src.fps,
         min_track_length=options.min_track_length,
         video=options.video,
+        video_width=options.video_width,
         summary=summary,
         overwrite=overwrite,
         class_names=detect.names if detect is not None else None,

@@ -54,6 +54,15 @@ BlankHeight = Annotated[
 MinTrackLength = Annotated[
     int, typer.Option(min=1, help="Frames a track needs to be counted as an object.")
 ]
+VideoWidth = Annotated[
+    int,
+    typer.Option(
+        min=0,
+        help="Shrink wider frames to this width (px, aspect kept) for the annotated video: "
+        "960 for 1080p makes drawing and encoding about 4x cheaper; tracks keep full-size "
+        "coordinates. 0: the frames' own size.",
+    ),
+]
 
 
 def parse_sets(sets: list[str] | None) -> dict[str, Any]:

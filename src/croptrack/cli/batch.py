@@ -14,6 +14,7 @@ from croptrack.cli._common import (
     EmbedderName,
     MinTrackLength,
     Sets,
+    VideoWidth,
     user_errors,
     with_sets,
 )
@@ -75,6 +76,7 @@ def batch_command(
     no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated videos.")] = (
         False
     ),
+    video_width: VideoWidth = 0,
     scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
     workers: Annotated[int | None, typer.Option(min=1, help=WORKERS_HELP)] = None,
     processes: Annotated[bool, typer.Option(help=PROCESSES_HELP)] = True,
@@ -113,6 +115,7 @@ def batch_command(
         fps=fps,
         min_track_length=min_track_length,
         video=not no_video,
+        video_width=video_width,
         classes=classes,
     )
     found, skipped = find_sources(sources)

@@ -15,6 +15,7 @@ from croptrack.cli._common import (
     EmbedderName,
     MinTrackLength,
     Sets,
+    VideoWidth,
     user_errors,
     with_sets,
 )
@@ -85,6 +86,7 @@ def track_command(
     ] = None,
     min_track_length: MinTrackLength = DEFAULT_MIN_TRACK_LENGTH,
     no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated video.")] = False,
+    video_width: VideoWidth = 0,
     show: Annotated[
         bool,
         typer.Option(
@@ -129,6 +131,7 @@ def track_command(
         fps=fps,
         min_track_length=min_track_length,
         video=not no_video,
+        video_width=video_width,
         classes=classes,
         show=show,
     )

@@ -54,6 +54,7 @@ def output_sinks(
     fps: float,
     min_track_length: int,
     video: bool = True,
+    video_width: int = 0,
     summary: dict[str, Any] | None = None,
     overwrite: bool = True,
     class_names: dict[int, str] | None = None,
@@ -64,8 +65,8 @@ def output_sinks(
     The summary comes last so that it is written after (and lists) the other files. Files of
     these names already in `out` are an earlier run's results: ConfigError unless `overwrite`,
     else removed now, so that the summary never lists an earlier run's video as this one's.
-    `class_names` label the video's per-class counts; `show` adds a live window (ShowSink:
-    call `display_problem` first).
+    `class_names` label the video's per-class counts; `video_width` > 0 shrinks wider frames for
+    the video; `show` adds a live window (ShowSink: call `display_problem` first).
     """
     out = Path(out)
     sinks: list[Sink] = [MotSink(out / f"{name}.txt")]
@@ -76,6 +77,7 @@ def output_sinks(
                 fps=fps,
                 min_track_length=min_track_length,
                 class_names=class_names,
+                max_width=video_width,
             )
         )
     if show:

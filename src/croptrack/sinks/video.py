@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from croptrack.background import Behind
-from croptrack.errors import InputError
+from croptrack.errors import ConfigError, InputError
 from croptrack.files import AtomicFile
 from croptrack.sinks.counts import ClassCounter
 
@@ -34,6 +34,16 @@ _GOLDEN = 0.618033988749895  # hue step: consecutive ids get well separated colo
 # Bits per pixel per frame: 15.6 Mbit/s at 1920x1080 and 30 fps. On rendered cotton at 1080p:
 # PSNR 38.5 dB against the frames given (OpenCV's mp4v writer: 39.8 dB in 1.7 times the bytes).
 BITS_PER_PIXEL = 0.25
+MIN_WIDTH = 64  # a narrower review video shows nothing legible
+
+
+def check_video_width(width: int) -> int:
+    """`width` if it is 0 (the frames' own size) or at least MIN_WIDTH px; ConfigError if not."""
+    if not (isinstance(width, int) and (width == 0 or width >= MIN_WIDTH)):
+        raise ConfigError(
+            f"--video-width must be 0 (the frames' own) or at least {MIN_WIDTH} px, got {width!r}"
+        )
+    return width
 
 
 def id_colour(track_id: int) -> tuple[int, int, int]:
@@ -92,6 +102,9 @@ class Mpeg4Writer:
 class VideoSink:
     """Draws each frame's tracks and appends it to an mp4v video at `fps`.
 
+    With `max_width`, frames wider than that are shrunk (the aspect kept) before drawing: a
+    review video at 960 px is a quarter of the pixels of 1080p to draw and encode, the largest
+    cost of a run after the embedding. The tracks files keep full-resolution coordinates.
     Frames are drawn in `add` (on a copy). With `threaded` (the default) they are encoded on
     a writer thread, in order, at most a few frames behind `add`; an error there is raised by
     the next `add` or by `close`, which first writes every frame handed over.
@@ -106,11 +119,13 @@ class VideoSink:
         trail: int = 20,
         class_names: dict[int, str] | None = None,
         threaded: bool = True,
+        max_width: int = 0,
     ) -> None:
         self.path = Path(path)
         self.fps = float(fps)
         if not (math.isfinite(self.fps) and self.fps > 0):
             raise ValueError(f"{self.path}: the video's frame rate must be > 0, got {fps!r}")
+        self.max_width = check_video_width(max_width)
         self.threaded = threaded
         self._behind: Behind | None = None  # the writer thread, from the first frame
         self.min_track_length = min_track_length
@@ -119,14 +134,18 @@ class VideoSink:
         self._counter = ClassCounter(min_track_length=min_track_length)
         self._file: AtomicFile | None = None  # the video's temporary file, from the first frame
         self._writer: Mpeg4Writer | None = None
-        self._size: tuple[int, int] | None = None
+        self._size: tuple[int, int] | None = None  # the frames' (width, height)
+        self._scaled: tuple[int, int] | None = None  # the video's
         self._trails: dict[int, deque[tuple[int, int]]] = {}
         self._last_seen: dict[int, int] = {}
 
     def _open(self, width: int, height: int) -> Mpeg4Writer:
         file = AtomicFile(self.path)  # keeps .mp4: the container is chosen by the name
+        self._scaled = (width, height)
+        if self.max_width and width > self.max_width:
+            self._scaled = (self.max_width, max(1, round(height * self.max_width / width)))
         try:
-            writer = Mpeg4Writer(file.tmp, fps=self.fps, size=(width, height))
+            writer = Mpeg4Writer(file.tmp, fps=self.fps, size=self._scaled)
         except ValueError as exc:
             file.discard()
             raise InputError(self.path, f"cannot write an mp4v video here ({exc})") from None
@@ -144,6 +163,10 @@ class VideoSink:
             self._writer = self._open(width, height)
         elif self._size != (width, height):
             raise InputError(self.path, f"frame {frame} is {width}x{height}, not {self._size}")
+        if self._scaled != (width, height):
+            image = cv2.resize(image, self._scaled, interpolation=cv2.INTER_AREA)
+            tracks = np.array(tracks, dtype=np.float64)  # a copy: the caller's stay full size
+            tracks[:, :4] *= self._scaled[0] / width
         drawn = self.draw(frame, image, tracks)
         if not self.threaded:
             self._writer.write(drawn)
