@@ -204,7 +204,10 @@ def main() -> int:
         ]
         print(f"{name:28s} {boxes:7.1f}" + "".join(f" {c:>22s}" for c in cells), flush=True)
     if args.against:
-        against(args.against, [r for r in rows if "vid09_01" in r[0]], args.repeats)
+        # the issue's rows (vid09_01, plain and look-alike), else every sequence asked for
+        issue_rows = [r for r in rows if "vid09_01" in r[0]]
+        real_rows = [r for r in rows if not r[0].startswith("scale")]
+        against(args.against, issue_rows or real_rows, args.repeats)
     if not args.no_degenerate:
         print("\ndegenerate frame: 1000 identical boxes, s for one frame (x bytetrack)")
         for same in (True, False):
