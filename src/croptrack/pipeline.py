@@ -35,6 +35,7 @@ from croptrack.errors import ConfigError, InputError
 from croptrack.io.frames import open_frames
 from croptrack.io.mot import frame_index, frames_without_images, load_sequence, tlwh_to_xyxy
 from croptrack.io.source import Source, has_images, open_source
+from croptrack.names import DEFAULT_EMBEDDER
 from croptrack.sinks import Sink, feed, mot_rows, output_sinks
 from croptrack.sinks.video import check_video_width
 from croptrack.tracker import CropTrack, Embedder
@@ -424,7 +425,7 @@ class TrackOptions:
 
     config: TrackerConfig = TrackerConfig()
     config_name: str = "default"
-    embedder: str = "mobilenet"
+    embedder: str = DEFAULT_EMBEDDER
     crop_size: str | None = None
     detector: str | None = None
     dets: Path | None = None

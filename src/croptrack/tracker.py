@@ -640,7 +640,7 @@ def _checked_dets(dets: np.ndarray) -> np.ndarray:
     if dets.shape[1] == 5:
         dets = np.column_stack([dets, np.zeros(len(dets))])
     if not np.isfinite(dets).all():
-        bad = int((~np.isfinite(dets).all(axis=1)).nonzero()[0][0])
+        bad = int(np.flatnonzero(~np.isfinite(dets).all(axis=1))[0])  # an error: not hot
         raise ValueError(f"dets row {bad} is not finite: {dets[bad].tolist()}")
     degenerate = (dets[:, 2] <= dets[:, 0]) | (dets[:, 3] <= dets[:, 1])
     if degenerate.any():

@@ -11,9 +11,10 @@ from croptrack.config import PRESETS
 from croptrack.experiments.adapters import EXTERNAL, external_needs_features, installed
 from croptrack.experiments.report import Summary
 from croptrack.experiments.sequences import run_summary
+from croptrack.names import DEFAULT_EMBEDDER
 
 
-def default_trackers(embedder: str = "mobilenet") -> list[str]:
+def default_trackers(embedder: str = DEFAULT_EMBEDDER) -> list[str]:
     """The presets, then the installed external trackers (those that can run without
     features only, for embedder 'none')."""
     usable = [n for n in EXTERNAL if embedder != "none" or not external_needs_features(n)]
