@@ -241,9 +241,9 @@ def test_leftover_stage_cannot_match_boxes_that_do_not_overlap():
 
 @pytest.mark.parametrize(("thresh", "same_id"), [(0.9, True), (0.0, False)])
 def test_leftover_stage_matches_low_detections_the_third_step_left(thresh, same_id):
-    # A low detection (0.5: between 0.1 and 0.6) shifted 30 px: IoU distance 0.75 fails the
+    # A low detection (0.4: between 0.1 and tau 0.45) shifted 30 px: IoU distance 0.75 fails the
     # third association (0.7), DIoU distance 0.851 passes the leftover stage.
-    tracker, out = leftover_run(dets(box(130), score=0.5), thresh, third_thresh=0.7)
+    tracker, out = leftover_run(dets(box(130), score=0.4), thresh, third_thresh=0.7)
     assert tracker.tracks.ids.tolist() == [1]  # a low detection never starts a track here
     assert tracker.tracks.last_frame.tolist() == ([4] if same_id else [3])
     assert ids(out) == ([1] if same_id else [])
@@ -585,7 +585,7 @@ def test_defaults_leave_the_new_mechanisms_off(config):
     assert config.occlusion_cover == 1.0
     assert config.birth_overlap == 1.0
     assert config.miss_grace == 0
-    # the default's one departure among them (docs/results.md): new tracks wait 6 frames
-    assert config.unconfirmed_buffer == (6 if config == TrackerConfig() else 0)
+    # the default's one departure among them (README): new tracks wait 2 frames
+    assert config.unconfirmed_buffer == (2 if config == TrackerConfig() else 0)
     assert config.motion_model == "velocity"
     assert config.track_flow is False

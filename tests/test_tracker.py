@@ -365,6 +365,37 @@ def test_the_loose_pass_keeps_a_low_frame_rate_overlap():
     assert len(_after_five_frames(paper, alone)) == 0
 
 
+def test_a_weak_own_box_competes_with_a_neighbours_confident_one():
+    # Two tracks standing still at x 0-10 and 14-24. Then A's own box comes in at score 0.5 and
+    # B's box at 0.9, badly placed towards A (x 5-15): IoU 1/3 with A's track, 1/19 with B's.
+    a, b = [0.0, 0.0, 10.0, 10.0], [14.0, 0.0, 24.0, 10.0]
+    last = np.array([a + [0.5, 0], [5.0, 0.0, 15.0, 10.0, 0.9, 0]])
+
+    def det_index_of_a(config):
+        tracker = CropTrack(config.replace(camera_motion="none"))
+        for _ in range(5):
+            tracker.update(np.array([a + [0.9, 0], b + [0.9, 0]]))
+        out = tracker.update(last)
+        return out[out[:, 4] == 1, 7].tolist()
+
+    # tau 0.45: both boxes in the first association, A keeps its own (cost 0 against 2/3).
+    assert det_index_of_a(TrackerConfig()) == [0]
+    # tau 0.6 (the paper): the 0.5 box waits for the low-score step, and by then A has taken
+    # B's box (IoU 1/3 > 0.2); B's track is left with nothing it overlaps.
+    assert det_index_of_a(TrackerConfig(track_high_thresh=0.6, new_track_thresh=0.6)) == [1]
+
+
+def test_a_missed_new_track_waits_two_frames_at_30_fps():
+    tracker = CropTrack()
+    tracker.update(np.array([box(10, 10) + [0.9]]))
+    tracker.update(np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]]))  # newcomer, id 2
+    tracker.update(np.empty((0, 5)))
+    tracker.update(np.empty((0, 5)))  # missed twice: still waiting
+    assert 2 in tracker.tracks.ids.tolist()
+    tracker.update(np.empty((0, 5)))  # a third miss removes it (the paper: the first)
+    assert 2 not in tracker.tracks.ids.tolist()
+
+
 def _noise_scale_after(config, box_at, frames=90):
     tracker = CropTrack(config)
     for f in range(frames):

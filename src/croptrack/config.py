@@ -63,9 +63,9 @@ class TrackerConfig:
     once; a preset file (`croptrack/presets/`) holds only its differences and search ranges."""
 
     # Detection split (Algorithm 1, lines 3-10) and track birth.
-    track_high_thresh: Unit = 0.6  # tau: D_high has score > tau
+    track_high_thresh: Unit = 0.45  # tau: D_high has score > tau (paper 0.6)
     track_low_thresh: Unit = 0.1  # ByteTrack's floor: detections at or below it are dropped
-    new_track_thresh: Unit = 0.6  # unmatched D_high at or above this start tracks
+    new_track_thresh: Unit = 0.45  # unmatched D_high at or above this start tracks (paper 0.6)
     # First association: ByteTrack's IoU matching ('iou'), or the paper's one-to-many candidates
     # with greedy ('greedy', paper) or Hungarian resolution of the fused appearance cost. On
     # look-alike crops appearance there only adds swaps; it re-identifies lost tracks instead.
@@ -87,7 +87,7 @@ class TrackerConfig:
     fuse_score_second: bool = False
     # Third association (ByteTrack's low-score step) and unconfirmed tracks, IoU distance.
     third_thresh: Unit = 0.9  # IoU distance (paper 0.5)
-    third_on_lost: bool = True  # low-score detections may also revive lost tracks (paper: no)
+    third_on_lost: bool = False  # low-score detections may also revive lost tracks
     unconfirmed_thresh: Unit = 0.9  # IoU distance (paper 0.7)
     unconfirmed_first: bool = True  # unconfirmed tracks join the first association (paper: no)
     # Loose pass: tracks left after the low-score step take the high detections left, IoU
@@ -105,7 +105,7 @@ class TrackerConfig:
     leftover_thresh: Distance2 = 0.0  # pairs match below this DIoU distance; 0 = no such stage
     # Track life. ByteTrack: a track is shown from its second match, dies unconfirmed on a miss.
     min_hits: Annotated[int, Range(1, 1000)] = 2  # matches (birth included) before it is shown
-    unconfirmed_buffer: Frames = 6  # a missed new track waits this long (paper 0: removed)
+    unconfirmed_buffer: Frames = 2  # a missed new track waits this long (paper 0: removed)
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost
     birth_overlap: Unit = 1.0  # no new track overlapping an alive one more than this (1 = off)
     birth_overlap_metric: OverlapMetric = "iou"

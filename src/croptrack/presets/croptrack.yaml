@@ -12,13 +12,13 @@ third_thresh: {default: 0.5, type: uniform, range: [0.3, 0.8]}
 unconfirmed_thresh: {default: 0.7, type: uniform, range: [0.5, 0.9]}
 track_buffer: {default: 30, type: randint, range: [10, 90]}
 camera_motion: {default: "none", type: choice, options: ["none", detections]}
-third_on_lost: {default: false, type: choice, options: [false, true]}
 unconfirmed_first: {default: false, type: choice, options: [false, true]}
 unconfirmed_buffer: {default: 0}
+track_high_thresh: {default: 0.6, type: uniform, range: [0.3, 0.8]}
+new_track_thresh: {default: 0.6, type: uniform, range: [0.3, 0.9]}
 # Search space of keys where the paper and the default agree.
-track_high_thresh: {type: uniform, range: [0.3, 0.8]}
 track_low_thresh: {type: uniform, range: [0.05, 0.3]}
-new_track_thresh: {type: uniform, range: [0.3, 0.9]}
+third_on_lost: {type: choice, options: [false, true]}
 appearance_gate: {type: uniform, range: [0.1, 1.0]}
 delta_second: {type: uniform, range: [50.0, 800.0]}
 k1: {type: randint, range: [5, 30]}
