@@ -5,8 +5,9 @@ most motion. A field user also has people, animals and machines, which move by t
 hidden check includes such sequences). This script makes boxes-only sequences of walkers
 (0.5-3.5 px a frame, turning, stopping and starting again, boxes 90-180 px high in 1920x1080),
 14 alive at a time, entering and leaving; the camera is still (`static`) or pans at 2-6 px a
-frame (`pan`). Each at 30 fps and at 10 fps (every 3rd frame), detections by the noise protocol
-at levels A and B (`croptrack perturb`): 8 sets of 2 sequences of 900 frames at 30 fps.
+frame (`pan`) or at 10-30 px a frame (`fast`: a drone over a herd). Each at 30 fps and at 10 fps
+(every 3rd frame), detections by the noise protocol at levels A and B (`croptrack perturb`): 12
+sets of 2 sequences of 900 frames at 30 fps.
 
 It then runs our presets on every set and prints HOTA / IDF1 / IDsw (TrackEval). The peers on
 the same sets: `croptrack experiment compare DIR/SET -o OUT --trackers roboflow:bytetrack,...
@@ -36,7 +37,7 @@ from croptrack.io.mot import SeqInfo, load_sequence, write_seqinfo
 from croptrack.pipeline import track_sequence
 
 WIDTH, HEIGHT, FRAMES, ALIVE = 1920, 1080, 900, 14
-CAMERAS = {"static": 0.0, "pan": 4.0}  # mean pan, px a frame at 30 fps
+CAMERAS = {"static": 0.0, "pan": 4.0, "fast": 20.0}  # mean pan, px a frame at 30 fps
 
 
 def walkers(seed: int, pan: float) -> np.ndarray:
@@ -77,7 +78,7 @@ def walkers(seed: int, pan: float) -> np.ndarray:
 
 
 def make_sets(root: Path) -> list[Path]:
-    """The 8 sets under `root` (static1-B ... pan3-A: camera, frame step, noise level)."""
+    """The 12 sets under `root` (static1-B ... fast3-A: camera, frame step, noise level)."""
     sets = []
     for camera, pan in CAMERAS.items():
         for step in (1, 3):
@@ -118,7 +119,7 @@ def main() -> None:
     presets = args.presets.split(",")
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
-        print(f"making 8 walker sets in {root} ...", flush=True)
+        print(f"making {2 * 2 * len(CAMERAS)} walker sets in {root} ...", flush=True)
         sets = make_sets(root)
         print(f"{'set':12s}" + "".join(f"{p:>26s}" for p in presets))
         print(f"{'':12s}" + "".join(f"{'HOTA / IDF1 / IDsw':>26s}" for _ in presets))
