@@ -91,6 +91,8 @@ def make_sets(root: Path) -> list[Path]:
                         gt[:, 0] = (gt[:, 0] - 1) // step + 1
                     seq = folder / f"walk-{s:02d}"
                     (seq / "gt").mkdir(parents=True, exist_ok=True)
+                    # %g (6 significant digits): the sets the README's figures were measured on;
+                    # io.mot.write_gt keeps every digit, which moves the perturbed boxes.
                     np.savetxt(seq / "gt" / "gt.txt", gt, delimiter=",", fmt="%g")
                     info = SeqInfo(f"walk-{s:02d}", 30 / step, int(gt[:, 0].max()), WIDTH, HEIGHT)
                     write_seqinfo(seq, info)
