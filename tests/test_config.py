@@ -44,6 +44,8 @@ def test_default_is_the_paper_with_the_field_departures():
         "first_association": "iou",
         "aspect_noise": 0.1,
         "output_box": "kalman",
+        "backfill": True,
+        "min_hits": 3,
     }
     assert TrackerConfig.preset("croptrack").replace(**departures) == TrackerConfig()
 

@@ -96,8 +96,11 @@ def test_min_hits_counts_matches_birth_included(min_hits, first_shown):
         assert ids(out) == ([1, 2] if frame >= first_shown else [1])
 
 
-def test_min_hits_default_is_two():
-    assert TrackerConfig().min_hits == 2
+def test_min_hits_default_is_three_and_the_papers_two():
+    # Three with backfill (tests/test_backfill.py): a track is written whole once it has three
+    # matches; the paper's presets keep ByteTrack's two, without backfill.
+    assert TrackerConfig().min_hits == 3
+    assert TrackerConfig.preset("croptrack").min_hits == 2
 
 
 # ---------------------------------------------------------------- 3. unconfirmed_buffer
@@ -580,12 +583,14 @@ def test_method_presets_are_accepted_by_the_runner():
 # ---------------------------------------------------------------- 13. defaults unchanged
 @pytest.mark.parametrize("config", [TrackerConfig(), TrackerConfig.preset("croptrack")])
 def test_defaults_leave_the_new_mechanisms_off(config):
-    assert config.min_hits == 2
+    default = config == TrackerConfig()
+    # the default shows an id from its third match, then from its birth (backfill)
+    assert (config.min_hits, config.backfill) == ((3, True) if default else (2, False))
     assert config.leftover_thresh == 0.0
     assert config.occlusion_cover == 1.0
     assert config.birth_overlap == 1.0
     assert config.miss_grace == 0
     # the default's one departure among them (README): new tracks wait 2 frames
-    assert config.unconfirmed_buffer == (2 if config == TrackerConfig() else 0)
+    assert config.unconfirmed_buffer == (2 if default else 0)
     assert config.motion_model == "velocity"
     assert config.track_flow is False

@@ -150,13 +150,16 @@ def test_track_buffer_scales_with_frame_rate():
     assert len(gap_then_return(10, 11)) == 0
 
 
-def test_unconfirmed_until_matched_twice():
+def test_unconfirmed_until_matched_three_times():
     tracker = CropTrack()
     tracker.update(np.array([box(10, 10) + [0.9]]))
-    out = tracker.update(np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]]))
-    assert out[:, 4].tolist() == [1]  # the newcomer of frame 2 is not output yet
-    out = tracker.update(np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]]))
-    assert sorted(out[:, 4].tolist()) == [1, 2]
+    both = np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]])
+    out = tracker.update(both)
+    assert out[:, 4].tolist() == [1]  # the newcomer of frame 2 is not output yet,
+    assert tracker.tentative[:, 4].tolist() == [2]  # only offered for backfill
+    assert tracker.update(both)[:, 4].tolist() == [1]  # its second match
+    assert sorted(tracker.update(both)[:, 4].tolist()) == [1, 2]  # its third
+    assert len(tracker.tentative) == 0
 
 
 def test_low_score_detection_keeps_a_track_alive():

@@ -104,7 +104,12 @@ class TrackerConfig:
     # left, by DIoU distance (1 - IoU plus the centre distance's share of the enclosing box's).
     leftover_thresh: Distance2 = 0.0  # pairs match below this DIoU distance; 0 = no such stage
     # Track life. ByteTrack: a track is shown from its second match, dies unconfirmed on a miss.
-    min_hits: Annotated[int, Range(1, 1000)] = 2  # matches (birth included) before it is shown
+    # An id is shown from its `min_hits`-th match (birth included; paper, ByteTrack: 2), and
+    # runs that write files (or video) then show it from its birth (croptrack.backfill; paper:
+    # no), each frame held back `confirm_window` frames. Together: every track that reaches 3
+    # matches, whole; the tracks of false boxes and of a jittered box's echo, never.
+    min_hits: Annotated[int, Range(1, 1000)] = 3
+    backfill: bool = True
     unconfirmed_buffer: Frames = 2  # a missed new track waits this long (paper 0: removed)
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost
     birth_overlap: Unit = 1.0  # no new track overlapping an alive one more than this (1 = off)
@@ -165,6 +170,14 @@ class TrackerConfig:
     def max_time_lost(self) -> int:
         """Frames a lost track is kept: the track buffer scaled to the sequence frame rate."""
         return max(1, self.frames(self.track_buffer))
+
+    @property
+    def confirm_window(self) -> int:
+        """Frames from a new track's first match to its confirmation, at most: `min_hits` - 1
+        more matches, each at most `unconfirmed_buffer` missed frames (at least one) after the
+        last, or the next frame without the buffer. How long `backfill` holds a frame back."""
+        wait = max(1, self.frames(self.unconfirmed_buffer)) if self.unconfirmed_buffer else 0
+        return (self.min_hits - 1) * (wait + 1)
 
     def frames(self, at_30fps: int) -> int:
         """A duration given in frames at 30 fps, in frames of this sequence's frame rate."""

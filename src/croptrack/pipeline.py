@@ -28,6 +28,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from croptrack.appearance import get_embedder
+from croptrack.backfill import Backfill
 from croptrack.background import ReadAhead
 from croptrack.config import TrackerConfig
 from croptrack.detectors import ClassFilter, Detector, keep_classes, load_detector
@@ -56,6 +57,8 @@ class FrameTracker(Protocol):
     features and the optional BGR frame, and returns that frame's tracks as (M, 8) x1, y1, x2,
     y2, id, score, cls, det_index (ids from 1; det_index -1 where the tracker does not say).
     `reset` forgets every track, so one instance can run video after video.
+    A tracker may also hold results back (`backfill_window` frames, `tentative` rows: see
+    `CropTrack`); the loop then does (`croptrack.backfill`).
     """
 
     def update(
@@ -104,6 +107,7 @@ def track_stream(
     features: Iterable[np.ndarray | None] | None = None,
     *,
     read_ahead: bool = False,
+    hold_back: bool = True,
 ) -> Iterator[FrameResult]:
     """Streaming tracking for a robot's loop: (frame, dets) in, that frame's tracks out.
 
@@ -121,6 +125,11 @@ def track_stream(
     order, with the same results. Errors from those threads are raised here, at their frame.
     Close the stream (`contextlib.closing`) before closing the frame source: closing stops
     and joins the threads.
+
+    With `hold_back` (and CropTrack's `backfill`), each frame's result comes
+    `config.confirm_window` frames late, with the rows of the tracks confirmed since
+    (`croptrack.backfill`); the last frames come when the input ends. False: each frame's
+    result as `update` returns it, at once (a live loop).
     """
     stages: list[ReadAhead] = []
     try:
@@ -141,11 +150,47 @@ def track_stream(
             steps = ReadAhead(steps, name="croptrack-detect-embed")
             stages.append(steps)
         tracker.reset()
-        for f, image, dets, feats in steps:
-            yield FrameResult(f, tracker.update(dets, features=feats, frame=image), image)
+        yield from _tracked(tracker, steps, _backfill(tracker) if hold_back else None)
     finally:
         for stage in reversed(stages):  # the pairing thread reads the decoding one: stop it first
             stage.close()
+
+
+def _tracked(
+    tracker: FrameTracker,
+    steps: Iterable[tuple[int, np.ndarray | None, np.ndarray, np.ndarray | None]],
+    backfill: Backfill[np.ndarray | None] | None,
+) -> Iterator[FrameResult]:
+    """The loop itself: each step through `tracker.update`, through `backfill` if any.
+
+    The frames `backfill` holds come out at the end, and also before an error or Ctrl-C
+    raised in the loop goes on, so that a run stopped there writes all it tracked. (A stop in
+    the consumer, a sink or the live window's `q`, ends the stream where the outputs are.)
+    """
+    try:
+        for f, image, dets, feats in steps:
+            tracks = tracker.update(dets, features=feats, frame=image)
+            if backfill is None:
+                yield FrameResult(f, tracks, image)
+            else:
+                tentative = tracker.tentative  # type: ignore[attr-defined] (CropTrack's)
+                held = backfill.push(f, image, tracks, tentative)
+                yield from (FrameResult(g, out, img) for g, img, out in held)
+    except GeneratorExit:
+        raise
+    except BaseException:
+        if backfill is not None:
+            yield from (FrameResult(g, out, img) for g, img, out in backfill.flush())
+        raise
+    if backfill is not None:
+        yield from (FrameResult(g, out, img) for g, img, out in backfill.flush())
+
+
+def _backfill(tracker: FrameTracker) -> Backfill[np.ndarray | None] | None:
+    """The backfill of a tracker that has one (CropTrack: `backfill_window` frames and
+    `tentative` rows), or None: another tracker, backfill off, or min_hits 1."""
+    window = getattr(tracker, "backfill_window", 0)
+    return Backfill(window) if window else None
 
 
 def _embedder_ahead(tracker: FrameTracker) -> Embedder | None:

@@ -47,3 +47,11 @@ class TimedTracker:
 
     def reset(self) -> None:
         self.tracker.reset()
+
+    @property
+    def backfill_window(self) -> int:  # the wrapped tracker's hold-back (FrameTracker)
+        return getattr(self.tracker, "backfill_window", 0)
+
+    @property
+    def tentative(self) -> np.ndarray:
+        return self.tracker.tentative  # type: ignore[attr-defined] (asked only with a window)

@@ -14,6 +14,8 @@ track_buffer: {default: 30, type: randint, range: [10, 90]}
 camera_motion: {default: "none", type: choice, options: ["none", detections]}
 unconfirmed_first: {default: false, type: choice, options: [false, true]}
 unconfirmed_buffer: {default: 0}
+min_hits: {default: 2}
+backfill: {default: false}
 track_high_thresh: {default: 0.6, type: uniform, range: [0.3, 0.8]}
 new_track_thresh: {default: 0.6, type: uniform, range: [0.3, 0.9]}
 # Search space of keys where the paper and the default agree.

@@ -20,3 +20,4 @@ noise_adaptation: {type: uniform, range: [0.0, 0.3]}
 noise_scale_min: {type: uniform, range: [0.25, 1.0]}
 noise_scale_max: {type: uniform, range: [1.0, 4.0]}
 output_box: {type: choice, options: [detection, kalman]}
+min_hits: {type: randint, range: [1, 5]}
