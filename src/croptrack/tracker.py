@@ -97,9 +97,6 @@ class CropTrack:
         self._iou = np.empty((0, 0))
         self._has_feature = np.empty(0, bool)
         self.last_warp: np.ndarray | None = None  # the camera motion applied this frame
-        # This frame's rows of tracks matched but not yet confirmed (min_hits), as update()'s:
-        # what a run that writes files shows once they are (croptrack.backfill).
-        self.tentative = np.empty((0, 8))
         if self.camera is not None:
             self.camera.reset()
         if self.flow is not None:
@@ -110,6 +107,15 @@ class CropTrack:
         """Frames a run that writes files holds each frame back, to show the tracks confirmed
         meanwhile from their first match (`tentative` rows; croptrack.backfill); 0: none."""
         return self.config.confirm_window if self.config.backfill else 0
+
+    @property
+    def tentative(self) -> np.ndarray:
+        """The last frame's rows, as `update` returns them, of the tracks matched but not yet
+        confirmed (`min_hits`): what a run that writes files shows once they are
+        (croptrack.backfill). Computed when asked, so `update` alone pays nothing for it."""
+        t = self.tracks
+        waiting = (t.state == TRACKED) & ~t.activated & (t.last_frame == self.frame_id)
+        return self._rows(waiting.nonzero()[0])
 
     # ------------------------------------------------------------------ Algorithm 1
     def update(
@@ -595,15 +601,11 @@ class CropTrack:
         self.tracks = self.tracks.extend(new)
 
     def _output(self) -> np.ndarray:
-        """The confirmed tracks' rows; the unconfirmed ones matched this frame go to
-        `tentative`."""
+        """The confirmed tracks' rows (the unconfirmed ones: `tentative`)."""
         t = self.tracks
         show = (t.state == TRACKED) & t.activated
         if self.config.output_box == "detection":  # a track coasting unmatched has no detection
             show &= t.last_frame == self.frame_id
-        self.tentative = self._rows(
-            ((t.state == TRACKED) & ~t.activated & (t.last_frame == self.frame_id)).nonzero()[0]
-        )
         return self._rows(show.nonzero()[0])
 
     def _rows(self, show: np.ndarray) -> np.ndarray:
