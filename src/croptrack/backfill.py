@@ -7,7 +7,8 @@ are held back for the longest a new track can take to be confirmed
 (`TrackerConfig.confirm_window`), and the rows a still-unconfirmed track had
 (`CropTrack.tentative`) are written with that frame once the track is confirmed, or dropped
 when it never is. The result equals keeping every track that was ever confirmed, birth frame
-included; a live loop that cannot wait calls `CropTrack.update` and gets ByteTrack's rule.
+included; a live loop that cannot wait calls `CropTrack.update`, which shows a track from its
+`min_hits`-th match.
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ T = TypeVar("T")
 class Backfill(Generic[T]):
     """Holds `window` frames back; `push` gives the frames that are final, `flush` the rest.
 
-    A frame is pushed as (item, tracks, tentative): `item` travels with it untouched (the
-    image), `tracks` are the tracker's (M, 8) output (confirmed ids, column 4) and
+    A frame is pushed as (frame, item, tracks, tentative): `item` travels with it untouched
+    (the image), `tracks` are the tracker's (M, 8) output (confirmed ids, column 4) and
     `tentative` the rows of tracks matched that frame but not confirmed yet. A tentative row
     is kept when its id is among the confirmed ids of the `window` frames after it: a track is
     confirmed within `window` frames of any of its unconfirmed matches, or never.
@@ -50,9 +51,6 @@ class Backfill(Generic[T]):
         unless a later held frame confirms them)."""
         while self._held:
             yield self._release()
-
-    def reset(self) -> None:
-        self._held.clear()
 
     def _release(self) -> tuple[int, T, np.ndarray]:
         frame, item, tracks, tentative = self._held.popleft()
