@@ -118,6 +118,20 @@ def test_a_track_born_after_the_first_frame_is_written_from_its_birth():
     assert held == {1: [1], 2: [1], 3: [1, 2], 4: [1, 2], 5: [1, 2], 6: [1, 2]}
 
 
+def test_the_window_covers_the_slowest_confirmation():
+    # min_hits 3, a new track waits 2 frames at 30 fps: born in frame 2, found again after two
+    # missed frames (5), and again (8): confirmed 6 frames after its birth, the whole window.
+    one, two = box(100), box(300)
+    scene = [dets(one, two) if f in (2, 5, 8, 9) else dets(one) for f in range(1, 10)]
+    config = cfg(min_hits=3, unconfirmed_buffer=2)
+    assert config.confirm_window == 6
+    held = run(CropTrack(config), scene)
+    assert held == {1: [1], 2: [1, 2], 3: [1], 4: [1], 5: [1, 2], 6: [1], 7: [1], 8: [1, 2],
+                    9: [1, 2]}  # fmt: skip
+    live = run(CropTrack(config), scene, hold_back=False)
+    assert [f for f, got in live.items() if 2 in got] == [8, 9]  # update(): from its 3rd match
+
+
 def test_an_error_in_the_loop_still_gives_the_frames_held_back():
     scene = scene_with_a_birth_and_a_flicker()
 
