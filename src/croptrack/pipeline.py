@@ -174,16 +174,22 @@ def _tracked(
                 yield FrameResult(f, tracks, image)
             else:
                 tentative = tracker.tentative  # type: ignore[attr-defined] (CropTrack's)
-                held = backfill.push(f, image, tracks, tentative)
-                yield from (FrameResult(g, out, img) for g, img, out in held)
+                yield from _results(backfill.push(f, image, tracks, tentative))
     except GeneratorExit:
         raise
     except BaseException:
         if backfill is not None:
-            yield from (FrameResult(g, out, img) for g, img, out in backfill.flush())
+            yield from _results(backfill.flush())
         raise
     if backfill is not None:
-        yield from (FrameResult(g, out, img) for g, img, out in backfill.flush())
+        yield from _results(backfill.flush())
+
+
+def _results(
+    released: Iterable[tuple[int, np.ndarray | None, np.ndarray]],
+) -> Iterator[FrameResult]:
+    """The frames a backfill releases, (frame, image, tracks), as the loop's results."""
+    return (FrameResult(f, tracks, image) for f, image, tracks in released)
 
 
 def _backfill(tracker: FrameTracker) -> Backfill[np.ndarray | None] | None:
