@@ -368,6 +368,23 @@ def test_the_loose_pass_keeps_a_low_frame_rate_overlap():
     assert len(_after_five_frames(paper, alone)) == 0
 
 
+@pytest.mark.parametrize(("margin", "taker"), [(0.1, 1), (0.0, 2)])
+def test_a_new_track_takes_a_box_only_when_it_overlaps_clearly_better(margin, taker):
+    # Track 1 stands at x 0-10 for four frames; in frame 5 a jittered second box at x 2-12
+    # starts track 2 (unconfirmed). Frame 6 has one box, x 1.2-11.2: IoU 88/112 = 0.786 with
+    # track 1's prediction, 92/108 = 0.852 with track 2's (IoU distances 0.214 and 0.148). With
+    # the margin track 2's counts 0.248, so track 1 keeps its object; without, track 2 takes it.
+    tracker = CropTrack(TrackerConfig(camera_motion="none", unconfirmed_margin=margin))
+    one, jittered = [0.0, 0.0, 10.0, 10.0, 0.9, 0], [2.0, 0.0, 12.0, 10.0, 0.9, 0]
+    for _ in range(4):
+        tracker.update(np.array([one]))
+    tracker.update(np.array([one, jittered]))
+    assert tracker.tracks.ids.tolist() == [1, 2]
+    tracker.update(np.array([[1.2, 0.0, 11.2, 10.0, 0.9, 0]]))
+    t = tracker.tracks
+    assert t.ids[t.last_frame == 6].tolist() == [taker]
+
+
 def test_a_weak_own_box_competes_with_a_neighbours_confident_one():
     # Two tracks standing still at x 0-10 and 14-24. Then A's own box comes in at score 0.5 and
     # B's box at 0.9, badly placed towards A (x 5-15): IoU 1/3 with A's track, 1/19 with B's.

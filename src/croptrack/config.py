@@ -90,6 +90,10 @@ class TrackerConfig:
     third_on_lost: bool = False  # low-score detections may also revive lost tracks
     unconfirmed_thresh: Unit = 0.9  # IoU distance (paper 0.7)
     unconfirmed_first: bool = True  # unconfirmed tracks join the first association (paper: no)
+    # There, an unconfirmed track's IoU distance counts this much more: the short track of a
+    # jittered or false box beside an object takes the object's box only when it overlaps it
+    # clearly better than the object's own track (paper: no such competition, so 0).
+    unconfirmed_margin: Unit = 0.1
     # Loose pass: tracks left after the low-score step take the high detections left, IoU
     # distance below this (IoU > 0.1): a low frame rate's overlaps, after a better-overlapping
     # low-score box could claim its track. 0 = no such pass (paper).

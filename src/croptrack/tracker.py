@@ -228,6 +228,8 @@ class CropTrack:
     ) -> Matches:
         cfg = self.config
         motion = self._motion_cost(tracks, det_idx)
+        if cfg.unconfirmed_margin:  # a new track must overlap clearly better to take a box
+            motion = motion + cfg.unconfirmed_margin * ~self.tracks.activated[tracks, None]
         if cfg.first_association == "iou":
             if cfg.fuse_score_first:
                 motion = fuse_score(motion, dets[det_idx, 4])

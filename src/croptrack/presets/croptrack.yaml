@@ -13,6 +13,7 @@ unconfirmed_thresh: {default: 0.7, type: uniform, range: [0.5, 0.9]}
 track_buffer: {default: 30, type: randint, range: [10, 90]}
 camera_motion: {default: "none", type: choice, options: ["none", detections]}
 unconfirmed_first: {default: false, type: choice, options: [false, true]}
+unconfirmed_margin: {default: 0.0}
 unconfirmed_buffer: {default: 0}
 min_hits: {default: 2}
 backfill: {default: false}

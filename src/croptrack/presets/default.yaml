@@ -10,6 +10,7 @@ delta_second: {type: uniform, range: [50.0, 800.0]}
 second_thresh: {type: uniform, range: [0.4, 0.95]}
 third_thresh: {type: uniform, range: [0.5, 0.95]}
 unconfirmed_thresh: {type: uniform, range: [0.5, 0.95]}
+unconfirmed_margin: {type: uniform, range: [0.0, 0.3]}
 iou_buffer: {type: uniform, range: [0.0, 0.5]}
 track_buffer: {type: randint, range: [10, 90]}
 lost_motion: {type: choice, options: [own, static, neighbours]}
