@@ -15,9 +15,9 @@ the same sets: `croptrack experiment compare DIR/SET -o OUT --trackers roboflow:
 
     .venv/bin/python benchmarks/walkers.py [--out DIR] [--presets default,croptrack,bytetrack]
 
-Figures (the default of commit c8f0d5e against the one before, and the best peer) are in
-docs/results.md's preamble and the README's table of the default's departures. The presets on
-2026-12-17, HOTA / IDF1 / IDsw: default 69.04 / 86.51 / 27 on static1-A (croptrack 62.91 / 81.87 /
+Figures (each default against the one before, and the best peer) are in docs/results.md's
+preamble and the README's table of the default's departures. The presets on 2026-12-17, HOTA /
+IDF1 / IDsw: default (7c1141b) 69.26 / 86.91 / 12 on static1-A (croptrack 62.91 / 81.87 /
 23, bytetrack 64.53 / 84.50 / 16), 86.06 / 98.16 / 5 on pan3-B (78.93 / 94.28 / 11, 79.42 / 95.35 /
 20).
 """
