@@ -176,12 +176,17 @@ class TrackerConfig:
         return max(1, self.frames(self.track_buffer))
 
     @property
+    def unconfirmed_wait(self) -> int:
+        """Frames a missed new track waits as lost: the unconfirmed buffer scaled to the
+        sequence frame rate, at least one; 0 without the buffer (removed at its first miss)."""
+        return max(1, self.frames(self.unconfirmed_buffer)) if self.unconfirmed_buffer else 0
+
+    @property
     def confirm_window(self) -> int:
         """Frames from a new track's first match to its confirmation, at most: `min_hits` - 1
-        more matches, each at most `unconfirmed_buffer` missed frames (at least one) after the
-        last, or the next frame without the buffer. How long `backfill` holds a frame back."""
-        wait = max(1, self.frames(self.unconfirmed_buffer)) if self.unconfirmed_buffer else 0
-        return (self.min_hits - 1) * (wait + 1)
+        more matches, each at most `unconfirmed_wait` missed frames after the last (the next
+        frame without the buffer). How long `backfill` holds a frame back."""
+        return (self.min_hits - 1) * (self.unconfirmed_wait + 1)
 
     def frames(self, at_30fps: int) -> int:
         """A duration given in frames at 30 fps, in frames of this sequence's frame rate."""

@@ -514,8 +514,7 @@ class CropTrack:
         waited = self.frame_id - t.last_frame
         expired = (t.state == LOST) & (waited > cfg.max_time_lost)
         if cfg.unconfirmed_buffer:
-            unconfirmed_wait = max(1, cfg.frames(cfg.unconfirmed_buffer))
-            expired |= (t.state == LOST) & ~t.activated & (waited > unconfirmed_wait)
+            expired |= (t.state == LOST) & ~t.activated & (waited > cfg.unconfirmed_wait)
         if cfg.occlusion_cover < 1.0:
             recent = t.last_occluded > 0
             recent &= self.frame_id - t.last_occluded <= cfg.frames(cfg.occlusion_window)
