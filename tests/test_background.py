@@ -180,7 +180,11 @@ def test_a_reader_threads_error_is_the_one_line_error_and_outputs_are_closed(
     for file in sorted((seq / "img1").iterdir()):
         (images / file.name).write_bytes(file.read_bytes())
     broken = sorted(images.iterdir())[5]
-    broken.write_bytes(b"not a jpeg")  # frame 6: the decoding thread fails there
+    # Frame 6: its header gives the right size (checked on opening), its body cannot be decoded
+    # (no colour components), so the decoding thread fails there.
+    data = bytearray(broken.read_bytes())
+    data[data.find(b"\xff\xc0") + 9] = 0  # the start-of-frame segment's component count
+    broken.write_bytes(bytes(data))
     out = tmp_path / "out"
     args = ["track", images, "--dets", seq / "det" / "det.txt", "--out", out, "--embedder", "hsv"]
     result = CliRunner().invoke(app, [*map(str, args), "--no-progress"])

@@ -214,7 +214,7 @@ class _FakeCapture:
 
     opened: list[Any] = []
 
-    def __init__(self, target: Any) -> None:
+    def __init__(self, target: Any, *backend_and_params: Any) -> None:
         _FakeCapture.opened.append(target)
         self.left = N_FRAMES
 

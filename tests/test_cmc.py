@@ -148,7 +148,7 @@ def test_registry_and_config_validation():
         get_camera_motion("gyro")
     with pytest.raises(ConfigError, match="camera_motion must be one of"):
         TrackerConfig(camera_motion="gyro")
-    with pytest.raises(ValueError, match="warp must be"):
+    with pytest.raises(ValueError, match="warp= must be"):
         as_homography(np.eye(2))
     np.testing.assert_array_equal(as_homography([[1, 0, 3], [0, 1, 4]])[2], [0, 0, 1])
 

@@ -170,11 +170,16 @@ def test_missing_result_file_is_empty_with_warning(
 ) -> None:
     gt_dir, res_dir = tmp_path / "gt", tmp_path / "res"
     _write_sequence(gt_dir, "s", _gt_5_frames(), 5)
-    res_dir.mkdir()
+    _write_sequence(gt_dir, "t", _gt_5_frames(), 5)
+    write_results(res_dir / "t.txt", _gt_5_frames()[:, :7])
     with caplog.at_level(logging.WARNING):
         scores = evaluate(gt_dir, res_dir)
     _assert_scores(scores["s"], NOTHING)
+    _assert_scores(scores["t"], PERFECT)
     assert "no result file" in caplog.text and str(res_dir / "s.txt") in caplog.text
+    (res_dir / "t.txt").unlink()  # no sequence has a result file: a wrong folder, an error
+    with pytest.raises(InputError, match=r"no result file matches .* expected <seq>.txt for s, t"):
+        evaluate(gt_dir, res_dir)
 
 
 def test_evaluate_input_errors(tmp_path: Path) -> None:

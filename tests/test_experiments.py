@@ -91,7 +91,7 @@ def test_compare_table_comes_from_trackeval_and_features_are_cached(
     assert summary["features_computed"] == 2
     assert summary["notes"][0].startswith("Frames: yes (2 of 2 sequences have images)")
     assert "Frames: yes" in (out / "table.md").read_text()
-    _invoke(*args, "--trackers", "croptrack")
+    _invoke(*args, "--trackers", "croptrack", "--overwrite")  # the earlier run replaced
     assert json.loads((out / "summary.json").read_text())["features_computed"] == 0
     assert [p.stat().st_mtime_ns for p in cached] == mtimes
 
@@ -145,9 +145,10 @@ def test_set_overrides_every_preset_of_the_run(data: Path, tmp_path: Path) -> No
         got = read_results(out / "results" / name / "cotton-00.txt")
         np.testing.assert_allclose(got[:, :6], expected[:, :6], atol=0.01)
     result = runner.invoke(
-        app, ["experiment", "ablation", str(data), "-o", str(out), "--set", "k1=-1"]
+        app, ["experiment", "ablation", str(data), "-o", str(out), "--set", "k1=-1", "--overwrite"]
     )
     assert result.exit_code == 2 and "k1 must be in" in result.output
+    assert (out / "results" / "greedy" / "cotton-00.txt").is_file()  # refused: nothing removed
 
 
 def test_unknown_tracker_is_a_user_error(data: Path, tmp_path: Path) -> None:

@@ -370,6 +370,12 @@ def test_batch_refuses_results_it_did_not_record_but_resumes_its_own(
     assert (out / seq.name / "summary.json").read_text() == "{}\n"
     assert not (out / "manifest.json").exists()
 
+    # --overwrite replaces only a croptrack run's folder (issue 25): this one is not
+    result = _cli("batch", seq.parent, "--out", out, "--overwrite", *FAST, *THREADS)
+    _one_line_error(result, f"{out / seq.name}: holds files no croptrack run wrote")
+    assert (out / seq.name / "summary.json").read_text() == "{}\n"
+    (out / seq.name / "summary.json").unlink()
+    assert _cli("track", seq, "--out", out / seq.name, *FAST).exit_code == 0  # a track run's
     result = _cli("batch", seq.parent, "--out", out, "--overwrite", *FAST, *THREADS)
     assert result.exit_code == 0, result.output
     assert json.loads((out / seq.name / "summary.json").read_text())["frames"] == N_FRAMES

@@ -306,11 +306,11 @@ def test_runner_with_images_runs_over_the_images_only(tmp_path: Path, work: dict
 def test_blank_frame_size_guessed_from_boxes_is_bounded(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    seq = _sequence(tmp_path, "1,-1,1e12,10,20,20,0.9\n")
+    seq = _sequence(tmp_path, "1,-1,9e5,10,20,20,0.9\n")  # (beyond 1e6 px: refused on reading)
     with caplog.at_level(logging.WARNING):
         src = open_source(seq, images=False)
     assert (src.frames.width, src.frames.height) == (16384, 30)
-    assert "boxes reach 1e+12x30" in caplog.text
+    assert "boxes reach 900020x30" in caplog.text
     assert next(iter(src.frames))[1].shape == (30, 16384, 3)
     det = read_det(seq / "det" / "det.txt")
     ctx = sequences._context("s", None, det, False, False)
@@ -419,7 +419,9 @@ def test_other_text_readers_accept_a_bom_and_name_a_file_that_is_not_utf8(
     seen: dict[str, str] = {}
     monkeypatch.setattr(experiment_cli, "write_report", lambda *a, **kw: seen.update(kw))
     preamble = tmp_path / "preamble.md"
-    args = ["experiment", "report", tmp_path, "-o", tmp_path / "r.md", "--preamble", preamble]
+    runs = tmp_path / "runs"  # a report lies outside the runs it reads (the output policy)
+    runs.mkdir()
+    args = ["experiment", "report", runs, "-o", tmp_path / "r.md", "--preamble", preamble]
     preamble.write_bytes(bom + b"# Notes\n")
     result = CliRunner().invoke(app, [str(a) for a in args])
     assert result.exit_code == 0 and seen["preamble"] == "# Notes\n", result.output

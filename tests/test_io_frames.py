@@ -54,14 +54,15 @@ def test_video_fps_from_seqinfo(tmp_path: Path) -> None:
         assert frames.fps == 25.0
 
 
-def test_image_folder_natural_order(tmp_path: Path) -> None:
-    # natural order: 2 before 10; .PNG matched case-insensitively; other files ignored
+def test_image_folder_numbered_by_name(tmp_path: Path) -> None:
+    # numbered by the digits: 2 before 10, f10 is frame 10 (4-9 are gaps); .PNG matched
+    # case-insensitively; other files ignored
     folder = _folder(tmp_path / "imgs", ["f10.png", "f2.jpg", "f1.bmp", "f3.PNG"])
     (folder / "notes.txt").write_text("not an image")
     with open_frames(folder) as frames:
-        assert (frames.width, frames.height, frames.fps, frames.n_frames) == (W, H, None, 4)
+        assert (frames.width, frames.height, frames.fps, frames.n_frames) == (W, H, None, 10)
         got = list(frames)
-    assert [number for number, _ in got] == [1, 2, 3, 4]
+    assert [number for number, _ in got] == [1, 2, 3, 10]
     # f1.bmp (COLOURS[2]), f2.jpg (COLOURS[1]), f3.PNG (COLOURS[3]), f10.png (COLOURS[0])
     means = [image.mean(axis=(0, 1)) for _, image in got]
     for mean, colour in zip(means, [COLOURS[2], COLOURS[1], COLOURS[3], COLOURS[0]], strict=True):
@@ -112,9 +113,8 @@ def test_errors_name_the_file(tmp_path: Path) -> None:
     folder = _folder(tmp_path / "imgs", ["a1.jpg"])
     broken = folder / "a2.jpg"
     broken.write_bytes(b"\xff\xd8 truncated jpeg")
-    frames = open_frames(folder)
     with pytest.raises(InputError, match="cannot read image") as info:
-        list(frames)
+        open_frames(folder)  # every header is read on opening: before the first frame's work
     assert str(broken) in str(info.value)
 
     with pytest.raises(InputError, match="no such video file or image folder"):

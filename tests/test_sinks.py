@@ -113,8 +113,6 @@ def test_video_sink_draws_boxes_in_the_id_colour(tmp_path: Path) -> None:
     assert image.max() == 0  # the input frame is left alone
     assert tuple(drawn[65, 20]) == id_colour(7)  # left edge of the box
     assert id_colour(7) != id_colour(8)
-    with pytest.raises(ValueError):
-        sink.add(1, None, _tracks())
 
 
 def test_video_sink_shrinks_wide_frames_and_their_boxes(tmp_path: Path) -> None:

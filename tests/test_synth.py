@@ -185,7 +185,11 @@ def test_cli_synth_and_perturb(tmp_path: Path) -> None:
     assert abs(len(det) - len(gt)) <= 0.05 * len(gt) + 2  # -20 % misses, +20 % false boxes
     assert read_seqinfo(out).seq_length == 10
 
+    # in place: synth's det.txt (its record lists it) is replaced with --overwrite only
     res = runner.invoke(app, ["perturb", str(seq), "--level", "D", "--fn-rate", "0.5"])
+    assert res.exit_code == 2 and "--overwrite" in res.output
+    args = ["perturb", str(seq), "--level", "D", "--fn-rate", "0.5", "--overwrite"]
+    res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
     assert len(read_det(seq / "det" / "det.txt")) == len(gt) - round(0.5 * len(gt))
 

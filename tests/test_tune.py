@@ -61,10 +61,8 @@ def test_tune_with_an_embedder_caches_features(dataset: Path, tmp_path: Path) ->
     args = ["--trials", 3, "--grid", "--params", "appearance_weight", "--embedder", "hsv"]
     result = _tune(dataset, "--out", out, "--metric", "IDF1", *args)
     assert result.exit_code == 0, result.output
-    assert sorted(p.name for p in (out / "features" / "hsv").iterdir()) == [
-        "cotton-20.npy",
-        "cotton-21.npy",
-    ]
+    names = sorted(p.name for p in (out / "features" / "hsv").iterdir())  # <seq>-hsv-<key>.npy
+    assert [n.partition("-hsv-")[0] for n in names] == ["cotton-20", "cotton-21"]
     trials = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
     default = TrackerConfig().appearance_weight  # trial 0 is the default configuration
     assert [t["params"] for t in trials if t["trial"] == 0] == [{"appearance_weight": default}]

@@ -9,17 +9,24 @@ are held back for the longest a new track can take to be confirmed
 when it never is. The result equals keeping every track that was ever confirmed, birth frame
 included; a live loop that cannot wait calls `CropTrack.update`, which shows a track from its
 `min_hits`-th match.
+
+The window grows with the frame rate (and `min_hits`): its images are held within a budget in
+bytes (`HeldImages`), its tracks always whole.
 """
 
 from __future__ import annotations
 
+import logging
 from collections import deque
 from collections.abc import Iterator
 from typing import Generic, TypeVar
 
+import cv2
 import numpy as np
 
 T = TypeVar("T")
+
+log = logging.getLogger(__name__)
 
 
 class Backfill(Generic[T]):
@@ -61,3 +68,62 @@ class Backfill(Generic[T]):
                 tracks = np.concatenate([tracks, kept])
                 tracks = tracks[np.argsort(tracks[:, 4], kind="stable")]
         return frame, item, tracks
+
+
+IMAGE_BYTES = 512 * 2**20  # decoded images a backfill may hold; beyond, they are held as JPEG
+JPEG_QUALITY = 95  # held images beyond IMAGE_BYTES: about a tenth of the bytes, and the video is
+# lossy anyway
+
+
+class HeldImages:
+    """The images of the frames a backfill holds, within `max_bytes` whatever its window.
+
+    `max_bytes` defaults to IMAGE_BYTES. `hold` takes a frame's image as the backfill gets it
+    and `release` gives it back when the backfill lets the frame go (in order). Past
+    `max_bytes` of images a new one is held as a JPEG, and past `max_bytes` of those too, not
+    at all (the frame then reaches the sinks without an image, as a gap: the video shows the
+    image before it); each said once. The tracks are held whole either way, so the results
+    are those of an unbounded backfill.
+    """
+
+    def __init__(self, window: int, max_bytes: int | None = None) -> None:
+        self.window = window
+        self.max_bytes = max_bytes if max_bytes is not None else IMAGE_BYTES
+        self.bytes = 0
+        self._said: set[str] = set()
+
+    def hold(self, frame: int, image: np.ndarray | None) -> np.ndarray | bytes | None:
+        """What to keep of `image` until its frame is released: itself, a JPEG, or None."""
+        if image is None:
+            return None
+        if self.bytes + image.nbytes <= self.max_bytes:
+            self.bytes += image.nbytes
+            return image
+        self._say("held as JPEG from", frame)
+        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        if ok and self.bytes + jpeg.nbytes <= self.max_bytes:
+            self.bytes += jpeg.nbytes
+            return jpeg.tobytes()
+        self._say("left out of the video (it shows the image before) from", frame)
+        return None
+
+    def release(self, held: np.ndarray | bytes | None) -> np.ndarray | None:
+        """The image `hold` kept, decoded again where it was held as a JPEG."""
+        if held is None:
+            return None
+        self.bytes -= len(held) if isinstance(held, bytes) else held.nbytes
+        if isinstance(held, bytes):
+            return cv2.imdecode(np.frombuffer(held, np.uint8), cv2.IMREAD_COLOR)
+        return held
+
+    def _say(self, what: str, frame: int) -> None:
+        if what not in self._said:
+            self._said.add(what)
+            log.warning(
+                "backfill: holding %d frames (confirm_window) passes %d MB of images: images "
+                "%s frame %d; the results are not changed",
+                self.window,
+                self.max_bytes // 2**20,
+                what,
+                frame,
+            )

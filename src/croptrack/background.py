@@ -6,11 +6,13 @@ onnxruntime release the GIL, so on two cores decoding, embedding and video writi
 with tracking. Both keep order, bound their queues (a few frames of memory), and hand every
 exception raised on their thread, KeyboardInterrupt included, back to the loop's thread, where
 it is raised as it was (an InputError stays the one-line InputError the CLI reports).
-Their threads are daemons and are always joined by `close` / `finish`.
+Their threads are daemons and are always joined by `close` / `finish`; they run in a copy of
+the context that made them, so that their warnings count as that run's (summary.json).
 """
 
 from __future__ import annotations
 
+import contextvars
 import functools
 import queue
 import threading
@@ -43,7 +45,7 @@ class ReadAhead(Iterator[T], Generic[T]):
         self._queue: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=depth)
         self._stop = threading.Event()
         self._done = False
-        self._thread = threading.Thread(target=self._produce, name=name, daemon=True)
+        self._thread = _thread(self._produce, name)
         self._thread.start()
 
     def _produce(self) -> None:
@@ -113,7 +115,7 @@ class Behind:
         self._error: BaseException | None = None
         self._raised = False
         self._finished = False
-        self._thread = threading.Thread(target=self._consume, name=name, daemon=True)
+        self._thread = _thread(self._consume, name)
         self._thread.start()
 
     def _consume(self) -> None:
@@ -143,6 +145,12 @@ class Behind:
             _hold_ctrl_c(self._queue.put, None)
             _hold_ctrl_c(self._thread.join)
         self._raise_error()
+
+
+def _thread(target: Callable[[], None], name: str) -> threading.Thread:
+    """A daemon thread running `target` in a copy of this thread's context (the run's)."""
+    context = contextvars.copy_context()
+    return threading.Thread(target=context.run, args=(target,), name=name, daemon=True)
 
 
 class _Once:

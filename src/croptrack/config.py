@@ -148,6 +148,11 @@ class TrackerConfig:
     frame_rate: Annotated[float, Range(1e-3, 10_000.0)] = 30.0
     duplicate_iou: Unit = 0.15  # tracked/lost pairs closer than this IoU distance are merged
     camera_motion: str = "auto"  # estimator (croptrack.cmc): frames, else boxes (paper: none)
+    # Bounded work: a frame's boxes beyond this many are dropped, lowest scores first (said
+    # once), and so are the unmatched tracks beyond this many, longest unmatched first: every
+    # association matrix is then at most (3 x this) x this, whatever the input. Real frames are
+    # far under it (the benchmark data: at most 42 boxes a frame).
+    max_detections: Annotated[int, Range(1, 10_000)] = 1000
     # Output.
     # The written box: the Kalman-filtered one smooths a noisy detector's jitter (under NSA a
     # confident box moves it most). Paper: the matched detection's box.

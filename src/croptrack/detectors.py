@@ -2,17 +2,22 @@
 
 A plug-in is any callable `frame (H, W, 3) BGR uint8 -> (N, 6) x1, y1, x2, y2, score, cls`
 (an (N, 5) array means class 0), named `module:callable` and imported from sys.path or the
-current folder. Built-in kinds are looked up by prefix in DETECTORS (prefix -> "module:factory",
-imported on first use): `onnx:MODEL.onnx[?opts]` runs a YOLO export with onnxruntime
-(croptrack.onnx_detector, offline, no torch), and `yolo:weights.pt` adapts an ultralytics model
+current folder. It is given a read-only view of the frame (the tracker, the embedder and the
+video read the same pixels after it), and may declare its classes as a `names` dict
+({id: name}) so that `--classes` can be checked before the first frame. Built-in kinds are
+looked up by prefix in DETECTORS (prefix -> "module:factory", imported on first use):
+`onnx:MODEL.onnx[?opts]` runs a YOLO export with onnxruntime (croptrack.onnx_detector,
+offline, no torch), and `yolo:weights.pt` adapts an ultralytics model
 (`YoloDetector`) when the user has ultralytics installed; CropTrack itself does not depend on it.
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 import os
 import sys
+import types
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -20,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from croptrack.errors import ConfigError, InputError
+from croptrack.io.mot import MAX_COORD
 
 __all__ = [
     "DETECTORS",
@@ -37,6 +43,8 @@ __all__ = [
 ]
 
 Detector = Callable[[np.ndarray], np.ndarray]
+
+log = logging.getLogger(__name__)
 
 
 class DetectorError(ConfigError):
@@ -63,6 +71,8 @@ def as_detections(out: Any, source: str = "detector") -> np.ndarray:
         raise DetectorError(f"{source} must return (N, 6) x1,y1,x2,y2,score,cls; got {dets.shape}")
     if not np.isfinite(dets).all():
         raise DetectorError(f"{source} returned NaN or inf")
+    if np.abs(dets[:, :4]).max() > MAX_COORD:  # the tracker's bound on coordinates
+        raise DetectorError(f"{source} returned a box coordinate beyond +-{MAX_COORD:g} px")
     if dets.shape[1] == 5:
         dets = np.column_stack([dets, np.zeros(len(dets))])
     return dets
@@ -87,15 +97,46 @@ class CheckedDetector:
         names = getattr(self.detector, "names", None)
         return names if isinstance(names, dict) else None
 
+    @property
+    def class_ids(self) -> tuple[int, ...] | None:
+        """The class ids the detector can give: its names' ids, else `range(n_classes)` where
+        it says how many (an ONNX model's output), else None (a plug-in that does not say)."""
+        if self.names:
+            return tuple(sorted(self.names))
+        n = getattr(self.detector, "n_classes", None)
+        return tuple(range(n)) if isinstance(n, int) and n > 0 else None
+
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         self.calls += 1
         try:
-            out = self.detector(frame)
+            out = self.detector(_read_only(frame))
         except Exception as exc:
-            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             where = f"{self.source} failed on frame {self.calls}"
+            if _wrote_read_only(exc):
+                raise DetectorError(
+                    f"{where}: it wrote into the frame it was given, which is read-only "
+                    "(the tracker and the video use it after the detector); draw on frame.copy()"
+                ) from exc
+            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             raise DetectorError(f"{where}: {reason.splitlines()[0]}") from exc
         return as_detections(out, f"{self.source} on frame {self.calls}")
+
+
+def _read_only(frame: np.ndarray) -> np.ndarray:
+    """A read-only view of `frame` (no copy): a detector that draws on it raises."""
+    if not isinstance(frame, np.ndarray):
+        return frame
+    view = frame.view()
+    view.flags.writeable = False
+    return view
+
+
+def _wrote_read_only(exc: Exception) -> bool:
+    """Whether `exc` is NumPy's ("assignment destination is read-only", a ValueError) or
+    OpenCV's ("... marked as readonly") refusal to write into a read-only array."""
+    text = str(exc)
+    numpy = isinstance(exc, ValueError) and "is read-only" in text
+    return numpy or (type(exc).__module__.startswith("cv2") and "readonly" in text)
 
 
 def checked(detector: Detector, source: str = "detector") -> CheckedDetector:
@@ -127,6 +168,12 @@ class YoloDetector:
         if weights.suffix in (".pt", ".onnx") and not weights.is_file():
             raise InputError(weights, "YOLO weights file not found")
         return cls(YOLO(str(weights)), **kwargs)
+
+    @property
+    def names(self) -> dict[int, str] | None:
+        """The model's {class id: name} (ultralytics models carry them), else None."""
+        names = getattr(self.model, "names", None)
+        return dict(names) if isinstance(names, dict) else None
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         result = self.model(frame, conf=self.conf, verbose=False)[0]
@@ -182,14 +229,30 @@ def _import_plugin(name: str) -> Any:
 
 
 def _plugin(spec: str, module_name: str, attr: str) -> Detector:
-    """Callable `attr` of plug-in module `module_name`; ConfigError naming `spec` if missing."""
+    """Callable `attr` of plug-in module `module_name`; ConfigError naming `spec` if the names
+    are not Python names (`.mydet`, a relative import, has no package to be relative to), the
+    module does not import (or fails while importing), has no such callable, or it is a
+    built-in function (`os:system`, `builtins:print`: never a detector, only a typo's harm)."""
+    if not (attr.isidentifier() and all(p.isidentifier() for p in module_name.split("."))):
+        raise ConfigError(
+            f"--detector {spec!r}: expected module:callable with Python names "
+            "(e.g. mydet:detect or pkg.mydet:detect, no leading dot or path)"
+        )
     try:
         module = _import_plugin(module_name)
     except ImportError as exc:
         raise ConfigError(f"--detector {spec!r}: cannot import {module_name!r} ({exc})") from None
+    except Exception as exc:  # the plug-in's own code failed while importing
+        reason = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        raise ConfigError(f"--detector {spec!r}: importing it failed ({reason})") from None
     detector = getattr(module, attr, None)
     if not callable(detector):
         raise ConfigError(f"--detector {spec!r}: {module_name} has no callable {attr!r}")
+    if isinstance(detector, types.BuiltinFunctionType):  # os:system, builtins:print
+        raise ConfigError(
+            f"--detector {spec!r}: {module_name}.{attr} is a built-in function, not a detector "
+            "(a function of yours: frame -> (N, 6) boxes)"
+        )
     return detector
 
 
@@ -222,18 +285,52 @@ def parse_classes(text: str, names: dict[int, str] | None = None) -> tuple[int, 
 
 
 class ClassFilter(CheckedDetector):
-    """A checked detector that keeps only some classes' boxes, before the tracker sees them."""
+    """A checked detector that keeps only some classes' boxes, before the tracker sees them.
+
+    A detector that does not declare its classes is checked on its output instead: the
+    first frame whose boxes are all of other classes is said, once, in a warning naming the
+    classes it found (the run goes on: that frame may only lack the kept objects).
+    """
 
     def __init__(self, detector: CheckedDetector, keep: tuple[int, ...]) -> None:
         super().__init__(detector.detector, detector.source)
         self.classes = keep
         self._keep = np.asarray(keep, dtype=np.float64)
+        self._warned = detector.class_ids is not None  # checked in keep_classes
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         dets = super().__call__(frame)
-        return dets[np.isin(dets[:, 5], self._keep)]
+        kept = np.isin(dets[:, 5], self._keep)
+        if not self._warned and len(dets) and not kept.any():
+            self._warned = True
+            found = ", ".join(f"{c:g}" for c in np.unique(dets[:, 5]))
+            log.warning(
+                "--classes %s: frame %d's %d boxes from %s are all of other classes (%s); "
+                "the detector does not declare its classes (a `names` dict), check --classes",
+                ",".join(map(str, self.classes)),
+                self.calls,
+                len(dets),
+                self.source,
+                found,
+            )
+        return dets[kept]
 
 
 def keep_classes(detector: CheckedDetector, classes: str) -> ClassFilter:
-    """`detector` keeping only the `--classes` it names (ids, or its class names)."""
-    return ClassFilter(detector, parse_classes(classes, detector.names))
+    """`detector` keeping only the `--classes` it names (ids, or its class names).
+
+    ConfigError listing the detector's classes for an id it cannot give; a detector that does
+    not say which it gives (a plug-in without `names`) is checked on its output (ClassFilter).
+    """
+    keep = parse_classes(classes, detector.names)
+    known = detector.class_ids
+    if known is not None:
+        missing = [c for c in keep if c not in known]
+        if missing:
+            names = detector.names or {}
+            listed = ", ".join(f"{c} ({names[c]})" if c in names else str(c) for c in known)
+            raise ConfigError(
+                f"--classes {classes!r}: {detector.source} has no class "
+                f"{', '.join(map(str, missing))}; its classes: {listed}"
+            )
+    return ClassFilter(detector, keep)

@@ -37,6 +37,7 @@ STD_WEIGHT_POSITION = 1.0 / 20.0
 STD_WEIGHT_VELOCITY = 1.0 / 160.0
 ASPECT_STD = 1e-2  # ByteTrack's process noise of the aspect ratio a frame (a pedestrian's)
 VAR, COV, VEL_VAR = 0, 1, 2  # rows of the (T, 3, 4) covariance
+SHRINK_LIMIT = 0.5  # the largest share of its size a box may lose in one prediction
 
 
 # Both conversions write their columns into one output array: called several times a frame on
@@ -91,7 +92,14 @@ def multi_predict(
     `noise_scale` multiplies the position and velocity noise std of x, y, h: `NoiseScale`)."""
     h = mean[:, 3]
     new_mean = mean.copy()
-    new_mean[:, :4] += mean[:, 4:]
+    # A size (aspect ratio, height) never loses more than half in one step: a velocity that
+    # would shrink it so is dropped, as SORT drops an area velocity that would make the area
+    # negative. Only a coasting track gets there (its velocity extrapolates a noisy detector's
+    # shrinking boxes: FastTracker's occluded tracks coast 10 frames), and sizes then stay
+    # positive however long it coasts; a measurement only pulls them towards a positive box.
+    size_velocity = new_mean[:, 6:8]  # a view: zeroed in place
+    size_velocity[size_velocity < -SHRINK_LIMIT * mean[:, 2:4]] = 0.0
+    new_mean[:, :4] += new_mean[:, 4:]
     p, pv, v = cov[:, VAR], cov[:, COV], cov[:, VEL_VAR]
     new_cov = np.empty_like(cov)
     position = _stds(h, STD_WEIGHT_POSITION * noise_scale, aspect_std)
@@ -235,6 +243,10 @@ def warp(
         return new_mean, cov
     centre = mean[:, :2]
     w = centre @ h[2, :2] + h[2, 2]  # (T,) projective depth, 1 for an affine warp
+    # A centre on or beyond the homography's horizon line (w <= 0) has no image in this
+    # frame: that track keeps its prediction (no camera images a point there).
+    folded = ~(w > 0.0)
+    w[folded] = 1.0
     moved = (centre @ h[:2, :2].T + h[:2, 2]) / w[:, None]
     # Jacobian of the projective map at each centre: (A - moved h3^T) / w, (T, 2, 2).
     jac = (h[None, :2, :2] - moved[:, :, None] * h[None, 2, None, :2]) / w[:, None, None]
@@ -249,6 +261,8 @@ def warp(
     new_cov = cov.copy()
     new_cov[:, :, :2] *= iso[:, None, None]
     new_cov[:, :, 3] *= (scale**2)[:, None]
+    if folded.any():
+        new_mean[folded], new_cov[folded] = mean[folded], cov[folded]
     return new_mean, new_cov
 
 

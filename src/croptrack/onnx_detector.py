@@ -30,20 +30,29 @@ DEFAULT_SIZE = 640  # input side for models exported with dynamic H, W (Ultralyt
 STRIDE = 32  # YOLO's largest stride: dynamic inputs are padded to a multiple of it
 PAD_VALUE = 114  # Ultralytics' letterbox grey
 LAYOUTS = {"v8": "YOLOv8/11 (1, 4+C, N)", "v5": "YOLOv5 (1, N, 5+C)"}
+# Bounds on what a model file or a spec may ask for, checked before anything is allocated: a
+# 4096 x 4096 input is a 200 MB float32 blob (a 451-byte model declaring 20000 x 20000 asked
+# for 5.9 GB); YOLO exports use 320 to 1920.
+MAX_SIDE = 4096
+MAX_DET = 10_000
+MAX_THREADS = 64
 
 
 def _unit(text: str) -> float:
     value = float(text)
-    if not 0 <= value <= 1:
+    if not 0 <= value <= 1:  # NaN fails too
         raise ValueError("not in [0, 1]")
     return value
 
 
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise ValueError("not >= 1")
-    return value
+def _bounded(high: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        value = int(text)
+        if not 1 <= value <= high:
+            raise ValueError(f"not in 1..{high}")
+        return value
+
+    return parse
 
 
 def _classes(text: str) -> tuple[int, ...]:
@@ -67,11 +76,11 @@ OPTIONS: dict[str, tuple[Callable[[str], Any], str]] = {
     "conf": (_unit, "score threshold in [0, 1]"),
     "iou": (_unit, "NMS IoU threshold in [0, 1]"),
     "classes": (_classes, "comma-separated class ids to keep"),
-    "size": (_positive, "input side for a model with dynamic H, W"),
-    "max_det": (_positive, "most boxes a frame"),
+    "size": (_bounded(MAX_SIDE), f"input side for a model with dynamic H, W, 1..{MAX_SIDE}"),
+    "max_det": (_bounded(MAX_DET), f"most boxes a frame, 1..{MAX_DET}"),
     "layout": (_choice("auto", *LAYOUTS), "auto, v8 or v5"),
     "device": (_choice(*DEVICES), ", ".join(DEVICES)),
-    "threads": (_positive, "onnxruntime intra-op threads"),
+    "threads": (_bounded(MAX_THREADS), f"onnxruntime intra-op threads, 1..{MAX_THREADS}"),
 }
 
 
@@ -166,7 +175,9 @@ class OnnxDetector:
 
     `conf` 0.25 and `iou` 0.7 are `yolo predict`'s defaults; `classes` keeps only those ids;
     `size` is the input side for a model with dynamic H, W (its own size where fixed). `names`
-    ({id: name} from the model's metadata, or None) is what a sink can label classes with.
+    ({id: name} from the model's metadata, or None) is what a sink can label classes with;
+    `n_classes` is the class count of the output layout, so a class id the model cannot give
+    (`classes=7` on a two-class model) is refused before the first frame.
     """
 
     def __init__(
@@ -200,6 +211,12 @@ class OnnxDetector:
             self.layout = pick_layout(probe.shape, self._n_classes, layout)
         except ValueError as exc:
             raise InputError(self.path, str(exc)) from None
+        self.n_classes = probe.shape[1] - 4 if self.layout == "v8" else probe.shape[2] - 5
+        if self.classes is not None and self.classes.max() >= self.n_classes:
+            raise ConfigError(
+                f"--detector onnx:{self.path}: classes={','.join(map(str, classes or ()))} "
+                f"asks for a class the model lacks; its classes: 0..{self.n_classes - 1}"
+            )
 
     @property
     def _n_classes(self) -> int | None:
@@ -211,6 +228,12 @@ class OnnxDetector:
         fixed = [isinstance(d, int) and d > 0 for d in shape]
         if len(shape) != 4 or (fixed[0] and shape[0] != 1) or (fixed[1] and shape[1] != 3):
             raise InputError(self.path, f"input has shape {shape}; expected (1, 3, H, W) images")
+        if any(f and d > MAX_SIDE for f, d in zip(fixed[2:], shape[2:], strict=True)):
+            raise InputError(
+                self.path,
+                f"input is fixed at {shape[2]}x{shape[3]}; sides above {MAX_SIDE} px are refused "
+                "(export the model at a smaller imgsz)",
+            )
         if fixed[2] and fixed[3]:
             if size is not None and (size, size) != tuple(shape[2:]):
                 raise InputError(self.path, f"input is fixed at {shape[2]}x{shape[3]}, size={size}")

@@ -15,6 +15,7 @@ this module only runs the loop over what it found.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import time
@@ -22,26 +23,31 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import closing, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from croptrack.appearance import get_embedder
-from croptrack.backfill import Backfill
+from croptrack.appearance.precomputed import det_features
+from croptrack.backfill import Backfill, HeldImages
 from croptrack.background import ReadAhead
 from croptrack.config import TrackerConfig
 from croptrack.detectors import ClassFilter, Detector, keep_classes, load_detector
 from croptrack.errors import ConfigError, InputError
-from croptrack.io.frames import open_frames
+from croptrack.io.frames import STREAM_TIMEOUT, open_frames
 from croptrack.io.mot import frame_index, frames_without_images, load_sequence, tlwh_to_xyxy
-from croptrack.io.source import Source, has_images, open_source
+from croptrack.io.source import NO_FRAME_RATE, Source, has_images, open_source
 from croptrack.names import DEFAULT_EMBEDDER
+from croptrack.outputs import run_inputs
 from croptrack.sinks import Sink, feed, mot_rows, output_sinks
+from croptrack.sinks.summary import Warnings
 from croptrack.sinks.video import check_video_width
 from croptrack.tracker import CropTrack, Embedder
 
 log = logging.getLogger(__name__)
+
+T = TypeVar("T")
 
 # onnxruntime threads of the embedder `track_to_folder` builds. It has a pipeline thread of its
 # own (see track_stream) beside decoding, tracking and video writing: on two cores one thread
@@ -139,9 +145,8 @@ def track_stream(
         if callable(detections):
             if frames is None:
                 raise ValueError("a detector callable needs frames to run on")
-            detector = detections
-            inputs: Iterator[tuple[int, np.ndarray | None, np.ndarray]] = (
-                (f, image, detector(image)) for f, image in frames
+            inputs: Iterator[tuple[int, np.ndarray | None, np.ndarray]] = _detected(
+                detections, frames
             )
         else:
             inputs = _with_frames(detections, frames)
@@ -159,14 +164,16 @@ def track_stream(
 def _tracked(
     tracker: FrameTracker,
     steps: Iterable[tuple[int, np.ndarray | None, np.ndarray, np.ndarray | None]],
-    backfill: Backfill[np.ndarray | None] | None,
+    backfill: Backfill[np.ndarray | bytes | None] | None,
 ) -> Iterator[FrameResult]:
     """The loop itself: each step through `tracker.update`, through `backfill` if any.
 
     The frames `backfill` holds come out at the end, and also before an error or Ctrl-C
     raised in the loop goes on, so that a run stopped there writes all it tracked. (A stop in
     the consumer, a sink or the live window's `q`, ends the stream where the outputs are.)
+    The images of the frames it holds stay within a budget in bytes (`HeldImages`).
     """
+    held = HeldImages(backfill.window if backfill is not None else 0)  # its images, bounded
     try:
         for f, image, dets, feats in steps:
             tracks = tracker.update(dets, features=feats, frame=image)
@@ -174,25 +181,25 @@ def _tracked(
                 yield FrameResult(f, tracks, image)
             else:
                 tentative = tracker.tentative  # type: ignore[attr-defined] (CropTrack's)
-                yield from _results(backfill.push(f, image, tracks, tentative))
+                yield from _results(backfill.push(f, held.hold(f, image), tracks, tentative), held)
     except GeneratorExit:
         raise
     except BaseException:
         if backfill is not None:
-            yield from _results(backfill.flush())
+            yield from _results(backfill.flush(), held)
         raise
     if backfill is not None:
-        yield from _results(backfill.flush())
+        yield from _results(backfill.flush(), held)
 
 
 def _results(
-    released: Iterable[tuple[int, np.ndarray | None, np.ndarray]],
+    released: Iterable[tuple[int, np.ndarray | bytes | None, np.ndarray]], held: HeldImages
 ) -> Iterator[FrameResult]:
-    """The frames a backfill releases, (frame, image, tracks), as the loop's results."""
-    return (FrameResult(f, tracks, image) for f, image, tracks in released)
+    """The frames a backfill releases, (frame, held image, tracks), as the loop's results."""
+    return (FrameResult(f, tracks, held.release(image)) for f, image, tracks in released)
 
 
-def _backfill(tracker: FrameTracker) -> Backfill[np.ndarray | None] | None:
+def _backfill(tracker: FrameTracker) -> Backfill[np.ndarray | bytes | None] | None:
     """The backfill of a tracker that has one (CropTrack: `backfill_window` frames and
     `tentative` rows), or None: another tracker, backfill off, or min_hits 1."""
     window = getattr(tracker, "backfill_window", 0)
@@ -233,16 +240,39 @@ def _steps(
 def _with_frames(
     detections: Iterable[tuple[int, np.ndarray]], frames: Iterable[tuple[int, np.ndarray]] | None
 ) -> Iterator[tuple[int, np.ndarray | None, np.ndarray]]:
-    """(frame number, image or None, dets), stopping at the end of the shorter input."""
-    frame_iter = iter(frames) if frames is not None else None
+    """(frame number, image or None, dets): each detection frame with the image of its number
+    (None for a gap: no image of that number), stopping at the end of either input. An image
+    whose number no detection frame has is skipped."""
+    if frames is None:
+        yield from ((f, None, dets) for f, dets in detections)
+        return
+    frame_iter = iter(frames)
+    item = next(frame_iter, None)
     for f, dets in detections:
-        image = None
-        if frame_iter is not None:
+        while item is not None and item[0] < f:
             item = next(frame_iter, None)
-            if item is None:
-                return
-            image = item[1]
+        if item is None:
+            return
+        image = item[1] if item[0] == f else None
         yield f, image, dets
+
+
+def _detected(
+    detector: Detector, frames: Iterable[tuple[int, np.ndarray]]
+) -> Iterator[tuple[int, np.ndarray | None, np.ndarray]]:
+    """(frame number, image, `detector`'s boxes) for each frame; a gap in the numbers (an image
+    folder's missing image) is a frame without image and boxes, so that tracks age through it.
+    A detector that found nothing in the whole source is said at its end."""
+    expected, boxes = 1, 0
+    for f, image in frames:
+        for gap in range(expected, f):  # bounded: ImageFolderFrames limits the gaps
+            yield gap, None, np.empty((0, 6))
+        dets = detector(image)
+        yield f, image, dets
+        boxes += len(dets)  # after the tracker took them: it reports malformed output first
+        expected = f + 1
+    if not boxes and expected > 1:
+        log.warning("the detector found no boxes in %d frames: nothing to track", expected - 1)
 
 
 def detection_streams(
@@ -262,7 +292,7 @@ class _Embedding:
 
     def __init__(self, embedder: Embedder) -> None:
         self.embedder = embedder
-        self.part = np.empty((0, 0), np.float32)  # the last frame's features
+        self.part: np.ndarray | None = None  # the last frame's features (None: none)
 
     def update(
         self,
@@ -270,16 +300,13 @@ class _Embedding:
         features: np.ndarray | None = None,  # noqa: ARG002 (FrameTracker protocol)
         frame: np.ndarray | None = None,
     ) -> np.ndarray:
-        if frame is None:
-            raise ValueError("embedding needs frames")
-        if len(dets):  # frames without boxes cost nothing
+        self.part = None  # frames without boxes cost nothing; a gap has no image to embed
+        if len(dets) and frame is not None:
             self.part = np.asarray(self.embedder.embed(frame, dets[:, :4]), np.float32)
-        else:
-            self.part = np.empty((0, 0), np.float32)
         return NO_TRACKS
 
     def reset(self) -> None:
-        self.part = np.empty((0, 0), np.float32)
+        self.part = None
 
 
 def embed_detections(
@@ -290,14 +317,15 @@ def embed_detections(
 ) -> np.ndarray:
     """(rows of det, D) float32 features, row i for det.txt row i, from the frames in step.
 
-    Rows of frames past the last image stay zero; D is 0 when nothing was embedded.
+    Rows of frames without an image (a gap, or past the last image) stay zero; D is 0 when
+    nothing was embedded.
     """
     steps, rows_of = itertools.tee(frame_detections(det, n_frames))
     recorder = _Embedding(embedder)
     stream = track_stream(recorder, ((f, d) for f, d, _ in steps), frames)
     out: np.ndarray | None = None
     for _, (_, _, rows) in zip(stream, rows_of, strict=False):  # in step: tee holds one frame
-        if len(rows):
+        if len(rows) and recorder.part is not None:
             if out is None:
                 out = np.zeros((len(det), recorder.part.shape[1]), np.float32)
             out[rows] = recorder.part
@@ -489,11 +517,39 @@ class TrackOptions:
     video_width: int = 0  # --video-width: frames wider are shrunk for the video (0: as they are)
     classes: str | None = None  # --classes: detector classes to keep (ids or names)
     show: bool = False  # a live window (after sinks.show.display_problem found a display)
+    timeout: float = STREAM_TIMEOUT  # --timeout: seconds a stream may take to open, each frame
 
     def __post_init__(self) -> None:
         check_video_width(self.video_width)  # before a batch starts, not at its first video
+        if not (isinstance(self.timeout, int | float) and 0 < self.timeout <= 3600):
+            raise ConfigError(f"--timeout must be > 0 and at most 3600 s, got {self.timeout!r}")
 
 
+def _collects_warnings(func: Callable[..., T]) -> Callable[..., T]:
+    """`func` run with a `Warnings` open: the summary.json it writes lists every croptrack
+    warning from its start, those of opening the source included."""
+
+    @functools.wraps(func)
+    def collecting(*args: Any, **kwargs: Any) -> T:
+        with Warnings():
+            return func(*args, **kwargs)
+
+    return collecting
+
+
+def _check_frame_rate(options: TrackOptions, src: Source) -> None:
+    """ConfigError where a config's own frame_rate is not the source's: the source (or --fps)
+    decides, so the file's would be silently replaced (as `--set frame_rate` is refused)."""
+    rate = options.config.frame_rate
+    if rate != TrackerConfig().frame_rate and rate != src.fps:
+        raise ConfigError(
+            f"--config {options.config_name}: frame_rate {rate:g} is not the source's "
+            f"{src.fps:g} fps (from {src.fps_from}); remove it from the file, or pass --fps "
+            f"{rate:g} to run at it"
+        )
+
+
+@_collects_warnings
 def track_to_folder(
     source: str | Path,
     out: str | Path,
@@ -528,12 +584,16 @@ def track_to_folder(
         width=options.width,
         height=options.height,
         fps=options.fps,
+        timeout=options.timeout,
     )
     if on_source is not None:
         on_source(src)
+    _check_frame_rate(options, src)
     cfg = options.config.replace(frame_rate=src.fps)
     emb, embedder_used = None, "none"
-    if cfg.appearance_metric != "none" and src.images:
+    if cfg.appearance_metric != "none" and features is None and not src.images:
+        features = det_features(options.embedder, src.det_path)  # precomputed: no images needed
+    if cfg.appearance_metric != "none" and (src.images or features is not None):
         if features is not None:
             embedder_used = options.embedder
         else:
@@ -568,7 +628,10 @@ def track_to_folder(
         overwrite=overwrite,
         class_names=detect.names if detect is not None else None,
         show=options.show,
+        inputs=run_inputs(source, src, options),
     )
+    if src.fps_from == NO_FRAME_RATE:
+        log.warning("%s: no frame rate in the source, assuming %g fps", source, src.fps)
     stats = track_source(
         src,
         CropTrack(cfg, embedder=emb),

@@ -27,6 +27,8 @@ from croptrack.association import (
 )
 from croptrack.cmc import as_homography, get_camera_motion
 from croptrack.config import TrackerConfig
+from croptrack.errors import ConfigError
+from croptrack.io.mot import MAX_COORD
 from croptrack.prototypes import (
     gallery,
     min_over_prototypes,
@@ -41,6 +43,11 @@ from croptrack.track import Tracks, TrackState
 
 log = logging.getLogger(__name__)
 
+# Re-ranking's (n, n) matrices over a frame's detections and prototypes: a real frame has a few
+# hundred samples (TexCot22: about 25 boxes and 50 tracks of 3 prototypes); at 2048 re-ranking
+# peaks at 63 MB (tracemalloc, 1000 boxes and 1048 prototypes).
+RERANK_MAX_SAMPLES = 2048
+
 # Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
 TRACKED, LOST, REMOVED = int(TrackState.TRACKED), int(TrackState.LOST), int(TrackState.REMOVED)
 
@@ -52,7 +59,8 @@ class CropTrack:
     x1, y1, x2, y2, score[, cls], and returns the confirmed tracks of that frame as (M, 8)
     x1, y1, x2, y2, id, score, cls, det_index (det_index = the input row that updated the track).
     Features (N, D), one per detection row, drive the appearance steps; without them (and without
-    an embedder and a frame) every appearance step falls back to IoU.
+    an embedder and a frame) every appearance step falls back to IoU. Work is bounded whatever
+    the input: at most `max_detections` rows a frame are tracked (the highest scores).
     """
 
     def __init__(
@@ -91,6 +99,8 @@ class CropTrack:
         )
         self._said_motion_only = False
         self._said_no_frames = False
+        self._said: set[str] = set()  # the warnings given once a run (`_warn_once`)
+        self._kept: np.ndarray | None = None  # input rows of this frame's dets, None: all
         self._frame_gram: _FrameGram | None = None  # this frame's re-ranking distances
         # Per-frame state, set again by every update: the IoU distance of each predicted track
         # box to each detection, and which detections carry a feature (not an all-zero row).
@@ -129,7 +139,8 @@ class CropTrack:
 
         `warp` (2 x 3 affine or 3 x 3 homography, previous frame's pixels to this frame's) is the
         camera's motion when the caller knows it (odometry); otherwise the configured
-        `camera_motion` estimator supplies it from `frame` or from the detections.
+        `camera_motion` estimator supplies it from `frame` or from the detections. One that no
+        camera makes between two frames (cmc.as_homography) is a ConfigError.
         """
         if warp is not None:
             warp = as_homography(warp)
@@ -209,6 +220,7 @@ class CropTrack:
         unmatched = np.ones(len(t), bool)
         unmatched[matched_t] = False
         self._miss(unmatched, matched_t)
+        self._bound_unmatched(unmatched)
 
         # Lines 25-27: initialise new tracks from the remaining high-score detections (and, with
         # the leftover stage, the low ones it left), unless they sit on an alive track.
@@ -340,7 +352,7 @@ class CropTrack:
         ti, di, cosine = ti[informative], di[informative], cosine[informative]
         if len(ti) == 0:
             return out
-        if cfg.appearance_metric == "reranking":
+        if cfg.appearance_metric == "reranking" and self._rerank_fits(tracks, det_idx):
             wanted = np.zeros((len(det_idx), len(tracks)), bool)
             wanted[di, ti] = True
             with self._blas_limit():
@@ -351,6 +363,20 @@ class CropTrack:
         else:
             out[ti, di] = cosine
         return out
+
+    def _rerank_fits(self, tracks: np.ndarray, det_idx: np.ndarray) -> bool:
+        """Whether re-ranking's joint set (the detections and the tracks' prototypes) is at most
+        RERANK_MAX_SAMPLES: its matrices are that set squared, so a degenerate frame (thousands
+        of boxes and tracks) takes the cosine distance instead, said once."""
+        n = len(det_idx) + np.count_nonzero(self.tracks.n_features[tracks]) * len(self._alphas)
+        if n <= RERANK_MAX_SAMPLES:
+            return True
+        self._warn_once(
+            "rerank",
+            f"re-ranking {n} samples at frame {self.frame_id} would build {n} x {n} matrices: "
+            "used the cosine distance instead",
+        )
+        return False
 
     def _blas_limit(self) -> contextlib.AbstractContextManager:
         """BLAS limited to `blas_threads` around re-ranking's matrix products (the only ones
@@ -438,9 +464,25 @@ class CropTrack:
             valid = dets[:, 4] > self.config.track_low_thresh
             tracked = t.state == TRACKED
             warp = self.camera.estimate(frame, dets[valid], kalman.xyah_to_xyxy(t.mean[tracked]))
+            warp = self._possible(warp)
         self.last_warp = warp
         if warp is not None and len(t):
             t.mean, t.cov = kalman.warp(t.mean, t.cov, warp)
+
+    def _possible(self, warp: np.ndarray | None) -> np.ndarray | None:
+        """An estimator's warp, or None (this frame not compensated, said once) where it is
+        one no camera makes (`as_homography`): a plug-in's, or a degenerate fit's."""
+        if warp is None:
+            return None
+        try:
+            return as_homography(warp)
+        except ConfigError as exc:
+            self._warn_once(
+                "warp",
+                f"camera motion {self.config.camera_motion!r} estimated an impossible warp "
+                f"at frame {self.frame_id} ({exc}); such frames are not compensated",
+            )
+            return None
 
     def _update_matched(
         self,
@@ -520,6 +562,29 @@ class CropTrack:
             recent &= self.frame_id - t.last_occluded <= cfg.frames(cfg.occlusion_window)
             expired &= ~recent
         t.state[expired] = REMOVED
+
+    def _bound_unmatched(self, unmatched: np.ndarray) -> None:
+        """At most `max_detections` tracks wait unmatched (coasting or lost); beyond, the
+        longest unmatched are removed (said once). Births of hundreds of boxes a frame would
+        otherwise grow the lost pool to births x `track_buffer`, and every cost matrix with it."""
+        t = self.tracks
+        waiting = (unmatched & (t.state != REMOVED)).nonzero()[0]
+        cap = self.config.max_detections
+        if len(waiting) <= cap:
+            return
+        recent_first = np.argsort(-t.last_frame[waiting], kind="stable")
+        t.state[waiting[recent_first[cap:]]] = REMOVED
+        self._warn_once(
+            "lost",
+            f"{len(waiting)} tracks unmatched at frame {self.frame_id}: kept the "
+            f"max_detections={cap} most recently matched",
+        )
+
+    def _warn_once(self, key: str, message: str) -> None:
+        """A one-line warning the first time `key` happens in a run (not once a frame)."""
+        if key not in self._said:
+            self._said.add(key)
+            log.warning("CropTrack: %s (said once a run)", message)
 
     def _occlude(self, candidates: np.ndarray, matched: np.ndarray) -> None:
         """FastTracker: an unmatched track whose predicted box is mostly covered by a track
@@ -614,42 +679,72 @@ class CropTrack:
         out = np.empty((len(show), 8))
         if self.config.output_box == "kalman":
             out[:, :4] = kalman.xyah_to_xyxy(t.mean[show])
+            # The filter keeps sizes positive (kalman.multi_predict); a box that rounding
+            # still left empty (a tiny box far from the origin) is the last detection's box.
+            empty = ~(np.isfinite(out[:, :4]).all(axis=1) & (out[:, 2:4] > out[:, :2]).all(axis=1))
+            if empty.any():
+                out[empty, :4] = t.box[show[empty]]
+                self._warn_once("box", "a Kalman box came out empty: wrote its detection's box")
         else:
             out[:, :4] = t.box[show]
         out[:, 4], out[:, 5], out[:, 6] = t.ids[show], t.score[show], t.cls[show]
-        out[:, 7] = t.det_index[show]
+        det_index = t.det_index[show]
+        if self._kept is not None:  # rows of the capped frame -> rows of the caller's dets
+            det_index = np.where(det_index >= 0, self._kept[det_index], -1)
+        out[:, 7] = det_index
         return out
 
     # ------------------------------------------------------------------ input checks
     def _check_inputs(
         self, dets: np.ndarray, features: np.ndarray | None, frame: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """(N, 6) float64 detections and (N, D) unit float32 features (or None)."""
+        """(N, 6) float64 detections, at most `max_detections`, and (N, D) unit float32
+        features (or None)."""
         dets = _checked_dets(dets)
+        if features is not None:
+            features = _checked_features(features, len(dets))
+        dets, features = self._cap(dets, features)
         if self.config.appearance_metric == "none":
             return dets, None
         if features is None and frame is not None and self.embedder is not None:
-            features = self.embedder.embed(frame, dets[:, :4])
+            embedded = self.embedder.embed(frame, dets[:, :4])
+            source = f"embedder {type(self.embedder).__name__}'s features"
+            features = _checked_features(embedded, len(dets), source)
         if features is None:
             if not self._said_motion_only:
                 log.info("CropTrack: no appearance features given, running motion-only (IoU)")
                 self._said_motion_only = True
             return dets, None
-        feats = np.asarray(features, dtype=np.float32)
-        if feats.ndim != 2 or len(feats) != len(dets):
-            raise ValueError(
-                f"features must be (N, D) with one row per detection (N = {len(dets)}); "
-                f"got {feats.shape}"
-            )
-        if len(feats):
-            self.tracks.with_feature_dim(feats.shape[1])
-        feats, self._has_feature = unit_features(feats)
+        if len(features):
+            self.tracks.with_feature_dim(features.shape[1])
+        feats, self._has_feature = unit_features(features)
         return dets, feats
+
+    def _cap(
+        self, dets: np.ndarray, features: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The `max_detections` highest-scoring rows (ties: the first), in input order; their
+        input row numbers are kept for det_index. Said once when a dropped row could have been
+        tracked (scored above `track_low_thresh`)."""
+        cap = self.config.max_detections
+        self._kept = None
+        if len(dets) <= cap:
+            return dets, features
+        self._kept = np.sort(np.argsort(-dets[:, 4], kind="stable")[:cap])
+        dropped = np.ones(len(dets), bool)
+        dropped[self._kept] = False
+        if (dets[dropped, 4] > self.config.track_low_thresh).any():
+            self._warn_once(
+                "cap",
+                f"frame {self.frame_id + 1} has {len(dets)} boxes: tracked the "
+                f"max_detections={cap} highest-scoring (raise it to track more)",
+            )
+        return dets[self._kept], features[self._kept] if features is not None else None
 
 
 def _checked_dets(dets: np.ndarray) -> np.ndarray:
     """`dets` as (N, 6) float64 x1, y1, x2, y2, score, cls (cls 0 when not given); ValueError
-    for another shape or a value that is not finite."""
+    for another shape, a value that is not finite or a coordinate beyond MAX_COORD."""
     dets = np.asarray(dets, dtype=np.float64)
     if dets.size == 0:
         dets = np.empty((0, 6))
@@ -662,6 +757,11 @@ def _checked_dets(dets: np.ndarray) -> np.ndarray:
     if not np.isfinite(dets).all():
         bad = int(np.flatnonzero(~np.isfinite(dets).all(axis=1))[0])  # an error: not hot
         raise ValueError(f"dets row {bad} is not finite: {dets[bad].tolist()}")
+    if len(dets) and np.abs(dets[:, :4]).max() > MAX_COORD:
+        bad = int(np.argmax(np.abs(dets[:, :4]).max(axis=1) > MAX_COORD))
+        raise ValueError(
+            f"dets row {bad} has a coordinate beyond +-{MAX_COORD} px: {dets[bad, :4].tolist()}"
+        )
     degenerate = (dets[:, 2] <= dets[:, 0]) | (dets[:, 3] <= dets[:, 1])
     if degenerate.any():
         # Zero-area boxes cannot be tracked (aspect ratio undefined): give them no score so
@@ -669,6 +769,35 @@ def _checked_dets(dets: np.ndarray) -> np.ndarray:
         dets = dets.copy()
         dets[degenerate, 4] = -1.0
     return dets
+
+
+def _checked_features(features: np.ndarray, n: int, what: str = "features") -> np.ndarray:
+    """`features` as (n, D) float32, every value finite; ValueError saying what is wrong.
+
+    BoxMOT's `update(dets, img)` puts the frame here: an image is named as such, with the
+    argument it belongs to. Checked in float32: a float64 above 3.4e38 becomes inf there.
+    """
+    raw = np.asarray(features)
+    image = raw.ndim == 3 or (raw.ndim == 2 and raw.dtype == np.uint8 and len(raw) != n)
+    if image:
+        raise ValueError(
+            f"features must be (N, D), one row per detection; got {raw.shape} {raw.dtype}, "
+            "which looks like an image: pass it as frame= (update(dets, frame=image))"
+        )
+    if raw.ndim != 2 or len(raw) != n:
+        raise ValueError(
+            f"{what} must be (N, D) with one row per detection (N = {n}); got {raw.shape}"
+        )
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"{what} must be real numbers, got dtype {raw.dtype}")
+    with np.errstate(over="ignore", invalid="ignore"):
+        feats = raw.astype(np.float32, copy=False)
+    finite = np.isfinite(feats).all(axis=1)
+    if not finite.all():
+        row = int(np.argmin(finite))
+        why = "a value beyond float32's range (3.4e38)" if np.isfinite(raw[row]).all() else ""
+        raise ValueError(f"{what} row {row} has {why or 'NaN or inf'} (they must be finite)")
+    return feats
 
 
 _FrameGram = tuple[int, np.ndarray, np.ndarray, np.ndarray]  # frame, dets, entry rows, distances

@@ -119,8 +119,21 @@ class CropEmbedder:
         out = np.zeros((len(boxes), self.dim), dtype=np.float32)
         crops, valid = crop_batch(frame, boxes, self.crop_size)
         if len(crops):
-            out[valid] = l2_normalise(self.embed_crops(crops))
+            out[valid] = l2_normalise(self._finite(self.embed_crops(crops)))
         return out
+
+    def _finite(self, features: np.ndarray) -> np.ndarray:
+        """The model's (M, dim) features as float32; ConfigError naming this embedder where one
+        is NaN or inf (a broken model or input normalisation), not numpy's error mid-run."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            features = np.asarray(features, dtype=np.float32)
+        bad = ~np.isfinite(features).reshape(len(features), -1).all(axis=1)
+        if bad.any():
+            raise ConfigError(
+                f"embedder {type(self).__name__} gave NaN or inf features for {int(bad.sum())} "
+                f"of {len(features)} crops (a broken model, or its input normalisation)"
+            )
+        return features
 
     def embed_crops(self, crops: np.ndarray) -> np.ndarray:
         """(M, dim) features of (M, h, w, 3) uint8 BGR crops of size `crop_size`."""

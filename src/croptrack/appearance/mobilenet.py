@@ -14,7 +14,6 @@ similarity is (1 - w) * cos(cnn) + w * cos(hsv).
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import logging
 from functools import partial
@@ -25,6 +24,7 @@ import numpy as np
 
 from croptrack.appearance import MOBILENET_VARIANTS
 from croptrack.appearance.base import CropEmbedder, cache_dir, l2_normalise, parse_size
+from croptrack.appearance.cache import file_digest
 from croptrack.appearance.hsv import HSVEmbedder
 from croptrack.appearance.onnx_model import (
     IMAGENET_MEAN,
@@ -239,7 +239,7 @@ def load_model(
     weights = Path(weights) if weights is not None else weights_path()
     if not weights.is_file():
         raise InputError(weights, "MobileNetV2 weights file not found")
-    digest = hashlib.sha256(weights.read_bytes()).hexdigest()[:16]
+    digest = file_digest(weights)[:16]
     tag = "-".join(str(v) for v in layers)
     cached = cache_dir() / f"mobilenetv2-{digest}-l{tag}-v{BUILD_VERSION}.onnx"
     expected = [f"layer{v}" for v in layers]
@@ -254,6 +254,9 @@ def load_model(
     if importlib.util.find_spec("onnx") is None:
         raise ConfigError("building the mobilenet graph needs the onnx package: pip install onnx")
     state = read_legacy_state_dict(weights)  # InputError naming the file if unreadable
+    bad = [k for k, v in state.items() if v.dtype.kind == "f" and not np.isfinite(v).all()]
+    if bad:  # every feature would be NaN
+        raise InputError(weights, f"tensor {bad[0]!r} holds NaN or inf")
     try:
         model = build_model(state, layers)
     except ValueError as exc:

@@ -19,6 +19,7 @@ DEVICES = ("auto", "cpu", "cuda")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 DEFAULT_CROP = (256, 128)  # for models whose input size is not fixed: the usual Re-ID size
+MAX_CROP_SIDE = 1024  # as parse_size allows: a fixed 20000 x 20000 input is refused unallocated
 
 
 def import_onnxruntime() -> Any:
@@ -156,6 +157,11 @@ class OnnxEmbedder(CropEmbedder):
             raise InputError(self.path, f"input batch is fixed at {shape[0]}; expected 1 or N")
         h, w = shape[2], shape[3]
         fixed = (h, w) if isinstance(h, int) and isinstance(w, int) and h > 0 and w > 0 else None
+        if fixed is not None and max(fixed) > MAX_CROP_SIDE:
+            raise InputError(
+                self.path,
+                f"input is fixed at {h}x{w} (HxW); crop sides above {MAX_CROP_SIDE} px are refused",
+            )
         return inp, batch_fixed, fixed
 
     def embed_crops(self, crops: np.ndarray) -> np.ndarray:
@@ -179,6 +185,13 @@ class OnnxEmbedder(CropEmbedder):
         if out.ndim != 2 or out.shape[0] != x.shape[0]:
             raise InputError(
                 self.path, f"output {self.output!r} has shape {out.shape}; expected (N, D)"
+            )
+        if not np.isfinite(out).all():  # a NaN feature would reach the tracker's cost matrices
+            bad = int((~np.isfinite(out).all(axis=1)).sum())
+            raise InputError(
+                self.path,
+                f"output {self.output!r} has NaN or inf features for {bad} of "
+                f"{len(out)} crops; check the model (and its mean/std options)",
             )
         return out
 

@@ -69,6 +69,14 @@ class PrecomputedEmbedder:
         return out
 
 
+def det_features(embedder: str, det: str | Path | None) -> np.ndarray | None:
+    """Unit features of every det.txt row when `embedder` is `precomputed`, else None: they
+    are read from the .npy, not computed from images, so a run without images keeps them."""
+    if embedder.strip() != "precomputed" or det is None:
+        return None
+    return PrecomputedEmbedder(det).features
+
+
 def from_det(
     *, det: str | Path | None = None, features: str | Path | None = None
 ) -> PrecomputedEmbedder:

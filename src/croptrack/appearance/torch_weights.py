@@ -11,10 +11,12 @@ run code from it.
 from __future__ import annotations
 
 import collections
+import math
 import os
 import pickle
 import struct
 from dataclasses import dataclass
+from operator import itemgetter
 from pathlib import Path
 from typing import IO, Any
 
@@ -152,16 +154,31 @@ def _read(fh: IO[bytes]) -> dict[str, np.ndarray]:
 
 
 def _materialise(ref: object, buffers: dict[str, np.ndarray]) -> np.ndarray:
+    """The tensor `ref` as a C-order copy of its storage's elements.
+
+    A tensor may only view its storage (a transposed or offset view is fine), never repeat it:
+    one whose shape holds more elements than the storage after its offset, or whose strides
+    make elements overlap (stride 0, broadcast), is refused, so the array built is never
+    larger than the bytes the file holds (a 275-byte file with stride-0 tensors asked for
+    1.6 GB).
+    """
     if not isinstance(ref, _TensorRef):
         raise ValueError(f"state dict holds a {type(ref).__name__}, not a tensor")
     if ref.key not in buffers:
         raise ValueError(f"storage {ref.key} is missing")
     buf = buffers[ref.key]
-    last = ref.offset + sum((n - 1) * s for n, s in zip(ref.size, ref.stride, strict=True))
+    if len(ref.size) != len(ref.stride) or any(n < 0 for n in ref.size):
+        raise ValueError(f"tensor of shape {ref.size} has strides {ref.stride}")
     if any(n == 0 for n in ref.size):
         return np.zeros(ref.size, dtype=buf.dtype.newbyteorder("="))
+    last = ref.offset + sum((n - 1) * s for n, s in zip(ref.size, ref.stride, strict=True))
     if ref.offset < 0 or last >= len(buf) or min(ref.stride, default=0) < 0:
         raise ValueError(f"tensor of shape {ref.size} lies outside its storage")
+    if math.prod(ref.size) > len(buf) - ref.offset or _overlaps(ref.size, ref.stride):
+        raise ValueError(
+            f"tensor of shape {ref.size} with strides {ref.stride} repeats elements of its "
+            f"storage ({len(buf)} elements)"
+        )
     view = np.lib.stride_tricks.as_strided(
         buf[ref.offset :],
         shape=ref.size,
@@ -169,3 +186,15 @@ def _materialise(ref: object, buffers: dict[str, np.ndarray]) -> np.ndarray:
         writeable=False,
     )
     return np.array(view, dtype=buf.dtype.newbyteorder("="), order="C")
+
+
+def _overlaps(size: tuple[int, ...], stride: tuple[int, ...]) -> bool:
+    """Whether two indices of a (size, stride) view may reach the same element: with the
+    dimensions of more than one element sorted by stride, each stride must pass the farthest
+    element the ones below it reach (so stride 0 always overlaps)."""
+    reach = 0
+    for n, s in sorted((d for d in zip(size, stride, strict=True) if d[0] > 1), key=itemgetter(1)):
+        if s <= reach:
+            return True
+        reach += (n - 1) * s
+    return False

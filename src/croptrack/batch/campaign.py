@@ -13,10 +13,12 @@ from typing import TYPE_CHECKING
 
 from croptrack.batch.cluster import completed
 from croptrack.batch.jobs import TrackOptions, embed_features, remove_stale, track_to_folder
-from croptrack.batch.lock import OutputLock, locked
+from croptrack.batch.lock import LOCK, OutputLock, locked
 from croptrack.batch.manifest import MANIFEST, Manifest
 from croptrack.batch.sources import BatchSource, Skipped
 from croptrack.errors import ConfigError
+from croptrack.outputs import check_inputs, read_record
+from croptrack.sinks import SUMMARY
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -119,14 +121,29 @@ def _run(
     return BatchResult(manifest, done, failed, resumed, [s.name for s in skipped])
 
 
-def check_out(lock: OutputLock, sources: Sequence[BatchSource], *, overwrite: bool) -> None:
-    """ConfigError if OUT/<name> exists for a source still to track but is not this batch's
-    output (no pending, done or failed record in the manifest), unless `overwrite`: publishing
-    would delete it. A rerun resuming its own manifest passes. Cheap: call it before starting
-    a cluster."""
-    if overwrite:
-        return
-    out, manifest = lock.out, Manifest.load(lock.out)
+def check_sources(out: Path, sources: Sequence[BatchSource], inputs: Sequence[Path] = ()) -> None:
+    """ConfigError if an output would change an input: OUT lies inside a source or `inputs`
+    (IN), or OUT/<name> is or holds one (`croptrack.outputs.check_inputs`). Call it before
+    OUT is made for the lock."""
+    names = [s.name for s in sources]
+    check_inputs(out, [*names, MANIFEST, LOCK], [*inputs, *(s.path for s in sources)])
+
+
+def check_out(
+    lock: OutputLock,
+    sources: Sequence[BatchSource],
+    *,
+    overwrite: bool,
+    inputs: Sequence[Path] = (),
+) -> None:
+    """ConfigError if an output would change an input (`check_sources`), or OUT/<name> exists
+    for a source still to track but is not this batch's output (no pending, done or failed
+    record in the manifest): publishing would delete it. With `overwrite` such a folder is
+    replaced only if it is a croptrack run's (each of its entries listed in its summary.json);
+    a rerun resuming its own manifest passes. Cheap: call it before starting a cluster."""
+    out = lock.out
+    check_sources(out, sources, inputs)
+    manifest = Manifest.load(out)
     ours = ("pending", "done", "failed")
     foreign = [
         s.name
@@ -135,9 +152,25 @@ def check_out(lock: OutputLock, sources: Sequence[BatchSource], *, overwrite: bo
         and os.path.lexists(out / s.name)
         and manifest.status(s.name) not in ours
     ]
-    if foreign:
+    if overwrite:
+        foreign = [n for n in foreign if not _a_run_folder(out / n)]
+        if foreign:
+            raise ConfigError(
+                f"{out / foreign[0]}: holds files no croptrack run wrote (its summary.json does "
+                "not list them), so it is never replaced, also with --overwrite; move it away, "
+                "or choose another --out"
+            )
+    elif foreign:
         more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
         raise ConfigError(
             f"{out}: holds {', '.join(foreign[:3])}{more}, not results recorded in its "
             f"{MANIFEST}; pass --overwrite to replace them, or choose another --out"
         )
+
+
+def _a_run_folder(folder: Path) -> bool:
+    """Whether `folder` holds a croptrack run's outputs and nothing else (its summary.json)."""
+    if folder.is_symlink() or not folder.is_dir():
+        return False
+    listed = read_record(folder / SUMMARY)
+    return bool(listed) and all(p.name in listed for p in folder.iterdir())

@@ -6,7 +6,6 @@ from __future__ import annotations
 import functools
 import inspect
 import shutil
-import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ParamSpec, TypeVar
@@ -17,6 +16,7 @@ from croptrack import pipeline
 from croptrack.appearance import Embedder, embedder_factory, get_embedder
 from croptrack.batch.lock import OutputLock
 from croptrack.errors import ConfigError, CropTrackError
+from croptrack.outputs import STAGING, publish, staging_folder
 from croptrack.pipeline import (
     Source,
     TrackOptions,
@@ -27,8 +27,6 @@ from croptrack.pipeline import (
 
 P = ParamSpec("P")
 R = TypeVar("R")
-
-STAGING = ".partial-"  # infix of the folders a source is written into before it is published
 
 
 class TaskError(RuntimeError):
@@ -115,7 +113,7 @@ def track_to_folder(
     beside `out_dir` that replaces it only once complete.
     """
     out_dir = Path(out_dir)
-    staging = out_dir.with_name(f".{out_dir.name}{STAGING}{uuid.uuid4().hex[:8]}")
+    staging = staging_folder(out_dir)
     try:
         summary, stats, _ = pipeline.track_to_folder(
             source, staging, out_dir.name, options, embedder=_embedder, features=features
@@ -124,15 +122,6 @@ def track_to_folder(
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return {**summary, "frames": stats.frames, "seconds": round(stats.seconds, 3)}
-
-
-def publish(staging: Path, final: Path) -> None:
-    """Replace `final` by the complete `staging` folder: a reader sees the old or the new one."""
-    old = final.with_name(f".{final.name}{STAGING}old-{uuid.uuid4().hex[:8]}")
-    if final.exists():
-        final.rename(old)
-    staging.rename(final)
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def remove_stale(lock: OutputLock) -> None:

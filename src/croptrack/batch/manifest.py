@@ -12,6 +12,7 @@ from croptrack.errors import InputError
 from croptrack.files import atomic_write_text
 
 Status = Literal["pending", "done", "failed", "skipped"]
+STATUSES = ("pending", "done", "failed", "skipped")
 MANIFEST = "manifest.json"
 VERSION = 1
 
@@ -34,10 +35,13 @@ class Manifest:
         if not path.is_file():
             return cls(path)
         try:
-            data = json.loads(path.read_text())
-            sources = data["sources"]
+            sources = json.loads(path.read_text(encoding="utf-8"))["sources"]
         except (ValueError, KeyError, TypeError) as exc:
             raise InputError(path, f"not a croptrack batch manifest ({exc})") from None
+        if not isinstance(sources, dict):
+            raise InputError(path, "not a croptrack batch manifest (sources is not an object)")
+        for name, entry in sources.items():
+            _check_entry(path, name, entry)
         return cls(path, sources)
 
     def is_done(self, name: str) -> bool:
@@ -69,3 +73,15 @@ class Manifest:
         """How many sources (of `names`, default all) have `status`."""
         keys = self.sources if names is None else names
         return sum(1 for n in keys if self.status(n) == status)
+
+
+def _check_entry(path: Path, name: str, entry: Any) -> None:
+    """A source's record as `set` and `finish` read it; an entry without `runs` (hand-edited,
+    or of an older croptrack) counts as not run yet, so its status and error are kept."""
+    if not isinstance(entry, dict) or entry.get("status") not in STATUSES:
+        raise InputError(
+            path, f"source {name!r}: not a record with a status ({', '.join(STATUSES)})"
+        )
+    runs = entry.setdefault("runs", 0)
+    if not (isinstance(runs, int) and not isinstance(runs, bool) and runs >= 0):
+        raise InputError(path, f"source {name!r}: runs must be a count, got {runs!r}")

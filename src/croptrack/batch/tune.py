@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
+from croptrack.appearance.cache import features_cache_file
 from croptrack.appearance.precomputed import features_file
 from croptrack.batch.cluster import completed
 from croptrack.batch.jobs import TaskError, as_task_error, embed_features
@@ -29,6 +30,7 @@ from croptrack.errors import ConfigError, InputError
 from croptrack.eval import COMBINED, METRIC_KEYS, evaluate
 from croptrack.files import atomic_write_bytes, atomic_write_text
 from croptrack.io.mot import read_det, read_features, read_text, write_results
+from croptrack.outputs import RECORD, claim, read_record, write_record
 from croptrack.pipeline import TrackOptions, has_images, track_sequence
 
 if TYPE_CHECKING:
@@ -38,7 +40,11 @@ Params = dict[str, Any]
 LOWER_IS_BETTER = ("IDsw", "Frag")
 TRIALS = "trials.jsonl"
 BEST = "best.yaml"
+FEATURES = "features"
 _DECIMALS = 4  # sampled floats are rounded: readable YAML, exact matches on resume
+MAX_TRIALS = 10_000  # trials of one search (each tracks the whole dataset)
+MAX_GRID_POINTS = 1_000  # values of one parameter's grid axis (--grid-points)
+MAX_GRID = 1_000_000  # points of a whole grid, counted before any is built
 
 
 # --------------------------------------------------------------------------- search space
@@ -106,12 +112,19 @@ def plan_trials(
     longer plan starts with the shorter one). A grid larger than `n_trials` is sampled
     without replacement, in random order.
     """
+    _check_counts(n_trials, grid_points, seed)
     default = {k: _plain(getattr(base, k)) for k in space}
     plan, seen = [default], {_key(default)}
     rng = np.random.default_rng(seed)
     if grid:
         axes = [_grid_values(spec, grid_points) for spec in space.values()]
-        total = math.prod(len(a) for a in axes)
+        sizes = [len(a) for a in axes]
+        total = math.prod(sizes)  # an exact integer: counting builds no point
+        if total > MAX_GRID:
+            raise ConfigError(
+                f"--grid: {' x '.join(map(str, sizes))} = {total:.3g} points, above the "
+                f"{MAX_GRID:,} a grid may have; give fewer --grid-points or --params"
+            )
         # a large grid: a random subset of its points, with room for invalid ones
         order: Iterable[int] = (
             range(total) if total <= 4 * n_trials else rng.choice(total, 4 * n_trials, False)
@@ -132,6 +145,18 @@ def plan_trials(
             plan.append(params)
             seen.add(_key(params))
     return plan
+
+
+def _check_counts(n_trials: int, grid_points: int, seed: int) -> None:
+    """The search's sizes and seed in range: the plan's work grows with them."""
+    for what, value, low, high in (
+        ("--trials", n_trials, 1, MAX_TRIALS),
+        ("--grid-points", grid_points, 2, MAX_GRID_POINTS),
+    ):
+        if not (isinstance(value, int) and low <= value <= high):
+            raise ConfigError(f"{what} must be an integer in [{low}, {high}], got {value!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise ConfigError(f"--seed must be a non-negative integer, got {seed!r}")
 
 
 def _grid_point(axes: list[list[Any]], index: int) -> list[Any]:
@@ -263,8 +288,24 @@ def better(metric: str, a: float, b: float) -> bool:
     return a < b if metric in LOWER_IS_BETTER else a > b
 
 
-def run_tune(
-    client: Client,
+@dataclass(frozen=True)
+class Search:
+    """A checked search, ready to run: everything `run_search` needs, made before a cluster
+    starts so that a bad option or output folder is refused before any work."""
+
+    dataset: Path
+    out: Path
+    seqs: list[str]
+    base: TrackerConfig
+    plan: list[Params]
+    store: TrialStore
+    embedder: str
+    metric: str
+    preset: str
+    overrides: Params
+
+
+def plan_search(
     dataset: str | Path,
     out: str | Path,
     *,
@@ -276,13 +317,12 @@ def run_tune(
     seed: int = 0,
     params: list[str] | None = None,
     embedder: str = "none",
-    progress: bool = True,
     overrides: Params | None = None,
-) -> TuneResult:
-    """Score the planned trials not yet in OUT/trials.jsonl; write the best as OUT/best.yaml.
+) -> Search:
+    """Check a search and plan its trials (see `run_tune`); writes only OUT/croptrack.json.
 
-    `overrides` (`--set`) fix parameters of the preset: they are not searched. A preset
-    without appearance (bytetrack) embeds nothing, whatever `embedder` says.
+    OUT (not inside the dataset) holds what this search wrote, listed in OUT/croptrack.json: a
+    rerun of the same search resumes it, a file croptrack did not write there is refused.
     """
     if metric not in METRIC_KEYS:
         raise ConfigError(f"unknown metric {metric!r}; choose one of {', '.join(METRIC_KEYS)}")
@@ -297,16 +337,39 @@ def run_tune(
     search = {"preset": preset, "embedder": embedder, "dataset": str(dataset), "seqs": seqs}
     if overrides:  # only then: trials.jsonl written before --set existed still resume
         search["set"] = overrides
+    # a rerun of the same search resumes its own files; a user's file of their names is refused
+    names = [TRIALS, BEST, FEATURES, RECORD]
+    claim(out, names, inputs=[dataset], recorded=read_record(out / RECORD), overwrite=True)
+    store = TrialStore(out / TRIALS, search)  # another search's trials: refused here
     out.mkdir(parents=True, exist_ok=True)
-    store = TrialStore(out / TRIALS, search)
-    features = _features(client, dataset, seqs, embedder, out, progress)
+    write_record(out, "tune", names)
+    return Search(dataset, out, seqs, base, plan, store, embedder, metric, preset, overrides)
+
+
+def run_tune(client: Client, dataset: str | Path, out: str | Path, **kw: Any) -> TuneResult:
+    """Score the planned trials not yet in OUT/trials.jsonl; write the best as OUT/best.yaml.
+
+    `kw` are `plan_search`'s (preset, metric, n_trials, grid, grid_points, seed, params,
+    embedder, overrides) and `progress`. `overrides` (`--set`) fix parameters of the preset:
+    they are not searched. A preset without appearance (bytetrack) embeds nothing, whatever
+    `embedder` says.
+    """
+    progress = kw.pop("progress", True)
+    return run_search(client, plan_search(dataset, out, **kw), progress=progress)
+
+
+def run_search(client: Client, search: Search, *, progress: bool = True) -> TuneResult:
+    """Run a planned search (`plan_search`) on `client`: features, then the trials not scored."""
+    store, plan, metric = search.store, search.plan, search.metric
+    features = _features(client, search.dataset, search.seqs, search.embedder, search.out, progress)
 
     scored = store.scored()
     futures = {}
     for trial, p in enumerate(plan):
         if _key(p) not in scored:
-            config = base.replace(**p)
-            fut = client.submit(run_trial, str(dataset), seqs, config, features, pure=False)
+            config = search.base.replace(**p)
+            args = (str(search.dataset), search.seqs, config, features)
+            fut = client.submit(run_trial, *args, pure=False)
             futures[fut] = (trial, p, time.perf_counter())
     _record_trials(store, futures, progress)
 
@@ -319,8 +382,8 @@ def run_tune(
     for r in trials[1:]:
         if better(metric, r["metrics"][metric], best["metrics"][metric]):
             best = r
-    best_yaml = out / BEST
-    write_best(best_yaml, preset, {**overrides, **best["params"]})
+    best_yaml = search.out / BEST
+    write_best(best_yaml, search.preset, {**search.overrides, **best["params"]})
     return TuneResult(trials[0], best, trials, best_yaml, metric)
 
 
@@ -374,10 +437,13 @@ def _features(
             f"{dataset / bare[0]}: no images to embed ({len(bare)} of {len(seqs)} sequences); "
             "give --embedder none to tune motion only"
         )
-    folder = out / "features" / re.sub(r"[^A-Za-z0-9_.-]+", "_", embedder)
+    folder = out / FEATURES / re.sub(r"[^A-Za-z0-9_.-]+", "_", embedder)
+
+    def cached(seq: str) -> Path:  # keyed on det.txt and the model file's bytes
+        return features_cache_file(folder, dataset / seq / "det" / "det.txt", embedder)
+
     futures = {
-        client.submit(cache_features, str(dataset / s), embedder, str(folder / f"{s}.npy")): s
-        for s in seqs
+        client.submit(cache_features, str(dataset / s), embedder, str(cached(s))): s for s in seqs
     }
     paths = {}
     for fut in completed(futures, total=len(futures), desc="features", progress=progress):

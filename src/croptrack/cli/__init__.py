@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from croptrack.cli._common import Group
+from croptrack.cli._common import EXIT_TERMINATED, Group, interrupted_code, stop_on_sigterm
 
 app = typer.Typer(
     cls=Group,
@@ -51,5 +51,12 @@ for _name in _COMMAND_MODULES:
 
 
 def main() -> None:
-    """Entry point of the `croptrack` script."""
-    app(prog_name="croptrack", args=sys.argv[1:])
+    """Entry point of the `croptrack` script. SIGTERM stops a command as Ctrl-C does (outputs
+    kept, marked interrupted) and exits with 143, also where a command has no stop message."""
+    stop_on_sigterm()
+    try:
+        app(prog_name="croptrack", args=sys.argv[1:])
+    except SystemExit as exc:
+        if exc.code not in (0, None) and interrupted_code() == EXIT_TERMINATED:
+            raise SystemExit(EXIT_TERMINATED) from None
+        raise

@@ -47,21 +47,42 @@ Sets = Annotated[
 # Options that `track` and `batch` (and `demo`, for the last) declare alike.
 ConfigName = Annotated[str, typer.Option(help=f"Preset ({', '.join(PRESETS)}) or a YAML file.")]
 EmbedderName = Annotated[str, typer.Option(help=f"Appearance embedder: {', '.join(EMBEDDERS)}.")]
-BlankWidth = Annotated[int | None, typer.Option(min=1, help="Blank frame width with --no-images.")]
+MAX_SIDE = 16384  # px: blank frames and video widths above this are a typo, not a camera
+MAX_FPS = 10_000.0  # frames/s, as TrackerConfig.frame_rate
+MAX_FRAMES = 100_000  # frames: a track length or a rendered sequence above this is a typo
+MAX_WORKERS = 512  # local cluster workers: each one is a process or a thread
+
+BlankWidth = Annotated[
+    int | None, typer.Option(min=1, max=MAX_SIDE, help="Blank frame width with --no-images.")
+]
 BlankHeight = Annotated[
-    int | None, typer.Option(min=1, help="Blank frame height with --no-images.")
+    int | None, typer.Option(min=1, max=MAX_SIDE, help="Blank frame height with --no-images.")
 ]
 MinTrackLength = Annotated[
-    int, typer.Option(min=1, help="Frames a track needs to be counted as an object.")
+    int,
+    typer.Option(min=1, max=MAX_FRAMES, help="Frames a track needs to be counted as an object."),
 ]
 VideoWidth = Annotated[
     int,
     typer.Option(
         min=0,
+        max=MAX_SIDE,
         help="Shrink wider frames to this width (px, aspect kept) for the annotated video: "
         "960 for 1080p makes drawing and encoding about 4x cheaper; tracks keep full-size "
         "coordinates. 0: the frames' own size.",
     ),
+]
+Fps = Annotated[
+    float | None,
+    typer.Option(
+        min=0.001,
+        max=MAX_FPS,
+        help="Frame rate (default: the source's, else seqinfo's, else 30).",
+    ),
+]
+Workers = Annotated[
+    int | None,
+    typer.Option(min=1, max=MAX_WORKERS, help="Local cluster workers (default: one per core)."),
 ]
 
 
@@ -82,6 +103,32 @@ def parse_sets(sets: list[str] | None) -> dict[str, Any]:
 def with_sets(config: TrackerConfig, sets: list[str] | None) -> TrackerConfig:
     """`config` with the `--set` overrides (validated together with it)."""
     return config.replace(**parse_sets(sets))
+
+
+_terminated = False  # set by the SIGTERM handler (`stop_on_sigterm`)
+EXIT_INTERRUPTED = 130  # Ctrl-C: 128 + SIGINT, as a shell reports it
+EXIT_TERMINATED = 143  # SIGTERM: 128 + SIGTERM
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:  # noqa: ARG001 (signal handler signature)
+    """Stop as on Ctrl-C; later SIGTERMs are ignored while the run closes its outputs."""
+    global _terminated
+    if not _terminated:
+        _terminated = True
+        raise KeyboardInterrupt
+
+
+def stop_on_sigterm() -> None:
+    """Handle SIGTERM (a scheduler's stop, `timeout`) like Ctrl-C: KeyboardInterrupt in the main
+    thread, so every sink closes with what it has and no temporary file is left."""
+    import signal
+
+    signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def interrupted_code() -> int:
+    """The exit code of a run stopped by a signal: 143 after SIGTERM, 130 after Ctrl-C."""
+    return EXIT_TERMINATED if _terminated else EXIT_INTERRUPTED
 
 
 def user_errors(func: F) -> F:

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from croptrack.cli._common import (
+    MAX_FPS,
     BlankHeight,
     BlankWidth,
     ConfigName,
@@ -15,6 +16,8 @@ from croptrack.cli._common import (
     MinTrackLength,
     Sets,
     VideoWidth,
+    Workers,
+    interrupted_code,
     user_errors,
     with_sets,
 )
@@ -25,15 +28,15 @@ SCHEDULER_HELP = (
     "Address of a running Dask scheduler, tcp://HOST:PORT (or tls://, ws://, wss://); "
     "default: a local cluster."
 )
-WORKERS_HELP = "Local cluster workers (default: one per core)."
 PROCESSES_HELP = (
     "Local workers as processes (parallel tracking) or threads of this process (no sockets: "
     "also where the loopback interface is down)."
 )
 OVERWRITE_HELP = (
-    "Replace OUT/<source> folders that OUT/manifest.json does not record as this batch's "
-    "(another tool's or run's results). Not needed to resume: a rerun skips the sources done "
-    "and redoes the pending and failed ones."
+    "Replace OUT/<source> folders of an earlier `croptrack track` (each of their files listed "
+    "in their summary.json) that OUT/manifest.json does not record; a folder holding other "
+    "files is never replaced. Not needed to resume: a rerun skips the sources done and redoes "
+    "the pending and failed ones."
 )
 
 
@@ -47,9 +50,12 @@ def batch_command(
             show_default=False,
         ),
     ],
-    out: Annotated[Path, typer.Option(help="Output folder: OUT/<source>/ and manifest.json.")] = (
-        Path("croptrack-batch")
-    ),
+    out: Annotated[
+        Path,
+        typer.Option(
+            help="Output folder: OUT/<source>/ and manifest.json; not inside SOURCES or a source."
+        ),
+    ] = Path("croptrack-batch"),
     detector: Annotated[
         str | None,
         typer.Option(
@@ -70,7 +76,8 @@ def batch_command(
     width: BlankWidth = None,
     height: BlankHeight = None,
     fps: Annotated[
-        float | None, typer.Option(min=0.001, help="Frame rate (default: each source's).")
+        float | None,
+        typer.Option(min=0.001, max=MAX_FPS, help="Frame rate (default: each source's)."),
     ] = None,
     min_track_length: MinTrackLength = DEFAULT_MIN_TRACK_LENGTH,
     no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated videos.")] = (
@@ -78,7 +85,7 @@ def batch_command(
     ),
     video_width: VideoWidth = 0,
     scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
-    workers: Annotated[int | None, typer.Option(min=1, help=WORKERS_HELP)] = None,
+    workers: Workers = None,
     processes: Annotated[bool, typer.Option(help=PROCESSES_HELP)] = True,
     embed_resources: Annotated[
         str | None,
@@ -94,14 +101,17 @@ def batch_command(
 
     OUT/manifest.json records each source's status; a rerun skips the done ones. A failing
     source is recorded with its error and the others go on; the exit code is 1 if any failed.
-    One batch at a time per OUT: OUT/.croptrack.lock holds the running one's pid.
+    One batch at a time per OUT: OUT/.croptrack.lock holds the running one's pid. OUT may not
+    lie inside SOURCES or a source. Ctrl-C or SIGTERM stops (exit 130 or 143); rerun to resume.
     """
     from croptrack.batch import TrackOptions, dask_client, find_sources, parse_resources, run_batch
-    from croptrack.batch.campaign import check_out
+    from croptrack.batch.campaign import check_out, check_sources
     from croptrack.batch.cluster import check_scheduler_address, dashboard
     from croptrack.batch.lock import locked
     from croptrack.config import TrackerConfig
+    from croptrack.outputs import check_out as check_folder
 
+    check_folder(out)
     if classes is not None and detector is None:
         raise ConfigError("--classes keeps a --detector's classes; det.txt boxes have none")
     options = TrackOptions(
@@ -124,9 +134,10 @@ def batch_command(
     local_resources = resources if scheduler is None else None
     if scheduler is not None:
         check_scheduler_address(scheduler)  # before OUT is made for the lock
+    check_sources(out, found, [sources])  # before OUT is made for the lock
     # locked and checked before the cluster starts: a second run on OUT fails at once
     with locked(out) as lock:
-        check_out(lock, found, overwrite=overwrite)
+        check_out(lock, found, overwrite=overwrite, inputs=[sources])
         with dask_client(
             scheduler, workers=workers, processes=processes, resources=local_resources
         ) as client:
@@ -147,7 +158,7 @@ def batch_command(
                 )
             except KeyboardInterrupt:
                 typer.echo(f"interrupted: rerun the same command to resume ({out}/manifest.json)")
-                raise typer.Exit(code=130) from None
+                raise typer.Exit(code=interrupted_code()) from None
     for name in result.failed:
         typer.echo(f"failed: {name}: {result.manifest.sources[name]['error']}", err=True)
     typer.echo(

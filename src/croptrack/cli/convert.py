@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from croptrack.cli._common import Group, user_errors
+from croptrack.cli._common import MAX_FPS, MAX_SIDE, Group, user_errors
 
 convert_app = typer.Typer(
     cls=Group,
@@ -21,20 +21,35 @@ convert_app = typer.Typer(
 @user_errors
 def strawberry(
     src_gt: Annotated[Path, typer.Argument(help="gt.txt with frame,class-name,id,x,y,w,h,...")],
-    out: Annotated[Path, typer.Option("--out", help="Sequence folder to write.")],
-    width: Annotated[int, typer.Option(min=1, help="Image width in pixels.")] = 1280,
-    height: Annotated[int, typer.Option(min=1, help="Image height in pixels.")] = 720,
+    out: Annotated[
+        Path, typer.Option("--out", help="Sequence folder to write (not the one SRC_GT is in).")
+    ],
+    width: Annotated[int, typer.Option(min=1, max=MAX_SIDE, help="Image width in pixels.")] = 1280,
+    height: Annotated[int, typer.Option(min=1, max=MAX_SIDE, help="Image height in pixels.")] = 720,
     fps: Annotated[
-        float, typer.Option(min=0.001, help="Frame rate (unknown in the source).")
+        float, typer.Option(min=0.001, max=MAX_FPS, help="Frame rate (unknown in the source).")
     ] = 30.0,
     name: Annotated[str | None, typer.Option(help="Sequence name (default: folder name).")] = None,
+    overwrite: Annotated[
+        bool,
+        typer.Option(
+            "--overwrite",
+            help="Replace the files of an earlier convert (OUT/croptrack.json lists them); "
+            "files croptrack did not write are never replaced.",
+        ),
+    ] = False,
 ) -> None:
-    """Strawberry gt (named classes) -> gt/gt.txt, seqinfo.ini and classes.json."""
+    """Strawberry gt (named classes) -> gt/gt.txt, seqinfo.ini and classes.json in OUT."""
     from croptrack.io import convert_named_class_gt  # not at import: fast --help
+    from croptrack.outputs import RECORD, claim, read_record, write_record
 
+    names = ["gt/gt.txt", "seqinfo.ini", "classes.json"]
+    recorded = read_record(out / RECORD)
+    claim(out, names, inputs=[src_gt], recorded=recorded, overwrite=overwrite)
     classes = convert_named_class_gt(
         src_gt, out, width=width, height=height, frame_rate=fps, name=name
     )
+    write_record(out, "convert", names)
     mapping = ", ".join(f"{k}={v}" for k, v in classes.items())
     typer.echo(f"wrote {out}: gt/gt.txt, seqinfo.ini, classes.json ({mapping})")
 

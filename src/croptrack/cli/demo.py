@@ -27,6 +27,9 @@ if TYPE_CHECKING:
 
 PRESETS = ("bytetrack", "croptrack", "default")
 VIDEO_PRESET = "default"
+DATA, SEQ_NAME = "data", "cotton-demo"  # OUT/data/cotton-demo/: the rendered sequence
+DEMO_FILES = ("metrics.json", "counts.csv", "metrics.png")
+MAX_DEMO_FRAMES = 100_000  # as synth
 PLOT_KEYS = ("HOTA", "AssA", "IDF1", "MOTA")
 SPEED_KEYS = ("tracker_ms", "pipeline_fps")
 HEADERS = {
@@ -136,15 +139,33 @@ def _table(rows: dict[str, dict], title: str) -> Table:
 @user_errors
 def demo_command(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("croptrack-demo"),
-    frames: Annotated[int, typer.Option(min=2, help="Frames to render.")] = 300,
-    seed: Annotated[int, typer.Option(help="Seed of the rendered sequence.")] = 0,
+    frames: Annotated[
+        int, typer.Option(min=2, max=MAX_DEMO_FRAMES, help="Frames to render.")
+    ] = 300,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the rendered sequence.")] = 0,
     embedder: Annotated[str, typer.Option(help="Appearance embedder.")] = DEFAULT_EMBEDDER,
     min_track_length: MinTrackLength = DEFAULT_MIN_TRACK_LENGTH,
+    overwrite: Annotated[
+        bool,
+        typer.Option(
+            "--overwrite",
+            help="Replace an earlier demo's results in OUT (OUT/croptrack.json lists them); "
+            "without it a second demo into OUT is refused. Other files are never replaced.",
+        ),
+    ] = False,
 ) -> None:
     """Render a cotton sequence, track it with ByteTrack and CropTrack, compare with TrackEval.
 
-    Writes the annotated CropTrack video, metrics.json, counts.csv and metrics.png to OUT.
+    Writes the rendered sequence (data/), each preset's tracks (<preset>/), the annotated
+    CropTrack video, metrics.json, counts.csv and metrics.png to OUT. A rerun into the same OUT
+    needs --overwrite, which replaces the earlier demo's results only.
     """
+    from croptrack.outputs import RECORD, claim, read_record, remove, write_record
+
+    names = [DATA, *PRESETS, f"{SEQ_NAME}-{VIDEO_PRESET}.mp4", *DEMO_FILES]
+    recorded = read_record(out / RECORD)
+    remove(out, claim(out, names, recorded=recorded, overwrite=overwrite))
+    write_record(out, "demo", names)  # first: a stopped demo is still known as a demo's
     import numpy as np
     from rich.console import Console
     from rich.measure import Measurement
@@ -162,7 +183,7 @@ def demo_command(
 
     console = Console()
     started = time.perf_counter()
-    seq = render_sequence("cotton", out / "data", name="cotton-demo", seed=seed, n_frames=frames)
+    seq = render_sequence("cotton", out / DATA, name=SEQ_NAME, seed=seed, n_frames=frames)
     console.print(f"rendered {seq} ({frames} frames, level-B detections)")
     gt = read_gt(seq / "gt" / "gt.txt")
     emb = get_embedder(embedder)

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from croptrack.cli._common import user_errors
+from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH, METRIC_KEYS
 
 if TYPE_CHECKING:
@@ -42,6 +43,35 @@ def _csv_text(
     for seq, row in scores.items():
         writer.writerow([seq, *(row[k] for k in keys)])
     return buf.getvalue()
+
+
+def check_outputs(outputs: dict[str, Path | None], gt: Path, results: Path) -> None:
+    """ConfigError (one line, before scoring) for an output file that is an input of eval (a
+    file inside the ground-truth folder, a result file or the summary.json beside them), a
+    folder, below a file, or given twice: each is replaced whole when written."""
+    read = {p.resolve() for p in (*results.glob("*.txt"), results / "summary.json")}
+    seen: dict[Path, str] = {}
+    for option, path in outputs.items():
+        if path is None:
+            continue
+        target = path.resolve()
+        problem = _output_problem(target, gt, results, read)
+        if problem is None and target in seen:
+            problem = f"is also the {seen[target]} file"
+        if problem is not None:
+            raise ConfigError(f"{option} {path}: {problem}; choose another file")
+        seen[target] = option
+
+
+def _output_problem(target: Path, gt: Path, results: Path, read: set[Path]) -> str | None:
+    if target.is_relative_to(gt.resolve()):
+        return f"is an input of eval (inside {gt})"
+    if target in read:
+        return f"is an input of eval (a file of {results})"
+    if target.is_dir():
+        return "is a folder, not a file"
+    above = next(p for p in target.parents if p.exists())
+    return None if above.is_dir() else f"lies below {above}, which is a file"
 
 
 @user_errors
@@ -77,6 +107,7 @@ def eval_command(
     from croptrack.eval import COMBINED, COUNT_KEYS, count_sequences, evaluate
     from croptrack.files import atomic_write_text
 
+    check_outputs({"--json": json_out, "--csv": csv_out, "--counts": counts_out}, gt, results)
     names = [s.strip() for s in seqs.split(",") if s.strip()] if seqs else None
     scores = evaluate(gt, results, names)
     counts = count_sequences(gt, results, [s for s in scores if s != COMBINED], min_track_length)

@@ -9,6 +9,8 @@ import typer
 
 from croptrack.cli._common import user_errors
 
+DET = "det/det.txt"
+
 
 @user_errors
 def perturb_command(
@@ -16,9 +18,15 @@ def perturb_command(
         Path, typer.Argument(help="Sequence folder with gt/gt.txt and seqinfo.ini.")
     ],
     level: Annotated[str, typer.Option("--level", help="Noise level A, B, C or D (paper table).")],
-    seed: Annotated[int, typer.Option(help="Random seed; the same seed gives the same boxes.")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, help="Random seed; the same seed gives the same boxes.")
+    ] = 0,
     out: Annotated[
-        Path | None, typer.Option(help="Write OUT/det/det.txt instead of SEQ_DIR/det/det.txt.")
+        Path | None,
+        typer.Option(
+            help="Write OUT/det/det.txt (and seqinfo.ini) instead of SEQ_DIR/det/det.txt; "
+            "not inside SEQ_DIR's gt/ or image folder."
+        ),
     ] = None,
     ln_prob: Annotated[
         float | None, typer.Option(help="Override the level's localisation-noise probability.")
@@ -29,12 +37,30 @@ def perturb_command(
     fp_rate: Annotated[
         float | None, typer.Option(help="Override the level's false-positive rate.")
     ] = None,
+    overwrite: Annotated[
+        bool,
+        typer.Option(
+            "--overwrite",
+            help="Replace a det/det.txt that croptrack wrote (synth or an earlier perturb, "
+            "listed in the folder's croptrack.json); another det.txt is never replaced.",
+        ),
+    ] = False,
 ) -> None:
-    """Write det/det.txt: ground-truth boxes jittered, dropped and padded with false boxes."""
+    """Write det/det.txt: ground-truth boxes jittered, dropped and padded with false boxes.
+
+    The folder's croptrack.json records the det.txt as perturb's, so a rerun may replace it
+    with --overwrite; a det.txt croptrack did not write (a dataset's own) is never replaced.
+    """
     from croptrack.data.perturb import noise_params, override, perturb_sequence  # fast --help
+    from croptrack.outputs import RECORD, claim, read_record, write_record
 
     params = override(noise_params(level), ln_prob=ln_prob, fn_rate=fn_rate, fp_rate=fp_rate)
+    target = out if out is not None else seq_dir
+    names = [DET, *([] if (target / "seqinfo.ini").is_file() else ["seqinfo.ini"])]
+    inputs = [seq_dir / "gt", seq_dir / "seqinfo.ini", seq_dir / "img1"]
+    claim(target, names, inputs=inputs, recorded=read_record(target / RECORD), overwrite=overwrite)
     path = perturb_sequence(seq_dir, params, seed=seed, out=out)
+    write_record(target, "perturb", names)
     typer.echo(
         f"wrote {path} (LN {params.ln_prob:g}, FN {params.fn_rate:g}, FP {params.fp_rate:g})"
     )

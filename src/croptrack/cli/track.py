@@ -13,9 +13,11 @@ from croptrack.cli._common import (
     BlankWidth,
     ConfigName,
     EmbedderName,
+    Fps,
     MinTrackLength,
     Sets,
     VideoWidth,
+    interrupted_code,
     user_errors,
     with_sets,
 )
@@ -66,9 +68,15 @@ def track_command(
         str | None,
         typer.Option(help="Embedder crop size HxW, e.g. 64x64 (default: the embedder's own)."),
     ] = None,
-    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("croptrack-out"),
+    out: Annotated[
+        Path, typer.Option(help="Output folder (made if missing); it may not lie in an input.")
+    ] = Path("croptrack-out"),
     name: Annotated[
-        str | None, typer.Option(help="Name of the outputs (default: the source's name).")
+        str | None,
+        typer.Option(
+            help="File name of the outputs <name>.txt and <name>.mp4 in OUT (default: the "
+            "source's name); a plain name, not a path."
+        ),
     ] = None,
     no_images: Annotated[
         bool,
@@ -78,12 +86,15 @@ def track_command(
     ] = False,
     width: BlankWidth = None,
     height: BlankHeight = None,
-    fps: Annotated[
-        float | None,
+    fps: Fps = None,
+    timeout: Annotated[
+        float,
         typer.Option(
-            min=0.001, help="Frame rate (default: the source's, else seqinfo's, else 30)."
+            min=0.001,
+            max=3600,
+            help="Seconds a stream (rtsp://, http(s)://) may take to open and to give each frame.",
         ),
-    ] = None,
+    ] = 10.0,
     min_track_length: MinTrackLength = DEFAULT_MIN_TRACK_LENGTH,
     no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated video.")] = False,
     video_width: VideoWidth = 0,
@@ -100,15 +111,24 @@ def track_command(
         typer.Option(
             "--overwrite",
             help="Replace an earlier run's results in OUT (<name>.txt, <name>.mp4, counts.csv, "
-            "summary.json); without it such a folder is refused.",
+            "summary.json), those its summary.json lists; without it such a folder is "
+            "refused. A file croptrack did not write, or an input, is never replaced.",
         ),
     ] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Track SOURCE; write <name>.txt (MOTChallenge), <name>.mp4, counts.csv and summary.json.
 
-    Ctrl-C stops cleanly, keeping the frames so far ("interrupted": true), exit code 130.
+    Outputs go into OUT only, are checked before any work (none may be or lie in an input) and
+    replace only an earlier run's results, with --overwrite. Ctrl-C or SIGTERM (a scheduler's
+    stop, `timeout`) stops cleanly, keeping the frames so far ("interrupted": true), exit code
+    130 (Ctrl-C) or 143 (SIGTERM).
     """
+    from croptrack.outputs import check_name, check_out
+
+    check_out(out)
+    if name is not None:
+        check_name(name)
     if show:
         from croptrack.sinks.show import display_problem
 
@@ -129,6 +149,7 @@ def track_command(
         width=width,
         height=height,
         fps=fps,
+        timeout=timeout,
         min_track_length=min_track_length,
         video=not no_video,
         video_width=video_width,
@@ -149,7 +170,7 @@ def track_command(
     except KeyboardInterrupt:
         _say_source(opened)
         typer.echo(f"interrupted: kept the frames tracked so far in {out}/", err=True)
-        raise typer.Exit(code=130) from None
+        raise typer.Exit(code=interrupted_code()) from None
     _say_source(opened)
     if detector is None and stats.frames < src.n_frames:
         log.warning(

@@ -7,8 +7,8 @@ from typing import Annotated
 
 import typer
 
-from croptrack.cli._common import Sets, parse_sets, user_errors
-from croptrack.cli.batch import PROCESSES_HELP, SCHEDULER_HELP, WORKERS_HELP
+from croptrack.cli._common import Sets, Workers, parse_sets, user_errors
+from croptrack.cli.batch import PROCESSES_HELP, SCHEDULER_HELP
 from croptrack.names import DEFAULT_EMBEDDER, EMBEDDERS, METRIC_KEYS, PRESETS
 
 
@@ -32,13 +32,24 @@ def tune_command(
         str, typer.Option(help=f"Metric to optimise: {', '.join(METRIC_KEYS)}.")
     ] = "HOTA",
     trials: Annotated[
-        int, typer.Option(min=1, help="Trials, the default configuration (trial 0) included.")
+        int,
+        typer.Option(
+            min=1, max=10_000, help="Trials, the default configuration (trial 0) included."
+        ),
     ] = 20,
     grid: Annotated[
         bool, typer.Option("--grid", help="Grid search instead of random search.")
     ] = False,
-    grid_points: Annotated[int, typer.Option(min=2, help="Grid values per numeric parameter.")] = 3,
-    seed: Annotated[int, typer.Option(help="Seed of the random search.")] = 0,
+    grid_points: Annotated[
+        int,
+        typer.Option(
+            min=2,
+            max=1_000,
+            help="Grid values per numeric parameter; a grid of more than 1,000,000 points "
+            "is refused (fewer points or --params).",
+        ),
+    ] = 3,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the random search.")] = 0,
     params: Annotated[
         str | None,
         typer.Option(help="Comma-separated parameters to search (default: all tunable ones)."),
@@ -52,7 +63,7 @@ def tune_command(
         ),
     ] = DEFAULT_EMBEDDER,
     scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
-    workers: Annotated[int | None, typer.Option(min=1, help=WORKERS_HELP)] = None,
+    workers: Workers = None,
     processes: Annotated[bool, typer.Option(help=PROCESSES_HELP)] = True,
     progress: Annotated[bool, typer.Option(help="Show a progress bar over trials.")] = True,
 ) -> None:
@@ -65,29 +76,26 @@ def tune_command(
     """
     from croptrack.batch import dask_client
     from croptrack.batch.cluster import dashboard
-    from croptrack.batch.tune import run_tune
+    from croptrack.batch.tune import plan_search, run_tune
 
     keys = [k.strip() for k in params.split(",") if k.strip()] if params else None
-    overrides = parse_sets(sets)
+    search = {
+        "preset": preset,
+        "metric": metric,
+        "n_trials": trials,
+        "grid": grid,
+        "grid_points": grid_points,
+        "seed": seed,
+        "params": keys,
+        "embedder": embedder,
+        "overrides": parse_sets(sets),
+    }
+    plan_search(dataset, out, **search)  # refused here, before a cluster starts
     with dask_client(scheduler, workers=workers, processes=processes) as client:
         link = dashboard(client)
         if link is not None:
             typer.echo(f"Dask dashboard: {link}", err=True)
-        result = run_tune(
-            client,
-            dataset,
-            out,
-            preset=preset,
-            metric=metric,
-            n_trials=trials,
-            grid=grid,
-            grid_points=grid_points,
-            seed=seed,
-            params=keys,
-            embedder=embedder,
-            progress=progress,
-            overrides=overrides,
-        )
+        result = run_tune(client, dataset, out, progress=progress, **search)
     default, best = result.default, result.best
     typer.echo(f"{len(result.trials)} trials scored ({out}/trials.jsonl)")
     typer.echo(f"default (trial 0): {metric} {default['metrics'][metric]:.3f}")

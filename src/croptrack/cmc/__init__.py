@@ -25,6 +25,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from croptrack.errors import ConfigError
+from croptrack.io.mot import MAX_COORD
 
 
 @runtime_checkable
@@ -82,16 +83,60 @@ def camera_motion_names() -> tuple[str, ...]:
     return ("none", *CAMERA_MOTION)
 
 
+# A camera's motion between two consecutive frames scales areas far less than 10 times either
+# way (the frame estimators accept 0.25 to 4, a linear scale of 0.5 to 2) and never mirrors the
+# image; a determinant outside these bounds is a mistake (a warp between other image sizes, a
+# zero or singular matrix), and one frame of it sends every track off its object: they all
+# come back under new ids.
+WARP_AREA_SCALE = (0.1, 10.0)
+
+
+def warp_problem(warp: np.ndarray) -> str | None:
+    """What makes a float64 (3, 3) homography (h33 = 1) impossible as the camera's motion
+    between two frames, or None: singular, mirrored, scaling areas outside WARP_AREA_SCALE
+    (the determinant of its 2 x 2 part, its scale at the origin) or shifting further than
+    any box coordinate the tracker takes (MAX_COORD)."""
+    (a, b, tx), (c, d, ty), (g, h, _) = warp.tolist()  # plain floats: called every frame
+    area = a * d - b * c
+    low, high = WARP_AREA_SCALE
+    if not low <= area <= high:
+        return (
+            f"scales areas by {area:.3g} (the determinant of its 2 x 2 part; a camera's motion "
+            f"between two frames gives {low:g} to {high:g}, never a mirror)"
+        )
+    det = a * (d - ty * h) - b * (c - ty * g) + tx * (c * h - d * g)  # the 3 x 3's, h33 = 1
+    if abs(det) < 1e-12:
+        return "is singular (not invertible)"
+    if max(abs(tx), abs(ty)) > MAX_COORD:
+        return f"shifts by more than {MAX_COORD} px"
+    return None
+
+
 def as_homography(warp: np.ndarray) -> np.ndarray:
-    """A (2, 3) affine or (3, 3) homography as a float64 (3, 3) homography; ValueError else."""
-    w = np.asarray(warp, dtype=np.float64)
-    if w.shape == (2, 3):
-        w = np.vstack([w, [0.0, 0.0, 1.0]])
-    if w.shape != (3, 3) or not np.isfinite(w).all():
-        raise ValueError(f"warp must be a finite (2, 3) affine or (3, 3) homography, got {w.shape}")
+    """A (2, 3) affine or (3, 3) homography as a float64 (3, 3) homography with h33 = 1;
+    ConfigError (a ValueError) naming `warp=` for anything else and for a warp no camera makes
+    between two frames (`warp_problem`)."""
+    try:
+        w = np.asarray(warp, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"warp= must be a numeric array, got {type(warp).__name__}") from None
+    if w.shape == (2, 3):  # every frame's estimate: np.vstack costs more than this whole check
+        affine = np.empty((3, 3))
+        affine[:2], affine[2] = w, (0.0, 0.0, 1.0)
+        w = affine
+    if w.shape != (3, 3):
+        raise ConfigError(
+            f"warp= must be a (2, 3) affine or (3, 3) homography, got shape {w.shape}"
+        )
+    if not np.isfinite(w).all():
+        raise ConfigError("warp= must be finite, got NaN or inf")
     if abs(w[2, 2]) < 1e-12:
-        raise ValueError("warp has a zero h33 (not a valid homography)")
-    return w / w[2, 2]
+        raise ConfigError("warp= has h33 = 0: not a homography between two frames")
+    w = w / w[2, 2]  # a new array: the caller's warp is never changed
+    problem = warp_problem(w)
+    if problem is not None:
+        raise ConfigError(f"warp= {problem}: pass the previous frame -> this frame pixel warp")
+    return w
 
 
 def _load_builtin() -> None:

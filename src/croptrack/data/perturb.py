@@ -26,6 +26,8 @@ from croptrack.errors import ConfigError
 from croptrack.io.mot import read_gt, read_seqinfo, write_det, write_seqinfo
 
 __all__ = [
+    "MAX_FP_RATE",
+    "MAX_SIGMA",
     "NoiseParams",
     "NOISE_LEVELS",
     "noise_params",
@@ -33,6 +35,14 @@ __all__ = [
     "perturb",
     "perturb_sequence",
 ]
+
+
+# Upper bounds, so that output grows with the gt rows and never with a number in an option:
+# at most MAX_FP_RATE false boxes per gt box, so det.txt has <= (1 + MAX_FP_RATE) x gt rows
+# (`--fp-rate 1e6` grew to 24 GB). Sigmas beyond 1 (a box moved by its own size, scaled by
+# e^(+-2) at 2 sigma) are no longer detector-like, and large ones overflow exp().
+MAX_FP_RATE = 10.0
+MAX_SIGMA = 1.0
 
 
 def _is_number(value: object) -> bool:
@@ -55,11 +65,12 @@ class NoiseParams:
 
     ln_prob: probability that a kept box is jittered (localisation noise).
     fn_rate: fraction of ground-truth boxes dropped (false negatives).
-    fp_rate: false boxes added, as a fraction of the number of ground-truth boxes.
+    fp_rate: false boxes added, as a fraction of the number of ground-truth boxes (at most
+        MAX_FP_RATE).
     centre_sigma: std of the centre shift as a fraction of the box width / height (0.1 moves
         a jittered box by a tenth of its size, about IoU 0.8 with the original on average).
     scale_sigma: sigma of the log-normal factors applied to width and height (0.1 is about
-        +-10 %).
+        +-10 %). Both sigmas are at most MAX_SIGMA.
     clean_score, jitter_score, false_score: uniform score ranges of untouched, jittered and
         false boxes.
     """
@@ -78,10 +89,11 @@ class NoiseParams:
             value = getattr(self, name)
             if not (_is_number(value) and 0.0 <= value <= 1.0):
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
-        for name in ("fp_rate", "centre_sigma", "scale_sigma"):
+        bounds = {"fp_rate": MAX_FP_RATE, "centre_sigma": MAX_SIGMA, "scale_sigma": MAX_SIGMA}
+        for name, high in bounds.items():
             value = getattr(self, name)
-            if not (_is_number(value) and value >= 0):
-                raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
+            if not (_is_number(value) and 0 <= value <= high):
+                raise ConfigError(f"{name} must be in [0, {high:g}], got {value!r}")
         for name in ("clean_score", "jitter_score", "false_score"):
             _check_range(name, getattr(self, name))
 

@@ -9,6 +9,7 @@ TrackEval's own IoU, per-sequence metrics and combination over sequences do the 
 
 from __future__ import annotations
 
+import json
 import logging
 import re
 from pathlib import Path
@@ -161,14 +162,80 @@ def _natural_key(name: str) -> list[int | str]:
     return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
 
 
+def _listed(names: list[str], most: int = 5) -> str:
+    """At most `most` names, comma-separated, then how many more (for a one-line message)."""
+    more = f" and {len(names) - most} more" if len(names) > most else ""
+    return ", ".join(names[:most]) + more
+
+
+def _check_matches(gt_dir: Path, results_dir: Path, seqs: list[str]) -> None:
+    """InputError when no sequence has a result file (a wrong folder, or files named after
+    something else), naming the files found and the ones expected; a warning naming result
+    files that match no ground-truth sequence when some do match."""
+    found = sorted(p.name for p in results_dir.glob("*.txt") if p.is_file())
+    if not any(f"{seq}.txt" in found for seq in seqs):
+        files = f"its files: {_listed(found)}" if found else "it has no .txt files"
+        raise InputError(
+            results_dir,
+            f"no result file matches a ground-truth sequence ({files}); "
+            f"expected <seq>.txt for {_listed(seqs)}",
+        )
+    known = {p.name for p in gt_dir.iterdir() if (p / "gt" / "gt.txt").is_file()} | set(seqs)
+    stray = [name for name in found if name[: -len(".txt")] not in known]
+    if stray:
+        log.warning(
+            "%s: %d result files match no ground-truth sequence and are not scored: %s",
+            results_dir,
+            len(stray),
+            _listed(stray),
+        )
+
+
+def _run_status(res_file: Path) -> str | None:
+    """The status of the croptrack run that wrote `res_file` when it did not finish
+    ("interrupted", "failed"), read from the summary.json beside it; None when the run was
+    done or the folder has no such summary (another tool's results)."""
+    summary = res_file.parent / "summary.json"
+    try:
+        meta = json.loads(summary.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(meta, dict) or res_file.name not in (meta.get("outputs") or []):
+        return None
+    status = meta.get("status")
+    return str(status) if status not in (None, "done") else None
+
+
+def _read_results(res_file: Path, seq: str) -> np.ndarray:
+    """The rows of `res_file`: empty if it is missing, with a warning, as when it is from a
+    croptrack run that did not finish."""
+    if not res_file.is_file():
+        log.warning("%s: no result file, sequence %s scored as an empty result", res_file, seq)
+        return np.empty((0, 10))
+    status = _run_status(res_file)
+    if status is not None:
+        run = {"interrupted": "an interrupted", "failed": "a failed"}.get(status, "an unfinished")
+        log.warning(
+            "%s is from %s run (summary.json status %s): partial results, scored as they are",
+            res_file,
+            run,
+            status,
+        )
+    return read_results(res_file)
+
+
 def evaluate(
     gt_dir: str | Path, results_dir: str | Path, seqs: list[str] | None = None
 ) -> dict[str, Metrics]:
     """Score `results_dir/<seq>.txt` against `gt_dir/<seq>/gt/gt.txt` for every sequence.
 
     `seqs` defaults to every folder of gt_dir holding gt/gt.txt. A missing result file counts as
-    an empty result (with a warning); missing ground truth is an InputError. The number of
-    frames comes from `<seq>/seqinfo.ini` when present, else from the largest frame number.
+    an empty result (with a warning), but none at all is an InputError naming what the folder
+    holds: scoring only empty results is a wrong folder, not a tracker that found nothing.
+    Result files that match no sequence are named in a warning (and not scored), and a file
+    from a croptrack run that was interrupted or failed (its summary.json says so) is scored
+    with a warning. Missing ground truth is an InputError. The number of frames comes from
+    `<seq>/seqinfo.ini` when present, else from the largest frame number.
     """
     gt_dir, results_dir = Path(gt_dir), Path(results_dir)
     for folder, what in ((gt_dir, "ground-truth"), (results_dir, "results")):
@@ -181,18 +248,17 @@ def evaluate(
         )
         if not seqs:
             raise InputError(gt_dir, "no sequences found (expected <seq>/gt/gt.txt)")
-    data: dict[str, dict] = {}
     for seq in seqs:
         gt_file = gt_dir / seq / "gt" / "gt.txt"
         if not gt_file.is_file():
             raise InputError(gt_file, f"ground truth of sequence {seq!r} not found")
+    _check_matches(gt_dir, results_dir, seqs)
+    data: dict[str, dict] = {}
+    for seq in seqs:
+        gt_file = gt_dir / seq / "gt" / "gt.txt"
         gt = read_gt(gt_file)
         res_file = results_dir / f"{seq}.txt"
-        if res_file.is_file():
-            results = read_results(res_file)
-        else:
-            log.warning("%s: no result file, sequence %s scored as an empty result", res_file, seq)
-            results = np.empty((0, 10))
+        results = _read_results(res_file, seq)
         ini = gt_dir / seq / "seqinfo.ini"
         num_frames = None
         if ini.is_file():

@@ -2,9 +2,11 @@
 
 Features are the expensive part of a sweep (an embedder runs on every detection of every
 frame), so they are computed once per sequence and embedder, for every det.txt row, and kept
-as a .npy named by the det.txt's content hash: every tracker, preset and later run reads the
-same file. Trackers are named by strings (`croptrack`, `roboflow:bytetrack`, ...) so that a
-sequence's work can be shipped to a Dask worker as plain data.
+as a .npy named by a hash of the det.txt and of the embedder's model file
+(`croptrack.appearance.cache`): every tracker, preset and later run reads the same file, and a
+replaced model is recomputed. Trackers are named by strings (`croptrack`,
+`roboflow:bytetrack`, ...) so that a sequence's work can be shipped to a Dask worker as plain
+data.
 
 Every tracker, CropTrack preset or external, runs through the project's one frame loop
 (`croptrack.pipeline.track_stream`) with the same detections, the same features where it
@@ -13,7 +15,6 @@ takes them and, when the sequence has images, the same BGR frames.
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import json
 import time
@@ -27,6 +28,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from croptrack.appearance import get_embedder
+from croptrack.appearance.cache import features_cache_file
 from croptrack.config import PRESETS, TrackerConfig
 from croptrack.errors import InputError
 from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate
@@ -83,10 +85,9 @@ def find_sequences(root: str | Path) -> list[Path]:
 
 
 def feature_path(cache: Path, seq_dir: Path, embedder: str) -> Path:
-    """Cache file of `embedder`'s features for `seq_dir`'s det.txt (keyed by its content)."""
-    digest = hashlib.sha1((seq_dir / "det" / "det.txt").read_bytes()).hexdigest()[:12]
-    safe = embedder.replace(":", "_").replace("/", "_")
-    return cache / f"{seq_dir.name}-{safe}-{digest}.npy"
+    """Cache file of `embedder`'s features for `seq_dir`'s det.txt (keyed by its content and
+    the embedder's model file's, see `features_cache_file`)."""
+    return features_cache_file(cache, Path(seq_dir) / "det" / "det.txt", embedder)
 
 
 def compute_features(seq_dir: Path, embedder: str) -> np.ndarray:

@@ -51,6 +51,10 @@ __all__ = [
 # Limits that keep work and memory proportional to a file's rows, not to the numbers in it.
 MAX_FRAMES = 10_000_000  # frame numbers and seqLength: 92 hours at 30 fps
 MAX_SIDE = 16_384  # pixels: imWidth and imHeight, and frame sizes guessed from boxes
+# Pixels: the largest box coordinate or side taken, 61 of the largest frames away. A box may
+# stick out of the frame, but not a million pixels; float64 keeps 1e-10 px there, so areas,
+# IoU and the Kalman state stay exact (at 1e300 widths vanish into the coordinates' rounding).
+MAX_COORD = 1_000_000
 EXACT_INT = 2**53  # float64 holds every integer of smaller magnitude exactly, not all larger
 # A run without images steps through every frame (empty ones too, so that lost tracks age):
 # it may ask for this many frames, plus this many per detection row.
@@ -314,13 +318,18 @@ _VALUE_CHECKS = (
     (1, lambda v: v != np.round(v), "id {:g} is not an integer"),
     (4, lambda v: v <= 0, "width {:g} is not positive"),
     (5, lambda v: v <= 0, "height {:g} is not positive"),
+    (2, lambda v: np.abs(v) > MAX_COORD, f"x {{:g}} is beyond +-{MAX_COORD} px"),
+    (3, lambda v: np.abs(v) > MAX_COORD, f"y {{:g}} is beyond +-{MAX_COORD} px"),
+    (4, lambda v: v > MAX_COORD, f"width {{:g}} is above {MAX_COORD} px"),
+    (5, lambda v: v > MAX_COORD, f"height {{:g}} is above {MAX_COORD} px"),
 )
 
 
 def _check_values(
     path: Path, rows: np.ndarray, numbers: list[int], file_cols: tuple[int, ...] | None = None
 ) -> None:
-    """Validate parsed rows: all finite, integer frames >= 1, integer ids, positive w and h.
+    """Validate parsed rows: all finite, integer frames >= 1, integer ids, positive w and h,
+    coordinates within MAX_COORD.
 
     `file_cols` gives the file's 1-based column of each row column when they differ.
     """
@@ -540,7 +549,14 @@ def read_features(path: str | Path, n_rows: int, det_path: str | Path | None = N
     if bad.any():
         row = int(np.argmax(bad))
         raise InputError(path, f"feature row {row} (0-based) has NaN or inf")
-    return np.array(feats, dtype=np.float32, order="C")  # a copy: the file is not kept open
+    with np.errstate(over="ignore"):  # a value beyond float32's range becomes inf: said below
+        out = np.array(feats, dtype=np.float32, order="C")  # a copy: the file is not kept open
+    bad = ~np.isfinite(out).all(axis=1)
+    if bad.any():
+        row = int(np.argmax(bad))
+        problem = f"feature row {row} (0-based) has a value beyond float32's range (3.4e38)"
+        raise InputError(path, f"{problem}; features are read as float32")
+    return out
 
 
 # --------------------------------------------------------------------------- sequences

@@ -18,6 +18,7 @@ import numpy as np
 
 from croptrack.errors import ConfigError, InputError
 from croptrack.io.frames import (
+    STREAM_TIMEOUT,
     BlankFrames,
     FrameSource,
     StreamFrames,
@@ -91,6 +92,7 @@ def open_source(
     width: int | None = None,
     height: int | None = None,
     fps: float | None = None,
+    timeout: float = STREAM_TIMEOUT,
 ) -> Source:
     """Open a video file, an image folder or a MOTChallenge sequence folder with its detections.
 
@@ -101,11 +103,14 @@ def open_source(
     frames (else det.txt's last frame; see `frames_without_images` for the bound). The frame
     rate is `fps`, else the source's, else seqinfo.ini's (also the one above an img1/ folder),
     else 30. A webcam index ("0") or a stream URL (rtsp://, http(s)://) is read live
-    (`camera_or_stream`).
+    (`camera_or_stream`), each frame within `timeout` seconds. A det.txt without rows is a
+    warning (nothing to track), not an error.
     """
     target = camera_or_stream(source)
     if target is not None:
-        return _live_source(target, dets=dets, need_dets=need_dets, images=images, fps=fps)
+        return _live_source(
+            target, dets=dets, need_dets=need_dets, images=images, fps=fps, timeout=timeout
+        )
     source = Path(source)
     if not source.exists():
         raise InputError(source, "no such video file, image folder or sequence folder")
@@ -129,7 +134,7 @@ def open_source(
     else:  # an image folder (imDir, img1/) of a sequence: that sequence's seqinfo.ini
         ini, described = _seqinfo_above(source)
         name = source.parent.name if source.name == "img1" else source.stem
-    rate, rate_from = _frame_rate(source, fps, frames, described, ini)
+    rate, rate_from = _frame_rate(fps, frames, described, ini)
     return Source(name, frames, det, det_path, rate, images, rate_from, size_from, described, ini)
 
 
@@ -143,10 +148,18 @@ def _detections(
         det_path = source / "det" / "det.txt"
     if det_path is None and need_dets:
         raise InputError(source, "no detections: give --dets det.txt or --detector")
-    det = read_det(det_path) if det_path is not None else None
+    det = _read_det(det_path) if det_path is not None else None
     if det is not None and info is not None:
         check_frames(det_path, det[:, 0], info.seq_length, source / "seqinfo.ini")
     return det_path, det
+
+
+def _read_det(path: Path) -> np.ndarray:
+    """det.txt's rows; a file without any is said (the run then tracks nothing)."""
+    det = read_det(path)
+    if len(det) == 0:
+        log.warning("%s: no detections: nothing to track", path)
+    return det
 
 
 def _blank_frames(
@@ -185,8 +198,12 @@ def _seqinfo_above(folder: Path) -> tuple[Path | None, SeqInfo | None]:
     return (ini, info) if im_dir.resolve() == folder.resolve() else (None, None)
 
 
+# `Source.fps_from` of a source without a frame rate: said as a warning by `track_to_folder`
+# once the outputs are checked, so that a refusal stays the one line of output.
+NO_FRAME_RATE = "the default: the source has none"
+
+
 def _frame_rate(
-    source: str | Path,
     fps: float | None,
     frames: FrameSource,
     info: SeqInfo | None,
@@ -202,12 +219,17 @@ def _frame_rate(
         return float(frames.fps), kind
     if info is not None:
         return float(info.frame_rate), str(ini)
-    log.warning("%s: no frame rate in the source, assuming %g fps", source, DEFAULT_FPS)
-    return DEFAULT_FPS, "the default: the source has none"
+    return DEFAULT_FPS, NO_FRAME_RATE
 
 
 def _live_source(
-    target: int | str, *, dets: str | Path | None, need_dets: bool, images: bool, fps: float | None
+    target: int | str,
+    *,
+    dets: str | Path | None,
+    need_dets: bool,
+    images: bool,
+    fps: float | None,
+    timeout: float,
 ) -> Source:
     """A webcam or network stream, read as it comes; detections usually from a detector."""
     label = f"camera {target}" if isinstance(target, int) else target
@@ -216,7 +238,7 @@ def _live_source(
     det_path = Path(dets) if dets is not None else None
     if det_path is None and need_dets:
         raise ConfigError(f"{label}: a camera or stream needs --detector")
-    det = read_det(det_path) if det_path is not None else None
-    frames = StreamFrames(target, fps=fps)
-    rate, rate_from = _frame_rate(frames.label, fps, frames, None, None)
+    det = _read_det(det_path) if det_path is not None else None
+    frames = StreamFrames(target, fps=fps, timeout=timeout)
+    rate, rate_from = _frame_rate(fps, frames, None, None)
     return Source(frames.name, frames, det, det_path, rate, True, rate_from)

@@ -7,13 +7,13 @@ writes what it has atomically and a stopped run still leaves valid files behind.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from croptrack.errors import ConfigError
+from croptrack.outputs import check_name, claim, read_record, remove
 from croptrack.sinks.counts import CountsSink
 from croptrack.sinks.mot import MotSink, mot_rows
 from croptrack.sinks.show import ShowSink
@@ -59,21 +59,31 @@ def output_sinks(
     overwrite: bool = True,
     class_names: dict[int, str] | None = None,
     show: bool = False,
+    inputs: Iterable[str | Path | None] = (),
 ) -> list[Sink]:
     """The outputs of `croptrack track` in `out`: <name>.txt, <name>.mp4, counts.csv, summary.json.
 
-    The summary comes last so that it is written after (and lists) the other files. Files of
-    these names already in `out` are an earlier run's results: ConfigError unless `overwrite`,
-    else removed now, so that the summary never lists an earlier run's video as this one's.
+    Checked first by the output policy (`croptrack.outputs.claim`): `name` is a file name, no
+    output is one of `inputs` (the source's files) or lies inside one, and files of these names
+    already in `out` must be an earlier run's, listed in its summary.json: ConfigError unless
+    `overwrite`, else removed now, so that the summary never lists an earlier run's video as
+    this one's. The summary comes last so that it is written after (and lists) the other files.
     `class_names` label the video's per-class counts; `video_width` > 0 shrinks wider frames for
     the video; `show` adds a live window (ShowSink: call `display_problem` first).
     """
     out = Path(out)
-    sinks: list[Sink] = [MotSink(out / f"{name}.txt")]
+    check_name(name)
+    outputs = [f"{name}.txt", *([f"{name}.mp4"] if video else []), "counts.csv", SUMMARY]
+    recorded = read_record(out / SUMMARY)
+    earlier = claim(
+        out, outputs, inputs=inputs, recorded=recorded, record=SUMMARY, overwrite=overwrite
+    )
+    remove(out, earlier)
+    sinks: list[Sink] = [MotSink(out / outputs[0])]
     if video:
         sinks.append(
             VideoSink(
-                out / f"{name}.mp4",
+                out / outputs[1],
                 fps=fps,
                 min_track_length=min_track_length,
                 class_names=class_names,
@@ -83,9 +93,7 @@ def output_sinks(
     if show:
         sinks.append(ShowSink(min_track_length=min_track_length, class_names=class_names))
     sinks.append(CountsSink(out / "counts.csv", min_track_length=min_track_length))
-    outputs = [p.name for p in (getattr(s, "path", None) for s in sinks) if p is not None]
-    meta = {**(summary or {}), "outputs": [*outputs, SUMMARY]}
-    _clear_earlier(out, meta["outputs"], overwrite)
+    meta = {**(summary or {}), "outputs": outputs}
     sinks.append(SummarySink(out / SUMMARY, min_track_length=min_track_length, meta=meta))
     return sinks
 
@@ -101,14 +109,3 @@ def feed(sinks: Sequence[Sink], frame: int, image: np.ndarray | None, tracks: np
             stopped = True
     if stopped:
         raise KeyboardInterrupt
-
-
-def _clear_earlier(out: Path, names: list[str], overwrite: bool) -> None:
-    earlier = [n for n in names if (out / n).is_file()]
-    if earlier and not overwrite:
-        raise ConfigError(
-            f"{out}: holds the results of an earlier run ({', '.join(earlier)}); "
-            "pass --overwrite to replace them, or choose another --out"
-        )
-    for n in earlier:
-        (out / n).unlink()

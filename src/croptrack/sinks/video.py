@@ -16,6 +16,8 @@ the frame loop (`threaded`), beside it: both release the GIL.
 from __future__ import annotations
 
 import colorsys
+import contextlib
+import logging
 import math
 from collections import deque
 from fractions import Fraction
@@ -35,6 +37,11 @@ _GOLDEN = 0.618033988749895  # hue step: consecutive ids get well separated colo
 # PSNR 38.5 dB against the frames given (OpenCV's mp4v writer: 39.8 dB in 1.7 times the bytes).
 BITS_PER_PIXEL = 0.25
 MIN_WIDTH = 64  # a narrower review video shows nothing legible
+# MPEG-4 Part 2 codes each side in 13 bits (8191 at most; FFmpeg refuses 8192): larger frames
+# are scaled down to fit, at an even size for YUV 4:2:0.
+MAX_CODED_SIDE = 8190
+
+log = logging.getLogger(__name__)
 
 
 def check_video_width(width: int) -> int:
@@ -44,6 +51,17 @@ def check_video_width(width: int) -> int:
             f"--video-width must be 0 (the frames' own) or at least {MIN_WIDTH} px, got {width!r}"
         )
     return width
+
+
+def video_size(width: int, height: int, max_width: int = 0) -> tuple[int, int]:
+    """The review video's size for frames of `width` x `height`: shrunk to `max_width` (0: no
+    limit) and to MAX_CODED_SIDE a side, the aspect kept."""
+    scale = min(1.0, MAX_CODED_SIDE / width, MAX_CODED_SIDE / height)
+    if max_width and width > max_width:
+        scale = min(scale, max_width / width)
+    if scale == 1.0:
+        return width, height
+    return max(1, math.floor(width * scale)), max(1, math.floor(height * scale))
 
 
 def id_colour(track_id: int) -> tuple[int, int, int]:
@@ -105,9 +123,14 @@ class VideoSink:
     With `max_width`, frames wider than that are shrunk (the aspect kept) before drawing: a
     review video at 960 px is a quarter of the pixels of 1080p to draw and encode, the largest
     cost of a run after the embedding. The tracks files keep full-resolution coordinates.
+    Frames larger than the codec takes (MAX_CODED_SIDE a side) are scaled down too, said once.
+    A frame without an image (a gap in an image folder) shows the image before it under its
+    own tracks (black before the first image), said once.
     Frames are drawn in `add` (on a copy). With `threaded` (the default) they are encoded on
     a writer thread, in order, at most a few frames behind `add`; an error there is raised by
-    the next `add` or by `close`, which first writes every frame handed over.
+    the next `add` or by `close`, which first writes every frame handed over and keeps the
+    frames before the error (where the encoder cannot finish the file at all, its temporary
+    file is removed).
     """
 
     def __init__(
@@ -138,12 +161,23 @@ class VideoSink:
         self._scaled: tuple[int, int] | None = None  # the video's
         self._trails: dict[int, deque[tuple[int, int]]] = {}
         self._last_seen: dict[int, int] = {}
+        self._image: np.ndarray | None = None  # the last image, shown again for a gap
+        self._early: list[tuple[int, np.ndarray]] = []  # gap frames before the first image
+        self._said_gap = False
 
     def _open(self, width: int, height: int) -> Mpeg4Writer:
         file = AtomicFile(self.path)  # keeps .mp4: the container is chosen by the name
-        self._scaled = (width, height)
-        if self.max_width and width > self.max_width:
-            self._scaled = (self.max_width, max(1, round(height * self.max_width / width)))
+        self._scaled = video_size(width, height, self.max_width)
+        if max(width, height) > MAX_CODED_SIDE:
+            log.warning(
+                "%s: frames of %dx%d are scaled to %dx%d for the video (MPEG-4 takes at most "
+                "%d px a side); the tracks keep full-size coordinates",
+                self.path,
+                width,
+                height,
+                *self._scaled,
+                MAX_CODED_SIDE,
+            )
         try:
             writer = Mpeg4Writer(file.tmp, fps=self.fps, size=self._scaled)
         except ValueError as exc:
@@ -157,16 +191,37 @@ class VideoSink:
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
         if image is None:
-            raise ValueError("VideoSink needs frames: use BlankFrames for a motion-only run")
+            if not self._said_gap:
+                log.warning(
+                    "%s: frame %d has no image: shown on the image before it (black before "
+                    "the first), with its own tracks",
+                    self.path,
+                    frame,
+                )
+                self._said_gap = True
+            if self._image is None:
+                self._early.append((frame, tracks))  # bounded: the image folder's gap limit
+                return
+            image = self._image
+        elif self._image is None and self._early:
+            early, self._early = self._early, []
+            for number, rows in early:
+                self._write(number, np.zeros_like(image), rows)
+        self._image = image
+        self._write(frame, image, tracks)
+
+    def _write(self, frame: int, image: np.ndarray, tracks: np.ndarray) -> None:
         height, width = image.shape[:2]
         if self._writer is None:
             self._writer = self._open(width, height)
         elif self._size != (width, height):
             raise InputError(self.path, f"frame {frame} is {width}x{height}, not {self._size}")
         if self._scaled != (width, height):
+            assert self._scaled is not None  # set by _open: for the type checker
             image = cv2.resize(image, self._scaled, interpolation=cv2.INTER_AREA)
             tracks = np.array(tracks, dtype=np.float64)  # a copy: the caller's stay full size
-            tracks[:, :4] *= self._scaled[0] / width
+            tracks[:, [0, 2]] *= self._scaled[0] / width
+            tracks[:, [1, 3]] *= self._scaled[1] / height
         drawn = self.draw(frame, image, tracks)
         if not self.threaded:
             self._writer.write(drawn)
@@ -203,17 +258,41 @@ class VideoSink:
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
         if self._writer is None:
+            if self._early:
+                log.warning("%s: no frame had an image: no video written", self.path)
             return
         behind, self._behind = self._behind, None
+        writer, self._writer = self._writer, None
+        file, self._file = self._file, None
+        stopped = False  # Ctrl-C while the writer drained: the video is kept, then it is raised
         try:
             if behind is not None:
-                behind.finish()  # every frame handed over is written; raises a thread's error
-        finally:
-            self._writer.release()
-            self._writer = None
-            file, self._file = self._file, None
+                try:
+                    behind.finish()  # every frame handed over is written; raises its error
+                except KeyboardInterrupt:
+                    stopped = True
+        except Exception as exc:
+            with contextlib.suppress(Exception):  # the error to raise is the first one
+                self._end(writer, file)  # the frames before it stay a playable video
+            if isinstance(exc, ValueError) or type(exc).__module__ == "av.error":  # FFmpeg's
+                raise InputError(self.path, f"cannot write the video ({exc})") from None
+            raise
+        self._end(writer, file)
+        if stopped:
+            raise KeyboardInterrupt
+
+    @staticmethod
+    def _end(writer: Mpeg4Writer, file: AtomicFile | None) -> None:
+        """Finish the video file; where the encoder cannot (it never opened: nothing written),
+        remove its temporary file."""
+        try:
+            writer.release()
+        except Exception:
             if file is not None:
-                file.commit()
+                file.discard()
+            raise
+        if file is not None:
+            file.commit()
 
 
 def header_text(
