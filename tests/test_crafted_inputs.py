@@ -74,7 +74,7 @@ N_FRAMES = 6
 WARM_MODULES = (
     "croptrack.pipeline", "croptrack.eval", "croptrack.sinks.video", "croptrack.sinks.summary",
     "croptrack.appearance.hsv", "croptrack.appearance.onnx_model", "croptrack.appearance.mobilenet",
-    "croptrack.appearance.precomputed", "croptrack.detectors", "croptrack.onnx_detector",
+    "croptrack.appearance.precomputed", "croptrack.detectors", "croptrack.detectors.onnx",
     "croptrack.data.synth", "croptrack.data.perturb", "croptrack.experiments", "croptrack.batch",
     "croptrack.batch.tune", "trackeval", "av", "onnx", "onnxruntime", "distributed", "pydantic",
 )  # fmt: skip
@@ -1131,6 +1131,15 @@ for preset in ("default", "bytetrack", "hungarian"):
         setup=lambda r: put_text(r / "s/det/det.txt", _many_boxes(10_000)), limit_s=TIME_LIMIT_S,
         check=warned("many-boxes"),
     )  # fmt: skip
+# One far box makes --no-images guess 16k x 16k blank frames (800 MB each if they were made):
+# tracked without them, the video drawn at most 1920 px a side. Before: 3 GB and 20 s.
+for video in ((), ("--no-video",)):
+    case(f"bounded-blank-frames-16k{'-novideo' if video else ''}", "bounded", "ok",
+         "track", "{root}/s", "--no-images", "--out", "out", "--name", "r", "--embedder", "hsv",
+         "--no-progress", *video,
+         setup=lambda r: put_text(r / "s/det/det.txt", "1,-1,16000,16000,300,300,0.9,-1,-1,-1\n"
+                                  "2,-1,16002,16001,300,300,0.9,-1,-1,-1\n"),
+         limit_s=TIME_LIMIT_S, check=exists("out/r.txt"))  # fmt: skip
 case("bounded-20000-boxes-from-a-detector", "bounded", "ok",
      "track", "imgs", "--detector", "mydet:many", "--out", "out", *FAST,
      setup=steps(lambda r: put_images(r, ["1.png", "2.png", "3.png"]), put_plugin),

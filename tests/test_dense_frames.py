@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from croptrack import CropTrack, TrackerConfig, reranking
-from croptrack.tracker import CANDIDATES_PER_DETECTION, _cap_candidates
+from croptrack.stages import CANDIDATES_PER_DETECTION, cap_candidates
 
 
 def test_candidate_lists_are_capped_and_spread_over_tied_tracks():
     pairs = np.ones((40, 40), bool)
-    capped = _cap_candidates(pairs, np.zeros((40, 40)))
+    capped = cap_candidates(pairs, np.zeros((40, 40)))
     assert (capped.sum(axis=0) == CANDIDATES_PER_DETECTION).all()
     # Ties: detection j keeps tracks j .. j + 15 (mod 40), so every track is someone's candidate
     # and the diagonal is available to the greedy resolution.
@@ -25,7 +25,7 @@ def test_cap_keeps_the_cheapest_and_leaves_small_lists_alone():
     pairs = np.ones((30, 3), bool)
     pairs[:, 2] = False
     pairs[:5, 2] = True  # 5 candidates: under the cap, untouched
-    capped = _cap_candidates(pairs, motion)
+    capped = cap_candidates(pairs, motion)
     for j in (0, 1):
         assert set(np.flatnonzero(capped[:, j])) == set(np.argsort(motion[:, j])[:16])
     assert (capped[:, 2] == pairs[:, 2]).all()

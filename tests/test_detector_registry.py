@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import sys
 
 import pytest
@@ -13,14 +12,13 @@ from croptrack.errors import ConfigError
 
 @pytest.mark.parametrize("prefix", sorted(DETECTORS))
 def test_every_registered_factory_resolves(prefix):
-    module, sep, attr = DETECTORS[prefix].partition(":")
-    assert sep and callable(getattr(importlib.import_module(module), attr))
+    assert callable(DETECTORS[prefix])
 
 
 def test_built_in_kinds_are_not_imported_until_asked_for():
     import subprocess
 
-    script = "import sys, croptrack.detectors; print('croptrack.onnx_detector' in sys.modules)"
+    script = "import sys, croptrack.detectors; print('croptrack.detectors.onnx' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import subprocess
 import sys
 
@@ -10,21 +9,26 @@ import numpy as np
 import pytest
 
 from croptrack import names
-from croptrack.appearance import EMBEDDERS, MOBILENET_VARIANTS, embedder_factory, get_embedder
+from croptrack.appearance import (
+    EMBEDDER_FACTORIES,
+    EMBEDDERS,
+    MOBILENET_VARIANTS,
+    embedder_factory,
+    get_embedder,
+)
 from croptrack.appearance.hsv import HSVEmbedder
 from croptrack.errors import ConfigError
 
 
 def test_names_are_the_registry_in_its_order():
-    assert names.EMBEDDERS == tuple(names.EMBEDDER_FACTORIES)
+    assert names.EMBEDDERS == EMBEDDER_FACTORIES.names()
     assert EMBEDDERS == ("mobilenet", "mobilenet-global", "hsv", "onnx:PATH", "precomputed", "none")
     assert names.DEFAULT_EMBEDDER in names.EMBEDDERS
 
 
 @pytest.mark.parametrize("name", names.EMBEDDERS)
 def test_every_registered_factory_resolves(name):
-    module, _, attr = names.EMBEDDER_FACTORIES[name].partition(":")
-    assert callable(getattr(importlib.import_module(module), attr))
+    assert callable(EMBEDDER_FACTORIES[name])
     factory, label, args = embedder_factory(name if ":" not in name else "onnx:model.onnx")
     assert callable(factory)
     assert args == (("model.onnx",) if ":" in name else ())

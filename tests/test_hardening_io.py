@@ -94,7 +94,8 @@ def work(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
         assert done["timesteps"] <= WORK_LIMIT, "work grows with a frame number"
         return box_ious(*args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "frame_detections", counted_frames)
+    monkeypatch.setattr("croptrack.loop.frame_detections", counted_frames)
+    monkeypatch.setattr("croptrack.runs.frame_detections", counted_frames)
     monkeypatch.setattr(sequences, "frame_detections", counted_frames)
     monkeypatch.setattr(_BaseDataset, "_calculate_box_ious", staticmethod(counted_ious))
     return done

@@ -428,7 +428,7 @@ def flow_tracker(monkeypatch):
     tracker = CropTrack(
         TrackerConfig(track_flow=True, camera_motion="none", appearance_metric="none")
     )
-    tracker.flow = StubFlow()
+    tracker.motion.flow = StubFlow()
     return tracker
 
 
@@ -439,12 +439,12 @@ def test_track_flow_moves_centres_by_the_flow(flow_tracker):
         tracker.update(dets(box(100 + 10 * frame), box(300 + 10 * frame)), frame=image)
     before = tracker.tracks.mean.copy()
     assert (before[:, 4] > 1.0).all()  # the updates left each some velocity of its own
-    tracker.flow.next = [[3.0, -2.0], [-5.0, 7.0]]
+    tracker.motion.flow.next = [[3.0, -2.0], [-5.0, 7.0]]
     tracker.update(dets(), frame=image)
     after = tracker.tracks.mean
     # The flow got the boxes as they were before the prediction.
-    np.testing.assert_allclose(tracker.flow.boxes[-1], kalman.xyah_to_xyxy(before))
-    np.testing.assert_allclose(after[:, :2], before[:, :2] + tracker.flow.next)
+    np.testing.assert_allclose(tracker.motion.flow.boxes[-1], kalman.xyah_to_xyxy(before))
+    np.testing.assert_allclose(after[:, :2], before[:, :2] + tracker.motion.flow.next)
     np.testing.assert_allclose(after[:, 4:6], 0.0)  # no velocity of their own added
     np.testing.assert_allclose(after[:, 2:4], before[:, 2:4] + before[:, 6:8])
 
@@ -458,7 +458,7 @@ def test_track_flow_without_frames_falls_back_to_velocity(flow_tracker, caplog):
     assert before[0, 4] > 5.0  # it learnt the box's velocity
     tracker.update(dets())
     np.testing.assert_allclose(tracker.tracks.mean[:, :2], before[:, :2] + before[:, 4:6])
-    assert tracker.flow.boxes == []  # never asked
+    assert tracker.motion.flow.boxes == []  # never asked
     said = [r for r in caplog.records if "needs frames" in r.getMessage()]
     assert len(said) == 1 and said[0].name == "croptrack.tracker"
 

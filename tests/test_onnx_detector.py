@@ -23,8 +23,8 @@ from typer.testing import CliRunner  # noqa: E402
 
 from croptrack.cli import app  # noqa: E402
 from croptrack.detectors import DETECTORS, DetectorError, load_detector  # noqa: E402
+from croptrack.detectors.onnx import OnnxDetector, letterbox, parse_names  # noqa: E402
 from croptrack.errors import ConfigError, InputError  # noqa: E402
-from croptrack.onnx_detector import OnnxDetector, letterbox, parse_names  # noqa: E402
 
 NAMES = "{0: 'cotton', 1: 'weed'}"
 

@@ -1,17 +1,19 @@
 """The README's commands as a newcomer runs them from a fresh clone.
 
 Every command of the README block marked for this test runs, in order, in an empty folder, with
-the plug-in detector the README shows written to `mydet.py` there; a path into `../shared` (the
-project's data folder, not part of a clone) is replaced by a small stand-in file. Commands left
-out of the block, and why:
+the plug-in detector docs/detectors.md shows written to `mydet.py` there; a path into
+`../shared` (the project's data folder, not part of a clone) is replaced by a small stand-in
+file. The command synopses of the README and docs/ name only options the commands have.
+Commands left out of the block, and why:
 
 - `croptrack demo` (about 50 s; tests/test_cli_demo.py runs it on 20 frames) and the set-up
   lines (`pip install`, the test suite itself: CI runs them from `.ci/run`);
 - `croptrack experiment ...` (minutes, on the datasets of `../shared`);
 - `croptrack batch ... --scheduler tcp://SCHED:8786` and the `dask` lines (a cluster on other
   machines; tests/test_batch.py starts one on 127.0.0.1);
-- `--detector onnx:best.onnx` and the webcam source (a user's model and camera;
-  tests/test_onnx_detector.py builds a model and tracks a video made in the test).
+- the README's own-video examples (`field.mp4`, `det.txt`, `SEQ`, `--detector onnx:best.onnx`,
+  the webcam: a user's files, model and camera; tests/test_onnx_detector.py builds a model and
+  tracks a video made in the test).
 """
 
 from __future__ import annotations
@@ -25,7 +27,10 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+DOCS = sorted((ROOT / "docs").glob("*.md"))
+PLUGIN_DOC = ROOT / "docs" / "detectors.md"
 MARKER = "<!-- tests/test_readme_commands.py runs every command of the next block -->"
 PLUGIN_FIRST_LINE = "# mydet.py"
 STRAWBERRY_GT = "../shared/data/strawberry-gt/aiwei_1/gt/gt.txt"
@@ -52,8 +57,8 @@ def readme_commands() -> list[list[str]]:
 
 
 def readme_plugin() -> str:
-    """The README's example plug-in detector, `mydet.py`."""
-    text = README.read_text()
+    """The example plug-in detector, `mydet.py`, that the README points to."""
+    text = PLUGIN_DOC.read_text()
     return _fenced_block(text, text.index(f"```python\n{PLUGIN_FIRST_LINE}\n"), "python")
 
 
@@ -109,10 +114,12 @@ def test_readme_commands_run_from_an_empty_folder(tmp_path: Path) -> None:
 
 
 def _synopsis_options() -> list[tuple[tuple[str, ...], str]]:
-    """(command, option) for every `--option` in the README's ```text synopses: an option
-    belongs to the `croptrack ...` command before it on its line, or on the lines above when
-    the line continues one; `a|b` names either command, `all but report:` the experiments."""
-    text, found, start = README.read_text(), [], 0
+    """(command, option) for every `--option` in the ```text synopses of the README and docs/:
+    an option belongs to the `croptrack ...` command before it on its line, or on the lines
+    above when the line continues one; `a|b` names either command, `all but report:` the
+    experiments."""
+    text = "\n".join(page.read_text() for page in [README, *DOCS])
+    found, start = [], 0
     experiments = tuple(("experiment", name) for name in EXPERIMENTS if name != "report")
     while (at := text.find("```text\n", start)) != -1:
         block = _fenced_block(text, at, "text")
@@ -134,7 +141,7 @@ def _synopsis_options() -> list[tuple[tuple[str, ...], str]]:
 
 
 def test_synopsis_options_exist() -> None:
-    """Every option the README's command synopses show is one the command has."""
+    """Every option the command synopses show (README, docs/) is one the command has."""
     from typer.testing import CliRunner
 
     from croptrack.cli import app

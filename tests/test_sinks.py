@@ -150,6 +150,31 @@ def test_video_sink_shrinks_wide_frames_and_their_boxes(tmp_path: Path) -> None:
         TrackOptions(video_width=32)  # checked before a run (or a batch) starts
 
 
+def test_video_sink_draws_a_run_without_images_on_black_at_its_own_size(tmp_path: Path) -> None:
+    # Blank frames of 16000 x 8000 (guessed from far boxes) are never made: the video is black
+    # at 1920 x 960 (MAX_BLANK_SIDE), a box at (8000, 4000)-(8800, 4400) drawn at 0.12 of it,
+    # (960, 480)-(1056, 528); the caller's tracks keep their coordinates.
+    sink = VideoSink(tmp_path / "blank.mp4", fps=10, blank=(16000, 8000))
+    seen = []
+    draw = sink.draw
+
+    def spy(frame: int, image: np.ndarray, tracks: np.ndarray) -> np.ndarray:
+        seen.append((image.shape, int(image.max()), tracks.copy()))
+        return draw(frame, image, tracks)
+
+    sink.draw = spy  # type: ignore[method-assign]
+    tracks = _tracks((8000, 4000, 8800, 4400, 3, 0.9, 0, 0))
+    for f in (1, 2):
+        sink.add(f, None, tracks)
+    sink.close()
+    assert [(shape, peak) for shape, peak, _ in seen] == [((960, 1920, 3), 0)] * 2
+    np.testing.assert_allclose(seen[0][2][0, :4], [960, 480, 1056, 528])
+    np.testing.assert_allclose(tracks[0, :4], [8000, 4000, 8800, 4400])
+    cap = cv2.VideoCapture(str(sink.path))
+    assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (1920, 960)
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 2
+
+
 def test_summary_sink(tmp_path: Path) -> None:
     sink = SummarySink(tmp_path / "summary.json", min_track_length=2, meta={"source": "x"})
     sink.add(1, None, _tracks((0, 0, 9, 9, 1, 0.9, 0, 0), (20, 0, 29, 9, 2, 0.9, 0, 1)))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
@@ -53,15 +54,19 @@ def test_the_package_is_light_and_its_names_still_import() -> None:
 
 
 def test_the_cli_names_are_light_and_written_once() -> None:
-    """croptrack.names (what the options show) imports nothing heavy, and the modules that give
-    the names their meaning re-export the same objects (one definition each)."""
+    """croptrack.names (what the options show) imports nothing heavy, only the light registries
+    of the names it shows, and the modules that give the names their meaning re-export the same
+    objects (one definition each)."""
     script = (
         "import sys, croptrack.names; "
         f"print(sorted({set(HEAVY)} & set(sys.modules)), "
         "sorted(m for m in sys.modules if m.startswith('croptrack')))"
     )
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["[]", "['croptrack',", "'croptrack.names']"]
+    heavy, _, loaded = out.stdout.partition(" ")
+    light = ("appearance", "errors", "names", "presets", "registry")
+    assert heavy == "[]"
+    assert ast.literal_eval(loaded) == ["croptrack", *(f"croptrack.{m}" for m in light)]
 
     from croptrack import appearance, config, names
     from croptrack import eval as evaluation

@@ -283,7 +283,7 @@ def test_reranking_metric_scores_pairs_with_the_k_reciprocal_distance():
         tracker._has_feature = np.ones(len(dets), bool)
         tracks = np.arange(len(tracker.tracks))
         pairs = np.ones((len(tracks), len(dets)), bool)
-        costs[metric] = tracker._appearance_cost(tracks, np.arange(len(dets)), unit, pairs)
+        costs[metric] = tracker.appearance_cost(tracks, np.arange(len(dets)), unit, pairs)
     t = tracker.tracks
     owner, protos = gallery(t.n_features, len(config.alphas), config.distinct_prototypes)
     # float32 like the tracker: near-ties at the k-th neighbour resolve by the same rounding
@@ -437,11 +437,11 @@ def test_process_noise_adapts_to_the_video():
     # smoothing). Lagging ones keep pointing the same way: it would rise (less smoothing), but
     # the default keeps it at most ByteTrack's; allowed up to 2, it gets there.
     tracker = _noise_scale_after(TrackerConfig(), jittery)
-    assert tracker.noise.scale == pytest.approx(0.5)
-    assert _noise_scale_after(TrackerConfig(), accelerating).noise.scale == 1.0
+    assert tracker.motion.noise.scale == pytest.approx(0.5)
+    assert _noise_scale_after(TrackerConfig(), accelerating).motion.noise.scale == 1.0
     rising = TrackerConfig(noise_scale_max=2.0)
-    assert _noise_scale_after(rising, accelerating).noise.scale == pytest.approx(2.0)
+    assert _noise_scale_after(rising, accelerating).motion.noise.scale == pytest.approx(2.0)
     tracker.reset()
-    assert tracker.noise.scale == 1.0
+    assert tracker.motion.noise.scale == 1.0
     fixed = TrackerConfig(noise_adaptation=0.0)
-    assert _noise_scale_after(fixed, accelerating).noise.scale == 1.0
+    assert _noise_scale_after(fixed, accelerating).motion.noise.scale == 1.0

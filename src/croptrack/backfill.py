@@ -5,10 +5,10 @@ track is never written; but so every real track loses its first frames too, a la
 a short track at 5-10 fps. A run that writes files (or a video) can wait: each frame's rows
 are held back for the longest a new track can take to be confirmed
 (`TrackerConfig.confirm_window`), and the rows a still-unconfirmed track had
-(`CropTrack.tentative`) are written with that frame once the track is confirmed, or dropped
-when it never is. The result equals keeping every track that was ever confirmed, birth frame
-included; a live loop that cannot wait calls `CropTrack.update`, which shows a track from its
-`min_hits`-th match.
+(`CropTrack.tentative`: any `croptrack.loop.HoldsBack` tracker's) are written with that frame
+once the track is confirmed, or dropped when it never is. The result equals keeping every
+track that was ever confirmed, birth frame included; a live loop that cannot wait calls
+`CropTrack.update`, which shows a track from its `min_hits`-th match.
 
 The window grows with the frame rate (and `min_hits`): its images are held within a budget in
 bytes (`HeldImages`), its tracks always whole.

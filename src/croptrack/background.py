@@ -1,6 +1,6 @@
 """Pipeline stages on threads: read ahead of the frame loop, and run calls behind it.
 
-The frame loop (`pipeline.track_stream`) stays one loop on the caller's thread; these are the
+The frame loop (`loop.track_stream`) stays one loop on the caller's thread; these are the
 producers and consumers around it. OpenCV (decoding, encoding, resizing, drawing) and
 onnxruntime release the GIL, so on two cores decoding, embedding and video writing overlap
 with tracking. Both keep order, bound their queues (a few frames of memory), and hand every

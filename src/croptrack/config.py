@@ -24,6 +24,7 @@ from croptrack.cmc import camera_motion_names
 from croptrack.errors import ConfigError
 from croptrack.files import atomic_write_text
 from croptrack.kalman import NSAMode
+from croptrack.motion import motion_model_names
 from croptrack.names import PRESETS
 
 FirstAssociation = Literal["iou", "greedy", "hungarian"]
@@ -31,7 +32,6 @@ AppearanceMetric = Literal["none", "cosine", "reranking"]
 OutputBox = Literal["detection", "kalman"]
 SecondGate = Literal["none", "mahalanobis"]
 LostMotion = Literal["own", "static", "neighbours"]
-MotionModel = Literal["velocity", "position"]
 OverlapMetric = Literal["iou", "diou"]
 
 
@@ -128,8 +128,9 @@ class TrackerConfig:
     occlusion_damping: Unit = 0.89  # then multiplied by this
     occlusion_enlarge: Annotated[float, Range(1.0, 4.0)] = 1.1  # box height (aspect kept) x this
     # Motion.
-    motion_model: MotionModel = "velocity"  # 'position': no velocity of its own (AgriSORT)
-    track_flow: bool = False  # each track moves by the dense optical flow in its box (NTrack)
+    # croptrack.motion: velocity (the paper's), position (AgriSORT), flow (NTrack) or a plug-in's.
+    motion_model: str = "velocity"
+    track_flow: bool = False  # the dense flow (motion model `flow`) over `motion_model`
     nsa: NSAMode = "paper"
     # The aspect ratio's process noise (std a frame). ByteTrack's 0.01 suits a walking person;
     # a crop's box changes shape as the camera turns, climbs or passes it (and as leaves cover
@@ -164,9 +165,11 @@ class TrackerConfig:
         # where an int belongs passes range checks and only fails mid-run, as an array index.
         for f in dataclasses.fields(self):
             object.__setattr__(self, f.name, _check_value(f.name, getattr(self, f.name)))
-        if self.track_flow and self.camera_motion != "none":
+        flow = self.track_flow or self.motion_model == "flow"
+        if flow and self.camera_motion != "none":
             raise ConfigError(
-                "track_flow already moves tracks with the camera: set camera_motion to none "
+                "the dense flow (track_flow, motion_model flow) already moves tracks with the "
+                "camera: set camera_motion to none "
                 f"(got {self.camera_motion!r})"
             )
         if self.track_low_thresh > self.track_high_thresh:
@@ -606,7 +609,10 @@ _TYPES: dict[str, Any] = get_type_hints(TrackerConfig)
 _REPR = reprlib.Repr()  # bounded work: at most 6 items a level, 3 levels deep
 _REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 3, 80, 80
 # Fields whose choices are a registry's names (a new entry there needs no change here).
-_STRING_CHOICES: dict[str, Any] = {"camera_motion": camera_motion_names}
+_STRING_CHOICES: dict[str, Any] = {
+    "camera_motion": camera_motion_names,
+    "motion_model": motion_model_names,
+}
 _SPEC_KEYS = frozenset({"default", "type", "range", "options"})  # BoxMOT's per-key spec
 # YAML tags a configuration may hold, and the node each belongs on (`!!map [1]` is a TypeError).
 _NODE_KINDS: dict[str, type[yaml.Node]] = {

@@ -30,7 +30,8 @@ from croptrack.errors import ConfigError
 from croptrack.files import atomic_write_text
 
 if TYPE_CHECKING:
-    from croptrack.pipeline import Source, TrackOptions
+    from croptrack.io.source import Source
+    from croptrack.runs import TrackOptions
 
 __all__ = [
     "RECORD",

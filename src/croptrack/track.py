@@ -70,6 +70,46 @@ class Tracks:
             innovation=np.empty((0, 2)),
         )
 
+    @classmethod
+    def born(
+        cls,
+        dets: np.ndarray,
+        det_idx: np.ndarray,
+        mean: np.ndarray,
+        cov: np.ndarray,
+        *,
+        first_id: int,
+        frame_id: int,
+        activated: bool,
+        n_prototypes: int,
+        dim: int,
+        history: int,
+    ) -> Tracks:
+        """New tracks, ids from `first_id`, from the (N, 6) detections `dets` (input rows
+        `det_idx`) and their motion model's state; empty banks of `dim` features."""
+        n = len(dets)
+        return cls(
+            ids=np.arange(first_id, first_id + n, dtype=np.int64),
+            state=np.full(n, TrackState.TRACKED, np.int8),
+            activated=np.full(n, activated),
+            mean=mean,
+            cov=cov,
+            box=dets[:, :4].copy(),
+            score=dets[:, 4].copy(),
+            cls=dets[:, 5].copy(),
+            det_index=det_idx.astype(np.int64),
+            start_frame=np.full(n, frame_id, np.int64),
+            last_frame=np.full(n, frame_id, np.int64),
+            length=np.zeros(n, np.int64),
+            banks=np.zeros((n, n_prototypes, dim), np.float32),
+            n_features=np.zeros(n, np.int64),
+            misses=np.zeros(n, np.int64),
+            occluded_at=np.zeros(n, np.int64),
+            last_occluded=np.zeros(n, np.int64),
+            velocities=np.zeros((n, history, 4)),
+            innovation=np.full((n, 2), np.nan),
+        )
+
     def __len__(self) -> int:
         return len(self.ids)
 

@@ -16,22 +16,23 @@ Every embedder maps (frame (H, W, 3) BGR uint8, boxes (N, 4) x1y1x2y2) to (N, D)
 rows in one batch per frame; boxes are clipped to the frame and a box with no pixel inside it
 gets an all-zero row ("no appearance").
 
-The names and their factories are registered in `croptrack.names.EMBEDDER_FACTORIES` (light:
-the CLI's help shows them without importing NumPy); a factory module is imported only when its
-embedder is asked for. This module imports neither NumPy-heavy code nor the tracker, so the
-tracker can take its `Embedder` protocol from here.
+Each name is one line of `EMBEDDER_FACTORIES` below (a `croptrack.registry.Registry`), its
+factory's "module:callable" path: the CLI's help lists the names without importing NumPy, and a
+factory module is imported only when its embedder is asked for. Adding an embedder: write its
+module with the factory and register it in one line (here for a built-in, anywhere for one of
+your own: `EMBEDDER_FACTORIES.register("mine", MyEmbedder)`). This module imports neither
+NumPy-heavy code nor the tracker, so the tracker can take its `Embedder` protocol from here.
 """
 
 from __future__ import annotations
 
-import importlib
 import inspect
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from croptrack.errors import ConfigError
-from croptrack.names import DEFAULT_EMBEDDER, EMBEDDER_FACTORIES, EMBEDDERS
+from croptrack.registry import Registry
 
 if TYPE_CHECKING:
     import numpy as np
@@ -48,13 +49,11 @@ __all__ = [
     "EMBEDDER_FACTORIES",
     "MOBILENET_VARIANTS",
     "Embedder",
+    "EmbedderFactory",
     "embedder_factory",
     "get_embedder",
     "no_embedder",
 ]
-
-# The prefixed entries ("onnx:PATH") by prefix ("onnx").
-_PREFIXED = {key.partition(":")[0]: key for key in EMBEDDER_FACTORIES if ":" in key}
 
 
 @runtime_checkable
@@ -64,23 +63,36 @@ class Embedder(Protocol):
     def embed(self, frame: np.ndarray, boxes: np.ndarray) -> np.ndarray: ...
 
 
+EmbedderFactory = Callable[..., Embedder | None]  # options and the context it takes
+
+# name -> factory, in the order `--help` lists them. A name "PREFIX:ARG" (onnx:PATH) stands for
+# every name starting with "PREFIX:"; its factory gets the text after the prefix first.
+EMBEDDER_FACTORIES: Registry[EmbedderFactory] = Registry("embedder")
+EMBEDDER_FACTORIES.register("mobilenet", "croptrack.appearance.mobilenet:mobilenet")
+EMBEDDER_FACTORIES.register("mobilenet-global", "croptrack.appearance.mobilenet:mobilenet_global")
+EMBEDDER_FACTORIES.register("hsv", "croptrack.appearance.hsv:HSVEmbedder")
+EMBEDDER_FACTORIES.register("onnx:PATH", "croptrack.appearance.onnx_model:OnnxEmbedder")
+EMBEDDER_FACTORIES.register("precomputed", "croptrack.appearance.precomputed:from_det")
+EMBEDDER_FACTORIES.register("none", "croptrack.appearance:no_embedder")
+EMBEDDERS = EMBEDDER_FACTORIES.names()  # the built-in names, as the CLI shows them
+DEFAULT_EMBEDDER = "mobilenet"
+
+
 def no_embedder(**_context: Any) -> None:
     """`none`: no embedder, whatever the context or options (motion only)."""
     return None
 
 
-def embedder_factory(name: str) -> tuple[Callable[..., Any], str, tuple[str, ...]]:
+def embedder_factory(name: str) -> tuple[EmbedderFactory, str, tuple[str, ...]]:
     """The factory of embedder `name`, the label its errors use, and its positional arguments
     (the text after the prefix of a prefixed name such as onnx:PATH); ConfigError if unknown."""
     prefix, sep, rest = name.partition(":")
-    if sep and prefix in _PREFIXED:
-        key, label, args = _PREFIXED[prefix], prefix, (rest.strip(),)
-    elif name in EMBEDDER_FACTORIES and not sep:
-        key, label, args = name, name, ()
-    else:
-        raise ConfigError(f"unknown embedder {name!r}; choose one of {', '.join(EMBEDDERS)}")
-    module, _, attr = EMBEDDER_FACTORIES[key].partition(":")
-    return getattr(importlib.import_module(module), attr), label, args
+    if not sep:
+        return EMBEDDER_FACTORIES.get(name), name, ()
+    for key in EMBEDDER_FACTORIES:
+        if key.startswith(f"{prefix}:"):
+            return EMBEDDER_FACTORIES.get(key), prefix, (rest.strip(),)
+    raise ConfigError(EMBEDDER_FACTORIES.unknown(name))
 
 
 def _construct(
@@ -116,7 +128,7 @@ def get_embedder(
     det: str | Path | None = None,
     **options: Any,
 ) -> Embedder | None:
-    """The embedder called `name` (see EMBEDDERS), or None for "none".
+    """The embedder called `name` (see EMBEDDER_FACTORIES), or None for "none".
 
     The context goes to the embedders that take it and is ignored by the others: `crop_size`
     (height, width or "HxW"), `threads` (onnxruntime intra-op threads), `device` ("auto":
@@ -126,7 +138,8 @@ def get_embedder(
     `features` path for precomputed); one it does not take is a ConfigError.
     """
     if not isinstance(name, str) or not name.strip():
-        raise ConfigError(f"embedder name must be one of {', '.join(EMBEDDERS)}, got {name!r}")
+        known = ", ".join(EMBEDDER_FACTORIES)
+        raise ConfigError(f"embedder name must be one of {known}, got {name!r}")
     factory, label, args = embedder_factory(name.strip())
     context = {"crop_size": crop_size, "threads": threads, "device": device, "det": det}
     return _construct(factory, label, args, context, options)

@@ -12,11 +12,14 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["features_cache_file", "features_key", "file_digest", "model_files"]
+if TYPE_CHECKING:
+    import numpy as np
+
+__all__ = ["cache_features", "features_cache_file", "features_key", "file_digest", "model_files"]
 
 _CHUNK = 1 << 20
 
@@ -76,3 +79,18 @@ def features_cache_file(
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", embedder)[:60]
     key = features_key(det, embedder, options)[:16]
     return Path(folder) / f"{det.parent.parent.name}-{safe}-{key}.npy"
+
+
+def cache_features(path: str | Path, compute: Callable[[], np.ndarray]) -> bool:
+    """Save `compute()`'s features at `path` (a `features_cache_file`) unless they are there
+    already; whether they were computed now. Written atomically: a stopped run leaves none."""
+    import numpy as np
+
+    from croptrack.files import atomic_path
+
+    if Path(path).is_file():
+        return False
+    features = compute()
+    with atomic_path(Path(path)) as tmp:  # keeps .npy, so np.save adds no second one
+        np.save(tmp, features)
+    return True

@@ -343,7 +343,7 @@ class MobileNetEmbedder(CropEmbedder):
         return np.concatenate([np.sqrt(1 - w) * cnn, np.sqrt(w) * colour], axis=1)
 
 
-# The factories of the named variants (croptrack.names.EMBEDDER_FACTORIES): the class with the
+# The factories of the named variants (croptrack.appearance.EMBEDDER_FACTORIES): the class with the
 # variant's options, which a caller's own options still override.
 mobilenet = partial(MobileNetEmbedder, **MOBILENET_VARIANTS["mobilenet"])
 mobilenet_global = partial(MobileNetEmbedder, **MOBILENET_VARIANTS["mobilenet-global"])

@@ -24,7 +24,7 @@ from croptrack.batch.cluster import dask_client, parse_resources
 from croptrack.batch.jobs import embed_features, track_to_folder
 from croptrack.batch.manifest import Manifest
 from croptrack.batch.sources import BatchSource, find_sources
-from croptrack.pipeline import TrackOptions
+from croptrack.runs import TrackOptions
 
 __all__ = [
     "BatchResult",

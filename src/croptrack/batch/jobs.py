@@ -12,18 +12,13 @@ from typing import Any, ParamSpec, TypeVar
 
 import numpy as np
 
-from croptrack import pipeline
+from croptrack import runs
 from croptrack.appearance import Embedder, embedder_factory, get_embedder
 from croptrack.batch.lock import OutputLock
 from croptrack.errors import ConfigError, CropTrackError
+from croptrack.io.source import Source
 from croptrack.outputs import STAGING, publish, staging_folder
-from croptrack.pipeline import (
-    Source,
-    TrackOptions,
-    check_embeddable,
-    open_source,
-    source_features,
-)
+from croptrack.runs import TrackOptions, check_embeddable, source_features
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -48,17 +43,6 @@ def as_task_error(func: Callable[P, R]) -> Callable[P, R]:
             raise TaskError(f"{type(exc).__name__}: {exc}") from None
 
     return wrapper
-
-
-def _open(source: str | Path, options: TrackOptions) -> Source:
-    return open_source(
-        source,
-        need_dets=options.detector is None,
-        images=options.images,
-        width=options.width,
-        height=options.height,
-        fps=options.fps,
-    )
 
 
 @functools.lru_cache(maxsize=4)
@@ -92,7 +76,7 @@ def embed_features(source: str | Path, options: TrackOptions) -> np.ndarray:
     The task that needs the accelerator: run it on a GPU worker and hand the array to
     `track_to_folder` on any other. Rows of frames past the video's end stay zero.
     """
-    src = _open(source, options)
+    src = options.open(source, need_dets=options.detector is None)
     check_embeddable(src, source)  # before an embedder is loaded for nothing
     emb = _embedder(options.embedder, src)
     if emb is None:
@@ -115,7 +99,7 @@ def track_to_folder(
     out_dir = Path(out_dir)
     staging = staging_folder(out_dir)
     try:
-        summary, stats, _ = pipeline.track_to_folder(
+        summary, stats, _ = runs.track_to_folder(
             source, staging, out_dir.name, options, embedder=_embedder, features=features
         )
         publish(staging, out_dir)

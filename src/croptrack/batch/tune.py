@@ -7,7 +7,6 @@ The default configuration is always trial 0, so the best trial is never worse th
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import re
@@ -21,17 +20,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from croptrack.appearance.cache import features_cache_file
+from croptrack.appearance.cache import cache_features, features_cache_file
 from croptrack.appearance.precomputed import features_file
 from croptrack.batch.cluster import completed
 from croptrack.batch.jobs import TaskError, as_task_error, embed_features
 from croptrack.config import TrackerConfig, search_space
 from croptrack.errors import ConfigError, InputError
 from croptrack.eval import COMBINED, METRIC_KEYS, evaluate
-from croptrack.files import atomic_write_bytes, atomic_write_text
+from croptrack.files import atomic_write_text
 from croptrack.io.mot import read_det, read_features, read_text, write_results
+from croptrack.io.source import find_sequences, has_images
 from croptrack.outputs import RECORD, claim, read_record, write_record
-from croptrack.pipeline import TrackOptions, has_images, track_sequence
+from croptrack.runs import TrackOptions, track_sequence
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -225,31 +225,11 @@ class TrialStore:
 # --------------------------------------------------------------------------- tasks
 
 
-def find_dataset(path: str | Path) -> list[str]:
-    """Sequences of a dataset folder: the sub-folders holding gt/gt.txt and det/det.txt."""
-    path = Path(path)
-    if not path.is_dir():
-        raise InputError(path, "dataset folder not found")
-    seqs = sorted(
-        p.name
-        for p in path.iterdir()
-        if (p / "gt" / "gt.txt").is_file() and (p / "det" / "det.txt").is_file()
-    )
-    if not seqs:
-        raise InputError(path, "no sequences with gt/gt.txt and det/det.txt")
-    return seqs
-
-
 @as_task_error
-def cache_features(seq_dir: str, embedder: str, cache: str) -> str:
+def feature_task(seq_dir: str, embedder: str, cache: str) -> str:
     """Write the features of a sequence's det.txt rows to `cache` (.npy) unless it exists."""
-    path = Path(cache)
-    if not path.is_file():
-        options = TrackOptions(config=TrackerConfig(), embedder=embedder)
-        buf = io.BytesIO()
-        np.save(buf, embed_features(seq_dir, options))
-        atomic_write_bytes(path, buf.getvalue())
-    return str(path)
+    cache_features(cache, lambda: embed_features(seq_dir, TrackOptions(embedder=embedder)))
+    return cache
 
 
 @as_task_error
@@ -327,7 +307,7 @@ def plan_search(
     if metric not in METRIC_KEYS:
         raise ConfigError(f"unknown metric {metric!r}; choose one of {', '.join(METRIC_KEYS)}")
     dataset, out = Path(dataset).resolve(), Path(out).resolve()
-    seqs = find_dataset(dataset)
+    seqs = [p.name for p in find_sequences(dataset)]
     overrides = dict(overrides or {})
     base = TrackerConfig.preset(preset).replace(**overrides)
     space = _unfixed(tuning_space(preset, params), overrides, searched=params is not None)
@@ -443,7 +423,7 @@ def _features(
         return features_cache_file(folder, dataset / seq / "det" / "det.txt", embedder)
 
     futures = {
-        client.submit(cache_features, str(dataset / s), embedder, str(cached(s))): s for s in seqs
+        client.submit(feature_task, str(dataset / s), embedder, str(cached(s))): s for s in seqs
     }
     paths = {}
     for fut in completed(futures, total=len(futures), desc="features", progress=progress):

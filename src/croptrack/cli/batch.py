@@ -19,7 +19,6 @@ from croptrack.cli._common import (
     Workers,
     interrupted_code,
     user_errors,
-    with_sets,
 )
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_EMBEDDER, DEFAULT_MIN_TRACK_LENGTH
@@ -104,30 +103,17 @@ def batch_command(
     One batch at a time per OUT: OUT/.croptrack.lock holds the running one's pid. OUT may not
     lie inside SOURCES or a source. Ctrl-C or SIGTERM stops (exit 130 or 143); rerun to resume.
     """
-    from croptrack.batch import TrackOptions, dask_client, find_sources, parse_resources, run_batch
+    from croptrack.batch import dask_client, find_sources, parse_resources, run_batch
     from croptrack.batch.campaign import check_out, check_sources
     from croptrack.batch.cluster import check_scheduler_address, dashboard
     from croptrack.batch.lock import locked
-    from croptrack.config import TrackerConfig
+    from croptrack.cli.track import track_options
     from croptrack.outputs import check_out as check_folder
 
     check_folder(out)
     if classes is not None and detector is None:
         raise ConfigError("--classes keeps a --detector's classes; det.txt boxes have none")
-    options = TrackOptions(
-        config=with_sets(TrackerConfig.load(config), sets),
-        config_name=config,
-        embedder=embedder,
-        detector=detector,
-        images=not no_images,
-        width=width,
-        height=height,
-        fps=fps,
-        min_track_length=min_track_length,
-        video=not no_video,
-        video_width=video_width,
-        classes=classes,
-    )
+    options = track_options(locals())
     found, skipped = find_sources(sources)
     resources = parse_resources(embed_resources)
     # a local cluster's workers all offer the resources; a running cluster's are its own

@@ -177,7 +177,8 @@ def demo_command(
     from croptrack.eval import count_scores, evaluate_arrays
     from croptrack.files import atomic_write_bytes, atomic_write_text
     from croptrack.io.mot import read_gt
-    from croptrack.pipeline import open_source, track_source
+    from croptrack.io.source import open_source
+    from croptrack.runs import track_source
     from croptrack.sinks import MotSink, Sink, VideoSink
     from croptrack.tracker import CropTrack
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -24,9 +26,27 @@ from croptrack.cli._common import (
 from croptrack.names import DEFAULT_EMBEDDER, DEFAULT_MIN_TRACK_LENGTH
 
 if TYPE_CHECKING:
-    from croptrack.pipeline import Source
+    from croptrack.io.source import Source
+    from croptrack.runs import TrackOptions
 
 log = logging.getLogger(__name__)
+
+
+def track_options(flags: Mapping[str, Any]) -> TrackOptions:
+    """The `TrackOptions` of a command's flags, its parameters by name (`locals()` of `track`,
+    or of `batch` for each source): --config with its --set overrides, --no-images, --no-video,
+    and each flag named as a TrackOptions field. One mapping of flags to options for both."""
+    from croptrack.config import TrackerConfig  # not at import: fast --help
+    from croptrack.runs import TrackOptions
+
+    named = {f.name for f in dataclasses.fields(TrackOptions)} & flags.keys()
+    return TrackOptions(
+        **{name: flags[name] for name in named - {"config"}},
+        config=with_sets(TrackerConfig.load(flags["config"]), flags["sets"]),
+        config_name=flags["config"],
+        images=not flags["no_images"],
+        video=not flags["no_video"],
+    )
 
 
 @user_errors
@@ -135,27 +155,9 @@ def track_command(
         if (problem := display_problem()) is not None:
             typer.echo(f"--show: {problem}; tracking goes on without a window", err=True)
             show = False
-    from croptrack.config import TrackerConfig  # not at import: fast --help
-    from croptrack.pipeline import TrackOptions, track_to_folder
+    from croptrack.runs import track_to_folder  # not at import: fast --help
 
-    options = TrackOptions(
-        config=with_sets(TrackerConfig.load(config), sets),
-        config_name=config,
-        embedder=embedder,
-        crop_size=crop_size,
-        detector=detector,
-        dets=dets,
-        images=not no_images,
-        width=width,
-        height=height,
-        fps=fps,
-        timeout=timeout,
-        min_track_length=min_track_length,
-        video=not no_video,
-        video_width=video_width,
-        classes=classes,
-        show=show,
-    )
+    options = track_options(locals())  # the flags, `show` as the display allows
     opened: list[Source] = []
     try:
         _, stats, src = track_to_folder(

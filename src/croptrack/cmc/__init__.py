@@ -11,14 +11,13 @@ frame t; the tracker applies it to every track's predicted state before any asso
 - from detections alone (`detections`): the common shift of the frame's boxes against the
   predicted tracks, for users who have a det.txt and no images.
 
-`get_camera_motion(name, frame_rate)` builds one by name from `CAMERA_MOTION` (a registry: add an
-estimator by registering its factory there).
+`get_camera_motion(name, frame_rate)` builds one by name from `CAMERA_MOTION` (a
+`croptrack.registry.Registry` of factories, one line each below; add an estimator by writing its
+module and registering its factory: `CAMERA_MOTION.register("gyro", "mypkg.gyro:gyro_motion")`).
 """
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
@@ -26,6 +25,7 @@ import numpy as np
 
 from croptrack.errors import ConfigError
 from croptrack.io.mot import MAX_COORD
+from croptrack.registry import Registry
 
 
 @runtime_checkable
@@ -50,37 +50,33 @@ class CameraMotion(Protocol):
         ...
 
 
-Factory = Callable[[float], CameraMotion]  # frame rate (fps) -> a fresh estimator
-CAMERA_MOTION: dict[str, Factory] = {}
+CameraMotionFactory = Callable[[float], CameraMotion | None]  # frame rate (fps) -> estimator
+
+CAMERA_MOTION: Registry[CameraMotionFactory] = Registry("camera motion")
+CAMERA_MOTION.register("none", "croptrack.cmc:no_camera_motion")
+CAMERA_MOTION.register("detections", "croptrack.cmc.detections:detection_shift")
+CAMERA_MOTION.register("sparse-flow", "croptrack.cmc.frames:sparse_flow")
+CAMERA_MOTION.register("orb", "croptrack.cmc.frames:orb")
+CAMERA_MOTION.register("agrisort-flow", "croptrack.cmc.frames:agrisort_flow")
+CAMERA_MOTION.register("auto", "croptrack.cmc.auto:auto")
+register = CAMERA_MOTION.register  # the decorator this package had before its registry
 
 
-def register(name: str) -> Callable[[Factory], Factory]:
-    """Decorator: make a camera-motion factory (called with the video's frame rate) `name`."""
-
-    def add(factory: Factory) -> Factory:
-        CAMERA_MOTION[name] = factory
-        return factory
-
-    return add
+def no_camera_motion(frame_rate: float = 30.0) -> None:
+    """`none`: no estimator (a fixed camera, or warps the caller gives `update`)."""
+    del frame_rate
+    return None
 
 
 def get_camera_motion(name: str, frame_rate: float = 30.0) -> CameraMotion | None:
     """A fresh estimator called `name` (see CAMERA_MOTION) for a video at `frame_rate` fps, or
     None for "none"."""
-    _load_builtin()
-    if name == "none":
-        return None
-    if name not in CAMERA_MOTION:
-        raise ConfigError(
-            f"unknown camera motion {name!r}; choose one of none, {', '.join(CAMERA_MOTION)}"
-        )
-    return CAMERA_MOTION[name](frame_rate)
+    return CAMERA_MOTION.get(name)(frame_rate)
 
 
 def camera_motion_names() -> tuple[str, ...]:
-    """Every registered estimator name, plus "none"."""
-    _load_builtin()
-    return ("none", *CAMERA_MOTION)
+    """Every registered estimator name, "none" first."""
+    return CAMERA_MOTION.names()
 
 
 # A camera's motion between two consecutive frames scales areas far less than 10 times either
@@ -137,10 +133,3 @@ def as_homography(warp: np.ndarray) -> np.ndarray:
     if problem is not None:
         raise ConfigError(f"warp= {problem}: pass the previous frame -> this frame pixel warp")
     return w
-
-
-def _load_builtin() -> None:
-    """Import every module of this package (each registers its estimators): a new estimator is
-    a new module here, nothing else to edit."""
-    for module in pkgutil.iter_modules(__path__):
-        importlib.import_module(f"{__name__}.{module.name}")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from croptrack.cmc import register
 from croptrack.cmc.detections import DetectionShift
 from croptrack.cmc.frames import OrbMotion, SparseFlowMotion
 
@@ -57,7 +56,7 @@ class AutoMotion:
         return warp
 
 
-@register("auto")
-def _auto(frame_rate: float = 30.0) -> AutoMotion:
+def auto(frame_rate: float = 30.0) -> AutoMotion:
+    """The `auto` factory (croptrack.cmc.CAMERA_MOTION)."""
     del frame_rate  # the same estimator at every frame rate
     return AutoMotion()

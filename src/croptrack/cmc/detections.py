@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from croptrack.cmc import register
 from croptrack.errors import ConfigError
 
 
@@ -198,7 +197,7 @@ def _starts(sorted_ids: np.ndarray) -> np.ndarray:
     return first
 
 
-@register("detections")
-def _detection_shift(frame_rate: float = 30.0) -> DetectionShift:
+def detection_shift(frame_rate: float = 30.0) -> DetectionShift:
+    """The `detections` factory (croptrack.cmc.CAMERA_MOTION)."""
     del frame_rate  # the same estimator at every frame rate
     return DetectionShift()

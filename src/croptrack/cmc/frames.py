@@ -19,7 +19,6 @@ import math
 import cv2
 import numpy as np
 
-from croptrack.cmc import register
 from croptrack.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -472,7 +471,6 @@ class OrbMotion(_FrameMotion):
         return self._fit(src, dst)[0]
 
 
-@register("sparse-flow")
 def sparse_flow(frame_rate: float = 30.0) -> SparseFlowMotion:
     """The default frame estimator: corners + Lucas-Kanade, partial affine (any frame rate:
     registration compares two frames)."""
@@ -480,14 +478,12 @@ def sparse_flow(frame_rate: float = 30.0) -> SparseFlowMotion:
     return SparseFlowMotion()
 
 
-@register("orb")
 def orb(frame_rate: float = 30.0) -> OrbMotion:
     """ORB matching, partial affine (any frame rate)."""
     del frame_rate
     return OrbMotion()
 
 
-@register("agrisort-flow")
 def agrisort_flow(frame_rate: float = 30.0) -> SparseFlowMotion:
     """AgriSORT's flow (Lio320/AgriSORT, tracker.py): 200 corners searched every frame at full
     resolution (quality 0.01, 10 px apart), Lucas-Kanade 21 x 21 over 3 levels, a full affine

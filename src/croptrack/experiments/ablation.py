@@ -9,8 +9,9 @@ from typing import Any
 
 from croptrack.experiments.report import Summary
 from croptrack.experiments.sequences import run_summary
+from croptrack.presets import LADDER as PRESET_ORDER
 
-LADDER = ("bytetrack", "reid", "reranking", "greedy", "croptrack")
+LADDER = PRESET_ORDER[1:]  # the paper's ladder, bottom-up: the presets' order after `default`
 ASSOCIATION = ("hungarian", "croptrack")
 
 

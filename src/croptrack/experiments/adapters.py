@@ -1,6 +1,6 @@
 """External trackers (optional extra `croptrack[compare]`) behind the frame loop's protocol.
 
-Each adapter is a `croptrack.pipeline.FrameTracker`: it is fed exactly what CropTrack gets (the
+Each adapter is a `croptrack.loop.FrameTracker`: it is fed exactly what CropTrack gets (the
 same det.txt boxes and scores, the same BGR frame when the sequence has images and, where the
 tracker takes them, the same cached features; BoxMOT's appearance trackers get them as
 `Detections.embeddings`, so no Re-ID weights are loaded) and returns (M, 8) tracks like
@@ -22,7 +22,7 @@ import numpy as np
 
 from croptrack.errors import ConfigError
 from croptrack.experiments.trackers import SequenceContext
-from croptrack.pipeline import NO_TRACKS, FrameTracker
+from croptrack.loop import NO_TRACKS, FrameTracker
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ replaced model is recomputed. Trackers are named by strings (`croptrack`,
 data.
 
 Every tracker, CropTrack preset or external, runs through the project's one frame loop
-(`croptrack.pipeline.track_stream`) with the same detections, the same features where it
+(`croptrack.loop.track_stream`) with the same detections, the same features where it
 takes them and, when the sequence has images, the same BGR frames.
 """
 
@@ -28,7 +28,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from croptrack.appearance import get_embedder
-from croptrack.appearance.cache import features_cache_file
+from croptrack.appearance.cache import cache_features, features_cache_file
 from croptrack.config import PRESETS, TrackerConfig
 from croptrack.errors import InputError
 from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate
@@ -41,44 +41,23 @@ from croptrack.experiments.adapters import (
 )
 from croptrack.experiments.report import Summary, write_outputs
 from croptrack.experiments.trackers import SequenceContext, TimedTracker
-from croptrack.files import atomic_path, atomic_write_bytes
-from croptrack.io.frames import open_frames
-from croptrack.io.mot import (
-    SeqInfo,
-    blank_frame_size,
-    frames_without_images,
-    load_sequence,
-    write_results,
-)
-from croptrack.io.source import DEFAULT_FPS, open_source
-from croptrack.pipeline import (
+from croptrack.files import atomic_write_bytes
+from croptrack.io.mot import SeqInfo, blank_frame_size, write_results
+from croptrack.io.source import DEFAULT_FPS, find_sequences, has_images, open_source
+from croptrack.loop import (
     FrameResult,
     FrameTracker,
     detection_streams,
     frame_detections,
-    has_images,
     results_rows,
-    source_features,
     track_stream,
 )
+from croptrack.runs import source_features
 from croptrack.tracker import CropTrack
 
 Scores = dict[str, dict[str, float | int]]
 T = TypeVar("T")
 R = TypeVar("R")
-
-
-def find_sequences(root: str | Path) -> list[Path]:
-    """Sequence folders of `root` (each with gt/gt.txt and det/det.txt), in name order."""
-    root = Path(root)
-    if not root.is_dir():
-        raise InputError(root, "dataset folder not found")
-    seqs = sorted(
-        p for p in root.iterdir() if (p / "gt" / "gt.txt").is_file() and (p / "det").is_dir()
-    )
-    if not seqs:
-        raise InputError(root, "no sequences found (expected <seq>/gt/gt.txt and det/det.txt)")
-    return seqs
 
 
 # --------------------------------------------------------------------------- cached features
@@ -114,12 +93,8 @@ def cached_features(seq_dir: Path, embedder: str, cache: Path) -> tuple[np.ndarr
     if embedder == "none":
         return None, False
     path = feature_path(cache, seq_dir, embedder)
-    if path.is_file():
-        return np.load(path, allow_pickle=False), False
-    feats = compute_features(seq_dir, embedder)
-    with atomic_path(path) as tmp:  # keeps .npy, so np.save adds no second one
-        np.save(tmp, feats)
-    return feats, True
+    computed = cache_features(path, lambda: compute_features(seq_dir, embedder))
+    return np.load(path, allow_pickle=False), computed
 
 
 # --------------------------------------------------------------------------- trackers
@@ -227,27 +202,20 @@ def run_sequence(
     frames: each image is decoded once and then dropped, whatever the sequence's length, and
     no tracker's time includes decoding (see `TimedTracker`).
     """
-    seq = load_sequence(seq_dir)
-    if seq.det is None:
-        raise InputError(seq_dir / "det" / "det.txt", "detections not found")
+    src = open_source(seq_dir, images=has_images(seq_dir))
+    assert src.det is not None  # opened with need_dets: for the type checker
     started = time.perf_counter()
     need = embedder != "none" and any(uses_features(t, overrides) for t in trackers)
     features, computed = cached_features(seq_dir, embedder, cache) if need else (None, False)
     feature_seconds = time.perf_counter() - started
-    images = has_images(seq_dir, seq.info)
-    if images:  # the images bound the run
-        n_frames = seq.info.seq_length if seq.info is not None else None
-    else:
-        det_file, ini = seq_dir / "det" / "det.txt", seq_dir / "seqinfo.ini"
-        n_frames = frames_without_images(seq.det, det_file, seq.info, ini)
     # one lazy pass over the frames per tracker, in step (no list of every frame)
-    per_frame = itertools.tee(frame_detections(seq.det, n_frames), len(trackers))
+    per_frame = itertools.tee(frame_detections(src.det, src.n_frames), len(trackers))
     ctx = _context(
-        seq_dir.name, seq.info, seq.det, features is not None, images, seq_dir / "det" / "det.txt"
+        seq_dir.name, src.seqinfo, src.det, features is not None, src.images, src.det_path
     )
     timed = [TimedTracker(make_tracker(name, ctx, overrides)) for name in trackers]
     collected: list[list[FrameResult]] = [[] for _ in trackers]
-    with open_frames(seq_dir, seqinfo=seq.info) if images else nullcontext() as frames:
+    with src.frames if src.images else nullcontext() as frames:  # the images bound the run
         copies = itertools.tee(frames, len(trackers)) if frames is not None else None
         streams = []
         for i, (name, tracker) in enumerate(zip(trackers, timed, strict=True)):
@@ -263,7 +231,7 @@ def run_sequence(
         write_results(results / name.replace(":", "-") / f"{seq_dir.name}.txt", results_rows(out))
     seconds = {name: t.seconds for name, t in zip(trackers, timed, strict=True)}
     frames_run = len(collected[0]) if collected else 0
-    return SequenceRun(seq_dir.name, frames_run, seconds, feature_seconds, computed, images)
+    return SequenceRun(seq_dir.name, frames_run, seconds, feature_seconds, computed, src.images)
 
 
 # --------------------------------------------------------------------------- many sequences

@@ -1,6 +1,6 @@
 """What `sequences` and the adapters share, so that neither imports the other: the sequence a
 tracker is built for, and the timing wrapper every tracker runs in (the protocol itself is
-`croptrack.pipeline.FrameTracker`, the frame loop's)."""
+`croptrack.loop.FrameTracker`, the frame loop's)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from croptrack.pipeline import FrameTracker
+from croptrack.loop import NO_TRACKS, FrameTracker, HoldsBack
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,7 @@ class TimedTracker:
     def __init__(self, tracker: FrameTracker) -> None:
         self.tracker = tracker
         self.seconds = 0.0
+        self._holds = isinstance(tracker, HoldsBack)  # asked once: the check reads properties
 
     def update(
         self, dets: np.ndarray, features: np.ndarray | None = None, frame: np.ndarray | None = None
@@ -49,9 +50,9 @@ class TimedTracker:
         self.tracker.reset()
 
     @property
-    def backfill_window(self) -> int:  # the wrapped tracker's hold-back (FrameTracker)
-        return getattr(self.tracker, "backfill_window", 0)
+    def backfill_window(self) -> int:  # the wrapped tracker's hold-back (HoldsBack), 0: none
+        return self.tracker.backfill_window if self._holds else 0  # type: ignore[attr-defined]
 
     @property
     def tentative(self) -> np.ndarray:
-        return self.tracker.tentative  # type: ignore[attr-defined] (asked only with a window)
+        return self.tracker.tentative if self._holds else NO_TRACKS  # type: ignore[attr-defined]

@@ -35,7 +35,7 @@ from croptrack.io.mot import (
     read_seqinfo,
 )
 
-__all__ = ["DEFAULT_FPS", "Source", "has_images", "open_source"]
+__all__ = ["DEFAULT_FPS", "Source", "find_sequences", "has_images", "open_source"]
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +81,22 @@ def has_images(seq_dir: str | Path, info: SeqInfo | None = None) -> bool:
         info = read_seqinfo(seq_dir / "seqinfo.ini")
     im_dir = seq_dir / (info.im_dir if info is not None else "img1")
     return im_dir.is_dir() and any(im_dir.iterdir())
+
+
+def find_sequences(root: str | Path) -> list[Path]:
+    """The sequence folders of a dataset with ground truth, in name order: the sub-folders of
+    `root` holding gt/gt.txt and det/det.txt (what the experiments and `croptrack tune` run)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(root, "dataset folder not found")
+    seqs = sorted(
+        p
+        for p in root.iterdir()
+        if (p / "gt" / "gt.txt").is_file() and (p / "det" / "det.txt").is_file()
+    )
+    if not seqs:
+        raise InputError(root, "no sequences found (expected <seq>/gt/gt.txt and det/det.txt)")
+    return seqs
 
 
 def open_source(

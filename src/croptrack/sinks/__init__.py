@@ -60,6 +60,7 @@ def output_sinks(
     class_names: dict[int, str] | None = None,
     show: bool = False,
     inputs: Iterable[str | Path | None] = (),
+    blank: tuple[int, int] | None = None,
 ) -> list[Sink]:
     """The outputs of `croptrack track` in `out`: <name>.txt, <name>.mp4, counts.csv, summary.json.
 
@@ -68,6 +69,7 @@ def output_sinks(
     already in `out` must be an earlier run's, listed in its summary.json: ConfigError unless
     `overwrite`, else removed now, so that the summary never lists an earlier run's video as
     this one's. The summary comes last so that it is written after (and lists) the other files.
+    `blank` (width, height): the run has no images; the video draws on black of that size.
     `class_names` label the video's per-class counts; `video_width` > 0 shrinks wider frames for
     the video; `show` adds a live window (ShowSink: call `display_problem` first).
     """
@@ -88,6 +90,7 @@ def output_sinks(
                 min_track_length=min_track_length,
                 class_names=class_names,
                 max_width=video_width,
+                blank=blank,
             )
         )
     if show:

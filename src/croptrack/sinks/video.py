@@ -40,6 +40,9 @@ MIN_WIDTH = 64  # a narrower review video shows nothing legible
 # MPEG-4 Part 2 codes each side in 13 bits (8191 at most; FFmpeg refuses 8192): larger frames
 # are scaled down to fit, at an even size for YUV 4:2:0.
 MAX_CODED_SIDE = 8190
+# A run without images draws its tracks on black: more pixels show nothing more, so its video
+# is at most this a side (a blank size is guessed from the boxes and may be 16k px).
+MAX_BLANK_SIDE = 1920
 
 log = logging.getLogger(__name__)
 
@@ -53,10 +56,13 @@ def check_video_width(width: int) -> int:
     return width
 
 
-def video_size(width: int, height: int, max_width: int = 0) -> tuple[int, int]:
+def video_size(
+    width: int, height: int, max_width: int = 0, max_side: int = MAX_CODED_SIDE
+) -> tuple[int, int]:
     """The review video's size for frames of `width` x `height`: shrunk to `max_width` (0: no
-    limit) and to MAX_CODED_SIDE a side, the aspect kept."""
-    scale = min(1.0, MAX_CODED_SIDE / width, MAX_CODED_SIDE / height)
+    limit) and to `max_side` (at most MAX_CODED_SIDE) a side, the aspect kept."""
+    side = min(max_side, MAX_CODED_SIDE)
+    scale = min(1.0, side / width, side / height)
     if max_width and width > max_width:
         scale = min(scale, max_width / width)
     if scale == 1.0:
@@ -125,7 +131,9 @@ class VideoSink:
     cost of a run after the embedding. The tracks files keep full-resolution coordinates.
     Frames larger than the codec takes (MAX_CODED_SIDE a side) are scaled down too, said once.
     A frame without an image (a gap in an image folder) shows the image before it under its
-    own tracks (black before the first image), said once.
+    own tracks (black before the first image), said once. With `blank` (width, height), a run
+    without images, every frame is drawn on black made at the video's size: a full-size blank
+    frame is never allocated (one far box can ask for 16k x 16k).
     Frames are drawn in `add` (on a copy). With `threaded` (the default) they are encoded on
     a writer thread, in order, at most a few frames behind `add`; an error there is raised by
     the next `add` or by `close`, which first writes every frame handed over and keeps the
@@ -143,8 +151,10 @@ class VideoSink:
         class_names: dict[int, str] | None = None,
         threaded: bool = True,
         max_width: int = 0,
+        blank: tuple[int, int] | None = None,
     ) -> None:
         self.path = Path(path)
+        self.blank = blank
         self.fps = float(fps)
         if not (math.isfinite(self.fps) and self.fps > 0):
             raise ValueError(f"{self.path}: the video's frame rate must be > 0, got {fps!r}")
@@ -167,8 +177,9 @@ class VideoSink:
 
     def _open(self, width: int, height: int) -> Mpeg4Writer:
         file = AtomicFile(self.path)  # keeps .mp4: the container is chosen by the name
-        self._scaled = video_size(width, height, self.max_width)
-        if max(width, height) > MAX_CODED_SIDE:
+        side = MAX_BLANK_SIDE if self.blank is not None else MAX_CODED_SIDE
+        self._scaled = video_size(width, height, self.max_width, side)
+        if self.blank is None and max(width, height) > MAX_CODED_SIDE:
             log.warning(
                 "%s: frames of %dx%d are scaled to %dx%d for the video (MPEG-4 takes at most "
                 "%d px a side); the tracks keep full-size coordinates",
@@ -190,6 +201,9 @@ class VideoSink:
         return writer
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
+        if image is None and self.blank is not None:
+            self._write(frame, None, tracks)
+            return
         if image is None:
             if not self._said_gap:
                 log.warning(
@@ -210,15 +224,19 @@ class VideoSink:
         self._image = image
         self._write(frame, image, tracks)
 
-    def _write(self, frame: int, image: np.ndarray, tracks: np.ndarray) -> None:
-        height, width = image.shape[:2]
+    def _write(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
+        """Draw and hand over one frame; `image` None: black (`blank`) at the video's size."""
+        width, height = (image.shape[1], image.shape[0]) if image is not None else self.blank
         if self._writer is None:
             self._writer = self._open(width, height)
         elif self._size != (width, height):
             raise InputError(self.path, f"frame {frame} is {width}x{height}, not {self._size}")
-        if self._scaled != (width, height):
-            assert self._scaled is not None  # set by _open: for the type checker
+        assert self._scaled is not None  # set by _open: for the type checker
+        if image is None:
+            image = np.zeros((self._scaled[1], self._scaled[0], 3), np.uint8)
+        elif self._scaled != (width, height):
             image = cv2.resize(image, self._scaled, interpolation=cv2.INTER_AREA)
+        if self._scaled != (width, height):
             tracks = np.array(tracks, dtype=np.float64)  # a copy: the caller's stay full size
             tracks[:, [0, 2]] *= self._scaled[0] / width
             tracks[:, [1, 3]] *= self._scaled[1] / height

@@ -1,0 +1,122 @@
+"""The track life (ByteTrack's, with the paper's and the agricultural trackers' departures).
+
+new -> tracked (confirmed at its `min_hits`-th match) <-> lost -> removed. A new track missed
+before it is confirmed is removed, or waits as lost `unconfirmed_wait` frames; a confirmed one
+stays tracked `miss_grace` frames unmatched, then is lost, and is removed `max_time_lost`
+frames after its last match. Births: the boxes left unmatched above `new_track_thresh` that no
+alive track overlaps more than `birth_overlap` (PineSORT). Occlusion restoration (FastTracker,
+croptrack.occlusion) is an optional part that keeps occluded tracks longer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from croptrack.association import diou_distance, iou_distance
+from croptrack.config import TrackerConfig
+from croptrack.kalman import xyah_to_xyxy
+from croptrack.occlusion import OcclusionRestoration
+from croptrack.track import Tracks, TrackState
+
+# Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
+TRACKED, LOST, REMOVED = int(TrackState.TRACKED), int(TrackState.LOST), int(TrackState.REMOVED)
+
+
+class TrackLifecycle:
+    """Births, confirmation, the unconfirmed wait and removal, over all tracks at once."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.config = config
+        self.occlusion = OcclusionRestoration.from_config(config)
+        self.grace = config.frames(config.miss_grace)
+        self._overlap = diou_distance if config.birth_overlap_metric == "diou" else iou_distance
+
+    @property
+    def history(self) -> int:
+        """Velocities kept per track (the occlusion roll-back's; 0 without it)."""
+        return self.occlusion.history if self.occlusion is not None else 0
+
+    def confirmed_at_birth(self, frame_id: int) -> bool:
+        """ByteTrack: the first frame's tracks, or every track when one match confirms."""
+        return frame_id == 1 or self.config.min_hits <= 1
+
+    def pools(self, t: Tracks) -> tuple[np.ndarray, np.ndarray]:
+        """The tracks of the main association steps, and those left to ByteTrack's unconfirmed
+        step (none with `unconfirmed_first`, roboflow's: new tracks compete from the start)."""
+        if self.config.unconfirmed_first:
+            return np.arange(len(t)), np.empty(0, np.intp)
+        return t.activated.nonzero()[0], (~t.activated).nonzero()[0]
+
+    def births(self, t: Tracks, det_idx: np.ndarray, dets: np.ndarray) -> np.ndarray:
+        """The detections among `det_idx` (left unmatched) that start new tracks."""
+        cfg = self.config
+        det_idx = det_idx[dets[det_idx, 4] >= cfg.new_track_thresh]
+        alive = t.state != REMOVED
+        if cfg.birth_overlap >= 1.0 or len(det_idx) == 0 or not alive.any():
+            return det_idx
+        overlap = 1.0 - self._overlap(dets[det_idx, :4], xyah_to_xyxy(t.mean[alive]))
+        return det_idx[overlap.max(axis=1) <= cfg.birth_overlap]
+
+    def matched(self, t: Tracks, rows: np.ndarray, frame_id: int) -> None:
+        """Matched tracks are tracked; a new one is confirmed at its `min_hits`-th match."""
+        revived = (t.state[rows] == LOST) & t.activated[rows]
+        t.length[rows] = np.where(revived, 0, t.length[rows] + 1)
+        t.state[rows] = TRACKED
+        # matches so far: the birth and `length` more (a revived track was confirmed long ago)
+        t.activated[rows] |= t.length[rows] + 1 >= self.config.min_hits
+        t.last_frame[rows] = frame_id
+        t.misses[rows] = 0
+        if self.occlusion is not None:
+            self.occlusion.matched(t, rows)
+
+    def missed(self, t: Tracks, unmatched: np.ndarray, matched: np.ndarray, frame_id: int) -> None:
+        """Unmatched tracks go lost (after `miss_grace` frames, or while occluded), unconfirmed
+        ones are removed (or wait as lost), and lost ones expire after the track buffer (unless
+        recently occluded)."""
+        cfg = self.config
+        going = unmatched & (t.state == TRACKED) & t.activated
+        t.misses[unmatched] += 1
+        stay = t.misses <= self.grace
+        if self.occlusion is not None:
+            self.occlusion.occlude(
+                t, (going & (t.occluded_at == 0)).nonzero()[0], matched, frame_id
+            )
+            stay |= self.occlusion.keeps_tracked(t, frame_id)
+        t.state[going & ~stay] = LOST
+        if cfg.unconfirmed_buffer:
+            t.state[unmatched & ~t.activated & (t.state == TRACKED)] = LOST
+        else:
+            t.state[unmatched & ~t.activated] = REMOVED
+        waited = frame_id - t.last_frame
+        expired = (t.state == LOST) & (waited > cfg.max_time_lost)
+        if cfg.unconfirmed_buffer:
+            expired |= (t.state == LOST) & ~t.activated & (waited > cfg.unconfirmed_wait)
+        if self.occlusion is not None:
+            expired &= ~self.occlusion.keeps_lost(t, frame_id)
+        t.state[expired] = REMOVED
+
+    def bound(self, t: Tracks, unmatched: np.ndarray) -> int:
+        """At most `max_detections` tracks wait unmatched (coasting or lost); beyond, the
+        longest unmatched are removed. Births of hundreds of boxes a frame would otherwise grow
+        the lost pool to births x `track_buffer`, and every cost matrix with it. Returns how
+        many waited when some were removed, else 0."""
+        waiting = (unmatched & (t.state != REMOVED)).nonzero()[0]
+        cap = self.config.max_detections
+        if len(waiting) <= cap:
+            return 0
+        recent_first = np.argsort(-t.last_frame[waiting], kind="stable")
+        t.state[waiting[recent_first[cap:]]] = REMOVED
+        return len(waiting)
+
+    def remove_duplicates(self, t: Tracks, frame_id: int) -> None:
+        """ByteTrack: a tracked and a lost track on the same box; keep the older one."""
+        tracked = (t.state == TRACKED).nonzero()[0]
+        lost = (t.state == LOST).nonzero()[0]
+        if len(tracked) == 0 or len(lost) == 0:
+            return
+        boxes = xyah_to_xyxy(t.mean)
+        p, q = np.nonzero(iou_distance(boxes[tracked], boxes[lost]) < self.config.duplicate_iou)
+        p, q = tracked[p], lost[q]
+        age = frame_id - t.start_frame
+        t.state[q[age[p] > age[q]]] = REMOVED
+        t.state[p[age[p] <= age[q]]] = REMOVED

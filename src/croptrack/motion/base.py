@@ -1,0 +1,46 @@
+"""The motion-model seam: how a track's state is started, predicted, corrected and warped.
+
+Every model keeps the state `Tracks` holds: `mean` (T, 8) centre x, y, aspect ratio, height and
+their velocities, `cov` (T, 3, 4) the covariance blocks of kalman.py. Boxes come back out with
+`kalman.xyah_to_xyxy(mean)`, so the engine, the association stages and the outputs never ask
+which model moved the tracks. A model changes the state in place, over all tracks at once.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from croptrack.track import Tracks
+
+
+class MotionModel(Protocol):
+    """What `CropTrack` asks of a motion model; built as `Model(config)` (motion.MOTION_MODELS)."""
+
+    def reset(self) -> None:
+        """Forget what was learnt over the run (adapted noise, the previous frame)."""
+
+    def initiate(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, cov) of new tracks from their (N, 4) x1y1x2y2 detection boxes."""
+
+    def predict(self, tracks: Tracks, frame: np.ndarray | None) -> None:
+        """Move every track (tracked and lost) one frame ahead; `frame` for image-based models."""
+
+    def update(
+        self,
+        tracks: Tracks,
+        rows: np.ndarray,
+        boxes: np.ndarray,
+        scores: np.ndarray,
+        frame_id: int,
+    ) -> None:
+        """Correct the tracks `rows` with their matched (len(rows), 4) x1y1x2y2 boxes."""
+
+    def warp(
+        self, mean: np.ndarray, cov: np.ndarray, homography: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The predictions moved by the camera's motion (3 x 3, previous frame -> this one)."""
+
+    def gate(self, tracks: Tracks, rows: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+        """(len(rows), N) bool: where each track's prediction could have produced each box."""

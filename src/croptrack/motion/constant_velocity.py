@@ -1,0 +1,98 @@
+"""The paper's motion model: ByteTrack's constant-velocity Kalman filter with NSA noise.
+
+The math is kalman.py's (batched, block covariance); this class adds what the tracker chose
+around it: how a lost track moves (`lost_motion`), the aspect ratio's process noise and the
+process noise adapted to the video (kalman.NoiseScale).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from croptrack import kalman
+from croptrack.track import Tracks, TrackState
+
+if TYPE_CHECKING:
+    from croptrack.config import TrackerConfig
+
+TRACKED = int(TrackState.TRACKED)
+
+
+class ConstantVelocity:
+    """x, y, a, h move by their own velocities; a lost track by `lost_motion`'s choice."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.nsa = config.nsa
+        self.aspect_std = config.aspect_noise
+        self.lost_motion = config.lost_motion
+        self._noise = (config.noise_adaptation, config.noise_scale_min, config.noise_scale_max)
+        self.reset()
+
+    def reset(self) -> None:
+        self.noise = kalman.NoiseScale(*self._noise)
+
+    def initiate(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return kalman.initiate(kalman.xyxy_to_xyah(boxes))
+
+    def predict(self, tracks: Tracks, frame: np.ndarray | None = None) -> None:  # noqa: ARG002
+        if len(tracks):
+            tracks.mean, tracks.cov = self.step(self.moving(tracks), tracks.cov)
+
+    def moving(self, tracks: Tracks) -> np.ndarray:
+        """A copy of the tracks' state holding the velocity each moves by in this step."""
+        mean = tracks.mean.copy()
+        lost = tracks.state != TRACKED
+        mean[lost, 7] = 0.0  # ByteTrack: a lost track's height stops changing
+        if self.lost_motion == "static":
+            mean[lost, 4:] = 0.0  # crops stand still; the camera's motion is the warp's
+        elif self.lost_motion == "neighbours" and lost.any():
+            mean[lost, 4:6] = neighbour_velocity(mean, lost, ~lost)
+        return mean
+
+    def step(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One constant-velocity prediction of `mean` (already holding its velocities)."""
+        return kalman.multi_predict(mean, cov, self.aspect_std, self.noise.scale)
+
+    def update(
+        self,
+        tracks: Tracks,
+        rows: np.ndarray,
+        boxes: np.ndarray,
+        scores: np.ndarray,
+        frame_id: int,
+    ) -> None:
+        measurement = kalman.xyxy_to_xyah(boxes)
+        mean, cov = tracks.mean[rows], tracks.cov[rows]
+        if self.noise.rate:  # the process noise follows consecutive innovations' correlation
+            innovation = kalman.normalised_innovation(mean, cov, measurement)
+            consecutive = tracks.last_frame[rows] == frame_id - 1  # (a new track's row: nan)
+            self.noise.observe(tracks.innovation[rows[consecutive]], innovation[consecutive])
+            tracks.innovation[rows] = innovation
+        tracks.mean[rows], tracks.cov[rows] = kalman.multi_update(
+            mean, cov, measurement, scores, self.nsa
+        )
+
+    def warp(
+        self, mean: np.ndarray, cov: np.ndarray, homography: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return kalman.warp(mean, cov, homography)
+
+    def gate(self, tracks: Tracks, rows: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+        """DeepSORT's gate: squared Mahalanobis distance within the chi-square 95 % point."""
+        d2 = kalman.gating_distance(tracks.mean[rows], tracks.cov[rows], kalman.xyxy_to_xyah(boxes))
+        return d2 <= kalman.CHI2_95_4DOF
+
+
+def neighbour_velocity(
+    mean: np.ndarray, lost: np.ndarray, tracked: np.ndarray, k: int = 5
+) -> np.ndarray:
+    """NTrack's idea: a lost track moves as its matched neighbours do (the median velocity of
+    its k nearest tracked tracks), not by its own velocity from before it was lost."""
+    if not tracked.any():
+        return mean[lost, 4:6]
+    d2 = np.sum((mean[lost, None, :2] - mean[None, tracked, :2]) ** 2, axis=2)
+    k = min(k, d2.shape[1])
+    nearest = np.argpartition(d2, k - 1, axis=1)[:, :k]
+    return np.median(mean[tracked, 4:6][nearest], axis=1)

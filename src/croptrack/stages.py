@@ -1,0 +1,289 @@
+"""Association stages: Algorithm 1's matching steps, and the trackers' additions, in order.
+
+`CropTrack.update` runs `stages_for(config)` one after another on a `Frame`; each stage takes
+the tracks and detections it wants among those no earlier stage matched, and returns its
+matches. The paper's steps are the first association (line 14), appearance re-identification
+(line 17) and the low-score step (line 20); the loose pass, ByteTrack's unconfirmed step and
+PineSORT's DIoU leftover stage are added where the configuration turns them on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from croptrack.association import (
+    Matches,
+    diou_distance,
+    fuse_costs,
+    fuse_score,
+    greedy_match,
+    linear_assignment,
+)
+from croptrack.kalman import xyah_to_xyxy
+from croptrack.track import Tracks, TrackState
+
+if TYPE_CHECKING:
+    from croptrack.config import TrackerConfig
+    from croptrack.motion import MotionModel
+
+TRACKED = int(TrackState.TRACKED)
+CANDIDATES_PER_DETECTION = 16
+
+
+class Costs(Protocol):
+    """The frame's costs, as the tracker computes them (CropTrack is one)."""
+
+    motion: MotionModel
+
+    def motion_cost(self, tracks: np.ndarray, det_idx: np.ndarray) -> np.ndarray: ...
+
+    def appearance_cost(
+        self, tracks: np.ndarray, det_idx: np.ndarray, feats: np.ndarray | None, pairs: np.ndarray
+    ) -> np.ndarray: ...
+
+    def near(
+        self, tracks: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, delta: float
+    ) -> np.ndarray: ...
+
+
+@dataclass(slots=True)
+class Frame:
+    """One frame's association state: which tracks and detections are still free."""
+
+    tracks: Tracks
+    dets: np.ndarray  # (N, 6)
+    feats: np.ndarray | None  # (N, D) unit features, or None
+    high: np.ndarray  # rows of the high-score detections
+    low: np.ndarray  # rows of the low-score ones
+    pool: np.ndarray  # the tracks of the main steps
+    unconfirmed: np.ndarray  # the tracks left to the unconfirmed step (ByteTrack), else none
+    free_t: np.ndarray  # (T,) bool
+    free_d: np.ndarray  # (N,) bool
+    costs: Costs
+
+    def free_pool(self) -> np.ndarray:
+        return self.pool[self.free_t[self.pool]]
+
+    def free_high(self) -> np.ndarray:
+        return self.high[self.free_d[self.high]]
+
+    def free_low(self) -> np.ndarray:
+        return self.low[self.free_d[self.low]]
+
+
+class Stage(Protocol):
+    """One matching step; `births_from_low`: the low boxes it leaves may start tracks."""
+
+    births_from_low: bool
+
+    def match(self, frame: Frame) -> Matches: ...
+
+
+class FirstAssociation:
+    """Line 14: one-to-many IoU candidates resolved by fused appearance and motion (greedy or
+    Hungarian); `first_association: iou` is ByteTrack's IoU-only step."""
+
+    births_from_low = False
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.config = config
+
+    def match(self, frame: Frame) -> Matches:
+        cfg = self.config
+        tracks, det_idx = frame.free_pool(), frame.free_high()
+        motion = frame.costs.motion_cost(tracks, det_idx)
+        if cfg.unconfirmed_margin:  # a new track must overlap clearly better to take a box
+            motion = motion + cfg.unconfirmed_margin * ~frame.tracks.activated[tracks, None]
+        if cfg.first_association == "iou":
+            if cfg.fuse_score_first:
+                motion = fuse_score(motion, frame.dets[det_idx, 4])
+            return lift(linear_assignment(motion, cfg.first_iou_thresh), tracks, det_idx)
+        # One-to-many candidates: every pair under the IoU gate (and eq. 5's spatial gate);
+        # their cost is fused with the re-ranked appearance distance.
+        candidates = (motion < cfg.first_iou_thresh) & frame.costs.near(
+            tracks, det_idx, frame.dets, cfg.delta_first
+        )
+        candidates = cap_candidates(candidates, motion)
+        appearance = frame.costs.appearance_cost(tracks, det_idx, frame.feats, candidates)
+        cost = fuse_costs(appearance, motion, cfg.appearance_weight)
+        valid = candidates & np.isfinite(cost)
+        if cfg.first_association == "greedy":
+            matches = greedy_match(cost, valid)
+        else:
+            matches = linear_assignment(np.where(valid, cost, np.inf), 1.0)
+        return lift(matches, tracks, det_idx)
+
+
+class AppearanceReid:
+    """Line 17: the tracks and high boxes left, by fused appearance and motion, Hungarian,
+    inside the spatial gate and (`second_gate: mahalanobis`) the motion model's gate."""
+
+    births_from_low = False
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.config = config
+
+    def match(self, frame: Frame) -> Matches:
+        cfg = self.config
+        tracks, det_idx = frame.free_pool(), frame.free_high()
+        if len(tracks) == 0 or len(det_idx) == 0:
+            return no_matches()
+        # Pairs may match only inside the spatial gate and, by default, where the motion model
+        # can have taken the object (look-alikes elsewhere must not re-identify a lost track).
+        allowed = frame.costs.near(tracks, det_idx, frame.dets, cfg.delta_second)
+        if cfg.second_gate == "mahalanobis":
+            allowed &= frame.costs.motion.gate(frame.tracks, tracks, frame.dets[det_idx, :4])
+        if not allowed.any():
+            return no_matches()
+        motion = frame.costs.motion_cost(tracks, det_idx)
+        allowed = cap_candidates(allowed, motion)
+        appearance = frame.costs.appearance_cost(tracks, det_idx, frame.feats, allowed)
+        appearance[~allowed] = np.inf
+        if cfg.fuse_score_second:
+            appearance = fuse_score(appearance, frame.dets[det_idx, 4])
+        cost = fuse_costs(appearance, motion, cfg.appearance_weight)
+        return lift(linear_assignment(cost, cfg.second_thresh), tracks, det_idx)
+
+
+class IoUStage:
+    """Tracks against detections by IoU distance alone, below `thresh`."""
+
+    births_from_low = False
+    thresh: float
+    with_score = False
+
+    def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def match(self, frame: Frame) -> Matches:
+        tracks, det_idx = self.candidates(frame)
+        cost = frame.costs.motion_cost(tracks, det_idx)
+        if self.with_score:
+            cost = fuse_score(cost, frame.dets[det_idx, 4])
+        return lift(linear_assignment(cost, self.thresh), tracks, det_idx)
+
+
+class LowScore(IoUStage):
+    """Line 20: the tracked (and, with `third_on_lost`, lost) tracks left against the
+    low-score boxes."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.thresh = config.third_thresh
+        self.on_lost = config.third_on_lost
+
+    def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        tracks = frame.free_pool()
+        if not self.on_lost:
+            tracks = tracks[frame.tracks.state[tracks] == TRACKED]
+        return tracks, frame.free_low()
+
+
+class LoosePass(IoUStage):
+    """Not in the paper: tracks still unmatched take the high boxes left at the looser gate a
+    low frame rate needs. After the low-score step, so that a neighbour's poorly overlapping
+    confident box cannot take a track from its own weak one."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.thresh = config.loose_thresh
+
+    def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        return frame.free_pool(), frame.free_high()
+
+
+class UnconfirmedPass(IoUStage):
+    """ByteTrack: unconfirmed tracks, kept out of the other steps, get one chance at the high
+    boxes still unmatched."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.thresh = config.unconfirmed_thresh
+        self.with_score = config.fuse_score_first
+
+    def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        return frame.unconfirmed, frame.free_high()
+
+
+class Leftover:
+    """PineSORT's last stage: every track and every box (high or low) left, by DIoU distance;
+    the low boxes it leaves may start tracks too."""
+
+    births_from_low = True
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.thresh = config.leftover_thresh
+        self.class_aware = config.class_aware
+
+    def match(self, frame: Frame) -> Matches:
+        tracks = frame.free_t.nonzero()[0]
+        det_idx = np.concatenate([frame.free_high(), frame.free_low()])
+        if len(tracks) == 0 or len(det_idx) == 0:
+            return no_matches()
+        t, dets = frame.tracks, frame.dets
+        cost = diou_distance(xyah_to_xyxy(t.mean[tracks]), dets[det_idx, :4])
+        if self.class_aware:
+            cost[t.cls[tracks, None] != dets[None, det_idx, 5]] = np.inf
+        return lift(linear_assignment(cost, self.thresh), tracks, det_idx)
+
+
+def associate(stages: list[Stage], frame: Frame) -> Matches:
+    """Run the stages in order, each on what the earlier ones left; all their matches."""
+    tracks, det_idx = [], []
+    for stage in stages:
+        t, d = stage.match(frame)
+        frame.free_t[t] = False
+        frame.free_d[d] = False
+        tracks.append(t)
+        det_idx.append(d)
+    return np.concatenate(tracks), np.concatenate(det_idx)
+
+
+def stages_for(config: TrackerConfig) -> list[Stage]:
+    """The stages the configuration turns on, in Algorithm 1's order (a stage that could match
+    nothing under it is left out)."""
+    stages: list[Stage] = [FirstAssociation(config)]
+    if config.appearance_metric != "none":
+        stages.append(AppearanceReid(config))
+    stages.append(LowScore(config))
+    if config.loose_thresh > 0.0:
+        stages.append(LoosePass(config))
+    if not config.unconfirmed_first:
+        stages.append(UnconfirmedPass(config))
+    if config.leftover_thresh > 0.0:
+        stages.append(Leftover(config))
+    return stages
+
+
+def cap_candidates(pairs: np.ndarray, motion: np.ndarray) -> np.ndarray:
+    """`pairs` (tracks, dets) with each detection keeping its 16 closest tracks by motion cost.
+
+    Real frames never come near the bound (a box overlaps a handful of predictions); it is what
+    keeps a degenerate frame (hundreds of boxes on one spot) from making re-ranking and greedy
+    resolution score every track against every box. Ties go to the tracks that follow the
+    detection's own position in order, so that identical boxes keep spread-out, not identical,
+    candidate lists (otherwise they all compete for the same 16 tracks).
+    """
+    cap = CANDIDATES_PER_DETECTION
+    over = (np.count_nonzero(pairs, axis=0) > cap).nonzero()[0]
+    if len(over) == 0:
+        return pairs
+    sub = np.where(pairs[:, over], motion[:, over], np.inf)
+    n_tracks = len(pairs)
+    spread = (np.arange(n_tracks)[:, None] - over[None, :]) % n_tracks
+    keep = np.lexsort((spread.T, sub.T), axis=-1)[:, :cap]  # (len(over), cap)
+    capped = np.zeros(sub.shape, bool)
+    np.put_along_axis(capped, keep.T, True, axis=0)
+    pairs = pairs.copy()
+    pairs[:, over] &= capped
+    return pairs
+
+
+def no_matches() -> Matches:
+    return np.empty(0, np.intp), np.empty(0, np.intp)
+
+
+def lift(matches: Matches, tracks: np.ndarray, det_idx: np.ndarray) -> Matches:
+    """Map matches from positions in the sub-matrices back to track rows and detection rows."""
+    r, c = matches
+    return tracks[r], det_idx[c]

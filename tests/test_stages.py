@@ -1,0 +1,44 @@
+"""Association stages (croptrack.stages): composed from the configuration, run in order."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from croptrack import CropTrack, TrackerConfig
+from croptrack.stages import (
+    AppearanceReid,
+    FirstAssociation,
+    Leftover,
+    LoosePass,
+    LowScore,
+    UnconfirmedPass,
+    stages_for,
+)
+
+
+def kinds(config: TrackerConfig) -> list[type]:
+    return [type(stage) for stage in stages_for(config)]
+
+
+def test_each_preset_is_a_composition_of_stages():
+    assert kinds(TrackerConfig()) == [FirstAssociation, AppearanceReid, LowScore, LoosePass]
+    assert kinds(TrackerConfig.preset("bytetrack")) == [FirstAssociation, LowScore, UnconfirmedPass]
+    assert kinds(TrackerConfig.preset("pinesort"))[-1] is Leftover
+
+
+def test_a_detection_updates_at_most_one_track_whatever_the_stages():
+    # The loose pass and ByteTrack's unconfirmed step both on (no preset has both): a box the
+    # loose pass took is no longer free for the unconfirmed step.
+    config = TrackerConfig(unconfirmed_first=False, camera_motion="none", appearance_metric="none")
+    rng = np.random.default_rng(0)
+    shared = 0
+    for _ in range(40):
+        tracker = CropTrack(config)
+        centres, velocity = rng.uniform(0, 200, (6, 2)), rng.normal(0, 8, (6, 2))
+        for frame in range(30):
+            c = centres + velocity * frame + rng.normal(0, 6, (6, 2))
+            boxes = np.column_stack([c - 15, c + 15, rng.uniform(0.5, 1, 6)])
+            rows = tracker.update(boxes[rng.random(6) < 0.8])[:, 7]
+            rows = rows[rows >= 0]
+            shared += len(rows) - len(np.unique(rows))
+    assert shared == 0
