@@ -251,3 +251,22 @@ def test_default_embedder(seq: Path, tmp_path: Path) -> None:
     result = _track(seq, "--out", tmp_path, "--no-video")
     assert result.exit_code == 0, result.output
     assert json.loads((tmp_path / "summary.json").read_text())["embedder"] == "mobilenet"
+
+
+def test_track_options_are_built_from_the_flags_given() -> None:
+    """`track` and `batch` build their TrackOptions with one explicit builder: the flags passed
+    by name, --config with its --set overrides, --no-images / --no-video turned round; a
+    flag a command lacks keeps the TrackOptions default, a name that is no field fails."""
+    from croptrack.cli._common import track_options
+    from croptrack.config import TrackerConfig
+    from croptrack.runs import TrackOptions
+
+    options = track_options(
+        config="bytetrack", sets=None, no_images=True, no_video=False, embedder="none", fps=12.5
+    )
+    assert options.config == TrackerConfig.preset("bytetrack")
+    assert (options.config_name, options.images, options.video) == ("bytetrack", False, True)
+    assert (options.embedder, options.fps) == ("none", 12.5)
+    assert options.timeout == TrackOptions().timeout  # a flag not given: the default
+    with pytest.raises(TypeError):
+        track_options(config="default", sets=None, no_images=False, no_video=False, bogus=1)

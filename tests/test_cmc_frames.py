@@ -203,6 +203,17 @@ def test_bad_options_are_config_errors():
         SparseFlowMotion(max_corners=5)
     with pytest.raises(ConfigError):
         OrbMotion(ratio=1.5)
+    with pytest.raises(ConfigError):
+        OrbMotion(n_features=20, min_inliers=30)  # a shared setting checked against its own
+    with pytest.raises(TypeError):
+        SparseFlowMotion(ratio=0.5)  # ORB's, not a shared setting
+
+
+def test_shared_settings_keep_each_estimators_defaults():
+    flow, orb = SparseFlowMotion(), OrbMotion(border=0.1)
+    assert (flow.downscale, flow.ransac_threshold) == (4.0, 2.0)
+    assert (orb.downscale, orb.ransac_threshold) == (2.0, 3.0)
+    assert (orb.border, orb.min_inliers, orb.min_side) == (0.1, flow.min_inliers, flow.min_side)
 
 
 def test_auto_falls_back_to_orb_on_the_same_two_frames_when_flow_fails(monkeypatch):

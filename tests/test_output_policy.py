@@ -477,7 +477,7 @@ def test_experiment_replaces_only_its_own_results(
     from croptrack.cli import experiment
     from croptrack.experiments.report import Summary
 
-    def fake(dataset: Path, out: Path, **kwargs: object) -> Summary:
+    def fake(dataset: Path, out: Path, options: object, **kwargs: object) -> Summary:
         (out / "results").mkdir(parents=True, exist_ok=True)
         (out / "table.md").write_text("table\n")
         return Summary("compare", "t", str(dataset), "c", "none", [], rows=[])

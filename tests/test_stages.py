@@ -5,13 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 from croptrack import CropTrack, TrackerConfig
+from croptrack.association import no_matches
 from croptrack.stages import (
+    STAGES,
     AppearanceReid,
     FirstAssociation,
+    Frame,
     Leftover,
     LoosePass,
     LowScore,
+    Stage,
     UnconfirmedPass,
+    stage_names,
     stages_for,
 )
 
@@ -24,6 +29,48 @@ def test_each_preset_is_a_composition_of_stages():
     assert kinds(TrackerConfig()) == [FirstAssociation, AppearanceReid, LowScore, LoosePass]
     assert kinds(TrackerConfig.preset("bytetrack")) == [FirstAssociation, LowScore, UnconfirmedPass]
     assert kinds(TrackerConfig.preset("pinesort"))[-1] is Leftover
+
+
+def test_a_presets_stages_are_registered_names_in_the_order_they_run():
+    assert stage_names(TrackerConfig()) == ("first", "appearance", "low-score", "loose")
+    assert stage_names(TrackerConfig.preset("croptrack")) == (
+        "first",
+        "appearance",
+        "low-score",
+        "unconfirmed",
+    )
+    assert stage_names(TrackerConfig.preset("pinesort")) == ("first", "low-score", "leftover")
+    assert STAGES.names() == (
+        "first",
+        "appearance",
+        "low-score",
+        "loose",
+        "unconfirmed",
+        "leftover",
+    )
+    assert "association stage 'x'" in STAGES.unknown("x")
+
+
+class CountFree(Stage):
+    """A plug-in stage: matches nothing, counts the high boxes every earlier stage left."""
+
+    left: list[int] = []
+
+    def match(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        self.left.append(len(frame.free_high()))
+        return no_matches()
+
+
+def test_a_registered_stage_runs_after_the_built_in_ones(monkeypatch):
+    monkeypatch.setitem(STAGES, "count-free", CountFree)  # the one registration line
+    monkeypatch.setattr(CountFree, "left", [])
+    config = TrackerConfig(camera_motion="none", appearance_metric="none")
+    assert stage_names(config)[-1] == "count-free"
+    tracker = CropTrack(config)
+    box = np.array([[10.0, 10.0, 50.0, 90.0, 0.9]])
+    for _ in range(3):
+        tracker.update(box)
+    assert CountFree.left == [1, 0, 0]  # a new track in frame 1; then the track took its box
 
 
 def test_a_detection_updates_at_most_one_track_whatever_the_stages():

@@ -18,7 +18,7 @@ from croptrack.data.synth import (
     render_split,
     write_camera_motion,
 )
-from croptrack.data.synth.camera import drone_path, robot_path
+from croptrack.data.synth.camera import Shot, drone_path, robot_path
 from croptrack.errors import ConfigError, InputError
 from croptrack.io.mot import read_det, read_gt, read_seqinfo
 
@@ -344,8 +344,8 @@ def test_frame_step_keeps_every_kth_frame(tmp_path: Path) -> None:
 def test_robot_and_drone_paths_are_field_like() -> None:
     # speeds in object box widths per frame at 30 fps (1 world unit = 1 px at the centre)
     box, n, fps = 37.0, 900, 30.0
-    kw = {"width": 960, "height": 540, "n_frames": n, "fps": fps, "box": box, "ref": 1.0}
-    robot = robot_path(np.random.default_rng(0), difficulty=0.5, **kw)
+    shot = Shot(width=960, height=540, n_frames=n, fps=fps, difficulty=0.5, ref=1.0)
+    robot = robot_path(np.random.default_rng(0), shot, box=box)
     speed = np.abs(np.diff(robot.x)) / box
     assert speed[0] < 0.01  # starts from rest
     moving = speed > 0.05
@@ -356,7 +356,7 @@ def test_robot_and_drone_paths_are_field_like() -> None:
     assert moving[stop + 15 :].any()  # ...and starts again
     shake = np.abs(np.diff(robot.y))
     assert 0 < np.median(shake) < 1.0  # small: under a pixel per frame
-    drone = drone_path(np.random.default_rng(0), difficulty=0.5, **kw)
+    drone = drone_path(np.random.default_rng(0), shot, box=box)
     step = np.hypot(np.diff(drone.x), np.diff(drone.y)) / box
     assert 0.15 <= np.median(step) <= 0.5 and np.ptp(drone.y) > 0.1 * 540  # both axes
     assert np.ptp(drone.dist) > 0.1 * drone.dist.mean()  # altitude change: zoom

@@ -318,17 +318,17 @@ def test_frame_gram_is_sliced_for_subsets_and_rebuilt_otherwise():
 
     small_t, small_d = np.array([1, 3]), np.array([0, 2, 5])
     all_t, all_d = np.arange(len(t)), np.arange(len(dets))
-    first, _ = tracker._joint_distance(small_t, small_d, unit)
-    first_cache = tracker._frame_gram
+    first, _ = tracker.appearance.joint_distance(t, small_t, small_d, unit, tracker.frame_id)
+    first_cache = tracker.appearance.gram
     np.testing.assert_allclose(first, expected(small_t, small_d), atol=1e-6)
     # Not a subset of the first step's sets: rebuilt, not silently mis-sliced.
-    wider, _ = tracker._joint_distance(all_t, all_d, unit)
-    assert tracker._frame_gram is not first_cache
-    wider_cache = tracker._frame_gram
+    wider, _ = tracker.appearance.joint_distance(t, all_t, all_d, unit, tracker.frame_id)
+    assert tracker.appearance.gram is not first_cache
+    wider_cache = tracker.appearance.gram
     np.testing.assert_allclose(wider, expected(all_t, all_d), atol=1e-6)
     # A subset of those: sliced from the same matrices.
-    sub, _ = tracker._joint_distance(small_t, small_d, unit)
-    assert tracker._frame_gram is wider_cache
+    sub, _ = tracker.appearance.joint_distance(t, small_t, small_d, unit, tracker.frame_id)
+    assert tracker.appearance.gram is wider_cache
     np.testing.assert_allclose(sub, expected(small_t, small_d), atol=1e-6)
 
 

@@ -14,7 +14,7 @@ from scipy.optimize import linear_sum_assignment
 Matches = tuple[np.ndarray, np.ndarray]  # (track indices, detection indices), int arrays
 
 
-def _empty_matches() -> Matches:
+def no_matches() -> Matches:
     return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
 
 
@@ -69,6 +69,15 @@ def _area(boxes: np.ndarray) -> np.ndarray:
     return (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
 
 
+def grow(boxes: np.ndarray, buffer: float) -> np.ndarray:
+    """C-BIoU (Yang et al. 2023): boxes enlarged by `buffer` of their width and height per side,
+    so that a box that moved further than its own size between frames still overlaps."""
+    if buffer == 0.0:
+        return boxes
+    pad = (boxes[:, 2:4] - boxes[:, :2]) * buffer
+    return np.concatenate([boxes[:, :2] - pad, boxes[:, 2:4] + pad], axis=1)
+
+
 def within_gate(query_centres: np.ndarray, gallery_centres: np.ndarray, delta: float) -> np.ndarray:
     """(Nq, Ng) bool: box centres closer than delta pixels (the condition of paper eq. 5)."""
     gap = query_centres[:, None, :] - gallery_centres[None, :, :]
@@ -101,7 +110,7 @@ def greedy_match(cost: np.ndarray, valid: np.ndarray) -> Matches:
     """
     rows, cols = np.nonzero(valid)
     if len(rows) == 0:
-        return _empty_matches()
+        return no_matches()
     order = np.lexsort((cols, rows, cost[rows, cols]))
     rows, cols = rows[order], cols[order]  # the sequential greedy's visiting order
     unset = np.iinfo(np.int64).max
@@ -152,7 +161,7 @@ def linear_assignment(cost: np.ndarray, thresh: float) -> Matches:
     """
     n, m = cost.shape
     if n == 0 or m == 0:
-        return _empty_matches()
+        return no_matches()
     gains = np.isfinite(cost) & (cost < thresh)
     per_row, per_col = gains.sum(axis=1), gains.sum(axis=0)
     if per_row.max() <= 1 and per_col.max() <= 1:

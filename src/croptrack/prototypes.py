@@ -53,6 +53,23 @@ def update_banks(
     return banks
 
 
+def learn(
+    banks: np.ndarray,
+    counts: np.ndarray,
+    rows: np.ndarray,
+    features: np.ndarray,
+    alphas: np.ndarray,
+    renormalise: bool = True,
+) -> None:
+    """Eq. 7 in place for the tracks `rows` of (T, P, D) `banks`, one (len(rows), D) unit
+    feature each; a bank's first feature (`counts` 0) fills all its prototypes. Counts += 1."""
+    fresh = counts[rows] == 0
+    banks[rows[fresh]] = new_banks(features[fresh], len(alphas))
+    old = ~fresh
+    banks[rows[old]] = update_banks(banks[rows[old]], features[old], alphas, renormalise)
+    counts[rows] += 1
+
+
 def gallery(
     counts: np.ndarray, n_prototypes: int, distinct_only: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:

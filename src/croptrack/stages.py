@@ -4,7 +4,9 @@
 the tracks and detections it wants among those no earlier stage matched, and returns its
 matches. The paper's steps are the first association (line 14), appearance re-identification
 (line 17) and the low-score step (line 20); the loose pass, ByteTrack's unconfirmed step and
-PineSORT's DIoU leftover stage are added where the configuration turns them on.
+PineSORT's DIoU leftover stage are added where the configuration turns them on. A preset's
+stages are the names `stage_names(config)` lists, from the `STAGES` registry; a new stage is
+one `Stage` class (its `match`, and `wanted` where a setting turns it off) and one line there.
 """
 
 from __future__ import annotations
@@ -21,8 +23,10 @@ from croptrack.association import (
     fuse_score,
     greedy_match,
     linear_assignment,
+    no_matches,
 )
 from croptrack.kalman import xyah_to_xyxy
+from croptrack.registry import Registry
 from croptrack.track import Tracks, TrackState
 
 if TYPE_CHECKING:
@@ -74,22 +78,27 @@ class Frame:
         return self.low[self.free_d[self.low]]
 
 
-class Stage(Protocol):
-    """One matching step; `births_from_low`: the low boxes it leaves may start tracks."""
-
-    births_from_low: bool
-
-    def match(self, frame: Frame) -> Matches: ...
-
-
-class FirstAssociation:
-    """Line 14: one-to-many IoU candidates resolved by fused appearance and motion (greedy or
-    Hungarian); `first_association: iou` is ByteTrack's IoU-only step."""
+class Stage:
+    """One matching step, built as `Stage(config)`: `match` returns its matches among what the
+    earlier stages left. `births_from_low`: the low boxes it leaves may start tracks."""
 
     births_from_low = False
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
+
+    @staticmethod
+    def wanted(config: TrackerConfig) -> bool:  # noqa: ARG004
+        """Whether `config` turns the stage on (one that could match nothing under it is off)."""
+        return True
+
+    def match(self, frame: Frame) -> Matches:
+        raise NotImplementedError
+
+
+class FirstAssociation(Stage):
+    """Line 14: one-to-many IoU candidates resolved by fused appearance and motion (greedy or
+    Hungarian); `first_association: iou` is ByteTrack's IoU-only step."""
 
     def match(self, frame: Frame) -> Matches:
         cfg = self.config
@@ -117,14 +126,13 @@ class FirstAssociation:
         return lift(matches, tracks, det_idx)
 
 
-class AppearanceReid:
+class AppearanceReid(Stage):
     """Line 17: the tracks and high boxes left, by fused appearance and motion, Hungarian,
     inside the spatial gate and (`second_gate: mahalanobis`) the motion model's gate."""
 
-    births_from_low = False
-
-    def __init__(self, config: TrackerConfig) -> None:
-        self.config = config
+    @staticmethod
+    def wanted(config: TrackerConfig) -> bool:
+        return config.appearance_metric != "none"
 
     def match(self, frame: Frame) -> Matches:
         cfg = self.config
@@ -148,10 +156,9 @@ class AppearanceReid:
         return lift(linear_assignment(cost, cfg.second_thresh), tracks, det_idx)
 
 
-class IoUStage:
+class IoUStage(Stage):
     """Tracks against detections by IoU distance alone, below `thresh`."""
 
-    births_from_low = False
     thresh: float
     with_score = False
 
@@ -189,6 +196,10 @@ class LoosePass(IoUStage):
     def __init__(self, config: TrackerConfig) -> None:
         self.thresh = config.loose_thresh
 
+    @staticmethod
+    def wanted(config: TrackerConfig) -> bool:
+        return config.loose_thresh > 0.0
+
     def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         return frame.free_pool(), frame.free_high()
 
@@ -201,11 +212,15 @@ class UnconfirmedPass(IoUStage):
         self.thresh = config.unconfirmed_thresh
         self.with_score = config.fuse_score_first
 
+    @staticmethod
+    def wanted(config: TrackerConfig) -> bool:
+        return not config.unconfirmed_first
+
     def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         return frame.unconfirmed, frame.free_high()
 
 
-class Leftover:
+class Leftover(Stage):
     """PineSORT's last stage: every track and every box (high or low) left, by DIoU distance;
     the low boxes it leaves may start tracks too."""
 
@@ -214,6 +229,10 @@ class Leftover:
     def __init__(self, config: TrackerConfig) -> None:
         self.thresh = config.leftover_thresh
         self.class_aware = config.class_aware
+
+    @staticmethod
+    def wanted(config: TrackerConfig) -> bool:
+        return config.leftover_thresh > 0.0
 
     def match(self, frame: Frame) -> Matches:
         tracks = frame.free_t.nonzero()[0]
@@ -239,20 +258,25 @@ def associate(stages: list[Stage], frame: Frame) -> Matches:
     return np.concatenate(tracks), np.concatenate(det_idx)
 
 
+# The stages by name, in the order they run (Algorithm 1's, then the trackers' additions); a
+# new stage is one `Stage` class and one line here (it runs where its line is).
+STAGES: Registry[type[Stage]] = Registry("association stage")
+STAGES.register("first", FirstAssociation)
+STAGES.register("appearance", AppearanceReid)
+STAGES.register("low-score", LowScore)
+STAGES.register("loose", LoosePass)
+STAGES.register("unconfirmed", UnconfirmedPass)
+STAGES.register("leftover", Leftover)
+
+
+def stage_names(config: TrackerConfig) -> tuple[str, ...]:
+    """The registered stages `config` turns on, in the order they run."""
+    return tuple(name for name, stage in STAGES.items() if stage.wanted(config))
+
+
 def stages_for(config: TrackerConfig) -> list[Stage]:
-    """The stages the configuration turns on, in Algorithm 1's order (a stage that could match
-    nothing under it is left out)."""
-    stages: list[Stage] = [FirstAssociation(config)]
-    if config.appearance_metric != "none":
-        stages.append(AppearanceReid(config))
-    stages.append(LowScore(config))
-    if config.loose_thresh > 0.0:
-        stages.append(LoosePass(config))
-    if not config.unconfirmed_first:
-        stages.append(UnconfirmedPass(config))
-    if config.leftover_thresh > 0.0:
-        stages.append(Leftover(config))
-    return stages
+    """The stages of `config`, built, in the order they run."""
+    return [STAGES[name](config) for name in stage_names(config)]
 
 
 def cap_candidates(pairs: np.ndarray, motion: np.ndarray) -> np.ndarray:
@@ -277,10 +301,6 @@ def cap_candidates(pairs: np.ndarray, motion: np.ndarray) -> np.ndarray:
     pairs = pairs.copy()
     pairs[:, over] &= capped
     return pairs
-
-
-def no_matches() -> Matches:
-    return np.empty(0, np.intp), np.empty(0, np.intp)
 
 
 def lift(matches: Matches, tracks: np.ndarray, det_idx: np.ndarray) -> Matches:

@@ -16,6 +16,7 @@ from croptrack.names import EMBEDDERS, PRESETS
 
 if TYPE_CHECKING:
     from croptrack.config import TrackerConfig
+    from croptrack.runs import TrackOptions
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -103,6 +104,25 @@ def parse_sets(sets: list[str] | None) -> dict[str, Any]:
 def with_sets(config: TrackerConfig, sets: list[str] | None) -> TrackerConfig:
     """`config` with the `--set` overrides (validated together with it)."""
     return config.replace(**parse_sets(sets))
+
+
+def track_options(
+    *, config: str, sets: list[str] | None, no_images: bool, no_video: bool, **fields: Any
+) -> TrackOptions:
+    """The `TrackOptions` of `croptrack track`'s flags, or of `croptrack batch`'s for each of
+    its sources: --config loaded with its --set overrides, --no-images and --no-video turned
+    round; `fields` are the flags named as TrackOptions fields (embedder, detector, ...), those
+    a command lacks keep their defaults."""
+    from croptrack.config import TrackerConfig  # not at import: fast --help
+    from croptrack.runs import TrackOptions
+
+    return TrackOptions(
+        config=with_sets(TrackerConfig.load(config), sets),
+        config_name=config,
+        images=not no_images,
+        video=not no_video,
+        **fields,
+    )
 
 
 _terminated = False  # set by the SIGTERM handler (`stop_on_sigterm`)

@@ -18,6 +18,7 @@ from croptrack.cli._common import (
     VideoWidth,
     Workers,
     interrupted_code,
+    track_options,
     user_errors,
 )
 from croptrack.errors import ConfigError
@@ -107,13 +108,25 @@ def batch_command(
     from croptrack.batch.campaign import check_out, check_sources
     from croptrack.batch.cluster import check_scheduler_address, dashboard
     from croptrack.batch.lock import locked
-    from croptrack.cli.track import track_options
     from croptrack.outputs import check_out as check_folder
 
     check_folder(out)
     if classes is not None and detector is None:
         raise ConfigError("--classes keeps a --detector's classes; det.txt boxes have none")
-    options = track_options(locals())
+    options = track_options(
+        detector=detector,
+        config=config,
+        sets=sets,
+        classes=classes,
+        embedder=embedder,
+        no_images=no_images,
+        width=width,
+        height=height,
+        fps=fps,
+        min_track_length=min_track_length,
+        no_video=no_video,
+        video_width=video_width,
+    )
     found, skipped = find_sources(sources)
     resources = parse_resources(embed_resources)
     # a local cluster's workers all offer the resources; a running cluster's are its own

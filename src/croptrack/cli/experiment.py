@@ -18,6 +18,7 @@ from croptrack.paper import PAPER_DELTAS
 
 if TYPE_CHECKING:
     from croptrack.experiments.report import Summary
+    from croptrack.experiments.sequences import ExperimentOptions
 
 app = typer.Typer(
     cls=Group,
@@ -87,20 +88,21 @@ def _cache(cache: Path | None) -> Path:
     return cache if cache is not None else cache_dir() / "features"
 
 
-def _shared(
+def _options(
     embedder: str, cache: Path | None, jobs: int, title: str | None, sets: list[str] | None
-) -> dict[str, Any]:
-    """The keyword arguments every experiment takes, from the options every command has."""
+) -> ExperimentOptions:
+    """The ExperimentOptions of the flags every experiment command has."""
     from croptrack.config import parse_overrides  # YAML and NumPy: not at import (fast --help)
+    from croptrack.experiments.sequences import ExperimentOptions
 
-    return {
-        "embedder": embedder,
-        "cache": _cache(cache),
-        "jobs": jobs,
-        "title": title,
-        "command": _command(),
-        "overrides": parse_overrides(sets or []),
-    }
+    return ExperimentOptions(
+        embedder=embedder,
+        cache=_cache(cache),
+        jobs=jobs,
+        title=title,
+        command=_command(),
+        overrides=parse_overrides(sets or []),
+    )
 
 
 # The experiments (matplotlib, SciPy, TrackEval, Dask) are imported when a command runs, not
@@ -165,9 +167,9 @@ def compare_command(
 ) -> None:
     """Every preset plus external trackers: the paper's table and bubble plot."""
     names = [t.strip() for t in trackers.split(",") if t.strip()] if trackers else None
-    shared = _shared(embedder, cache, jobs, title, sets)  # options checked before any removal
+    options = _options(embedder, cache, jobs, title, sets)  # checked before any removal
     _claim(out, [*SEQUENCE_RUN, "bubble.png"], dataset, overwrite)
-    _show(compare(dataset, out, trackers=names, paper=paper, **shared))
+    _show(compare(dataset, out, options, trackers=names, paper=paper))
 
 
 @app.command("ablation")
@@ -184,9 +186,9 @@ def ablation_command(
     overwrite: Overwrite = False,
 ) -> None:
     """The ablation ladder bytetrack -> reid -> reranking -> greedy -> croptrack."""
-    shared = _shared(embedder, cache, jobs, title, sets)
+    options = _options(embedder, cache, jobs, title, sets)
     _claim(out, list(SEQUENCE_RUN), dataset, overwrite)
-    _show(ablation(dataset, out, paper=paper, **shared))
+    _show(ablation(dataset, out, options, paper=paper))
 
 
 @app.command("association")
@@ -202,9 +204,9 @@ def association_command(
     overwrite: Overwrite = False,
 ) -> None:
     """CropTrack's greedy one-to-many first association vs Hungarian."""
-    shared = _shared(embedder, cache, jobs, title, sets)
+    options = _options(embedder, cache, jobs, title, sets)
     _claim(out, list(SEQUENCE_RUN), dataset, overwrite)
-    _show(association(dataset, out, **shared))
+    _show(association(dataset, out, options))
 
 
 @app.command("noise")
@@ -227,9 +229,9 @@ def noise_command(
     wanted = list(dict.fromkeys(levels.upper()))
     if not wanted or any(level not in NOISE_LEVELS for level in wanted):
         raise ConfigError(f"--levels {levels!r}: give levels of {''.join(NOISE_LEVELS)}, e.g. AC")
-    shared = _shared(embedder, cache, jobs, title, sets)
+    options = _options(embedder, cache, jobs, title, sets)
     _claim(out, ["noise.png", *(f"level-{level}" for level in wanted)], gt, overwrite)
-    _show(noise(gt, out, levels=levels, seed=seed, **shared))
+    _show(noise(gt, out, options, levels=levels, seed=seed))
 
 
 @app.command("report")

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -20,33 +18,15 @@ from croptrack.cli._common import (
     Sets,
     VideoWidth,
     interrupted_code,
+    track_options,
     user_errors,
-    with_sets,
 )
 from croptrack.names import DEFAULT_EMBEDDER, DEFAULT_MIN_TRACK_LENGTH
 
 if TYPE_CHECKING:
     from croptrack.io.source import Source
-    from croptrack.runs import TrackOptions
 
 log = logging.getLogger(__name__)
-
-
-def track_options(flags: Mapping[str, Any]) -> TrackOptions:
-    """The `TrackOptions` of a command's flags, its parameters by name (`locals()` of `track`,
-    or of `batch` for each source): --config with its --set overrides, --no-images, --no-video,
-    and each flag named as a TrackOptions field. One mapping of flags to options for both."""
-    from croptrack.config import TrackerConfig  # not at import: fast --help
-    from croptrack.runs import TrackOptions
-
-    named = {f.name for f in dataclasses.fields(TrackOptions)} & flags.keys()
-    return TrackOptions(
-        **{name: flags[name] for name in named - {"config"}},
-        config=with_sets(TrackerConfig.load(flags["config"]), flags["sets"]),
-        config_name=flags["config"],
-        images=not flags["no_images"],
-        video=not flags["no_video"],
-    )
 
 
 @user_errors
@@ -157,7 +137,24 @@ def track_command(
             show = False
     from croptrack.runs import track_to_folder  # not at import: fast --help
 
-    options = track_options(locals())  # the flags, `show` as the display allows
+    options = track_options(
+        dets=dets,
+        detector=detector,
+        config=config,
+        sets=sets,
+        classes=classes,
+        embedder=embedder,
+        crop_size=crop_size,
+        no_images=no_images,
+        width=width,
+        height=height,
+        fps=fps,
+        timeout=timeout,
+        min_track_length=min_track_length,
+        no_video=no_video,
+        video_width=video_width,
+        show=show,  # as the display allows
+    )
     opened: list[Source] = []
     try:
         _, stats, src = track_to_folder(

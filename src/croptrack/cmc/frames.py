@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+from typing import Any
 
 import cv2
 import numpy as np
@@ -33,16 +34,24 @@ class _FrameMotion:
     def __init__(
         self,
         *,
-        downscale: float,
-        min_side: int,
-        min_inliers: int,
-        min_inlier_ratio: float,
-        max_shift: float,
-        ransac_threshold: float,
-        full_affine: bool,
-        box_margin: float,
-        border: float,
+        downscale: float = 4.0,
+        min_side: int = 320,
+        min_inliers: int = 15,
+        min_inlier_ratio: float = 0.3,
+        max_shift: float = 0.25,
+        ransac_threshold: float = 2.0,
+        full_affine: bool = False,
+        box_margin: float = 0.05,
+        border: float = 0.02,
     ) -> None:
+        """The settings both estimators share, with sparse-flow's defaults (ORB changes two).
+
+        `downscale`: divide both frame sides by it before any search, but keep the longer
+        side at least `min_side` pixels (small videos are not shrunk to nothing).
+        `ransac_threshold` is in full-resolution pixels. `max_shift`: largest feature motion, a
+        fraction of the frame's longer side. `box_margin`: each masked box grows by this
+        fraction of its size. `border`: fraction of each side kept free of features.
+        """
         if not downscale >= 1.0:
             raise ConfigError(f"downscale must be >= 1, got {downscale}")
         if min_side < 0:
@@ -77,6 +86,23 @@ class _FrameMotion:
         self._forget()
 
     def _forget(self) -> None:  # pragma: no cover - each estimator drops its own state
+        raise NotImplementedError
+
+    def estimate(
+        self,
+        frame: np.ndarray | None,
+        dets: np.ndarray,
+        tracks: np.ndarray,  # noqa: ARG002 (CameraMotion protocol; masks dets, not tracks)
+    ) -> np.ndarray | None:
+        """3x3 warp from the previous frame's pixels to this frame's, or None if unknown."""
+        if frame is None:
+            return self._no_frame()
+        return self._register(self._prepare(frame), dets)
+
+    def _register(  # pragma: no cover - each estimator registers its own way
+        self, grey: np.ndarray, dets: np.ndarray
+    ) -> np.ndarray | None:
+        """The warp onto this frame's downscaled grey image, given its detections."""
         raise NotImplementedError
 
     def _no_frame(self) -> None:
@@ -237,8 +263,6 @@ class SparseFlowMotion(_FrameMotion):
     def __init__(
         self,
         *,
-        downscale: float = 4.0,
-        min_side: int = 320,
         max_corners: int = 150,
         quality_level: float = 0.01,
         min_distance: float = 5.0,
@@ -248,33 +272,12 @@ class SparseFlowMotion(_FrameMotion):
         lk_iterations: int = 10,
         redetect_every: int = 10,
         min_tracked: float = 0.5,
-        min_inliers: int = 15,
-        min_inlier_ratio: float = 0.3,
-        max_shift: float = 0.25,
-        ransac_threshold: float = 2.0,
-        full_affine: bool = False,
-        box_margin: float = 0.05,
-        border: float = 0.02,
+        **registration: Any,
     ) -> None:
-        """`downscale`: divide both frame sides by it before any search, but keep the longer
-        side at least `min_side` pixels (small videos are not shrunk to nothing).
-        `min_distance` (between corners) and the LK `win_size` are in downscaled pixels,
-        `ransac_threshold` in full-resolution pixels. `max_shift`: largest feature motion, a
-        fraction of the frame's longer side. `box_margin`: each masked box grows by this
-        fraction of its size. `border`: fraction of each side kept free of features.
-        """
-        super().__init__(
-            downscale=downscale,
-            min_side=min_side,
-            min_inliers=min_inliers,
-            min_inlier_ratio=min_inlier_ratio,
-            max_shift=max_shift,
-            ransac_threshold=ransac_threshold,
-            full_affine=full_affine,
-            box_margin=box_margin,
-            border=border,
-        )
-        if max_corners < min_inliers:
+        """`min_distance` (between corners) and the LK `win_size` are in downscaled pixels.
+        `registration`: `_FrameMotion`'s settings (downscale, min_side, min_inliers, ...)."""
+        super().__init__(**registration)
+        if max_corners < self.min_inliers:
             raise ConfigError(f"max_corners ({max_corners}) must be >= min_inliers")
         if redetect_every < 1 or not 0.0 <= min_tracked <= 1.0:
             raise ConfigError("redetect_every must be >= 1 and min_tracked in [0, 1]")
@@ -312,16 +315,7 @@ class SparseFlowMotion(_FrameMotion):
                 return pts
         return _EMPTY_PTS
 
-    def estimate(
-        self,
-        frame: np.ndarray | None,
-        dets: np.ndarray,
-        tracks: np.ndarray,  # noqa: ARG002 (CameraMotion protocol; masks dets, not tracks)
-    ) -> np.ndarray | None:
-        """3x3 warp from the previous frame's pixels to this frame's, or None if unknown."""
-        if frame is None:
-            return self._no_frame()
-        grey = self._prepare(frame)
+    def _register(self, grey: np.ndarray, dets: np.ndarray) -> np.ndarray | None:
         mask = self._mask(dets)
         warp, kept = None, _EMPTY_PTS
         if self._prev_grey is not None and len(self._prev_pts) >= self.min_inliers:
@@ -365,37 +359,22 @@ class OrbMotion(_FrameMotion):
     def __init__(
         self,
         *,
-        downscale: float = 2.0,
-        min_side: int = 320,
         n_features: int = 500,
         fast_threshold: int = 20,
         pyramid_levels: int = 1,
         ratio: float = 0.8,
-        min_inliers: int = 15,
-        min_inlier_ratio: float = 0.3,
-        max_shift: float = 0.25,
+        downscale: float = 2.0,
         ransac_threshold: float = 3.0,
-        full_affine: bool = False,
-        box_margin: float = 0.05,
-        border: float = 0.02,
+        **registration: Any,
     ) -> None:
         """`ratio`: keep a match if best / second-best Hamming distance is below it.
         `pyramid_levels` 1: consecutive frames differ in scale by a few percent, so ORB's scale
-        pyramid (twice the time) buys nothing. The rest as SparseFlowMotion."""
-        super().__init__(
-            downscale=downscale,
-            min_side=min_side,
-            min_inliers=min_inliers,
-            min_inlier_ratio=min_inlier_ratio,
-            max_shift=max_shift,
-            ransac_threshold=ransac_threshold,
-            full_affine=full_affine,
-            box_margin=box_margin,
-            border=border,
-        )
+        pyramid (twice the time) buys nothing. `registration`: the rest of `_FrameMotion`'s
+        settings, as SparseFlowMotion."""
+        super().__init__(downscale=downscale, ransac_threshold=ransac_threshold, **registration)
         if not 0.0 < ratio <= 1.0:
             raise ConfigError(f"ratio must be in (0, 1], got {ratio}")
-        if n_features < min_inliers:
+        if n_features < self.min_inliers:
             raise ConfigError(f"n_features ({n_features}) must be >= min_inliers")
         self.ratio = float(ratio)
         self._orb = cv2.ORB_create(
@@ -422,16 +401,7 @@ class OrbMotion(_FrameMotion):
                 return cv2.KeyPoint_convert(keypoints).reshape(-1, 2), desc
         return np.empty((0, 2), dtype=np.float32), None
 
-    def estimate(
-        self,
-        frame: np.ndarray | None,
-        dets: np.ndarray,
-        tracks: np.ndarray,  # noqa: ARG002 (CameraMotion protocol; masks dets, not tracks)
-    ) -> np.ndarray | None:
-        """3x3 warp from the previous frame's pixels to this frame's, or None if unknown."""
-        if frame is None:
-            return self._no_frame()
-        grey = self._prepare(frame)
+    def _register(self, grey: np.ndarray, dets: np.ndarray) -> np.ndarray | None:
         pts, desc = self._features(grey, self._mask(dets))
         prev_pts, prev_desc = self._prev_pts, self._prev_desc
         self._prev_pts, self._prev_desc = pts, desc

@@ -5,9 +5,15 @@ from croptrack.experiments.ablation import ablation, association
 from croptrack.experiments.compare import compare, default_trackers
 from croptrack.experiments.noise import noise
 from croptrack.experiments.report import Summary, write_report
-from croptrack.experiments.sequences import cached_features, find_sequences, run_trackers
+from croptrack.experiments.sequences import (
+    ExperimentOptions,
+    cached_features,
+    find_sequences,
+    run_trackers,
+)
 
 __all__ = [
+    "ExperimentOptions",
     "Summary",
     "ablation",
     "association",

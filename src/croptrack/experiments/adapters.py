@@ -109,7 +109,7 @@ class _BoxMOT:
     def update(
         self,
         dets: np.ndarray,
-        features: np.ndarray | None = None,  # noqa: ARG002 (FrameTracker protocol)
+        features: np.ndarray | None = None,
         frame: np.ndarray | None = None,
     ) -> np.ndarray:
         torch, s = self.torch, self.structures

@@ -3,14 +3,12 @@ the paper's comparison table and bubble plot (AssA vs IDP, size ~ HOTA)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 from croptrack.config import PRESETS
 from croptrack.experiments.adapters import EXTERNAL, external_needs_features, installed
 from croptrack.experiments.report import Summary
-from croptrack.experiments.sequences import run_summary
+from croptrack.experiments.sequences import ExperimentOptions, run_summary
 from croptrack.names import DEFAULT_EMBEDDER
 
 
@@ -29,38 +27,22 @@ def missing_trackers() -> list[str]:
 def compare(
     dataset: Path,
     out: Path,
+    options: ExperimentOptions,
     *,
     trackers: list[str] | None = None,
-    embedder: str,
-    cache: Path,
-    jobs: int = 1,
-    title: str | None = None,
     paper: str | None = None,
-    command: str = "",
-    overrides: Mapping[str, Any] | None = None,
 ) -> Summary:
     """Run the trackers on `dataset`, write `out/{table.md,table.csv,bubble.png,summary.json}`."""
     notes = []
     if trackers is None and missing_trackers():
         notes.append("Not installed, so not run: " + ", ".join(missing_trackers()) + ".")
-    if trackers is None and embedder == "none":
+    if trackers is None and options.embedder == "none":
         left = [n for n in EXTERNAL if external_needs_features(n)]
         notes.append(
             "Motion only: " + ", ".join(left) + " cannot run without features; "
             "the appearance presets and trackers run on motion alone."
         )
+    chosen = trackers or default_trackers(options.embedder)
     return run_summary(
-        "compare",
-        trackers or default_trackers(embedder),
-        dataset,
-        out,
-        embedder=embedder,
-        cache=cache,
-        jobs=jobs,
-        title=title,
-        paper=paper,
-        command=command,
-        overrides=overrides,
-        plot="bubble.png",
-        notes=notes,
+        "compare", chosen, dataset, out, options, paper=paper, plot="bubble.png", notes=notes
     )

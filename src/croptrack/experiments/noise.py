@@ -6,14 +6,12 @@ from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 from croptrack.data.perturb import NOISE_LEVELS, perturb
 from croptrack.errors import InputError
 from croptrack.experiments.report import Summary, write_outputs
-from croptrack.experiments.sequences import run_trackers
+from croptrack.experiments.sequences import ExperimentOptions, run_trackers
 from croptrack.io.mot import read_gt, read_seqinfo, write_det
 
 NOISE_TRACKERS = ("default", "croptrack", "bytetrack")
@@ -57,16 +55,11 @@ def noisy_dataset(seqs: list[Path], level: str, folder: Path, seed: int) -> list
 def noise(
     gt_root: Path,
     out: Path,
+    options: ExperimentOptions,
     *,
-    embedder: str,
-    cache: Path,
-    jobs: int = 1,
     levels: str = "ABCD",
     seed: int = 0,
-    title: str | None = None,
     paper: bool = True,
-    command: str = "",
-    overrides: Mapping[str, Any] | None = None,
 ) -> Summary:
     """CropTrack vs ByteTrack at each noise level; `out/{table.*,noise.png,summary.json}`."""
     seqs = gt_sequences(gt_root)
@@ -81,24 +74,23 @@ def noise(
         run = run_trackers(
             derived,
             NOISE_TRACKERS,
-            embedder=embedder,
-            cache=cache,
+            embedder=options.embedder,
+            cache=options.cache,
             out=level_dir,
-            jobs=jobs,
+            jobs=options.jobs,
             desc=f"level {level}",
-            overrides=overrides,
+            overrides=options.overrides,
         )
         rows += [{"level": level, **r} for r in run.rows()]
         computed += run.features_computed
         feature_ms = max(feature_ms, run.feature_ms_per_frame)
         notes += [n for n in run.notes if n not in notes]  # the levels share their images
-    title = title or f"Noise levels on {gt_root.name}"
     summary = Summary(
         kind="noise",
-        title=title,
+        title=options.title or f"Noise levels on {gt_root.name}",
         dataset=str(gt_root),
-        command=command,
-        embedder=embedder,
+        command=options.command,
+        embedder=options.embedder,
         sequences=[s.name for s in seqs],
         rows=rows,
         feature_ms_per_frame=feature_ms,

@@ -326,19 +326,29 @@ def run_trackers(
     return run
 
 
+@dataclass(frozen=True)
+class ExperimentOptions:
+    """What an experiment runs its trackers with, whatever the experiment (plain data): the
+    embedder and its feature cache, sequences run in parallel, the report's section title (None:
+    "<Kind> on <dataset>"), the command line it records and tracker parameters for every
+    CropTrack preset."""
+
+    embedder: str
+    cache: Path
+    jobs: int = 1
+    title: str | None = None
+    command: str = ""
+    overrides: Mapping[str, Any] | None = None
+
+
 def run_summary(
     kind: str,
     trackers: Sequence[str],
     dataset: Path,
     out: Path,
+    options: ExperimentOptions,
     *,
-    embedder: str,
-    cache: Path,
-    jobs: int,
-    title: str | None,
-    paper: str | None,
-    command: str,
-    overrides: Mapping[str, Any] | None,
+    paper: str | None = None,
     plot: str | None = None,
     notes: Sequence[str] = (),
 ) -> Summary:
@@ -347,18 +357,18 @@ def run_summary(
     run = run_trackers(
         find_sequences(dataset),
         trackers,
-        embedder=embedder,
-        cache=cache,
+        embedder=options.embedder,
+        cache=options.cache,
         out=out,
-        jobs=jobs,
-        overrides=overrides,
+        jobs=options.jobs,
+        overrides=options.overrides,
     )
     summary = Summary(
         kind=kind,
-        title=title or f"{kind.capitalize()} on {dataset.name}",
+        title=options.title or f"{kind.capitalize()} on {dataset.name}",
         dataset=str(dataset),
-        command=command,
-        embedder=embedder,
+        command=options.command,
+        embedder=options.embedder,
         sequences=run.sequences,
         rows=run.rows(),
         feature_ms_per_frame=run.feature_ms_per_frame,

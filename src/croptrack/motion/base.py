@@ -27,15 +27,9 @@ class MotionModel(Protocol):
     def predict(self, tracks: Tracks, frame: np.ndarray | None) -> None:
         """Move every track (tracked and lost) one frame ahead; `frame` for image-based models."""
 
-    def update(
-        self,
-        tracks: Tracks,
-        rows: np.ndarray,
-        boxes: np.ndarray,
-        scores: np.ndarray,
-        frame_id: int,
-    ) -> None:
-        """Correct the tracks `rows` with their matched (len(rows), 4) x1y1x2y2 boxes."""
+    def update(self, tracks: Tracks, rows: np.ndarray, dets: np.ndarray, frame_id: int) -> None:
+        """Correct the tracks `rows` with their matched detections, (len(rows), >= 5)
+        x1, y1, x2, y2, score."""
 
     def warp(
         self, mean: np.ndarray, cov: np.ndarray, homography: np.ndarray

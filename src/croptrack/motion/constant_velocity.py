@@ -55,15 +55,8 @@ class ConstantVelocity:
         """One constant-velocity prediction of `mean` (already holding its velocities)."""
         return kalman.multi_predict(mean, cov, self.aspect_std, self.noise.scale)
 
-    def update(
-        self,
-        tracks: Tracks,
-        rows: np.ndarray,
-        boxes: np.ndarray,
-        scores: np.ndarray,
-        frame_id: int,
-    ) -> None:
-        measurement = kalman.xyxy_to_xyah(boxes)
+    def update(self, tracks: Tracks, rows: np.ndarray, dets: np.ndarray, frame_id: int) -> None:
+        measurement = kalman.xyxy_to_xyah(dets[:, :4])
         mean, cov = tracks.mean[rows], tracks.cov[rows]
         if self.noise.rate:  # the process noise follows consecutive innovations' correlation
             innovation = kalman.normalised_innovation(mean, cov, measurement)
@@ -71,7 +64,7 @@ class ConstantVelocity:
             self.noise.observe(tracks.innovation[rows[consecutive]], innovation[consecutive])
             tracks.innovation[rows] = innovation
         tracks.mean[rows], tracks.cov[rows] = kalman.multi_update(
-            mean, cov, measurement, scores, self.nsa
+            mean, cov, measurement, dets[:, 4], self.nsa
         )
 
     def warp(

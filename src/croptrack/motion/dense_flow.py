@@ -61,15 +61,8 @@ class DenseFlowMotion:
             return None
         return self.flow.shifts(frame, kalman.xyah_to_xyxy(tracks.mean))
 
-    def update(
-        self,
-        tracks: Tracks,
-        rows: np.ndarray,
-        boxes: np.ndarray,
-        scores: np.ndarray,
-        frame_id: int,
-    ) -> None:
-        self.inner.update(tracks, rows, boxes, scores, frame_id)
+    def update(self, tracks: Tracks, rows: np.ndarray, dets: np.ndarray, frame_id: int) -> None:
+        self.inner.update(tracks, rows, dets, frame_id)
 
     def warp(
         self, mean: np.ndarray, cov: np.ndarray, homography: np.ndarray

@@ -167,17 +167,42 @@ class Camera:
         )
 
 
+@dataclass(frozen=True)
+class Shot:
+    """What every camera path is drawn for: the frame size, the frames simulated at `fps`, the
+    difficulty (0..1), `ref` (the image's linear size against 960x540) and the yaw."""
+
+    width: int
+    height: int
+    n_frames: int
+    fps: float
+    difficulty: float
+    ref: float
+    yaw: float = 0.0
+
+    @property
+    def focal(self) -> float:
+        """Focal length in pixels: at `distance`, a world unit on the row is a pixel at the
+        frame centre, whatever the yaw."""
+        return 1000.0 * self.ref / np.cos(self.yaw)
+
+    @property
+    def distance(self) -> float:
+        """The camera's resting distance to the row plane (each path varies it)."""
+        return self.focal * np.cos(self.yaw)
+
+    def camera(
+        self, x: np.ndarray, y: np.ndarray, dist: np.ndarray, rot: np.ndarray | None = None
+    ) -> Camera:
+        """The Camera of a path: positions `x`, `y`, distances `dist`, rotations `rot`."""
+        return Camera(self.width, self.height, float(self.focal), float(self.yaw), x, y, dist, rot)
+
+
 def camera_path(
     rng: np.random.Generator,
+    shot: Shot,
     *,
-    width: int,
-    height: int,
-    n_frames: int,
-    fps: float,
     speed: float,
-    difficulty: float,
-    ref: float,
-    yaw: float = 0.0,
     zoom: float = 0.0,
     integer: bool = False,
 ) -> Camera:
@@ -187,7 +212,7 @@ def camera_path(
     difficulty 1). Lateral jitter is a slow sway plus per-frame shake; `zoom` is the relative
     change of distance to the row. `integer` rounds positions (pure crops of the canvas).
     """
-    d = difficulty
+    n_frames, fps, ref, d = shot.n_frames, shot.fps, shot.ref, shot.difficulty
     factor = smooth_profile(rng, n_frames, 1.5 * fps, 1 - 0.8 * d, 1 + 0.9 * d)
     direction = rng.choice([-1.0, 1.0])
     step = direction * speed / fps * np.maximum(factor, 0.05)
@@ -202,12 +227,10 @@ def camera_path(
     )
     shake = np.convolve(rng.normal(0, 1.2 * ref * d, n_frames + 2), [0.25, 0.5, 0.25], "valid")
     y = sway + shake
-    focal = 1000.0 * ref / np.cos(yaw)
-    base = focal * np.cos(yaw)
-    dist = base * (1 + zoom * smooth_profile(rng, n_frames, 2.5 * fps, -1, 1))
+    dist = shot.distance * (1 + zoom * smooth_profile(rng, n_frames, 2.5 * fps, -1, 1))
     if integer:
         x, y = np.round(x), np.round(y)
-    return Camera(width, height, float(focal), float(yaw), x, y, dist)
+    return shot.camera(x, y, dist)
 
 
 def rotations(pan: np.ndarray, tilt: np.ndarray, roll: np.ndarray) -> np.ndarray:
@@ -245,17 +268,7 @@ def _shake(rng: np.random.Generator, n: int, sigma: float, fps: float) -> np.nda
 
 
 def robot_path(
-    rng: np.random.Generator,
-    *,
-    width: int,
-    height: int,
-    n_frames: int,
-    fps: float,
-    box: float,
-    difficulty: float,
-    ref: float,
-    yaw: float = 0.0,
-    overhead: bool = True,
+    rng: np.random.Generator, shot: Shot, *, box: float, overhead: bool = True
 ) -> Camera:
     """A robot driving along the row: rest, accelerate, cruise, brake, stop, start again.
 
@@ -265,7 +278,7 @@ def robot_path(
     with acceleration (about 0.3 degrees at full braking) and vibrates in proportion to speed:
     small shake, as from a sprung chassis on a field track.
     """
-    d = difficulty
+    n_frames, fps, ref, d = shot.n_frames, shot.fps, shot.ref, shot.difficulty
     t = np.arange(n_frames) / fps
     knot_t, knot_v = [0.0, rng.uniform(0.0, 0.3)], [0.0, 0.0]
     while knot_t[-1] <= t[-1]:
@@ -287,11 +300,9 @@ def robot_path(
     y = (2 + 4 * d) * ref * smooth_profile(rng, n_frames, 4 * fps, -1, 1)  # steering
     y = y + activity * _shake(rng, n_frames, (0.3 + 0.5 * d) * ref, fps)
     x = x + activity * _shake(rng, n_frames, 0.2 * ref, fps)
-    focal = 1000.0 * ref / np.cos(yaw)
-    base = focal * np.cos(yaw)
     slow = (0.01 if overhead else 0.02) * smooth_profile(rng, n_frames, 3 * fps, -1, 1)
     bumps = activity * _shake(rng, n_frames, 0.002 * (0.5 + d), fps)
-    dist = base * (1 + slow + bumps)
+    dist = shot.distance * (1 + slow + bumps)
     lurch = -direction * 0.005 * accel / (5 * box)  # body pitch (rad), nose down on braking
     heading = np.radians(0.5 + d) * smooth_profile(rng, n_frames, 3 * fps, -1, 1)
     jitter = [activity * _shake(rng, n_frames, np.radians(0.04 + 0.08 * d), fps) for _ in "ptr"]
@@ -299,21 +310,11 @@ def robot_path(
         pan, tilt, roll = lurch + jitter[0], jitter[1], heading + jitter[2]
     else:  # a sideways camera: body pitch is roll, heading is pan
         pan, tilt, roll = heading + jitter[0], jitter[1], lurch + jitter[2]
-    return Camera(width, height, float(focal), float(yaw), x, y, dist, rotations(pan, tilt, roll))
+    return shot.camera(x, y, dist, rotations(pan, tilt, roll))
 
 
 def drone_path(
-    rng: np.random.Generator,
-    *,
-    width: int,
-    height: int,
-    n_frames: int,
-    fps: float,
-    box: float,
-    difficulty: float,
-    ref: float,
-    yaw: float = 0.0,
-    overhead: bool = True,
+    rng: np.random.Generator, shot: Shot, *, box: float, overhead: bool = True
 ) -> Camera:
     """A drone flying along the row: 2-D translation, turns, altitude change and wind shake.
 
@@ -324,19 +325,19 @@ def drone_path(
     from the side the heading pans by a few degrees and the distance to the row changes by
     +-10 %. Wind shakes the camera by 0.1-0.25 degrees per frame (2-4 px at 960x540).
     """
-    d = difficulty
+    n_frames, fps, ref, d = shot.n_frames, shot.fps, shot.ref, shot.difficulty
     direction = rng.choice([-1.0, 1.0])
     cruise = box * rng.uniform(8.0, 11.0 + 3.0 * d)
     factor = smooth_profile(rng, n_frames, 2 * fps, 0.6, 1.3)
     x = direction * np.concatenate([[0.0], np.cumsum(cruise * factor[:-1] / fps)])
-    drift = (0.22 if overhead else 0.12) * height * smooth_profile(rng, n_frames, 3.5 * fps, -1, 1)
+    drift = (
+        (0.22 if overhead else 0.12) * shot.height * smooth_profile(rng, n_frames, 3.5 * fps, -1, 1)
+    )
     shake = (0.1 + 0.15 * d) * (1 + 0.5 * smooth_profile(rng, n_frames, 1.5 * fps, -1, 1))  # gusts
     y = drift + _shake(rng, n_frames, 0.5 * ref, fps)
     x = x + _shake(rng, n_frames, 0.5 * ref, fps)
-    focal = 1000.0 * ref / np.cos(yaw)
-    base = focal * np.cos(yaw)
     low, high = (-0.2, 0.25) if overhead else (-0.1, 0.1)
-    dist = base * np.exp(smooth_profile(rng, n_frames, 4 * fps, low, high))
+    dist = shot.distance * np.exp(smooth_profile(rng, n_frames, 4 * fps, low, high))
     turn = np.radians(rng.uniform(8, 20) if overhead else rng.uniform(2, 4))
     heading = turn * smooth_profile(rng, n_frames, 4 * fps, -1, 1)
     jitter = [shake * _shake(rng, n_frames, np.radians(1.0), fps) for _ in "ptr"]
@@ -345,7 +346,7 @@ def drone_path(
     else:
         sway = np.radians(1.0) * smooth_profile(rng, n_frames, 2.5 * fps, -1, 1)
         pan, tilt, roll = heading + jitter[0], jitter[1], sway + jitter[2]
-    return Camera(width, height, float(focal), float(yaw), x, y, dist, rotations(pan, tilt, roll))
+    return shot.camera(x, y, dist, rotations(pan, tilt, roll))
 
 
 @dataclass(frozen=True)

@@ -15,13 +15,14 @@ the cotton field has neighbouring rows (a drone drifting across the row sees the
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import NamedTuple
 
 import numpy as np
 
 from croptrack.data.synth.camera import (
     Camera,
     Lighting,
+    Shot,
     camera_path,
     drone_path,
     lighting,
@@ -90,53 +91,129 @@ def _sway(
     return amp, freq, rng.uniform(0, 2 * np.pi, (n, 2))
 
 
-def _leaves(
-    rng: np.random.Generator,
-    camera: Camera,
-    *,
-    depth: tuple[float, float],
-    radius: tuple[float, float],
-    coverage: float,
-    kind: str,
-    base: tuple[float, float, float],
-    y_range: tuple[float, float] | None,
-    oversample: float,
-    pool: int | None = None,
-) -> tuple[list[Sprite], np.ndarray, np.ndarray, np.ndarray]:
-    """Foreground leaves covering about `coverage` of the frame: sprites, (n, 3) pos, scales, radii.
+class _Layer(NamedTuple):
+    """Sprites at world positions, each swaying in the wind: a scene's objects or its leaves."""
 
-    `depth` is relative to the camera distance (e.g. -0.35 .. -0.12: a third nearer).
-    `pool`: draw at most this many distinct leaves and make the rest resized, re-tinted copies
-    of them. A long robot or drone path needs hundreds of leaves and drawing one costs up to
-    0.1 s; as occluders their coverage matters, not their individuality.
+    sprites: list[Sprite]
+    pos: np.ndarray  # (n, 3) world x, y and depth
+    scale: np.ndarray  # (n,) image pixels per world unit each sprite was drawn at
+    sway: tuple[np.ndarray, np.ndarray, np.ndarray]  # amplitude (n, 2), frequency, phase (n, 2)
+
+
+@dataclass(frozen=True)
+class _LeafSpec:
+    """A preset's occluding leaves (sizes in units of `SynthConfig.ref`)."""
+
+    kind: str  # the leaf shape (`sprites.leaf`)
+    base: tuple[float, float, float]  # BGR colour
+    depth: tuple[float, float]  # relative to the camera distance (-0.35: a third nearer)
+    radius: tuple[float, float]
+    coverage: tuple[float, float]  # share of the frame: at difficulty 0, added at difficulty 1
+    y_range: tuple[float, float] | None  # world y band, in units of 540 ref (None: the frame)
+    oversample: float  # drawn this much larger than their centre scale
+    flap: tuple[float, float]  # sway amplitude range, in leaf radii at difficulty 0.7
+    period: tuple[float, float]  # sway period range, seconds
+
+
+COTTON_LEAVES = _LeafSpec(
+    kind="cotton",
+    base=(50, 145, 85),
+    depth=(-0.35, -0.12),
+    radius=(24, 48),
+    coverage=(0.04, 0.3),
+    y_range=None,
+    oversample=1.0,
+    flap=(0.1, 0.6),
+    period=(0.8, 2.5),
+)
+VINE_LEAVES = _LeafSpec(
+    kind="vine",
+    base=(45, 135, 85),
+    depth=(-0.5, -0.25),
+    radius=(35, 75),
+    coverage=(0.05, 0.25),
+    y_range=(-0.7, 0.35),
+    oversample=1.25,
+    flap=(0.05, 0.35),
+    period=(1.0, 3.0),
+)
+
+
+def _scene(
+    cfg: SynthConfig,
+    canvas: np.ndarray,
+    origin: tuple[float, float],
+    camera: Camera,
+    light_rng: np.random.Generator,
+    objects: _Layer,
+    leaves: _Layer,
+    sensor_noise: float,
+) -> Scene:
+    """The Scene of a background, its camera, its objects and its leaves."""
+    layers = (objects, leaves)
+    return Scene(
+        canvas=canvas,
+        origin=origin,
+        camera=camera,
+        lighting=lighting(light_rng, cfg.n_base_frames, cfg.fps, cfg.difficulty),
+        sprites=objects.sprites + leaves.sprites,
+        n_objects=len(objects.sprites),
+        pos=np.vstack([layer.pos for layer in layers]),
+        drawn_scale=np.concatenate([layer.scale for layer in layers]),
+        sway_amp=np.vstack([layer.sway[0] for layer in layers]),
+        sway_freq=np.concatenate([layer.sway[1] for layer in layers]),
+        sway_phase=np.vstack([layer.sway[2] for layer in layers]),
+        sensor_noise=sensor_noise,
+    )
+
+
+def _leaves(rng: np.random.Generator, camera: Camera, cfg: SynthConfig, spec: _LeafSpec) -> _Layer:
+    """`spec`'s leaves in front of `camera`, covering about their share of the frame, swaying.
+
+    With the robot and drone cameras at most 32 distinct leaves are drawn and the rest are
+    resized, re-tinted copies of them (`_leaf_sprites`).
     """
+    ref, d = cfg.ref, cfg.difficulty
+    radius = (spec.radius[0] * ref, spec.radius[1] * ref)
     d0 = float(camera.dist[0])
-    x0, y0, x1, y1 = camera.footprint(depth[1] * d0)
-    if y_range is not None:
-        y0, y1 = max(y0, y_range[0]), min(y1, y_range[1])
+    x0, y0, x1, y1 = camera.footprint(spec.depth[1] * d0)
+    if spec.y_range is not None:
+        unit = 540 * ref
+        y0, y1 = max(y0, spec.y_range[0] * unit), min(y1, spec.y_range[1] * unit)
     area = (x1 - x0) * (y1 - y0)
+    coverage = spec.coverage[0] + spec.coverage[1] * d
     n = int(round(coverage * area / (0.8 * np.pi * np.mean(radius) ** 2)))
     r_world = rng.uniform(*radius, n)
     pts = np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n)])
-    dep = rng.uniform(*depth, n) * d0
-    scale = _centre_scale(camera, dep) * oversample
-    colors = jitter_colors(rng, base, n, 0.08, (0.8, 1.15))
+    dep = rng.uniform(*spec.depth, n) * d0
+    scale = _centre_scale(camera, dep) * spec.oversample
+    colors = jitter_colors(rng, spec.base, n, 0.08, (0.8, 1.15))
     dry = rng.random(n) < 0.1
     colors[dry] = jitter_colors(rng, (60, 150, 160), int(dry.sum()), 0.1, (0.8, 1.1))
-    if pool is None or n <= pool:
-        sprites = [
-            leaf(rng, float(r * s), kind, c) for r, s, c in zip(r_world, scale, colors, strict=True)
-        ]
-    else:
-        size = r_world * scale  # image radius each leaf is drawn at
-        drawn = float(np.percentile(size, 75))  # mostly shrink copies (sharper than growing)
-        templates = [leaf(rng, drawn, kind, colors[j]) for j in range(pool)]
-        pick = np.concatenate([np.arange(pool), rng.integers(0, pool, n - pool)])
-        sprites = [  # leaf i: template k at leaf i's size and colour (k = i for the first)
-            templates[k].scaled(float(size[i] / drawn)).tinted(colors[i] / colors[k])
-            for i, k in enumerate(pick)
-        ]
-    return sprites, np.column_stack([pts, dep]), scale, r_world
+    pool = None if cfg.camera == "row" else 32
+    sprites = _leaf_sprites(rng, r_world * scale, colors, spec.kind, pool)
+    amp = r_world[:, None] * rng.uniform(*spec.flap, (n, 2)) * (0.3 + d)
+    return _Layer(
+        sprites, np.column_stack([pts, dep]), scale, _sway(rng, n, amp, spec.period, cfg.fps)
+    )
+
+
+def _leaf_sprites(
+    rng: np.random.Generator, size: np.ndarray, colors: np.ndarray, kind: str, pool: int | None
+) -> list[Sprite]:
+    """Leaves of image radii `size` and `colors`: each drawn, or with `pool`, only that many
+    drawn and the rest resized, re-tinted copies of them. A long robot or drone path needs
+    hundreds of leaves and drawing one costs up to 0.1 s; as occluders their coverage matters,
+    not their individuality."""
+    if pool is None or len(size) <= pool:
+        return [leaf(rng, float(r), kind, c) for r, c in zip(size, colors, strict=True)]
+    drawn = float(np.percentile(size, 75))  # mostly shrink copies (sharper than growing)
+    templates = [leaf(rng, drawn, kind, colors[j]) for j in range(pool)]
+    pick = np.concatenate([np.arange(pool), rng.integers(0, pool, len(size) - pool)])
+    return [  # leaf i: template k at leaf i's size and colour (k = i for the first)
+        templates[k].scaled(float(size[i] / drawn)).tinted(colors[i] / colors[k])
+        for i, k in enumerate(pick)
+    ]
 
 
 def _centre_scale(camera: Camera, depth: np.ndarray) -> np.ndarray:
@@ -161,19 +238,11 @@ def _camera(
     `speed` (world units per second) and `zoom` drive the row mode; `box`, a typical object
     box width at the frame centre, sets the robot and drone speeds in box widths per frame.
     """
-    common: dict[str, Any] = {
-        "width": cfg.width,
-        "height": cfg.height,
-        "n_frames": cfg.n_base_frames,
-        "fps": cfg.fps,
-        "difficulty": cfg.difficulty,
-        "ref": cfg.ref,
-        "yaw": yaw,
-    }
+    shot = Shot(cfg.width, cfg.height, cfg.n_base_frames, cfg.fps, cfg.difficulty, cfg.ref, yaw)
     if cfg.camera == "row":
-        return camera_path(rng, speed=speed, zoom=zoom, integer=integer, **common)
+        return camera_path(rng, shot, speed=speed, zoom=zoom, integer=integer)
     path = robot_path if cfg.camera == "robot" else drone_path
-    return path(rng, box=box, overhead=overhead, **common)
+    return path(rng, shot, box=box, overhead=overhead)
 
 
 def build_cotton(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
@@ -200,39 +269,11 @@ def build_cotton(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
     )
     radii = obj_rng.uniform(14, 26, len(pts)) * ref
     bolls = [cotton_boll(obj_rng, float(r)) for r in radii]
-    amp = np.full((len(pts), 2), 1.0 * ref * d)
-    b_amp, b_freq, b_phase = _sway(obj_rng, len(pts), amp, (2, 4), cfg.fps)
-
-    leaves, l_pos, l_scale, l_r = _leaves(
-        occ_rng,
-        camera,
-        depth=(-0.35, -0.12),
-        radius=(24 * ref, 48 * ref),
-        coverage=0.04 + 0.3 * d,
-        kind="cotton",
-        base=(50, 145, 85),
-        y_range=None,
-        oversample=1.0,
-        pool=None if cfg.camera == "row" else 32,
-    )
-    l_amp = l_r[:, None] * occ_rng.uniform(0.1, 0.6, (len(leaves), 2)) * (0.3 + d)
-    l_amp, l_freq, l_phase = _sway(occ_rng, len(leaves), l_amp, (0.8, 2.5), cfg.fps)
-
-    pos = np.vstack([np.column_stack([pts, np.zeros(len(pts))]), l_pos])
-    return Scene(
-        canvas=canvas,
-        origin=origin,
-        camera=camera,
-        lighting=lighting(light_rng, cfg.n_base_frames, cfg.fps, d),
-        sprites=bolls + leaves,
-        n_objects=len(bolls),
-        pos=pos,
-        drawn_scale=np.concatenate([_centre_scale(camera, np.zeros(len(pts))), l_scale]),
-        sway_amp=np.vstack([b_amp, l_amp]),
-        sway_freq=np.concatenate([b_freq, l_freq]),
-        sway_phase=np.vstack([b_phase, l_phase]),
-        sensor_noise=2.5 + 2.5 * d,
-    )
+    flat = np.zeros(len(pts))  # on the canopy plane
+    sway = _sway(obj_rng, len(pts), np.full((len(pts), 2), 1.0 * ref * d), (2, 4), cfg.fps)
+    objects = _Layer(bolls, np.column_stack([pts, flat]), _centre_scale(camera, flat), sway)
+    leaves = _leaves(occ_rng, camera, cfg, COTTON_LEAVES)
+    return _scene(cfg, canvas, origin, camera, light_rng, objects, leaves, 2.5 + 2.5 * d)
 
 
 def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
@@ -265,38 +306,10 @@ def build_grapes(cfg: SynthConfig, rngs: list[np.random.Generator]) -> Scene:
         for h, w, s in zip(heights, widths, scale, strict=True)
     ]
     amp = np.column_stack([obj_rng.uniform(1, 4, n), obj_rng.uniform(0, 1, n)]) * ref * (0.2 + d)
-    b_amp, b_freq, b_phase = _sway(obj_rng, n, amp, (1.5, 3), cfg.fps)
-
-    leaves, l_pos, l_scale, l_r = _leaves(
-        occ_rng,
-        camera,
-        depth=(-0.5, -0.25),
-        radius=(35 * ref, 75 * ref),
-        coverage=0.05 + 0.25 * d,
-        kind="vine",
-        base=(45, 135, 85),
-        y_range=(-0.7 * unit, 0.35 * unit),
-        oversample=1.25,
-        pool=None if cfg.camera == "row" else 32,
-    )
-    l_amp = l_r[:, None] * occ_rng.uniform(0.05, 0.35, (len(leaves), 2)) * (0.3 + d)
-    l_amp, l_freq, l_phase = _sway(occ_rng, len(leaves), l_amp, (1.0, 3.0), cfg.fps)
-
-    pos = np.vstack([np.column_stack([xs, ys, dep]), l_pos])
-    return Scene(
-        canvas=canvas,
-        origin=origin,
-        camera=camera,
-        lighting=lighting(light_rng, cfg.n_base_frames, cfg.fps, d),
-        sprites=bunches + leaves,
-        n_objects=n,
-        pos=pos,
-        drawn_scale=np.concatenate([scale, l_scale]),
-        sway_amp=np.vstack([b_amp, l_amp]),
-        sway_freq=np.concatenate([b_freq, l_freq]),
-        sway_phase=np.vstack([b_phase, l_phase]),
-        sensor_noise=2.0 + 2.5 * d,
-    )
+    pos = np.column_stack([xs, ys, dep])
+    objects = _Layer(bunches, pos, scale, _sway(obj_rng, n, amp, (1.5, 3), cfg.fps))
+    leaves = _leaves(occ_rng, camera, cfg, VINE_LEAVES)
+    return _scene(cfg, canvas, origin, camera, light_rng, objects, leaves, 2.0 + 2.5 * d)
 
 
 def _frame_width(camera: Camera) -> float:
