@@ -94,7 +94,7 @@ def test_set_on_track_overrides_the_config(seq: Path, tmp_path: Path) -> None:
                   "--set", "second_gate=none", *FAST)  # fmt: skip
     assert result.exit_code == 0, result.output
     tracker = _summary(out)["tracker"]
-    assert (tracker["track_high_thresh"], tracker["second_gate"]) == (0.4, "none")
+    assert (tracker["track_high_thresh"], tracker["second"]["gate"]) == (0.4, "none")
 
 
 @pytest.mark.parametrize(
@@ -160,7 +160,7 @@ def test_tune_defaults_to_tracks_embedder_and_passes_set(
     monkeypatch.setattr(croptrack.batch.tune, "run_tune", run_tune)
     result = _cli("tune", seq.parent, "--out", tmp_path, "--set", "k2=4", "--no-progress")
     assert result.exit_code == 0, result.output
-    assert seen["embedder"] == DEFAULT_EMBEDDER and seen["overrides"] == {"k2": 4}
+    assert seen["embedder"] == DEFAULT_EMBEDDER and seen["overrides"] == {"appearance.k2": 4}
 
 
 class _Done:

@@ -1376,21 +1376,16 @@ for (argv, option), values in NUMERIC.items():
 
 # Every numeric tracker parameter: NaN, -1 and an absurd size are refused naming the key.
 def _numeric_fields() -> dict[str, type]:
-    from typing import get_type_hints
+    from croptrack.config import _TYPES  # top-level fields and SECTION.key
 
-    from croptrack.config import TrackerConfig
-
-    hints = get_type_hints(TrackerConfig, include_extras=False)
     return {
-        f.name: hints[f.name]
-        for f in dataclasses.fields(TrackerConfig)
-        if hints[f.name] in (int, float) and f.name != "frame_rate"
+        key: kind for key, kind in _TYPES.items() if kind in (int, float) and key != "frame_rate"
     }
 
 
 for key, kind in _numeric_fields().items():
     values = ["nan", "-1"] + (["1" + "0" * 30] if kind is int else ["inf"])
-    if key in ("delta_first", "delta_second"):
+    if key in ("first.delta", "second.delta"):
         values = ["nan", "-1"]  # inf is a valid 'no gate'
     for value in values:
         case(

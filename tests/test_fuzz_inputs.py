@@ -9,7 +9,6 @@ The generator is seeded (SEED), so a failure names an input that reproduces.
 
 from __future__ import annotations
 
-import dataclasses
 import faulthandler
 import gc
 import io
@@ -18,11 +17,12 @@ import struct
 import sys
 import time
 import tracemalloc
+import types
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, get_args, get_origin
+from typing import Any, Literal, Union, get_args, get_origin
 
 import numpy as np
 import pytest
@@ -556,7 +556,7 @@ def _yaml_op(rng: random.Random, lines: list[str]) -> None:
     """Set a key to a wrong value, or insert a line of YAML structure."""
     i = rng.randrange(len(lines) + 1)
     if rng.random() < 0.6:
-        key = rng.choice([f.name for f in dataclasses.fields(TrackerConfig)] + ["preset"])
+        key = rng.choice([*config_module._TYPES, "preset"])
         lines.insert(i, f"{key}: {rng.choice(YAML_VALUES + TOKENS)}")
     else:
         lines.insert(i, rng.choice(YAML_LINES))
@@ -583,6 +583,9 @@ def test_yaml_config_files(tmp_path: Path) -> None:
 def _wrong_values(kind: Any) -> list[str]:
     """YAML values of the wrong type (or out of every range) for a field annotated `kind`."""
     common = ["~", "[1, 2]", "{a: 1}", ".nan", "2001-12-14", _bomb(), "&a [*a]"]
+    if get_origin(kind) in (Union, types.UnionType):  # optional: null (off) is a right value
+        (kind,) = (a for a in get_args(kind) if a is not type(None))
+        return [v for v in _wrong_values(kind) if v != "~"]
     if kind is bool:
         return [*common, "1", "0", "'true'", "0.5"]
     if kind is int:
@@ -605,8 +608,8 @@ def _wrong_values(kind: Any) -> list[str]:
     return [*common, "1", "true", "bogus", "''", "3.5"]  # strings and choices
 
 
-FIELDS = {f.name: f.type for f in dataclasses.fields(TrackerConfig)}
-TYPES = config_module._TYPES
+TYPES = config_module._TYPES  # top-level fields and SECTION.key
+FIELDS = TYPES
 
 
 @pytest.mark.parametrize("field", sorted(FIELDS))
@@ -729,7 +732,9 @@ def test_preset_inherit_cycle_and_bad_parent_name_their_file(presets: Path) -> N
     with pytest.raises(CropTrackError, match=r"presets/reid\.yaml: inherit: unknown preset \["):
         TrackerConfig.preset("reid")
     (presets / "reid.yaml").write_text("inherit: bytetrack\nk1: {default: 2.5}\n")
-    with pytest.raises(CropTrackError, match=r"presets/reid\.yaml:2: k1 must be an integer"):
+    with pytest.raises(
+        CropTrackError, match=r"presets/reid\.yaml:2: appearance\.k1 must be an integer"
+    ):
         TrackerConfig.preset("reid")  # before: no file named
     (presets / "reid.yaml").write_bytes(b"inherit: bytetrack\n# caf\xe9\n")
     with pytest.raises(CropTrackError, match=r"presets/reid\.yaml:2: not UTF-8 text"):

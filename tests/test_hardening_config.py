@@ -60,7 +60,7 @@ def test_numpy_and_int_numbers_are_stored_as_plain_types(tmp_path: Path) -> None
     path = tmp_path / "out.yaml"
     cfg.to_yaml(path)  # before: yaml RepresenterError on the numpy float
     assert TrackerConfig.from_yaml(path) == cfg
-    assert "delta_first: 300.0\n" in path.read_text()
+    assert "  delta: 300.0\n" in path.read_text()
 
 
 @pytest.mark.parametrize(
@@ -106,8 +106,14 @@ def test_yaml_float_k1_loads_as_int_and_runs_a_few_frames_with_features(tmp_path
         (b"k1: 10\n1: 2\n", r"mine\.yaml:2: key '1' is not a string$"),
         (b"k2: 5\n~: 2\n", r"mine\.yaml:2: key '~' is not a string$"),
         (b"alphas: {0.2: a}\n", r"mine\.yaml:1: key '0\.2' is not a string$"),
-        (b"k2: 5\nalphas: '0'\n", r"mine\.yaml:2: alphas must be a list of numbers, got '0'$"),
-        (b"preset: reid\nk2: 2\nk1: 20.5\n", r"mine\.yaml:3: k1 must be an integer, got 20\.5$"),
+        (
+            b"k2: 5\nalphas: '0'\n",
+            r"mine\.yaml:2: appearance\.alphas must be a list of numbers, got '0'$",
+        ),
+        (
+            b"preset: reid\nk2: 2\nk1: 20.5\n",
+            r"mine\.yaml:3: appearance\.k1 must be an integer, got 20\.5$",
+        ),
         (b"k1: 10\n# caf\xe9\n", r"mine\.yaml:2: not UTF-8 text \(byte 0xe9\)$"),
         (b"k1: 10\nk2: [1,\n", r"mine\.yaml:3: not valid YAML: expected the node content"),
         (b"k1: 1\nk2: \x00\n", r"mine\.yaml:2: not valid YAML: unacceptable character #x0000$"),
@@ -115,7 +121,10 @@ def test_yaml_float_k1_loads_as_int_and_runs_a_few_frames_with_features(tmp_path
             b"k1: " + b"[" * 5000 + b"]" * 5000,
             r"mine\.yaml:1: not valid YAML: nested too deeply \(more than 20",
         ),
-        (b"k1: {default: 3, rnage: [1, 9]}\n", r"mine\.yaml:1: k1: expected a value or \{default"),
+        (
+            b"k1: {default: 3, rnage: [1, 9]}\n",
+            r"mine\.yaml:1: appearance\.k1: expected a value or \{default",
+        ),
     ],
 )
 def test_bad_yaml_is_one_config_error_naming_file_and_line(tmp_path, data, message) -> None:
@@ -139,7 +148,7 @@ def test_a_folder_or_a_huge_file_is_a_config_error(tmp_path: Path) -> None:
 
 
 def test_from_dict_rejects_non_string_keys_and_non_spec_mappings() -> None:
-    with pytest.raises(ConfigError, match=r"configuration: unknown key\(s\) 1"):
+    with pytest.raises(ConfigError, match=r"configuration: unknown tracker parameter 1"):
         TrackerConfig.from_dict({1: 2})  # before: TypeError joining the keys
     with pytest.raises(ConfigError, match=r"alphas: expected a value or \{default: VALUE\}"):
         TrackerConfig.from_dict({"alphas": {0.2: "a"}})  # before: alphas == (0.2,)
@@ -160,14 +169,17 @@ def test_preset_files_are_read_as_strictly(tmp_path, monkeypatch) -> None:
 
 def test_set_overrides_are_typed_and_strict() -> None:
     got = parse_overrides(["k1=20.0", "frame_rate=10"])
-    assert got == {"k1": 20, "frame_rate": 10.0}
-    assert (type(got["k1"]), type(got["frame_rate"])) == (int, float)
+    assert got == {"appearance.k1": 20, "frame_rate": 10.0}  # k1 is now appearance.k1 (noted)
+    assert (type(got["appearance.k1"]), type(got["frame_rate"])) == (int, float)
     for items, message in [
         (["k1=[1,"], r"--set 'k1=\[1,': not a YAML value \(expected the node content"),
-        (["k1=10", "k1=12"], r"--set 'k1=12': k1 is set twice"),
-        (["alphas='0'"], r"--set \"alphas='0'\": alphas must be a list of numbers, got '0'"),
+        (["k1=10", "k1=12"], r"--set 'k1=12': appearance.k1 is set twice"),
+        (
+            ["alphas='0'"],
+            r"--set \"alphas='0'\": appearance\.alphas must be a list of numbers, got '0'",
+        ),
         (["alphas={0.2: a}"], r"not a YAML value \(key '0\.2' is not a string\)"),
-        (["k2=3.5"], r"--set 'k2=3\.5': k2 must be an integer, got 3\.5"),
+        (["k2=3.5"], r"--set 'k2=3\.5': appearance\.k2 must be an integer, got 3\.5"),
     ]:
         with pytest.raises(ConfigError, match=message):
             parse_overrides(items)

@@ -514,7 +514,7 @@ def test_frame_estimators_without_frames_say_so_once(name, caplog):
         (
             "ntrack",
             {
-                "track_flow": True,
+                "motion_model": "flow",
                 "camera_motion": "none",
                 "lost_motion": "neighbours",
                 "new_track_thresh": 0.7,
@@ -593,4 +593,3 @@ def test_defaults_leave_the_new_mechanisms_off(config):
     # the default's one departure among them (README): new tracks wait 2 frames
     assert config.unconfirmed_buffer == (2 if default else 0)
     assert config.motion_model == "velocity"
-    assert config.track_flow is False

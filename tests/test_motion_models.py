@@ -82,16 +82,18 @@ def test_the_registry_lists_the_three_models_and_the_config_builds_them():
         assert type(build_motion_model(TrackerConfig(motion_model=name))) is kind
     flow = build_motion_model(TrackerConfig(motion_model="flow", camera_motion="none"))
     assert type(flow) is DenseFlowMotion and type(flow.inner) is ConstantVelocity
-    # the flat key: the flow over the configured model
-    over = build_motion_model(TrackerConfig(track_flow=True, motion_model="position", **QUIET))
-    assert type(over) is DenseFlowMotion and type(over.inner) is ConstantPosition
+    # the removed flat key track_flow is the model `flow`, which runs over velocity only
+    old = build_motion_model(TrackerConfig(track_flow=True, camera_motion="none"))
+    assert type(old) is DenseFlowMotion and type(old.inner) is ConstantVelocity
+    with pytest.raises(ConfigError, match="track_flow is motion.model flow now"):
+        TrackerConfig(track_flow=True, motion_model="position", **QUIET)
 
 
 def test_an_unknown_motion_model_is_a_one_line_error():
     with pytest.raises(ConfigError) as exc:
         TrackerConfig(motion_model="wobble")
     message = str(exc.value)
-    assert "\n" not in message and "motion_model" in message and "velocity" in message
+    assert "\n" not in message and "motion.model" in message and "velocity" in message
 
 
 class Drift(ConstantPosition):

@@ -428,14 +428,15 @@ def test_convert_never_writes_over_its_source(tmp_path: Path) -> None:
 def test_a_huge_grid_is_refused_without_building_it() -> None:
     base = TrackerConfig.preset("croptrack")
     space = tuning_space("croptrack")  # 15 numeric axes of 10 values, 6 of 2 choices, 1 of 3
-    with pytest.raises(ConfigError, match=r"^--grid: 10 x 10 .* = 1\.92e\+17 points, above"):
+    with pytest.raises(ConfigError, match=r"^--grid: 10 x .* = 1\.92e\+17 points, above"):
         plan_trials(base, space, 5, grid=True, grid_points=10)  # 10**15 * 2**6 * 3
     with pytest.raises(ConfigError, match="--grid-points must be an integer in"):
         plan_trials(base, space, 5, grid=True, grid_points=MAX_GRID)
     few = tuning_space("croptrack", ["k1", "k2"])
     plan = plan_trials(base, few, 200, grid=True, grid_points=4)
-    assert plan[0] == {"k1": 20, "k2": 6}  # the preset's own values, then the 4 x 4 grid
-    assert {(p["k1"], p["k2"]) for p in plan[1:]} == {
+    # the preset's own values, then the 4 x 4 grid (flat names read as appearance.k1, k2)
+    assert plan[0] == {"appearance.k1": 20, "appearance.k2": 6}
+    assert {(p["appearance.k1"], p["appearance.k2"]) for p in plan[1:]} == {
         (k1, k2) for k1 in (5, 13, 22, 30) for k2 in (1, 4, 7, 10)
     }
 

@@ -65,7 +65,7 @@ def test_tune_with_an_embedder_caches_features(dataset: Path, tmp_path: Path) ->
     assert [n.partition("-hsv-")[0] for n in names] == ["cotton-20", "cotton-21"]
     trials = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
     default = TrackerConfig().appearance_weight  # trial 0 is the default configuration
-    assert [t["params"] for t in trials if t["trial"] == 0] == [{"appearance_weight": default}]
+    assert [t["params"] for t in trials if t["trial"] == 0] == [{"appearance.weight": default}]
     assert len(trials) == 3
     other = _tune(dataset, "--out", out, "--embedder", "none", "--trials", 2)
     assert other.exit_code == 2 and "another search" in other.output
@@ -75,11 +75,12 @@ def test_plan_starts_with_the_default_and_is_valid_and_repeatable() -> None:
     base = TrackerConfig.preset("croptrack")
     space = tuning_space("croptrack")
     plan = plan_trials(base, space, 25, seed=3)
-    assert plan[0] == {k: getattr(base, k) for k in space}
+    assert plan[0] == {k: base.value(k) for k in space}
     assert len({json.dumps(p, sort_keys=True) for p in plan}) == 25
     for p in plan:
         base.replace(**p)  # every planned configuration is valid
-        assert space["k1"]["range"][0] <= p["k1"] <= space["k1"]["range"][1]
+        k1 = space["appearance.k1"]["range"]
+        assert k1[0] <= p["appearance.k1"] <= k1[1]
     assert plan_trials(base, space, 10, seed=3) == plan[:10]
     grid = plan_trials(base, tuning_space("croptrack", ["nsa", "k2"]), 100, grid=True)
     assert len(grid) == 2 * 3  # 2 options x 3 points; the default (nsa paper, k2 6) is one

@@ -1,7 +1,7 @@
 """The appearance distance of track-detection pairs, as the association stages ask for it.
 
 The cosine distance of a detection's feature to the nearest prototype of a track's bank
-(croptrack.prototypes) or, under `appearance_metric: reranking`, the k-reciprocal re-ranked
+(croptrack.prototypes) or, under `appearance.metric: reranking`, the k-reciprocal re-ranked
 distance (croptrack.reranking, the paper's eq. 5). Re-ranking needs the distances over the
 joint set of detections and prototypes, in the first association and again, on what it left,
 in the second: the frame's first call computes them, a later call on subsets of its detections
@@ -43,11 +43,15 @@ class AppearanceCost:
     """`cost(...)`: the appearance distance of the pairs that can match; nan elsewhere."""
 
     def __init__(self, config: TrackerConfig, notices: Notices, blas_threads: int | None = 1):
-        self.gate = config.appearance_gate
-        self.reranking = config.appearance_metric == "reranking"
-        self.k1, self.k2, self.lambda_r = config.k1, config.k2, config.lambda_r
-        self.n_prototypes = len(config.alphas)
-        self.distinct_prototypes = config.distinct_prototypes
+        self.gate = config.appearance.gate
+        self.reranking = config.appearance.metric == "reranking"
+        self.k1, self.k2, self.lambda_r = (
+            config.appearance.k1,
+            config.appearance.k2,
+            config.appearance.lambda_r,
+        )
+        self.n_prototypes = len(config.appearance.alphas)
+        self.distinct_prototypes = config.appearance.distinct_prototypes
         self.notices = notices
         # Re-ranking's matrices are a few hundred rows: multi-threaded BLAS spends more on
         # synchronising threads than it saves (1.7 vs 2.1 ms/frame measured on TexCot22), and
@@ -72,7 +76,7 @@ class AppearanceCost:
         """(tracks, dets) appearance distance for the `pairs` that can match; nan elsewhere.
 
         Nan also marks a pair whose appearance is unknown or uninformative: its cosine distance is
-        over `appearance_gate`, so unrelated features (a weak or random embedder) leave the
+        over `appearance.gate`, so unrelated features (a weak or random embedder) leave the
         decision to motion. Re-ranking runs on all detections and tracks of this association step
         (its neighbourhoods need them) but scores only the requested pairs. `has_feature`: which
         detection rows carry a feature (an all-zero row, e.g. a box outside the frame, does not).

@@ -1,5 +1,9 @@
 """TrackerConfig: every parameter of the tracker, validated once, with the paper's defaults.
 
+A few values at the top, the rest in one section per part (`first`, `appearance`, ...); a part
+that is off is a None section. Keys are `SECTION.key` (`--set first.iou_thresh=0.7`); the flat
+names of before the sections are still read (files and `--set` note the new name).
+
 Presets live in `croptrack/presets/*.yaml` in BoxMOT's shape: each key has a `default` and,
 where it is worth tuning, a `type` and a `range` (or `options`), so one file gives both the
 defaults and the search space. A preset may `inherit` another and override some keys.
@@ -8,19 +12,20 @@ defaults and the search space. A preset may `inherit` another and override some 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import numbers
-import reprlib
 import types
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union, get_args, get_origin, get_type_hints
+from typing import Annotated, Any, ClassVar, Literal, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
 from croptrack.cmc import camera_motion_names
+from croptrack.config_files import compose, decode, parse_yaml, read_config_text, show, yaml_problem
 from croptrack.errors import ConfigError
 from croptrack.files import atomic_write_text
 from croptrack.kalman import NSAMode
@@ -33,6 +38,8 @@ OutputBox = Literal["detection", "kalman"]
 SecondGate = Literal["none", "mahalanobis"]
 LostMotion = Literal["own", "static", "neighbours"]
 OverlapMetric = Literal["iou", "diou"]
+
+log = logging.getLogger("croptrack.config")
 
 
 @dataclass(frozen=True)
@@ -54,83 +61,150 @@ Neighbours = Annotated[int, Range(1, 1000)]  # k of the k-reciprocal re-ranking
 
 
 @dataclass(frozen=True)
-class TrackerConfig:
-    """All tracker parameters. The defaults are the best configuration measured on field-like
-    video (moving camera, 5-30 fps, noisy detections; docs/results.md): the paper's CropTrack
-    (the `croptrack` preset, Algorithm 1) with camera-motion compensation, looser gates and
-    process noise adapted to the video.
-    Each departure from the paper is marked where it is set. Every default is written here
-    once; a preset file (`croptrack/presets/`) holds only its differences and search ranges."""
+class Section:
+    """One part's parameters, named `SECTION.key` (`first.iou_thresh`); each value is checked and
+    stored as its annotated type when the section is made (20.0 -> 20 for an int field: a float
+    where an int belongs passes range checks and only fails mid-run, as an array index)."""
 
-    # Detection split (Algorithm 1, lines 3-10) and track birth.
-    track_high_thresh: Unit = 0.45  # tau: D_high has score > tau (paper 0.6)
-    track_low_thresh: Unit = 0.1  # ByteTrack's floor: detections at or below it are dropped
-    new_track_thresh: Unit = 0.45  # unmatched D_high at or above this start tracks (paper 0.6)
-    # First association: ByteTrack's IoU matching ('iou'), or the paper's one-to-many candidates
-    # with greedy ('greedy', paper) or Hungarian resolution of the fused appearance cost. On
-    # look-alike crops appearance there only adds swaps; it re-identifies lost tracks instead.
-    first_association: FirstAssociation = "iou"  # paper: greedy
-    first_iou_thresh: Unit = 0.8  # candidates have IoU distance below this (IoU > 0.2)
-    fuse_score_first: bool = False  # ByteTrack multiplies IoU similarity by the score
-    # Appearance: which distance the appearance steps use ('none' = motion only, ByteTrack).
-    appearance_metric: AppearanceMetric = "cosine"  # paper: reranking (as good, 2.5x slower)
-    appearance_weight: Unit = 0.75  # lambda in C = lambda C_a + (1 - lambda) C_m
-    appearance_gate: Distance2 = 0.5  # cosine distance above which appearance is ignored
-    delta_first: Pixels = 600.0  # spatial gate (px) on the first association
-    delta_second: Pixels = 600.0  # spatial gate (px) on the second association
-    k1: Neighbours = 20
-    k2: Neighbours = 6
-    lambda_r: Unit = 0.3
-    # Second association: fused cost, Hungarian.
-    second_thresh: Distance2 = 0.8
-    second_gate: SecondGate = "mahalanobis"  # also gate pairs by the Kalman prediction
-    fuse_score_second: bool = False
-    # Third association (ByteTrack's low-score step) and unconfirmed tracks, IoU distance.
-    third_thresh: Unit = 0.9  # IoU distance (paper 0.5)
-    third_on_lost: bool = False  # low-score detections may also revive lost tracks
-    unconfirmed_thresh: Unit = 0.9  # IoU distance (paper 0.7)
-    unconfirmed_first: bool = True  # unconfirmed tracks join the first association (paper: no)
+    name: ClassVar[str]
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            key = f"{self.name}.{f.name}"
+            object.__setattr__(self, f.name, _check_value(key, getattr(self, f.name)))
+
+
+@dataclass(frozen=True)
+class First(Section):
+    """The first association (Algorithm 1, line 14; stages.FirstAssociation): ByteTrack's IoU
+    matching ('iou'), or the paper's one-to-many candidates with greedy ('greedy', paper) or
+    Hungarian resolution of the fused appearance cost. On look-alike crops appearance there only
+    adds swaps; it re-identifies lost tracks instead."""
+
+    name = "first"
+    association: FirstAssociation = "iou"  # paper: greedy
+    iou_thresh: Unit = 0.8  # candidates have IoU distance below this (IoU > 0.2)
+    fuse_score: bool = False  # ByteTrack multiplies IoU similarity by the score
+    delta: Pixels = 600.0  # spatial gate (px) of the greedy or Hungarian candidates
+    unconfirmed_first: bool = True  # unconfirmed tracks join this association (paper: no)
     # There, an unconfirmed track's IoU distance counts this much more: the short track of a
     # jittered or false box beside an object takes the object's box only when it overlaps it
     # clearly better than the object's own track (paper: no such competition, so 0).
     unconfirmed_margin: Unit = 0.1
-    # Loose pass: tracks left after the low-score step take the high detections left, IoU
-    # distance below this (IoU > 0.1): a low frame rate's overlaps, after a better-overlapping
-    # low-score box could claim its track. 0 = no such pass (paper).
-    loose_thresh: Unit = 0.9
-    iou_buffer: Annotated[float, Range(0.0, 2.0)] = 0.0  # C-BIoU: boxes grown by this share
-    # EMA prototype bank (eq. 7): momenta in [0, 1) (a momentum of 1 never learns).
+
+
+@dataclass(frozen=True)
+class Appearance(Section):
+    """Which distance the appearance steps use ('none' = motion only, ByteTrack), its fusion with
+    the motion cost, the k-reciprocal re-ranking and the EMA prototype bank (eq. 7)."""
+
+    name = "appearance"
+    metric: AppearanceMetric = "cosine"  # paper: reranking (as good, 2.5x slower)
+    weight: Unit = 0.75  # lambda in C = lambda C_a + (1 - lambda) C_m
+    gate: Distance2 = 0.5  # cosine distance above which appearance is ignored
+    k1: Neighbours = 20
+    k2: Neighbours = 6
+    lambda_r: Unit = 0.3
+    # Prototype momenta in [0, 1) (a momentum of 1 never learns).
     alphas: Annotated[tuple[float, ...], Range(0.0, 1.0, length=(1, 16))] = (0.1, 0.5, 0.9)
     distinct_prototypes: bool = True  # a new track's bank holds one prototype, not P copies
     renormalise_prototypes: bool = True
     update_bank_on_low: bool = False
-    # Leftover stage (PineSORT): detections left by every step, high and low, against the tracks
-    # left, by DIoU distance (1 - IoU plus the centre distance's share of the enclosing box's).
-    leftover_thresh: Distance2 = 0.0  # pairs match below this DIoU distance; 0 = no such stage
-    # Track life. ByteTrack: a track is shown from its second match, dies unconfirmed on a miss.
-    # An id is shown from its `min_hits`-th match (birth included; paper, ByteTrack: 2), and
-    # runs that write files (or video) then show it from its birth (croptrack.backfill; paper:
-    # no), each frame held back `confirm_window` frames. Together: every track that reaches 3
-    # matches, whole; the tracks of false boxes and of a jittered box's echo, never.
-    min_hits: Annotated[int, Range(1, 1000)] = 3
-    backfill: bool = True
-    unconfirmed_buffer: Frames = 2  # a missed new track waits this long (paper 0: removed)
+
+
+@dataclass(frozen=True)
+class Second(Section):
+    """The second association (stages.AppearanceReid): lost tracks re-identified by the fused
+    cost, Hungarian; only with an appearance metric."""
+
+    name = "second"
+    thresh: Distance2 = 0.8
+    gate: SecondGate = "mahalanobis"  # also gate pairs by the Kalman prediction
+    fuse_score: bool = False
+    delta: Pixels = 600.0  # spatial gate (px)
+
+
+@dataclass(frozen=True)
+class Low(Section):
+    """The third association (ByteTrack's low-score step, stages.LowScore), IoU distance."""
+
+    name = "low"
+    thresh: Unit = 0.9  # paper 0.5
+    on_lost: bool = False  # low-score detections may also revive lost tracks
+
+
+@dataclass(frozen=True)
+class Unconfirmed(Section):
+    """New tracks not yet confirmed: their own IoU pass (stages.UnconfirmedPass, when they do not
+    join the first association) and how long a missed one waits (lifecycle)."""
+
+    name = "unconfirmed"
+    thresh: Unit = 0.9  # IoU distance (paper 0.7)
+    buffer: Frames = 2  # a missed new track waits this long (paper 0: removed)
+
+
+@dataclass(frozen=True)
+class Loose(Section):
+    """Loose pass (stages.LoosePass; not in the paper, which has none: `loose: null`): tracks
+    left after the low-score step take the high detections left, IoU distance below `thresh`
+    (IoU > 0.1): a low frame rate's overlaps, after a better-overlapping low-score box could
+    claim its track."""
+
+    name = "loose"
+    thresh: Annotated[float, Range(1e-9, 1.0)] = 0.9
+
+
+@dataclass(frozen=True)
+class Leftover(Section):
+    """PineSORT's leftover stage (stages.Leftover): detections left by every step, high and low,
+    against the tracks left, by DIoU distance (1 - IoU plus the centre distance's share of the
+    enclosing box's); pairs match below `thresh`."""
+
+    name = "leftover"
+    thresh: Annotated[float, Range(1e-9, 2.0)] = 0.9
+
+
+@dataclass(frozen=True)
+class Lifecycle(Section):
+    """Births, the miss grace and merging (lifecycle.Lifecycle)."""
+
+    name = "lifecycle"
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost
-    birth_overlap: Unit = 1.0  # no new track overlapping an alive one more than this (1 = off)
+    # No new track overlapping an alive one more than this (IoU, or DIoU under the metric); None
+    # (or 1, which no overlap exceeds): no such rule.
+    birth_overlap: Annotated[float | None, Range(0.0, 1.0)] = None
     birth_overlap_metric: OverlapMetric = "iou"
-    # Occlusion-aware restoration (FastTracker): an unmatched track whose predicted box is covered
-    # by a matched track's box stays tracked longer, its velocity rolled back and damped and its
-    # box enlarged, so that it is found again where it went behind its neighbour.
-    occlusion_cover: Unit = 1.0  # share of its area covered to count as occluded (1 = off)
-    occlusion_frames: Frames = 10  # an occluded track stays tracked this long
-    occlusion_window: Frames = 40  # a lost track occluded this recently is kept
-    occlusion_rollback: Annotated[int, Range(0, 30)] = 5  # velocity of this many updates ago
-    occlusion_damping: Unit = 0.89  # then multiplied by this
-    occlusion_enlarge: Annotated[float, Range(1.0, 4.0)] = 1.1  # box height (aspect kept) x this
-    # Motion.
-    # croptrack.motion: velocity (the paper's), position (AgriSORT), flow (NTrack) or a plug-in's.
-    motion_model: str = "velocity"
-    track_flow: bool = False  # the dense flow (motion model `flow`) over `motion_model`
+    duplicate_iou: Unit = 0.15  # tracked/lost pairs closer than this IoU distance are merged
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.birth_overlap == 1.0:
+            object.__setattr__(self, "birth_overlap", None)
+
+
+@dataclass(frozen=True)
+class Occlusion(Section):
+    """Occlusion-aware restoration (FastTracker; occlusion.OcclusionPolicy): an unmatched track
+    whose predicted box is covered by a matched track's box stays tracked longer, its velocity
+    rolled back and damped and its box enlarged, so that it is found again where it went behind
+    its neighbour."""
+
+    name = "occlusion"
+    cover: Annotated[float, Range(0.0, 1.0 - 1e-9)] = 0.7  # share of its area covered (1: off)
+    frames: Frames = 10  # an occluded track stays tracked this long
+    window: Frames = 40  # a lost track occluded this recently is kept
+    rollback: Annotated[int, Range(0, 30)] = 5  # velocity of this many updates ago
+    damping: Unit = 0.89  # then multiplied by this
+    enlarge: Annotated[float, Range(1.0, 4.0)] = 1.1  # box height (aspect kept) x this
+
+
+@dataclass(frozen=True)
+class Motion(Section):
+    """The motion model (croptrack.motion): velocity (the paper's), position (AgriSORT), flow
+    (NTrack) or a plug-in's, and the constant-velocity filter's noise."""
+
+    name = "motion"
+    model: str = "velocity"
     nsa: NSAMode = "paper"
     # The aspect ratio's process noise (std a frame). ByteTrack's 0.01 suits a walking person;
     # a crop's box changes shape as the camera turns, climbs or passes it (and as leaves cover
@@ -145,38 +219,90 @@ class TrackerConfig:
     noise_scale_min: Annotated[float, Range(0.01, 1.0)] = 0.5
     noise_scale_max: Annotated[float, Range(1.0, 100.0)] = 1.0
     lost_motion: LostMotion = "own"  # a lost track moves by: own velocity, none, its neighbours'
+
+
+@dataclass(frozen=True, init=False)
+class TrackerConfig:
+    """All tracker parameters: the detection split and the run's bounds at the top, each part's
+    own in its section (`first`, `appearance`, ...; None: the part is off). The defaults are the
+    best configuration measured on field-like video (moving camera, 5-30 fps, noisy detections;
+    docs/results.md): the paper's CropTrack (the `croptrack` preset, Algorithm 1) with
+    camera-motion compensation, looser gates and process noise adapted to the video.
+    Each departure from the paper is marked where it is set. Every default is written here
+    once; a preset file (`croptrack/presets/`) holds only its differences and search ranges.
+
+    Made from keywords: top-level fields, sections (a Section, a mapping or None), `SECTION.key`
+    (`**{"first.iou_thresh": 0.7}`) or the flat names of before the sections
+    (`first_iou_thresh=0.7`, read silently here; files and `--set` note the new name). A flat
+    name still reads (`cfg.first_iou_thresh`) for users' code; the parts read sections."""
+
+    # Detection split (Algorithm 1, lines 3-10) and track birth.
+    track_high_thresh: Unit = 0.45  # tau: D_high has score > tau (paper 0.6)
+    track_low_thresh: Unit = 0.1  # ByteTrack's floor: detections at or below it are dropped
+    new_track_thresh: Unit = 0.45  # unmatched D_high at or above this start tracks (paper 0.6)
+    # Track life. ByteTrack: a track is shown from its second match, dies unconfirmed on a miss.
+    # An id is shown from its `min_hits`-th match (birth included; paper, ByteTrack: 2), and
+    # runs that write files (or video) then show it from its birth (croptrack.backfill; paper:
+    # no), each frame held back `confirm_window` frames. Together: every track that reaches 3
+    # matches, whole; the tracks of false boxes and of a jittered box's echo, never.
+    min_hits: Annotated[int, Range(1, 1000)] = 3
+    backfill: bool = True
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     frame_rate: Annotated[float, Range(1e-3, 10_000.0)] = 30.0
-    duplicate_iou: Unit = 0.15  # tracked/lost pairs closer than this IoU distance are merged
     camera_motion: str = "auto"  # estimator (croptrack.cmc): frames, else boxes (paper: none)
+    iou_buffer: Annotated[float, Range(0.0, 2.0)] = 0.0  # C-BIoU: every IoU's boxes grown so
     # Bounded work: a frame's boxes beyond this many are dropped, lowest scores first (said
     # once), and so are the unmatched tracks beyond this many, longest unmatched first: every
     # association matrix is then at most (3 x this) x this, whatever the input. Real frames are
     # far under it (the benchmark data: at most 42 boxes a frame).
     max_detections: Annotated[int, Range(1, 10_000)] = 1000
-    # Output.
     # The written box: the Kalman-filtered one smooths a noisy detector's jitter (under NSA a
     # confident box moves it most). Paper: the matched detection's box.
     output_box: OutputBox = "kalman"
     class_aware: bool = False  # only match detections and tracks of the same class
+    # The parts' sections.
+    first: First = field(default_factory=First)
+    appearance: Appearance = field(default_factory=Appearance)
+    second: Second = field(default_factory=Second)
+    low: Low = field(default_factory=Low)
+    unconfirmed: Unconfirmed = field(default_factory=Unconfirmed)
+    loose: Loose | None = field(default_factory=Loose)
+    leftover: Leftover | None = None
+    lifecycle: Lifecycle = field(default_factory=Lifecycle)
+    occlusion: Occlusion | None = None
+    motion: Motion = field(default_factory=Motion)
 
-    def __post_init__(self) -> None:
-        # Each value is stored as its annotated type (20.0 -> 20 for an int field): a float
-        # where an int belongs passes range checks and only fails mid-run, as an array index.
-        for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _check_value(f.name, getattr(self, f.name)))
-        flow = self.track_flow or self.motion_model == "flow"
-        if flow and self.camera_motion != "none":
+    def __init__(self, **values: Any) -> None:
+        for name, value in _resolve(None, values).items():
+            object.__setattr__(self, name, value)
+        if self.motion.model == "flow" and self.camera_motion != "none":
             raise ConfigError(
-                "the dense flow (track_flow, motion_model flow) already moves tracks with the "
-                "camera: set camera_motion to none "
-                f"(got {self.camera_motion!r})"
+                "the dense flow (motion.model flow) already moves tracks with the camera: "
+                f"set camera_motion to none (got {self.camera_motion!r})"
             )
         if self.track_low_thresh > self.track_high_thresh:
             raise ConfigError(
                 f"track_low_thresh ({self.track_low_thresh}) must not exceed "
                 f"track_high_thresh ({self.track_high_thresh})"
             )
+
+    def __getattr__(self, name: str) -> Any:
+        """A flat name of before the sections (`cfg.first_iou_thresh`), for users' code: the
+        section's value, or the off value of a section that is None (`leftover_thresh` 0)."""
+        if name not in _FLAT:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = self.value(_FLAT[name])
+        return _OFF.get(_FLAT[name]) if value is None else value
+
+    def value(self, key: str) -> Any:
+        """The value of a top-level field or `SECTION.key` (an off section's: its off value)."""
+        section, _, sub = key.partition(".")
+        if not sub:
+            return getattr(self, section)
+        part = getattr(self, section)
+        if part is None:
+            return _OFF.get(key, _FIELD_DEFAULTS[key])
+        return getattr(part, sub)
 
     @property
     def max_time_lost(self) -> int:
@@ -187,7 +313,8 @@ class TrackerConfig:
     def unconfirmed_wait(self) -> int:
         """Frames a missed new track waits as lost: the unconfirmed buffer scaled to the
         sequence frame rate, at least one; 0 without the buffer (removed at its first miss)."""
-        return max(1, self.frames(self.unconfirmed_buffer)) if self.unconfirmed_buffer else 0
+        buffer = self.unconfirmed.buffer
+        return max(1, self.frames(buffer)) if buffer else 0
 
     @property
     def confirm_window(self) -> int:
@@ -201,20 +328,25 @@ class TrackerConfig:
         return int(round(self.frame_rate / 30.0 * at_30fps))
 
     def replace(self, **changes: Any) -> TrackerConfig:
-        """A copy with some fields changed (validated again)."""
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
-        if unknown:
-            raise ConfigError(f"unknown tracker parameter(s): {', '.join(sorted(unknown))}")
-        return dataclasses.replace(self, **changes)
+        """A copy with some values changed (validated again); keys as `TrackerConfig(...)`."""
+        return TrackerConfig(**_resolve(self, changes))
+
+    def unread(self, keys: Iterable[str]) -> list[str]:
+        """For each of `keys` (`SECTION.key` or top-level) that the chosen parts never read: why,
+        naming the part that would read it."""
+        return [f"{key}: {why}" for key in keys if (why := _unread_reason(self, key))]
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data (YAML/JSON-ready)."""
-        out = dataclasses.asdict(self)
-        out["alphas"] = list(self.alphas)
+        """Plain data (YAML/JSON-ready): top-level values, then each section (or None)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = dataclasses.asdict(value) if isinstance(value, Section) else value
+        out["appearance"]["alphas"] = list(self.appearance.alphas)
         return out
 
     def to_yaml(self, path: str | Path) -> None:
-        """Write the configuration as a plain `key: value` YAML file, atomically."""
+        """Write the configuration as a YAML file of its sections, atomically."""
         atomic_write_text(path, yaml.safe_dump(self.to_dict(), sort_keys=False))
 
     @classmethod
@@ -236,31 +368,36 @@ class TrackerConfig:
     ) -> TrackerConfig:
         """Build from plain data; `preset: NAME` picks the base, unknown keys are rejected.
 
-        `lines` (key -> line of `source`) lets a value's error point at its line.
+        Sections are mappings (`first: {iou_thresh: 0.7}`) or null; a flat key of before the
+        sections is read with a note of its new name. `lines` (`SECTION.key` -> line of
+        `source`) lets a value's error point at its line.
         """
         values = dict(values)
         base = values.pop("preset", "default")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(str(k) for k in set(values) - known)
-        if unknown:
-            raise ConfigError(f"{source}: unknown key(s) {', '.join(unknown)}")
         plain = {}
-        for key, value in values.items():
+        lines = dict(lines or {})
+        for key, value in _flatten(values, source, lines).items():
+            if key in _SECTIONS:  # a null section
+                plain[key] = None
+                continue
             where = f"{source}:{lines[key]}" if lines and key in lines else source
             try:
                 plain[key] = _check_value(key, _spec_default(key, value))
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
         try:
-            return cls.preset(base).replace(**plain)
+            config = cls.preset(base).replace(**plain)
         except ConfigError as exc:
             raise ConfigError(f"{source}: {exc}") from None
+        for problem in config.unread(plain):
+            log.warning("%s: %s", source, problem)
+        return config
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> TrackerConfig:
         """Load a user's YAML file (plain `key: value`, or BoxMOT's `key: {default: ...}`)."""
         path = Path(path)
-        data, lines = _parse_yaml(_read_config_text(path), str(path))
+        data, lines = parse_yaml(read_config_text(path), str(path))
         if data is None:
             data = {}
         if not isinstance(data, dict):
@@ -283,8 +420,106 @@ class TrackerConfig:
         )
 
 
+def config_key(name: str) -> str:
+    """`SECTION.key` for a flat name of before the sections (`first_iou_thresh`), else `name`."""
+    return _FLAT.get(name, name)
+
+
+def _resolve(base: TrackerConfig | None, changes: Mapping[str, Any]) -> dict[str, Any]:
+    """Every field's value: `base`'s (or the default) with `changes` (keys as TrackerConfig's)
+    applied; a section whose switch is at its off value (`occlusion.cover` 1) becomes None."""
+    top, whole, items = {}, {}, {}
+    for key, value in _flow_as_model(changes).items():
+        name = _FLAT.get(key, key)
+        if name in _SECTIONS:
+            whole[name] = value
+        elif name in _TYPES:
+            section, _, sub = name.partition(".")
+            if sub:
+                items.setdefault(section, {})[sub] = value
+            else:
+                top[name] = _check_value(name, value)
+        else:
+            raise ConfigError(f"unknown tracker parameter(s): {show(key)}")
+    out = {}
+    for f in dataclasses.fields(TrackerConfig):
+        current = getattr(base, f.name) if base is not None else _default(f)
+        if f.name not in _SECTIONS:
+            out[f.name] = top.get(f.name, current)
+        else:
+            current = whole.get(f.name, current)
+            out[f.name] = _section(f.name, current, items.get(f.name, {}))
+    return out
+
+
+def _flow_as_model(changes: Mapping[str, Any]) -> Mapping[str, Any]:
+    """`track_flow: true` as `motion.model: flow`. The key is removed: the dense flow over the
+    velocity model is the motion model `flow`, and NTrack, its one user, runs on that."""
+    if "track_flow" not in changes:
+        return changes
+    changes = dict(changes)
+    if _check_value("track_flow", changes.pop("track_flow")):
+        model = changes.pop("motion_model", changes.get("motion.model", "flow"))
+        if model != "flow":
+            raise ConfigError(f"track_flow is motion.model flow now, not over {show(model)}")
+        changes["motion.model"] = "flow"
+    return changes
+
+
+def _default(f: dataclasses.Field) -> Any:
+    """A field's default (a section's: made afresh, after this module's checks exist)."""
+    return f.default_factory() if f.default is MISSING else f.default
+
+
+def _section(name: str, current: Any, changes: dict[str, Any]) -> Section | None:
+    """Section `name` from `current` (a Section, a mapping or None) with `changes` applied; None
+    where its switch is at the off value."""
+    kind = _SECTIONS[name]
+    if isinstance(current, kind) and not changes:
+        return current
+    if isinstance(current, kind):
+        values = dataclasses.asdict(current)
+    elif isinstance(current, Mapping):
+        values = dict(current)
+        unknown = set(values) - {f.name for f in dataclasses.fields(kind)}
+        if unknown:
+            keys = ", ".join(f"{name}.{k}" for k in sorted(map(str, unknown)))
+            raise ConfigError(f"unknown tracker parameter(s): {keys}")
+    elif current is None and name in _SWITCHES:
+        if _SWITCHES[name] not in changes:
+            return None  # a key of an off section changed, the section left off (unread says)
+        values = {}
+    else:
+        raise ConfigError(f"{name} must be a mapping of its keys, got {show(current)}")
+    values.update(changes)
+    if name in _SWITCHES:
+        switch = values.get(_SWITCHES[name])
+        if not isinstance(switch, bool) and switch == _OFF[f"{name}.{_SWITCHES[name]}"]:
+            return None
+    return kind(**values)
+
+
+def _unread_reason(config: TrackerConfig, key: str) -> str | None:
+    """Why the chosen parts never read `key`, naming the part that would; None if read."""
+    section, _, sub = _FLAT.get(key, key).partition(".")
+    if section in _SWITCHES and getattr(config, section) is None and sub:
+        switch = f"{section}.{_SWITCHES[section]}"
+        return f"never read: the {section} stage is off (set {switch} to turn it on)"
+    metric = config.appearance.metric
+    if section == "second" and metric == "none":
+        return "never read: the second association (stages.AppearanceReid) needs appearance.metric"
+    if section == "appearance" and sub in ("k1", "k2", "lambda_r") and metric != "reranking":
+        return "never read: re-ranking (appearance_cost) reads it under appearance.metric reranking"
+    if key in ("first.delta", "delta_first") and config.first.association == "iou":
+        return "never read: the first association reads it under first.association greedy/hungarian"
+    if section == "unconfirmed" and sub == "thresh" and config.first.unconfirmed_first:
+        return "never read: stages.UnconfirmedPass runs only with first.unconfirmed_first false"
+    return None
+
+
 def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
-    """`KEY=VALUE` strings (a CLI's `--set`) as plain data, checked against TrackerConfig.
+    """`KEY=VALUE` strings (a CLI's `--set`) as plain data, checked against TrackerConfig; KEY is
+    `SECTION.key` or top-level (a flat name of before the sections: noted with its new name).
 
     Values are read as YAML (`0.5`, `true`, `[0.2, 0.8]`) except for choice fields, whose words
     (`none`, `off`) YAML would turn into null or false.
@@ -293,28 +528,68 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
     for item in items:
         key, sep, text = (part.strip() for part in item.partition("="))
         if not sep or not key:
-            raise ConfigError(f"--set {_show(item)}: expected KEY=VALUE")
+            raise ConfigError(f"--set {show(item)}: expected KEY=VALUE")
+        if key in _FLAT or key == "track_flow":
+            log.warning("--set %s: now named %s", key, _FLAT.get(key, "motion.model (flow)"))
+            key = _FLAT.get(key, key)
         if key not in _TYPES:
-            raise ConfigError(f"--set {_show(item)}: unknown tracker parameter {key!r}")
+            raise ConfigError(f"--set {show(item)}: unknown tracker parameter {key!r}")
         if key in out:  # last-wins would silently drop the first
-            raise ConfigError(f"--set {_show(item)}: {key} is set twice")
+            raise ConfigError(f"--set {show(item)}: {key} is set twice")
         literal = get_origin(_TYPES[key]) is Literal or _TYPES[key] is str
         try:
-            value = text if literal else _compose(text)[0]
+            value = text if literal else compose(text)[0]
             value = _check_value(key, value)
         except yaml.YAMLError as exc:
-            problem = _yaml_problem(exc, text)[1]
-            raise ConfigError(f"--set {_show(item)}: not a YAML value ({problem})") from None
+            problem = yaml_problem(exc, text)[1]
+            raise ConfigError(f"--set {show(item)}: not a YAML value ({problem})") from None
         except ConfigError as exc:
-            raise ConfigError(f"--set {_show(item)}: {exc}") from None
+            raise ConfigError(f"--set {show(item)}: {exc}") from None
         out[key] = list(value) if isinstance(value, tuple) else value  # plain data, as YAML gives
-    TrackerConfig().replace(**out)  # validate once, before any work
+    config = TrackerConfig().replace(**out)  # validate once, before any work
+    for problem in config.unread(out):
+        log.warning("--set %s", problem)
     return out
 
 
+def _flatten(values: Mapping[str, Any], source: str, lines: dict[str, int]) -> dict[str, Any]:
+    """A configuration's mapping as `SECTION.key` -> value (a null section: `SECTION` -> None);
+    a flat key of before the sections is mapped, with a note of its new name (and its line in
+    `lines`)."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        where = f"{source}:{lines[key]}" if key in lines else source
+        if key in _SECTIONS and (value is None or isinstance(value, dict)):
+            out.update(_section_items(key, value, where))
+            continue
+        if key == "track_flow":
+            log.warning("%s: track_flow is now motion.model: flow", where)
+        if key in _FLAT:
+            log.warning("%s: %s is now named %s", where, key, _FLAT[key])
+            if key in lines:
+                lines.setdefault(_FLAT[key], lines[key])
+            key = _FLAT[key]
+        elif key not in _TYPES:
+            raise ConfigError(f"{where}: unknown tracker parameter {show(key)}")
+        if key in out:
+            raise ConfigError(f"{where}: {key} is given twice")
+        out[key] = value
+    return out
+
+
+def _section_items(section: str, value: dict | None, where: str) -> dict[str, Any]:
+    """A section's mapping as `SECTION.key` -> value; a null section as `SECTION` -> None."""
+    if value is None:
+        return {section: None}
+    unknown = [f"{section}.{k}" for k in value if f"{section}.{k}" not in _TYPES]
+    if unknown:
+        raise ConfigError(f"{where}: unknown tracker parameter {show(unknown[0])}")
+    return {f"{section}.{k}": item for k, item in value.items()}
+
+
 def preset_spec(name: str) -> dict[str, dict[str, Any]]:
-    """The preset's keys as BoxMOT-style specs `{default, type?, range?/options?}`, inherited;
-    a key the files give no default takes TrackerConfig's."""
+    """The preset's keys (`SECTION.key`) as BoxMOT-style specs `{default, type?, range?/options?}`,
+    inherited; a key the files give no default takes TrackerConfig's."""
     spec = _preset_spec(name, ())
     for key, entry in spec.items():
         if "default" not in entry:
@@ -332,22 +607,24 @@ def _preset_spec(name: Any, chain: tuple[str, ...]) -> dict[str, dict[str, Any]]
     recurse until Python's limit)."""
     if not isinstance(name, str) or name not in PRESETS:
         via = f"{_preset_source(chain[-1])}: inherit: " if chain else ""
-        raise ConfigError(f"{via}unknown preset {_show(name)}; choose one of {', '.join(PRESETS)}")
+        raise ConfigError(f"{via}unknown preset {show(name)}; choose one of {', '.join(PRESETS)}")
     source = _preset_source(name)
     if name in chain:  # named by the file whose `inherit` closes the cycle
         cycle = " -> ".join((*chain, name))
         raise ConfigError(f"{_preset_source(chain[-1])}: inherit cycle {cycle}")
     raw_bytes = resources.files("croptrack.presets").joinpath(f"{name}.yaml").read_bytes()
-    raw, lines = _parse_yaml(_decode(raw_bytes, source), source)
+    raw, lines = parse_yaml(decode(raw_bytes, source), source)
     raw = raw if raw is not None else {}
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: expected a mapping of parameter names to specs")
     parent = raw.pop("inherit", None)
     spec = _preset_spec(parent, (*chain, name)) if parent is not None else {}
-    for key, value in raw.items():
+    for key, value in _flatten(raw, source, lines).items():
         where = f"{source}:{lines[key]}" if key in lines else source  # merged (<<) keys: none
-        if key not in _TYPES:
-            raise ConfigError(f"{where}: unknown tracker parameter {_show(key)}")
+        if key in _SECTIONS:  # `SECTION: null`: off, whatever the parent set in it
+            spec = {k: v for k, v in spec.items() if not k.startswith(f"{key}.")}
+            spec[key] = {"default": None}
+            continue
         entry = value if isinstance(value, dict) else {"default": value}
         if not set(entry) <= _SPEC_KEYS:
             extra = ", ".join(sorted(set(entry) - _SPEC_KEYS))
@@ -372,6 +649,8 @@ def _check_value(name: str, value: Any) -> Any:
     Strict on purpose: YAML and `--set` give `20.0`, `'0'` or `{0.2: a}` as readily as the
     intended value, and a wrong type passes a range check only to fail mid-run.
     """
+    if name in _OFF and value == _OFF[name] and not isinstance(value, bool):
+        return value  # a section's switch at its off value: the section is None
     kind = _TYPES[name]
     if get_origin(kind) is tuple:
         return _check_items(name, get_args(kind)[0], value)
@@ -380,14 +659,14 @@ def _check_value(name: str, value: Any) -> Any:
         bound = _BOUNDS.get(name)
         lo, hi = (bound.low, bound.high) if bound is not None else (-math.inf, math.inf)
         if not lo <= value <= hi:
-            raise ConfigError(f"{name} must be in [{lo}, {hi}], got {_show(value)}")
+            raise ConfigError(f"{name} must be in [{lo}, {hi}], got {show(value)}")
     return value
 
 
 def _check_items(name: str, kind: Any, value: Any) -> tuple[Any, ...]:
     """A `tuple[kind, ...]` field: a list or tuple (not a string or mapping) of `kind`."""
     if not isinstance(value, list | tuple):
-        raise ConfigError(f"{name} must be a list of numbers, got {_show(value)}")
+        raise ConfigError(f"{name} must be a list of numbers, got {show(value)}")
     bound = _BOUNDS.get(name, Range(-math.inf, math.inf))
     lo, hi = bound.length or (0, 1000)
     if not lo <= len(value) <= hi:
@@ -395,7 +674,7 @@ def _check_items(name: str, kind: Any, value: Any) -> tuple[Any, ...]:
     items = tuple(_as_type(name, kind, v) for v in value)
     low, high = bound.low, bound.high
     if any(not low <= v < high for v in items):
-        raise ConfigError(f"{name} must each be in [{low:g}, {high:g}), got {_show(list(items))}")
+        raise ConfigError(f"{name} must each be in [{low:g}, {high:g}), got {show(list(items))}")
     return items
 
 
@@ -407,7 +686,7 @@ def _as_type(name: str, kind: Any, value: Any) -> Any:
         (kind,) = (a for a in get_args(kind) if a is not type(None))
     if kind is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{name} must be true or false, got {_show(value)}")
+            raise ConfigError(f"{name} must be true or false, got {show(value)}")
         return value
     if kind in (int, float):
         return _as_number(name, kind, value)
@@ -419,12 +698,12 @@ def _as_number(name: str, kind: type, value: Any) -> int | float:
     number = _finite(value)
     if kind is float:
         if number is None:
-            raise ConfigError(f"{name} must be a finite number, got {_show(value)}")
+            raise ConfigError(f"{name} must be a finite number, got {show(value)}")
         return number
     if isinstance(value, numbers.Integral) and not isinstance(value, bool):
         return int(value)
     if number is None or not number.is_integer():
-        raise ConfigError(f"{name} must be an integer, got {_show(value)}")
+        raise ConfigError(f"{name} must be an integer, got {show(value)}")
     return int(number)
 
 
@@ -440,7 +719,7 @@ def _as_choice(name: str, kind: Any, value: Any) -> str:
         # YAML reads unquoted off/no/none/null as false or null
         hint = " (quote it in YAML)" if value is None or isinstance(value, bool) else ""
         expected = f"one of {', '.join(choices)}" if choices is not None else "a string"
-        raise ConfigError(f"{name} must be {expected}, got {_show(value)}{hint}")
+        raise ConfigError(f"{name} must be {expected}, got {show(value)}{hint}")
     return value
 
 
@@ -460,177 +739,93 @@ def _spec_default(key: str, value: Any) -> Any:
     if not isinstance(value, dict):
         return value
     if "default" not in value or not set(value) <= _SPEC_KEYS:
-        raise ConfigError(f"{key}: expected a value or {{default: VALUE}}, got {_show(value)}")
+        raise ConfigError(f"{key}: expected a value or {{default: VALUE}}, got {show(value)}")
     return value["default"]
 
 
-def _show(value: Any) -> str:
-    """repr(value), cut short: a message stays one readable line whatever the input, and a
-    YAML alias bomb (a few lines naming 9^n shared items) is not walked whole to show it."""
-    try:
-        text = _REPR.repr(value)
-    except ValueError:  # an int past Python's 4300-digit str() limit
-        text = f"<{type(value).__name__} too long to show>"
-    return text if len(text) <= 80 else f"{text[:76]}...{text[-1]}"
-
-
-class _KeyProblem(yaml.constructor.ConstructorError):
-    """A mapping key that is not a string, or appears twice."""
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader whose mappings have string keys, each once: YAML's last-wins would silently
-    drop the first of two values, and `1: 2` or `~: 2` cannot name a parameter."""
-
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
-        self.nodes, self.depth = 0, 0
-
-    def fetch_flow_collection_start(self, token_class: type[yaml.Token]) -> None:
-        """Stop at the nesting limit while scanning: the scanner looks up to 1024 characters
-        ahead at a cost that grows with the depth (3,000 `[` took 3 s, 45 s traced)."""
-        if self.flow_level >= _MAX_CONFIG_DEPTH:
-            problem = f"nested too deeply (more than {_MAX_CONFIG_DEPTH} levels)"
-            raise yaml.scanner.ScannerError(None, None, problem, self.get_mark())
-        super().fetch_flow_collection_start(token_class)
-
-    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
-        """Count nodes and depth as they are read: PyYAML spends ~50 us on a node, so a long
-        list would take seconds, and deep block nesting would recurse to Python's limit."""
-        self.nodes += 1
-        problem = None
-        if self.nodes > _MAX_CONFIG_NODES:
-            problem = f"more than {_MAX_CONFIG_NODES} values; not a configuration"
-        elif self.depth >= _MAX_CONFIG_DEPTH:
-            problem = f"nested too deeply (more than {_MAX_CONFIG_DEPTH} levels)"
-        if problem is not None:
-            raise yaml.composer.ComposerError(None, None, problem, self.peek_event().start_mark)
-        self.depth += 1
-        try:
-            return super().compose_node(parent, index)
-        finally:
-            self.depth -= 1
-
-    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
-        """Only plain values, lists and mappings: other tags (`!!set`, `!!binary`, `!!python/...`)
-        are no parameter's type, and a scalar PyYAML cannot convert (`2001-13-45`, `!!bool
-        maybe`, a 5000-digit int) raises ValueError, KeyError or AttributeError, not YAMLError."""
-        kind = _NODE_KINDS.get(node.tag)
-        tag = node.tag.replace("tag:yaml.org,2002:", "!!")
-        if kind is None or not isinstance(node, kind):
-            problem = f"tag {_show(tag)} on a {node.id} is not allowed in a configuration"
-            raise yaml.constructor.ConstructorError(None, None, problem, node.start_mark)
-        try:
-            return super().construct_object(node, deep)
-        except (ValueError, KeyError, AttributeError, TypeError, OverflowError) as exc:
-            problem = f"cannot read {_show(node.value)} as {tag} ({_show(str(exc))[1:-1]})"
-            raise yaml.constructor.ConstructorError(None, None, problem, node.start_mark) from None
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: dict[str, int] = {}
-        for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":
-                continue
-            line = key_node.start_mark.line + 1
-            if key_node.tag != "tag:yaml.org,2002:str":
-                shown = key_node.value if isinstance(key_node, yaml.ScalarNode) else key_node.id
-                problem = f"key {_show(shown)} is not a string"
-                raise _KeyProblem(None, None, problem, key_node.start_mark)
-            if key_node.value in seen:
-                first = seen[key_node.value]
-                problem = f"duplicate key {_show(key_node.value)} (first on line {first})"
-                raise _KeyProblem(None, None, problem, key_node.start_mark)
-            seen[key_node.value] = line
-        return super().construct_mapping(node, deep)
-
-
-def _compose(text: str) -> tuple[Any, yaml.Node | None]:
-    """(data, root node) of one YAML document, read with _StrictLoader."""
-    loader = _StrictLoader(text)
-    try:
-        node = loader.get_single_node()
-        return (loader.construct_document(node) if node is not None else None), node
-    except RecursionError:
-        raise yaml.YAMLError("nested too deeply") from None
-    finally:
-        loader.dispose()
-
-
-def _yaml_problem(exc: yaml.YAMLError, text: str) -> tuple[int | None, str]:
-    """(line, one-line problem) of a YAML error (PyYAML's own message spans several lines)."""
-    if isinstance(exc, yaml.MarkedYAMLError) and exc.problem:
-        line = exc.problem_mark.line + 1 if exc.problem_mark is not None else None
-        return line, exc.problem
-    if isinstance(exc, yaml.reader.ReaderError):
-        line = text.count("\n", 0, exc.position) + 1
-        return line, f"unacceptable character #x{exc.character:04x}"
-    return None, (str(exc).splitlines() or ["not valid YAML"])[0]
-
-
-def _parse_yaml(text: str, source: str) -> tuple[Any, dict[str, int]]:
-    """(data, line of each top-level key) of a configuration's YAML; ConfigError at file:line."""
-    try:
-        data, node = _compose(text)
-    except yaml.YAMLError as exc:
-        line, problem = _yaml_problem(exc, text)
-        where = f"{source}:{line}" if line is not None else source
-        prefix = "" if isinstance(exc, _KeyProblem) else "not valid YAML: "
-        raise ConfigError(f"{where}: {prefix}{problem}") from None
-    lines = {}
-    if isinstance(node, yaml.MappingNode):
-        lines = {k.value: k.start_mark.line + 1 for k, _ in node.value}
-    return data, lines
-
-
-def _read_config_text(path: Path) -> str:
-    """A configuration file's text: UTF-8 (a BOM is allowed), at most _MAX_CONFIG_BYTES."""
-    try:
-        with path.open("rb") as fh:
-            raw = fh.read(_MAX_CONFIG_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    return _decode(raw, str(path))
-
-
-def _decode(raw: bytes, source: str) -> str:
-    """A configuration's bytes as UTF-8 text (a BOM is allowed), at most _MAX_CONFIG_BYTES;
-    else ConfigError naming `source`."""
-    if len(raw) > _MAX_CONFIG_BYTES:
-        raise ConfigError(f"{source}: larger than {_MAX_CONFIG_BYTES} bytes; not a configuration")
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = raw.count(b"\n", 0, exc.start) + 1
-        problem = f"not UTF-8 text (byte 0x{raw[exc.start]:02x})"
-        raise ConfigError(f"{source}:{line}: {problem}") from None
-
-
-_TYPES: dict[str, Any] = get_type_hints(TrackerConfig)
-_REPR = reprlib.Repr()  # bounded work: at most 6 items a level, 3 levels deep
-_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 3, 80, 80
-# Fields whose choices are a registry's names (a new entry there needs no change here).
-_STRING_CHOICES: dict[str, Any] = {
-    "camera_motion": camera_motion_names,
-    "motion_model": motion_model_names,
+_SECTIONS: dict[str, type[Section]] = {
+    kind.name: kind
+    for kind in (First, Appearance, Second, Low, Unconfirmed, Loose, Leftover, Lifecycle)
+    + (Occlusion, Motion)
 }
-_SPEC_KEYS = frozenset({"default", "type", "range", "options"})  # BoxMOT's per-key spec
-# YAML tags a configuration may hold, and the node each belongs on (`!!map [1]` is a TypeError).
-_NODE_KINDS: dict[str, type[yaml.Node]] = {
-    **{
-        f"tag:yaml.org,2002:{t}": yaml.ScalarNode
-        for t in ("str", "int", "float", "bool", "null", "timestamp")
-    },
-    "tag:yaml.org,2002:seq": yaml.SequenceNode,
-    "tag:yaml.org,2002:map": yaml.MappingNode,
-}
-# A configuration is a few hundred bytes and values, three levels deep; refuse to parse a dump
-# (PyYAML reads about a megabyte, or 20,000 values, a second).
-_MAX_CONFIG_BYTES, _MAX_CONFIG_NODES, _MAX_CONFIG_DEPTH = 1 << 16, 1_000, 20  # presets: <= 273
-_FIELD_DEFAULTS: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(TrackerConfig)}
+
+
+def _hints(extras: bool) -> dict[str, Any]:
+    """Each top-level field's and `SECTION.key`'s annotation."""
+    top = get_type_hints(TrackerConfig, include_extras=extras)
+    out = {name: hint for name, hint in top.items() if name not in _SECTIONS}
+    for section, kind in _SECTIONS.items():
+        hints = get_type_hints(kind, include_extras=extras)
+        out.update({f"{section}.{f.name}": hints[f.name] for f in dataclasses.fields(kind)})
+    return out
+
+
+_TYPES: dict[str, Any] = _hints(extras=False)
+_TYPES["track_flow"] = bool  # removed, read as motion.model flow (_flow_as_model)
 # Each field's bounds, from its annotation (Range).
 _BOUNDS: dict[str, Range] = {
     name: meta
-    for name, hint in get_type_hints(TrackerConfig, include_extras=True).items()
+    for name, hint in _hints(extras=True).items()
     for meta in getattr(hint, "__metadata__", ())
     if isinstance(meta, Range)
 }
+_FIELD_DEFAULTS: dict[str, Any] = {
+    **{f.name: _default(f) for f in dataclasses.fields(TrackerConfig) if f.name not in _SECTIONS},
+    **{
+        f"{section}.{f.name}": f.default
+        for section, kind in _SECTIONS.items()
+        for f in dataclasses.fields(kind)
+    },
+}
+# The sections that may be off (None), the key that turns each on, and the value that meant
+# "off" before the sections (what a flat read of an off section's key gives).
+_SWITCHES = {"loose": "thresh", "leftover": "thresh", "occlusion": "cover"}
+_OFF = {"loose.thresh": 0.0, "leftover.thresh": 0.0, "occlusion.cover": 1.0}
+_OFF["lifecycle.birth_overlap"] = 1.0  # None in its section, which is never off
+# The flat names of before the sections -> `SECTION.key` (a name the same in both is top-level).
+_FLAT: dict[str, str] = {
+    "first_association": "first.association",
+    "first_iou_thresh": "first.iou_thresh",
+    "fuse_score_first": "first.fuse_score",
+    "delta_first": "first.delta",
+    "unconfirmed_first": "first.unconfirmed_first",
+    "unconfirmed_margin": "first.unconfirmed_margin",
+    "appearance_metric": "appearance.metric",
+    "appearance_weight": "appearance.weight",
+    "appearance_gate": "appearance.gate",
+    **{
+        name: f"appearance.{name}"
+        for name in ("k1", "k2", "lambda_r", "alphas", "distinct_prototypes")
+        + ("renormalise_prototypes", "update_bank_on_low")
+    },
+    "second_thresh": "second.thresh",
+    "second_gate": "second.gate",
+    "fuse_score_second": "second.fuse_score",
+    "delta_second": "second.delta",
+    "third_thresh": "low.thresh",
+    "third_on_lost": "low.on_lost",
+    "unconfirmed_thresh": "unconfirmed.thresh",
+    "unconfirmed_buffer": "unconfirmed.buffer",
+    "loose_thresh": "loose.thresh",
+    "leftover_thresh": "leftover.thresh",
+    **{
+        name: f"lifecycle.{name}"
+        for name in ("miss_grace", "birth_overlap", "birth_overlap_metric", "duplicate_iou")
+    },
+    **{
+        f"occlusion_{name}": f"occlusion.{name}"
+        for name in ("cover", "frames", "window", "rollback", "damping", "enlarge")
+    },
+    "motion_model": "motion.model",
+    **{
+        name: f"motion.{name}"
+        for name in ("nsa", "aspect_noise", "noise_adaptation")
+        + ("noise_scale_min", "noise_scale_max", "lost_motion")
+    },
+}
+# Fields whose choices are a registry's names (a new entry there needs no change here).
+_STRING_CHOICES: dict[str, Any] = {
+    "camera_motion": camera_motion_names,
+    "motion.model": motion_model_names,
+}
+_SPEC_KEYS = frozenset({"default", "type", "range", "options"})  # BoxMOT's per-key spec

@@ -37,7 +37,7 @@ class InputCheck:
     def __init__(self, config: TrackerConfig, notices: Notices) -> None:
         self.max_detections = config.max_detections
         self.floor = config.track_low_thresh
-        self.appearance = config.appearance_metric != "none"
+        self.appearance = config.appearance.metric != "none"
         self.notices = notices
 
     def __call__(

@@ -3,7 +3,7 @@
 State: centre x, y, aspect ratio a = w / h, height h, and their velocities. Noise weights
 are ByteTrack's (position 1/20, velocity 1/160 of the box height), except that the aspect
 ratio's process noise is a parameter (`multi_predict(aspect_std=)`, from
-`TrackerConfig.aspect_noise`): ByteTrack's 0.01 a frame holds a walking person's shape and is
+`TrackerConfig.motion.aspect_noise`): ByteTrack's 0.01 a frame holds a walking person's shape and is
 too stiff for a crop's box. The noise scale adaptive (NSA) variant from StrongSORT shrinks the
 measurement noise of confident detections: R' = (1 - c) R (the paper's formula). The authors'
 public code scales the standard deviation by 1 / max(c, 0.1) instead; that is `nsa="reference"`.

@@ -2,10 +2,11 @@
 
 new -> tracked (confirmed at its `min_hits`-th match) <-> lost -> removed. A new track missed
 before it is confirmed is removed, or waits as lost `unconfirmed_wait` frames; a confirmed one
-stays tracked `miss_grace` frames unmatched, then is lost, and is removed `max_time_lost`
-frames after its last match. Births: the boxes left unmatched above `new_track_thresh` that no
-alive track overlaps more than `birth_overlap` (PineSORT). Occlusion restoration (FastTracker,
-croptrack.occlusion) is an optional part that keeps occluded tracks longer.
+stays tracked `lifecycle.miss_grace` frames unmatched, then is lost, and is removed
+`max_time_lost` frames after its last match. Births: the boxes left unmatched above
+`new_track_thresh` that no alive track overlaps more than `lifecycle.birth_overlap` (PineSORT).
+Occlusion restoration (FastTracker, croptrack.occlusion) is an optional part that keeps
+occluded tracks longer.
 """
 
 from __future__ import annotations
@@ -28,8 +29,10 @@ class TrackLifecycle:
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
         self.occlusion = OcclusionRestoration.from_config(config)
-        self.grace = config.frames(config.miss_grace)
-        self._overlap = diou_distance if config.birth_overlap_metric == "diou" else iou_distance
+        self.grace = config.frames(config.lifecycle.miss_grace)
+        self._overlap = (
+            diou_distance if config.lifecycle.birth_overlap_metric == "diou" else iou_distance
+        )
 
     @property
     def history(self) -> int:
@@ -42,8 +45,9 @@ class TrackLifecycle:
 
     def pools(self, t: Tracks) -> tuple[np.ndarray, np.ndarray]:
         """The tracks of the main association steps, and those left to ByteTrack's unconfirmed
-        step (none with `unconfirmed_first`, roboflow's: new tracks compete from the start)."""
-        if self.config.unconfirmed_first:
+        step (none with `first.unconfirmed_first`, roboflow's: new tracks compete from the
+        start)."""
+        if self.config.first.unconfirmed_first:
             return np.arange(len(t)), np.empty(0, np.intp)
         return t.activated.nonzero()[0], (~t.activated).nonzero()[0]
 
@@ -52,10 +56,11 @@ class TrackLifecycle:
         cfg = self.config
         det_idx = det_idx[dets[det_idx, 4] >= cfg.new_track_thresh]
         alive = t.state != REMOVED
-        if cfg.birth_overlap >= 1.0 or len(det_idx) == 0 or not alive.any():
+        limit = cfg.lifecycle.birth_overlap
+        if limit is None or len(det_idx) == 0 or not alive.any():
             return det_idx
         overlap = 1.0 - self._overlap(dets[det_idx, :4], xyah_to_xyxy(t.mean[alive]))
-        return det_idx[overlap.max(axis=1) <= cfg.birth_overlap]
+        return det_idx[overlap.max(axis=1) <= limit]
 
     def matched(self, t: Tracks, rows: np.ndarray, frame_id: int) -> None:
         """Matched tracks are tracked; a new one is confirmed at its `min_hits`-th match."""
@@ -70,9 +75,9 @@ class TrackLifecycle:
             self.occlusion.matched(t, rows)
 
     def missed(self, t: Tracks, unmatched: np.ndarray, matched: np.ndarray, frame_id: int) -> None:
-        """Unmatched tracks go lost (after `miss_grace` frames, or while occluded), unconfirmed
-        ones are removed (or wait as lost), and lost ones expire after the track buffer (unless
-        recently occluded)."""
+        """Unmatched tracks go lost (after `lifecycle.miss_grace` frames, or while occluded),
+        unconfirmed ones are removed (or wait as lost), and lost ones expire after the track
+        buffer (unless recently occluded)."""
         cfg = self.config
         going = unmatched & (t.state == TRACKED) & t.activated
         t.misses[unmatched] += 1
@@ -83,13 +88,13 @@ class TrackLifecycle:
             )
             stay |= self.occlusion.keeps_tracked(t, frame_id)
         t.state[going & ~stay] = LOST
-        if cfg.unconfirmed_buffer:
+        if cfg.unconfirmed.buffer:
             t.state[unmatched & ~t.activated & (t.state == TRACKED)] = LOST
         else:
             t.state[unmatched & ~t.activated] = REMOVED
         waited = frame_id - t.last_frame
         expired = (t.state == LOST) & (waited > cfg.max_time_lost)
-        if cfg.unconfirmed_buffer:
+        if cfg.unconfirmed.buffer:
             expired |= (t.state == LOST) & ~t.activated & (waited > cfg.unconfirmed_wait)
         if self.occlusion is not None:
             expired &= ~self.occlusion.keeps_lost(t, frame_id)
@@ -115,7 +120,9 @@ class TrackLifecycle:
         if len(tracked) == 0 or len(lost) == 0:
             return
         boxes = xyah_to_xyxy(t.mean)
-        p, q = np.nonzero(iou_distance(boxes[tracked], boxes[lost]) < self.config.duplicate_iou)
+        p, q = np.nonzero(
+            iou_distance(boxes[tracked], boxes[lost]) < self.config.lifecycle.duplicate_iou
+        )
         p, q = tracked[p], lost[q]
         age = frame_id - t.start_frame
         t.state[q[age[p] > age[q]]] = REMOVED

@@ -1,10 +1,10 @@
 """FastTracker's occlusion-aware restoration, an optional part of the track life.
 
 An unmatched track whose predicted box is mostly covered by a track matched this frame is
-occluded: its velocity goes back to that of `occlusion_rollback` updates ago (before the
+occluded: its velocity goes back to that of `occlusion.rollback` updates ago (before the
 occluder pulled at it), is damped, and its box is enlarged once, so that it coasts to where the
-object will reappear and still overlaps it there. It then stays tracked `occlusion_frames`, and
-a lost track occluded within `occlusion_window` frames is not removed.
+object will reappear and still overlaps it there. It then stays tracked `occlusion.frames`, and
+a lost track occluded within `occlusion.window` frames is not removed.
 """
 
 from __future__ import annotations
@@ -21,17 +21,17 @@ class OcclusionRestoration:
     """Occlusion's marks on `Tracks` (occluded_at, last_occluded, velocities) and their use."""
 
     def __init__(self, config: TrackerConfig) -> None:
-        self.cover = config.occlusion_cover
-        self.frames = config.frames(config.occlusion_frames)
-        self.window = config.frames(config.occlusion_window)
-        self.history = config.occlusion_rollback  # velocities kept per track for the roll-back
-        self.damping = config.occlusion_damping
-        self.enlarge = config.occlusion_enlarge
+        self.cover = config.occlusion.cover
+        self.frames = config.frames(config.occlusion.frames)
+        self.window = config.frames(config.occlusion.window)
+        self.history = config.occlusion.rollback  # velocities kept per track for the roll-back
+        self.damping = config.occlusion.damping
+        self.enlarge = config.occlusion.enlarge
 
     @classmethod
     def from_config(cls, config: TrackerConfig) -> OcclusionRestoration | None:
-        """The policy, or None where `occlusion_cover` is 1 (off)."""
-        return cls(config) if config.occlusion_cover < 1.0 else None
+        """The policy, or None where the `occlusion` section is None (off)."""
+        return cls(config) if config.occlusion is not None else None
 
     def matched(self, t: Tracks, rows: np.ndarray) -> None:
         """Matched tracks are no longer occluded; their new velocity joins their history."""

@@ -310,7 +310,7 @@ def _appearance(
     """(embedder, features, the embedder's name for the summary) of a run: given features, or
     precomputed ones beside det.txt (no images needed), else an embedder built for the images
     (`embedder(name, src)`, default `get_embedder`); nothing with appearance off or no images."""
-    if cfg.appearance_metric == "none":
+    if cfg.appearance.metric == "none":
         return None, None, "none"
     if features is None and not src.images:
         features = det_features(options.embedder, src.det_path)

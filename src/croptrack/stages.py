@@ -98,28 +98,28 @@ class Stage:
 
 class FirstAssociation(Stage):
     """Line 14: one-to-many IoU candidates resolved by fused appearance and motion (greedy or
-    Hungarian); `first_association: iou` is ByteTrack's IoU-only step."""
+    Hungarian); `first.association: iou` is ByteTrack's IoU-only step."""
 
     def match(self, frame: Frame) -> Matches:
         cfg = self.config
         tracks, det_idx = frame.free_pool(), frame.free_high()
         motion = frame.costs.motion_cost(tracks, det_idx)
-        if cfg.unconfirmed_margin:  # a new track must overlap clearly better to take a box
-            motion = motion + cfg.unconfirmed_margin * ~frame.tracks.activated[tracks, None]
-        if cfg.first_association == "iou":
-            if cfg.fuse_score_first:
+        if cfg.first.unconfirmed_margin:  # a new track must overlap clearly better to take a box
+            motion = motion + cfg.first.unconfirmed_margin * ~frame.tracks.activated[tracks, None]
+        if cfg.first.association == "iou":
+            if cfg.first.fuse_score:
                 motion = fuse_score(motion, frame.dets[det_idx, 4])
-            return lift(linear_assignment(motion, cfg.first_iou_thresh), tracks, det_idx)
+            return lift(linear_assignment(motion, cfg.first.iou_thresh), tracks, det_idx)
         # One-to-many candidates: every pair under the IoU gate (and eq. 5's spatial gate);
         # their cost is fused with the re-ranked appearance distance.
-        candidates = (motion < cfg.first_iou_thresh) & frame.costs.near(
-            tracks, det_idx, frame.dets, cfg.delta_first
+        candidates = (motion < cfg.first.iou_thresh) & frame.costs.near(
+            tracks, det_idx, frame.dets, cfg.first.delta
         )
         candidates = cap_candidates(candidates, motion)
         appearance = frame.costs.appearance_cost(tracks, det_idx, frame.feats, candidates)
-        cost = fuse_costs(appearance, motion, cfg.appearance_weight)
+        cost = fuse_costs(appearance, motion, cfg.appearance.weight)
         valid = candidates & np.isfinite(cost)
-        if cfg.first_association == "greedy":
+        if cfg.first.association == "greedy":
             matches = greedy_match(cost, valid)
         else:
             matches = linear_assignment(np.where(valid, cost, np.inf), 1.0)
@@ -128,11 +128,11 @@ class FirstAssociation(Stage):
 
 class AppearanceReid(Stage):
     """Line 17: the tracks and high boxes left, by fused appearance and motion, Hungarian,
-    inside the spatial gate and (`second_gate: mahalanobis`) the motion model's gate."""
+    inside the spatial gate and (`second.gate: mahalanobis`) the motion model's gate."""
 
     @staticmethod
     def wanted(config: TrackerConfig) -> bool:
-        return config.appearance_metric != "none"
+        return config.appearance.metric != "none"
 
     def match(self, frame: Frame) -> Matches:
         cfg = self.config
@@ -141,8 +141,8 @@ class AppearanceReid(Stage):
             return no_matches()
         # Pairs may match only inside the spatial gate and, by default, where the motion model
         # can have taken the object (look-alikes elsewhere must not re-identify a lost track).
-        allowed = frame.costs.near(tracks, det_idx, frame.dets, cfg.delta_second)
-        if cfg.second_gate == "mahalanobis":
+        allowed = frame.costs.near(tracks, det_idx, frame.dets, cfg.second.delta)
+        if cfg.second.gate == "mahalanobis":
             allowed &= frame.costs.motion.gate(frame.tracks, tracks, frame.dets[det_idx, :4])
         if not allowed.any():
             return no_matches()
@@ -150,10 +150,10 @@ class AppearanceReid(Stage):
         allowed = cap_candidates(allowed, motion)
         appearance = frame.costs.appearance_cost(tracks, det_idx, frame.feats, allowed)
         appearance[~allowed] = np.inf
-        if cfg.fuse_score_second:
+        if cfg.second.fuse_score:
             appearance = fuse_score(appearance, frame.dets[det_idx, 4])
-        cost = fuse_costs(appearance, motion, cfg.appearance_weight)
-        return lift(linear_assignment(cost, cfg.second_thresh), tracks, det_idx)
+        cost = fuse_costs(appearance, motion, cfg.appearance.weight)
+        return lift(linear_assignment(cost, cfg.second.thresh), tracks, det_idx)
 
 
 class IoUStage(Stage):
@@ -174,12 +174,12 @@ class IoUStage(Stage):
 
 
 class LowScore(IoUStage):
-    """Line 20: the tracked (and, with `third_on_lost`, lost) tracks left against the
+    """Line 20: the tracked (and, with `low.on_lost`, lost) tracks left against the
     low-score boxes."""
 
     def __init__(self, config: TrackerConfig) -> None:
-        self.thresh = config.third_thresh
-        self.on_lost = config.third_on_lost
+        self.thresh = config.low.thresh
+        self.on_lost = config.low.on_lost
 
     def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         tracks = frame.free_pool()
@@ -194,11 +194,11 @@ class LoosePass(IoUStage):
     confident box cannot take a track from its own weak one."""
 
     def __init__(self, config: TrackerConfig) -> None:
-        self.thresh = config.loose_thresh
+        self.thresh = config.loose.thresh
 
     @staticmethod
     def wanted(config: TrackerConfig) -> bool:
-        return config.loose_thresh > 0.0
+        return config.loose is not None
 
     def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         return frame.free_pool(), frame.free_high()
@@ -209,12 +209,12 @@ class UnconfirmedPass(IoUStage):
     boxes still unmatched."""
 
     def __init__(self, config: TrackerConfig) -> None:
-        self.thresh = config.unconfirmed_thresh
-        self.with_score = config.fuse_score_first
+        self.thresh = config.unconfirmed.thresh
+        self.with_score = config.first.fuse_score
 
     @staticmethod
     def wanted(config: TrackerConfig) -> bool:
-        return not config.unconfirmed_first
+        return not config.first.unconfirmed_first
 
     def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         return frame.unconfirmed, frame.free_high()
@@ -227,12 +227,12 @@ class Leftover(Stage):
     births_from_low = True
 
     def __init__(self, config: TrackerConfig) -> None:
-        self.thresh = config.leftover_thresh
+        self.thresh = config.leftover.thresh
         self.class_aware = config.class_aware
 
     @staticmethod
     def wanted(config: TrackerConfig) -> bool:
-        return config.leftover_thresh > 0.0
+        return config.leftover is not None
 
     def match(self, frame: Frame) -> Matches:
         tracks = frame.free_t.nonzero()[0]

@@ -51,7 +51,7 @@ class CropTrack:
         self.config = config if config is not None else TrackerConfig()
         self.embedder = embedder
         self.notices = Notices()
-        self._alphas = np.asarray(self.config.alphas, dtype=np.float32)
+        self._alphas = np.asarray(self.config.appearance.alphas, dtype=np.float32)
         self.inputs = InputCheck(self.config, self.notices)
         self.camera = CameraCompensation(self.config, self.notices)
         self.motion = build_motion_model(self.config)
@@ -97,7 +97,7 @@ class CropTrack:
     def frame_embedder(self) -> Embedder | None:
         """The embedder `update` runs on a frame's boxes given no features (None: none, or
         appearance off): the frame loop may run it ahead, on a thread (croptrack.loop)."""
-        return self.embedder if self.config.appearance_metric != "none" else None
+        return self.embedder if self.config.appearance.metric != "none" else None
 
     # ------------------------------------------------------------------ Algorithm 1
     def update(
@@ -211,7 +211,7 @@ class CropTrack:
         self, tracks: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, feats: np.ndarray | None
     ) -> None:
         """Matched tracks take their detection's box, score, class and (from a high box, or
-        any with `update_bank_on_low`) its feature into their prototype bank."""
+        any with `appearance.update_bank_on_low`) its feature into their prototype bank."""
         cfg = self.config
         t = self.tracks
         if len(tracks) == 0:
@@ -226,9 +226,11 @@ class CropTrack:
         if feats is None:
             return
         high = matched[:, 4] > cfg.track_high_thresh
-        use = (high | cfg.update_bank_on_low) & self._has_feature[det_idx]
+        use = (high | cfg.appearance.update_bank_on_low) & self._has_feature[det_idx]
         rows, feats = tracks[use], feats[det_idx[use]]
-        learn(t.banks, t.n_features, rows, feats, self._alphas, cfg.renormalise_prototypes)
+        learn(
+            t.banks, t.n_features, rows, feats, self._alphas, cfg.appearance.renormalise_prototypes
+        )
 
     def _bound_unmatched(self, unmatched: np.ndarray) -> None:
         """The lifecycle's bound on the tracks waiting unmatched, said once when it removes."""

@@ -24,7 +24,7 @@ from croptrack.appearance.cache import cache_features, features_cache_file
 from croptrack.appearance.precomputed import features_file
 from croptrack.batch.cluster import completed
 from croptrack.batch.jobs import TaskError, as_task_error, embed_features
-from croptrack.config import TrackerConfig, search_space
+from croptrack.config import TrackerConfig, config_key, search_space
 from croptrack.errors import ConfigError, InputError
 from croptrack.eval import COMBINED, METRIC_KEYS, evaluate
 from croptrack.files import atomic_write_text
@@ -55,7 +55,7 @@ def tuning_space(preset: str, keys: Iterable[str] | None = None) -> dict[str, di
     space = search_space(preset)
     if keys is None:
         return space
-    keys = list(keys)
+    keys = [config_key(k) for k in keys]
     unknown = [k for k in keys if k not in space]
     if unknown:
         raise ConfigError(
@@ -113,7 +113,7 @@ def plan_trials(
     without replacement, in random order.
     """
     _check_counts(n_trials, grid_points, seed)
-    default = {k: _plain(getattr(base, k)) for k in space}
+    default = {k: _plain(base.value(k)) for k in space}
     plan, seen = [default], {_key(default)}
     rng = np.random.default_rng(seed)
     if grid:

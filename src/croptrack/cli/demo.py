@@ -193,7 +193,7 @@ def demo_command(
     video = out / f"{seq.name}-{VIDEO_PRESET}.mp4"
     for preset in PRESETS:
         config = TrackerConfig.preset(preset)
-        use = emb if config.appearance_metric != "none" else None
+        use = emb if config.appearance.metric != "none" else None
         src = open_source(seq, images=use is not None or preset == VIDEO_PRESET)
         mot = MotSink(out / preset / f"{seq.name}.txt")
         sinks: list[Sink] = [mot]

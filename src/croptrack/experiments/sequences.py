@@ -127,7 +127,7 @@ def check_trackers(names: Iterable[str]) -> list[str]:
 def uses_features(name: str, overrides: Mapping[str, Any] | None = None) -> bool:
     """Whether tracker `name` reads appearance features (so its rows need them computed)."""
     if name in PRESETS:
-        return preset_config(name, overrides).appearance_metric != "none"
+        return preset_config(name, overrides).appearance.metric != "none"
     return external_uses_features(name)
 
 

@@ -1,9 +1,8 @@
 """Motion models: how a track's box is predicted from frame to frame, chosen by name.
 
-`TrackerConfig.motion_model` names one of MOTION_MODELS; a new model is one class (the
+`TrackerConfig.motion.model` names one of MOTION_MODELS; a new model is one class (the
 `MotionModel` protocol, built as `Model(config)`) and one line,
-`MOTION_MODELS.register("name", Model)`. `track_flow: true` (NTrack) puts the dense flow over
-the chosen model.
+`MOTION_MODELS.register("name", Model)`.
 """
 
 from __future__ import annotations
@@ -28,13 +27,8 @@ def motion_model_names() -> tuple[str, ...]:
 
 
 def build_motion_model(config: TrackerConfig) -> MotionModel:
-    """The configured motion model (with the dense flow over it under `track_flow`)."""
-    from croptrack.motion.dense_flow import DenseFlowMotion
-
-    model = MOTION_MODELS.get(config.motion_model)(config)
-    if config.track_flow and not isinstance(model, DenseFlowMotion):
-        model = DenseFlowMotion(config, inner=model)
-    return model
+    """The configured motion model."""
+    return MOTION_MODELS.get(config.motion.model)(config)
 
 
 __all__ = ["MOTION_MODELS", "MotionModel", "build_motion_model", "motion_model_names"]

@@ -2,7 +2,7 @@
 
 Today the constant-velocity filter with every velocity zeroed before each prediction: the
 means stay put, but the covariance still grows as the constant-velocity filter's does (its
-velocity variance feeds the position variance), and `lost_motion` is not read. Kept so that
+velocity variance feeds the position variance), and `motion.lost_motion` is not read. Kept so that
 the `agrisort` preset's outputs stay as measured; a covariance of its own (position noise only)
 is the next change, and a change of outputs.
 """

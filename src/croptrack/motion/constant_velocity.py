@@ -1,7 +1,7 @@
 """The paper's motion model: ByteTrack's constant-velocity Kalman filter with NSA noise.
 
 The math is kalman.py's (batched, block covariance); this class adds what the tracker chose
-around it: how a lost track moves (`lost_motion`), the aspect ratio's process noise and the
+around it: how a lost track moves (`motion.lost_motion`), the aspect ratio's process noise and the
 process noise adapted to the video (kalman.NoiseScale).
 """
 
@@ -21,13 +21,17 @@ TRACKED = int(TrackState.TRACKED)
 
 
 class ConstantVelocity:
-    """x, y, a, h move by their own velocities; a lost track by `lost_motion`'s choice."""
+    """x, y, a, h move by their own velocities; a lost track by `motion.lost_motion`'s choice."""
 
     def __init__(self, config: TrackerConfig) -> None:
-        self.nsa = config.nsa
-        self.aspect_std = config.aspect_noise
-        self.lost_motion = config.lost_motion
-        self._noise = (config.noise_adaptation, config.noise_scale_min, config.noise_scale_max)
+        self.nsa = config.motion.nsa
+        self.aspect_std = config.motion.aspect_noise
+        self.lost_motion = config.motion.lost_motion
+        self._noise = (
+            config.motion.noise_adaptation,
+            config.motion.noise_scale_min,
+            config.motion.noise_scale_max,
+        )
         self.reset()
 
     def reset(self) -> None:

@@ -2,7 +2,7 @@
 
 The flow (croptrack.cmc.flow, OpenCV: imported only when this model is built) replaces the
 centre's own velocity; the size, and every track on a frame-less call, move as the inner model
-says (constant velocity, or `track_flow` over the configured `motion_model`).
+says (constant velocity).
 """
 
 from __future__ import annotations
@@ -25,11 +25,11 @@ log = logging.getLogger("croptrack.tracker")  # said as the tracker says its oth
 class DenseFlowMotion:
     """The inner model's prediction with each centre shifted by the flow instead."""
 
-    def __init__(self, config: TrackerConfig, inner: ConstantVelocity | None = None) -> None:
+    def __init__(self, config: TrackerConfig) -> None:
         from croptrack.cmc.flow import DenseFlow
 
         self.flow = DenseFlow()
-        self.inner = inner if inner is not None else ConstantVelocity(config)
+        self.inner = ConstantVelocity(config)
         self._said_no_frames = False
 
     def reset(self) -> None:
@@ -56,7 +56,7 @@ class DenseFlowMotion:
         model then moves it, said once)."""
         if frame is None:
             if not self._said_no_frames:
-                log.info("CropTrack: track_flow needs frames and got none: motion only")
+                log.info("CropTrack: the dense flow needs frames and got none: motion only")
                 self._said_no_frames = True
             return None
         return self.flow.shifts(frame, kalman.xyah_to_xyxy(tracks.mean))

@@ -7,18 +7,23 @@
 # mask them), the lost buffer is 10 frames at 30 fps scaled to the frame rate (fixed 10 frames
 # in the code), and the code's integer rounding of the state is not copied.
 inherit: croptrack
-appearance_metric: {default: none}
-first_association: {default: iou}
-first_iou_thresh: {default: 0.7}
 track_high_thresh: {default: 0.3}
 track_low_thresh: {default: 0.3}
 new_track_thresh: {default: 0.3}
-unconfirmed_first: {default: true}
-unconfirmed_buffer: {default: 10}
 min_hits: {default: 4}
-nsa: {default: "off"}
-motion_model: {default: position}
 track_buffer: {default: 10}
-duplicate_iou: {default: 0.0}
 camera_motion: {default: agrisort-flow}
 output_box: {default: kalman}
+first:
+  association: {default: iou}
+  iou_thresh: {default: 0.7}
+  unconfirmed_first: {default: true}
+appearance:
+  metric: {default: none}
+unconfirmed:
+  buffer: {default: 10}
+lifecycle:
+  duplicate_iou: {default: 0.0}
+motion:
+  nsa: {default: "off"}
+  model: {default: position}

@@ -2,7 +2,10 @@
 # Hungarian first association (score-fused, as ByteTrack does), low-score second association,
 # the plain Kalman filter.
 inherit: croptrack
-first_association: {default: iou}
-fuse_score_first: {default: true}
-appearance_metric: {default: none}
-nsa: {default: "off"}
+first:
+  association: {default: iou}
+  fuse_score: {default: true}
+appearance:
+  metric: {default: none}
+motion:
+  nsa: {default: "off"}

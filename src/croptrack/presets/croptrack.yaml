@@ -4,35 +4,41 @@
 # Every default is written once, in TrackerConfig (config.py): a `default` here is where the
 # paper differs from it (the default configuration's departures, docs/results.md); `type` with
 # `range` or `options` is the search space of `croptrack tune`.
-first_association: {default: greedy}
-first_iou_thresh: {type: uniform, range: [0.5, 0.95]}
-appearance_metric: {default: reranking}
-appearance_weight: {type: uniform, range: [0.25, 0.95]}
-third_thresh: {default: 0.5, type: uniform, range: [0.3, 0.8]}
-unconfirmed_thresh: {default: 0.7, type: uniform, range: [0.5, 0.9]}
 track_buffer: {default: 30, type: randint, range: [10, 90]}
 camera_motion: {default: "none", type: choice, options: ["none", detections]}
-unconfirmed_first: {default: false, type: choice, options: [false, true]}
-unconfirmed_margin: {default: 0.0}
-unconfirmed_buffer: {default: 0}
 min_hits: {default: 2}
 backfill: {default: false}
 track_high_thresh: {default: 0.6, type: uniform, range: [0.3, 0.8]}
 new_track_thresh: {default: 0.6, type: uniform, range: [0.3, 0.9]}
-# Search space of keys where the paper and the default agree.
+# Search space of keys where the paper and the default agree (here and in the sections).
 track_low_thresh: {type: uniform, range: [0.05, 0.3]}
-third_on_lost: {type: choice, options: [false, true]}
-appearance_gate: {type: uniform, range: [0.1, 1.0]}
-delta_second: {type: uniform, range: [50.0, 800.0]}
-k1: {type: randint, range: [5, 30]}
-k2: {type: randint, range: [1, 10]}
-lambda_r: {type: uniform, range: [0.0, 0.8]}
-second_thresh: {type: uniform, range: [0.4, 0.95]}
-nsa: {type: choice, options: ["off", paper]}
 output_box: {default: detection, type: choice, options: [detection, kalman]}
-second_gate: {type: choice, options: ["none", mahalanobis]}
 iou_buffer: {type: uniform, range: [0.0, 0.5]}
-lost_motion: {type: choice, options: [own, static, neighbours]}
-aspect_noise: {default: 0.01}
-loose_thresh: {default: 0.0}
-noise_adaptation: {default: 0.0}
+first:
+  association: {default: greedy}
+  iou_thresh: {type: uniform, range: [0.5, 0.95]}
+  unconfirmed_first: {default: false, type: choice, options: [false, true]}
+  unconfirmed_margin: {default: 0.0}
+appearance:
+  metric: {default: reranking}
+  weight: {type: uniform, range: [0.25, 0.95]}
+  gate: {type: uniform, range: [0.1, 1.0]}
+  k1: {type: randint, range: [5, 30]}
+  k2: {type: randint, range: [1, 10]}
+  lambda_r: {type: uniform, range: [0.0, 0.8]}
+second:
+  delta: {type: uniform, range: [50.0, 800.0]}
+  thresh: {type: uniform, range: [0.4, 0.95]}
+  gate: {type: choice, options: ["none", mahalanobis]}
+low:
+  thresh: {default: 0.5, type: uniform, range: [0.3, 0.8]}
+  on_lost: {type: choice, options: [false, true]}
+unconfirmed:
+  thresh: {default: 0.7, type: uniform, range: [0.5, 0.9]}
+  buffer: {default: 0}
+loose: null  # the paper has no loose pass
+motion:
+  nsa: {type: choice, options: ["off", paper]}
+  lost_motion: {type: choice, options: [own, static, neighbours]}
+  aspect_noise: {default: 0.01}
+  noise_adaptation: {default: 0.0}

@@ -10,15 +10,19 @@
 inherit: bytetrack
 track_high_thresh: {default: 0.7}
 new_track_thresh: {default: 0.7}
-first_iou_thresh: {default: 0.85}
-fuse_score_first: {default: false}
-miss_grace: {default: 2}
-unconfirmed_buffer: {default: 30}
-birth_overlap: {default: 0.7}
-occlusion_cover: {default: 0.7}
-occlusion_frames: {default: 10}
-occlusion_window: {default: 40}
-occlusion_rollback: {default: 5}
-occlusion_damping: {default: 0.89}
-occlusion_enlarge: {default: 1.1}
 output_box: {default: kalman}
+first:
+  iou_thresh: {default: 0.85}
+  fuse_score: {default: false}
+unconfirmed:
+  buffer: {default: 30}
+lifecycle:
+  miss_grace: {default: 2}
+  birth_overlap: {default: 0.7}
+occlusion:
+  cover: {default: 0.7}
+  frames: {default: 10}
+  window: {default: 40}
+  rollback: {default: 5}
+  damping: {default: 0.89}
+  enlarge: {default: 1.1}

@@ -9,9 +9,11 @@
 # per-axis line fits become their median velocity.
 inherit: bytetrack
 new_track_thresh: {default: 0.7}
-first_iou_thresh: {default: 0.9}
 track_buffer: {default: 60}
-lost_motion: {default: neighbours}
-track_flow: {default: true}
 camera_motion: {default: "none"}
 output_box: {default: kalman}
+first:
+  iou_thresh: {default: 0.9}
+motion:
+  model: {default: flow}
+  lost_motion: {default: neighbours}

@@ -8,20 +8,27 @@
 # OC-SORT's direction term, and croptrack's ByteTrack Kalman filter (xyah) in place of its
 # fading-memory xywh filter.
 inherit: croptrack
-appearance_metric: {default: none}
-first_association: {default: iou}
-first_iou_thresh: {default: 0.7}
 track_high_thresh: {default: 0.4}
 track_low_thresh: {default: 0.3}
 new_track_thresh: {default: 0.3}
-third_thresh: {default: 0.7}
-third_on_lost: {default: true}
-unconfirmed_first: {default: true}
-unconfirmed_buffer: {default: 5}
-leftover_thresh: {default: 0.9}
-birth_overlap: {default: 0.1}
-birth_overlap_metric: {default: diou}
-nsa: {default: "off"}
 track_buffer: {default: 5}
-duplicate_iou: {default: 0.0}
 camera_motion: {default: orb}
+first:
+  association: {default: iou}
+  iou_thresh: {default: 0.7}
+  unconfirmed_first: {default: true}
+appearance:
+  metric: {default: none}
+low:
+  thresh: {default: 0.7}
+  on_lost: {default: true}
+unconfirmed:
+  buffer: {default: 5}
+leftover:
+  thresh: {default: 0.9}
+lifecycle:
+  birth_overlap: {default: 0.1}
+  birth_overlap_metric: {default: diou}
+  duplicate_iou: {default: 0.0}
+motion:
+  nsa: {default: "off"}

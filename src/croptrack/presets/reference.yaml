@@ -4,19 +4,25 @@
 # of the first feature with no re-normalisation and low-score updates, Zhong's k1/k2 of
 # the code (15, 5), the Kalman-filtered box written out, and no appearance guard.
 inherit: croptrack
-nsa: {default: "off"}
-delta_second: {default: 300.0}
-first_iou_thresh: {default: 0.875}
-second_thresh: {default: 0.5}
-third_thresh: {default: 0.6}
-unconfirmed_thresh: {default: 0.6}
 new_track_thresh: {default: 0.7}
-fuse_score_second: {default: true}
-distinct_prototypes: {default: false}
-renormalise_prototypes: {default: false}
-update_bank_on_low: {default: true}
-k1: {default: 15}
-k2: {default: 5}
 output_box: {default: kalman}
-appearance_gate: {default: 2.0}
-second_gate: {default: none}
+first:
+  iou_thresh: {default: 0.875}
+appearance:
+  distinct_prototypes: {default: false}
+  renormalise_prototypes: {default: false}
+  update_bank_on_low: {default: true}
+  k1: {default: 15}
+  k2: {default: 5}
+  gate: {default: 2.0}
+second:
+  delta: {default: 300.0}
+  thresh: {default: 0.5}
+  fuse_score: {default: true}
+  gate: {default: none}
+low:
+  thresh: {default: 0.6}
+unconfirmed:
+  thresh: {default: 0.6}
+motion:
+  nsa: {default: "off"}

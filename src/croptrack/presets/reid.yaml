@@ -1,4 +1,5 @@
 # Ablation step "+Re-ID": ByteTrack plus a cosine appearance association of the tracks and
 # detections left unmatched by the first (IoU) association.
 inherit: bytetrack
-appearance_metric: {default: cosine}
+appearance:
+  metric: {default: cosine}

@@ -1,4 +1,5 @@
 # Ablation step "+Reranking": the cosine distance of "+Re-ID" replaced by the
 # k-reciprocal re-ranking distance.
 inherit: reid
-appearance_metric: {default: reranking}
+appearance:
+  metric: {default: reranking}
