@@ -344,6 +344,25 @@ def test_a_config_frame_rate_that_is_not_the_sources_is_refused(seq: Path, tmp_p
     assert summary["tracker"]["frame_rate"] == 12.5 and summary["warnings"] == []
 
 
+def test_a_config_files_frame_rate_30_is_refused_too(seq: Path, tmp_path: Path) -> None:
+    # 30 is the default, so only the file's keys tell that it was set: at 25 fps (--fps 25) a
+    # file saying 30 is refused; the same file without the key runs.
+    said, plain = tmp_path / "said.yaml", tmp_path / "plain.yaml"
+    said.write_text("frame_rate: 30\nmin_hits: 2\n")
+    plain.write_text("min_hits: 2\n")
+    options = TrackOptions(
+        config=TrackerConfig.load(said), config_name=str(said), video=False, fps=25.0
+    )
+    with pytest.raises(ConfigError, match=r"frame_rate 30 is not the source's 25 fps \(from --fps"):
+        track_to_folder(seq, tmp_path / "out", "run", options)
+    assert not (tmp_path / "out").exists()
+    options = TrackOptions(
+        config=TrackerConfig.load(plain), config_name=str(plain), video=False, fps=25.0
+    )
+    _, summary = _run(seq, tmp_path / "plain", options)
+    assert summary["tracker"]["frame_rate"] == 25.0
+
+
 def test_a_detector_that_finds_nothing_is_said(
     seq: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

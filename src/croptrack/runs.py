@@ -26,6 +26,7 @@ from croptrack.appearance import Embedder, get_embedder
 from croptrack.appearance.precomputed import det_features
 from croptrack.cmc import get_camera_motion
 from croptrack.config import TrackerConfig
+from croptrack.config_files import parse_yaml, read_config_text
 from croptrack.detectors import ClassFilter, Detector, keep_classes, load_detector
 from croptrack.errors import ConfigError, InputError
 from croptrack.io.frames import STREAM_TIMEOUT
@@ -39,7 +40,7 @@ from croptrack.loop import (
     results_rows,
     track_stream,
 )
-from croptrack.names import DEFAULT_EMBEDDER, DEFAULT_MIN_TRACK_LENGTH
+from croptrack.names import DEFAULT_EMBEDDER, DEFAULT_MIN_TRACK_LENGTH, PRESETS
 from croptrack.outputs import run_inputs
 from croptrack.sinks import Sink, feed, output_sinks
 from croptrack.sinks.summary import Warnings
@@ -278,14 +279,25 @@ def _collects_warnings(func: Callable[..., T]) -> Callable[..., T]:
 
 def _check_frame_rate(options: TrackOptions, src: Source) -> None:
     """ConfigError where a config's own frame_rate is not the source's: the source (or --fps)
-    decides, so the file's would be silently replaced (as `--set frame_rate` is refused)."""
+    decides, so the file's would be silently replaced (as `--set frame_rate` is refused). A
+    file's `frame_rate: 30` counts too, though 30 is the default."""
     rate = options.config.frame_rate
-    if rate != TrackerConfig().frame_rate and rate != src.fps:
+    own = rate != TrackerConfig().frame_rate or _file_sets_frame_rate(options.config_name)
+    if own and rate != src.fps:
         raise ConfigError(
             f"--config {options.config_name}: frame_rate {rate:g} is not the source's "
             f"{src.fps:g} fps (from {src.fps_from}); remove it from the file, or pass --fps "
             f"{rate:g} to run at it"
         )
+
+
+def _file_sets_frame_rate(config_name: str) -> bool:
+    """Whether `--config` is a YAML file with a top-level `frame_rate` key (a preset has none)."""
+    path = Path(config_name)
+    if config_name in PRESETS or not path.is_file():
+        return False
+    data, _ = parse_yaml(read_config_text(path), str(path))
+    return isinstance(data, dict) and "frame_rate" in data
 
 
 def _detector(options: TrackOptions) -> Detector | None:
