@@ -22,7 +22,8 @@ from croptrack.errors import ConfigError
 
 def test_names_are_the_registry_in_its_order():
     assert names.EMBEDDERS == EMBEDDER_FACTORIES.names()
-    assert EMBEDDERS == ("mobilenet", "mobilenet-global", "hsv", "onnx:PATH", "precomputed", "none")
+    built_in = ("mobilenet", "mobilenet-global", "hsv", "onnx:PATH", "precomputed", "none")
+    assert EMBEDDERS[: len(built_in)] == built_in  # a new embedder registers after them
     assert names.DEFAULT_EMBEDDER in names.EMBEDDERS
 
 

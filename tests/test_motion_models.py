@@ -77,7 +77,8 @@ def test_dense_flow_moves_the_centre_by_the_flow_and_the_size_by_its_velocity():
 
 
 def test_the_registry_lists_the_three_models_and_the_config_builds_them():
-    assert motion_model_names() == ("velocity", "position", "flow")
+    # the built-ins first, in this order; a user's model registers after them
+    assert motion_model_names()[:3] == ("velocity", "position", "flow")
     for name, kind in [("velocity", ConstantVelocity), ("position", ConstantPosition)]:
         assert type(build_motion_model(TrackerConfig(motion_model=name))) is kind
     flow = build_motion_model(TrackerConfig(motion_model="flow", camera_motion="none"))
