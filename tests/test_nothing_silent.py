@@ -39,6 +39,7 @@ from croptrack.experiments.sequences import cached_features  # noqa: E402
 from croptrack.io import SeqInfo, write_gt, write_results, write_seqinfo  # noqa: E402
 from croptrack.io.mot import write_det  # noqa: E402
 from croptrack.pipeline import TrackOptions, track_to_folder  # noqa: E402
+from test_onnx_detector import save_model  # noqa: E402 (pytest puts tests/ on sys.path)
 
 MB = 1 << 20
 
@@ -75,18 +76,9 @@ def _save(path: Path, nodes, inputs, outputs, initializer=(), names: str | None 
 
 
 def yolo_model(path: Path, output: np.ndarray, size=(64, 64), names: str | None = None) -> Path:
-    """A 'YOLO' whose output is `output` whatever the image, input (1, 3, *size)."""
-    const = numpy_helper.from_array(output.astype(np.float32), "boxes")
-    zero = numpy_helper.from_array(np.zeros((), np.float32), "zero")
-    nodes = [
-        helper.make_node("Constant", [], ["const"], value=const),
-        helper.make_node("ReduceSum", ["images"], ["total"], keepdims=0),
-        helper.make_node("Mul", ["total", "zero"], ["nothing"]),
-        helper.make_node("Add", ["const", "nothing"], ["output0"]),
-    ]
-    inputs = [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, *size])]
-    outputs = [helper.make_tensor_value_info("output0", TensorProto.FLOAT, list(output.shape))]
-    return _save(path, nodes, inputs, outputs, [zero], names)
+    """A 'YOLO' whose output is `output` whatever the image, input (1, 3, *size): the ONNX
+    detector tests' model, at a small input size."""
+    return save_model(path, output, size=size, names=names)
 
 
 def two_class_output() -> np.ndarray:

@@ -24,6 +24,8 @@ from typing import Generic, TypeVar
 import cv2
 import numpy as np
 
+from croptrack.notices import Notices
+
 T = TypeVar("T")
 
 log = logging.getLogger(__name__)
@@ -90,7 +92,7 @@ class HeldImages:
         self.window = window
         self.max_bytes = max_bytes if max_bytes is not None else IMAGE_BYTES
         self.bytes = 0
-        self._said: set[str] = set()
+        self._notices = Notices(log, "%s")
 
     def hold(self, frame: int, image: np.ndarray | None) -> np.ndarray | bytes | None:
         """What to keep of `image` until its frame is released: itself, a JPEG, or None."""
@@ -117,13 +119,9 @@ class HeldImages:
         return held
 
     def _say(self, what: str, frame: int) -> None:
-        if what not in self._said:
-            self._said.add(what)
-            log.warning(
-                "backfill: holding %d frames (confirm_window) passes %d MB of images: images "
-                "%s frame %d; the results are not changed",
-                self.window,
-                self.max_bytes // 2**20,
-                what,
-                frame,
-            )
+        self._notices.warning(
+            what,
+            f"backfill: holding {self.window} frames (confirm_window) passes "
+            f"{self.max_bytes // 2**20} MB of images: images {what} frame {frame}; the results "
+            "are not changed",
+        )
