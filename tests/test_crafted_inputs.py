@@ -1378,8 +1378,11 @@ for (argv, option), values in NUMERIC.items():
 def _numeric_fields() -> dict[str, type]:
     from croptrack.config import _TYPES  # top-level fields and SECTION.key
 
+    numeric = {int: int, float: float, float | None: float}  # None: the section's "off"
     return {
-        key: kind for key, kind in _TYPES.items() if kind in (int, float) and key != "frame_rate"
+        key: numeric[kind]
+        for key, kind in _TYPES.items()
+        if kind in numeric and key != "frame_rate"
     }
 
 
