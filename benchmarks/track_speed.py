@@ -18,6 +18,10 @@ Issue 10: the default <= 1.0 ms/frame on the look-alike row, where the default o
 from day to day, so `--against 2ba32c1` times that commit's code in this process, frame by
 frame in turn with today's (the same frames, the same load): the absolute target is then the
 ratio 1.0 / 1.66 = 0.60 of that commit's default.
+Issue 28: the default <= 1.0 ms/frame on the look-alike row; on 2026-12-23 (a loaded machine)
+0.92 ms against 1.07 for that morning's tree, timed as `--against FOLDER` (a copy of the
+package not yet committed, e.g. `cp -r src/croptrack /tmp/start/croptrack`): 0.87 of it, 2.3x
+bytetrack (docs/speed.md).
 
 The last rows are degenerate frames (issue 11): 1000 identical boxes with identical features,
 every box overlapping every track. Before candidate lists and neighbour sets were bounded, one
@@ -31,6 +35,7 @@ import importlib
 import io
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -116,19 +121,23 @@ def degenerate(preset: str, n_boxes: int, same_features: bool) -> float:
     return time.perf_counter() - t0
 
 
-def load_commit(commit: str, into: Path) -> ModuleType:
-    """`croptrack` as it was at `commit` (from this repository's history), importable beside
-    today's under the name croptrack_<commit>: its own imports are renamed to match."""
-    archive = subprocess.run(
-        ["git", "-C", str(REPO), "archive", commit, "src/croptrack"],
-        check=True,
-        capture_output=True,
-    ).stdout
-    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-        tar.extractall(into, filter="data")
-    name = "croptrack_" + re.sub(r"\W", "_", commit)
+def load_version(ref: str, into: Path) -> ModuleType:
+    """`croptrack` as it was at `ref`, a commit of this repository's history or a folder holding
+    a copy of the package (a working tree not yet committed), importable beside today's under
+    the name croptrack_<ref>: its own imports are renamed to match."""
+    name = "croptrack_" + re.sub(r"\W", "_", version_label(ref))
     package = into / name
-    (into / "src" / "croptrack").rename(package)
+    if Path(ref).is_dir():
+        shutil.copytree(ref, package, ignore=shutil.ignore_patterns("__pycache__"))
+    else:
+        archive = subprocess.run(
+            ["git", "-C", str(REPO), "archive", ref, "src/croptrack"],
+            check=True,
+            capture_output=True,
+        ).stdout
+        with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+            tar.extractall(into, filter="data")
+        (into / "src" / "croptrack").rename(package)
     for path in package.rglob("*.py"):
         text = path.read_text()
         text = re.sub(r"\b(from|import) croptrack\b", rf"\1 {name}", text)
@@ -137,11 +146,19 @@ def load_commit(commit: str, into: Path) -> ModuleType:
     return importlib.import_module(name)
 
 
-def against(commit: str, streams: list[tuple[str, list]], repeats: int) -> None:
-    """Today's default and bytetrack against `commit`'s, updated in turn on every frame."""
+def version_label(ref: str) -> str:
+    """A commit as given; a folder by its parent's name (.../before/croptrack: before)."""
+    path = Path(ref)
+    return path.resolve().parent.name if path.is_dir() else ref
+
+
+def against(ref: str, streams: list[tuple[str, list]], repeats: int) -> None:
+    """Today's default and bytetrack against `ref`'s (load_version), updated in turn on every
+    frame."""
+    commit = version_label(ref)
     with tempfile.TemporaryDirectory() as tmp:
-        old = load_commit(commit, Path(tmp))
-        print(f"\nagainst commit {commit}, in this process, frame by frame in turn (median ms)")
+        old = load_version(ref, Path(tmp))
+        print(f"\nagainst {commit}, in this process, frame by frame in turn (median ms)")
         for name, stream in streams:
             trackers = {
                 f"{commit} default": old.CropTrack(old.TrackerConfig()),
@@ -161,7 +178,15 @@ def against(commit: str, streams: list[tuple[str, list]], repeats: int) -> None:
             ms = {key: float(np.median(t)) * 1000.0 for key, t in best.items()}
             cells = "  ".join(f"{key} {t:.3f}" for key, t in ms.items())
             ratio = ms["default"] / ms[f"{commit} default"]
-            print(f"{name:28s} {cells}  default / {commit}'s: {ratio:.2f}", flush=True)
+            to_bt = (
+                ms["default"] / ms["bytetrack"],
+                ms[f"{commit} default"] / ms[f"{commit} bytetrack"],
+            )
+            print(
+                f"{name:28s} {cells}  default / {commit}'s: {ratio:.2f}  "
+                f"x bytetrack: {to_bt[0]:.2f} ({commit}: {to_bt[1]:.2f})",
+                flush=True,
+            )
 
 
 def main() -> int:
@@ -171,7 +196,9 @@ def main() -> int:
     parser.add_argument("--sequences", default="", help="comma-separated names (default: all)")
     parser.add_argument("--no-degenerate", action="store_true", help="skip the degenerate rows")
     parser.add_argument(
-        "--against", default="", help="also time this commit's default and bytetrack (git)"
+        "--against",
+        default="",
+        help="also time the default and bytetrack of this commit (git) or package folder",
     )
     args = parser.parse_args()
     presets = [p for p in args.presets.split(",") if p]

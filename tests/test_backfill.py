@@ -129,7 +129,13 @@ def test_the_window_covers_the_slowest_confirmation():
     assert held == {1: [1], 2: [1, 2], 3: [1], 4: [1], 5: [1, 2], 6: [1], 7: [1], 8: [1, 2],
                     9: [1, 2]}  # fmt: skip
     live = run(CropTrack(config), scene, hold_back=False)
-    assert [f for f, got in live.items() if 2 in got] == [8, 9]  # update(): from its 3rd match
+    # a live loop (update() alone) shows it from its 2nd match (lifecycle.live_min_hits): frame
+    # 5, and again when matched (8, 9); held, the same id is written from its birth, frame 2
+    assert [f for f, got in live.items() if 2 in got] == [5, 8, 9]
+    strict = run(
+        CropTrack(config.replace(**{"lifecycle.live_min_hits": 3})), scene, hold_back=False
+    )
+    assert [f for f, got in strict.items() if 2 in got] == [8, 9]  # from its 3rd match
 
 
 def test_an_error_in_the_loop_still_gives_the_frames_held_back():
@@ -178,6 +184,7 @@ def test_backfill_writes_every_row_of_every_track_ever_confirmed(changes):
     # unconfirmed rows of the ids that update() confirmed at some later frame.
     scene = noisy_scene(np.random.default_rng(3))
     tracker = CropTrack(cfg(**changes))
+    tracker.hold_back(True)  # update() by hand, confirming as the held stream below does
     confirmed, tentative = [], []
     for f, d in enumerate(scene, start=1):
         confirmed.append(np.column_stack([np.full(len(out := tracker.update(d)), f), out]))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import shutil
 import subprocess
@@ -58,7 +59,10 @@ def test_batch_local_cluster_corrupt_source_fails_alone(sources: Path, tmp_path:
         summary = json.loads((out / name / "summary.json").read_text())
         assert summary["frames"] == 20 and summary["embedder"] == "hsv"
     assert not (out / "broken").exists()
-    assert sorted(p.name for p in out.iterdir()) == sorted([*NAMES, "manifest.json"])
+    listing = sorted(p.name for p in out.iterdir())
+    assert listing == sorted([*NAMES, "counts.csv", "manifest.json", "report.html"])
+    season = list(csv.DictReader((out / "counts.csv").open()))
+    assert [r["source"] for r in season if r["class"] == "all"] == [*NAMES, "all"]
 
 
 def test_interrupted_batch_resumes_without_recomputing(sources: Path, tmp_path: Path) -> None:

@@ -117,9 +117,11 @@ def test_eval_prints_and_writes_counting_error(folders: tuple[Path, Path], tmp_p
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     # second table: "half" counts 1 of 2 objects, an error of 0.5; both together 3 of 4
-    assert ["half", "2", "1", "0.50"] in [line.split() for line in result.output.splitlines()]
+    # (nothing counted twice or false; object 2 missed)
+    lines = [line.split() for line in result.output.splitlines()]
+    assert ["half", "2", "1", "0.50", "0", "1", "0"] in lines
     rows = list(csv.DictReader(out_counts.open()))
-    assert list(rows[0]) == ["seq", "true", "predicted", "CountErr"]
+    assert list(rows[0]) == ["seq", "true", "predicted", "CountErr", "double", "missed", "false"]
     assert [(r["seq"], float(r["CountErr"])) for r in rows] == [
         ("good", 0.0),
         ("half", 0.5),
@@ -127,4 +129,20 @@ def test_eval_prints_and_writes_counting_error(folders: tuple[Path, Path], tmp_p
     ]
     # tracks shorter than --min-track-length are not counted
     result = _run("--gt", str(gt_dir), "--results", str(res_dir), "--min-track-length", "5")
-    assert ["good", "2", "0", "1.00"] in [line.split() for line in result.output.splitlines()]
+    assert ["good", "2", "0", "1.00", "0", "2", "0"] in [
+        line.split() for line in result.output.splitlines()
+    ]
+
+
+def test_eval_scores_a_counted_file_as_its_own_row(folders: tuple[Path, Path]) -> None:
+    gt_dir, res_dir = folders
+    rows = np.loadtxt(res_dir / "half.txt", delimiter=",")[:, :7]
+    write_results(res_dir / "half.counted.txt", np.vstack([rows, rows[:1] + [0, 1, 0, 0, 0, 0, 0]]))
+    result = _run("--gt", str(gt_dir), "--results", str(res_dir), "--min-track-length", "2")
+    assert result.exit_code == 0, result.output
+    lines = [line.split() for line in result.output.splitlines()]
+    # a counted file's ids all count: object 1's id, and a one-frame id on object 1 (a double)
+    assert ["half", "2", "1", "0.50", "0", "1", "0"] in lines
+    assert ["half.counted", "2", "2", "0.00", "1", "1", "0"] in lines
+    assert ["COMBINED.counted", "2", "2", "0.00", "1", "1", "0"] in lines
+    assert "half.counted" in [row[0] for row in lines if len(row) == 10]  # TrackEval's table too

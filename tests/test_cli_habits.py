@@ -94,14 +94,17 @@ def test_set_on_track_overrides_the_config(seq: Path, tmp_path: Path) -> None:
                   "--set", "second_gate=none", *FAST)  # fmt: skip
     assert result.exit_code == 0, result.output
     tracker = _summary(out)["tracker"]
-    assert (tracker["track_high_thresh"], tracker["second"]["gate"]) == (0.4, "none")
+    assert (tracker["detections"]["high_thresh"], tracker["second"]["gate"]) == (0.4, "none")
 
 
 @pytest.mark.parametrize(
     ("item", "parts"),
     [
         ("nope=1", ("--set 'nope=1'", "unknown tracker parameter 'nope'")),
-        ("track_high_thresh=abc", ("--set 'track_high_thresh=abc'", "track_high_thresh must be")),
+        (
+            "track_high_thresh=abc",
+            ("--set 'track_high_thresh=abc'", "detections.high_thresh must be"),
+        ),
         ("frame_rate=10", ("--set frame_rate", "--fps")),
     ],
 )
@@ -195,8 +198,9 @@ def test_tune_writes_only_what_it_searched_and_was_set(
         params=["track_high_thresh"], overrides={"second_gate": "none"}, progress=False,
     )  # fmt: skip
     best = yaml.safe_load(result.best_yaml.read_text())
-    assert set(best) == {"preset", "second_gate", "track_high_thresh"}
-    assert best["preset"] == "default" and best["second_gate"] == "none"
+    assert set(best) == {"preset", "second", "detections"}  # in their sections, as given
+    assert best["preset"] == "default" and best["second"] == {"gate": "none"}
+    assert set(best["detections"]) == {"high_thresh"}
     with pytest.raises(ConfigError, match="no images to embed .* give --embedder none"):
         croptrack.batch.tune.run_tune(_SyncClient(), data, tmp_path / "o", embedder="mobilenet")
     with pytest.raises(ConfigError, match="cannot be searched"):
@@ -438,6 +442,8 @@ def test_ctrl_c_between_outputs_keeps_the_frame_counts_equal(
     assert summary["outputs"] == [
         f"{seq.name}.txt",
         f"{seq.name}.mp4",
+        f"{seq.name}.counted.txt",
         "counts.csv",
+        "counts.png",
         "summary.json",
     ]

@@ -146,7 +146,7 @@ def test_registry_and_config_validation():
     assert get_camera_motion("none") is None
     with pytest.raises(ConfigError, match="camera motion"):
         get_camera_motion("gyro")
-    with pytest.raises(ConfigError, match="camera_motion must be one of"):
+    with pytest.raises(ConfigError, match="motion.camera must be one of"):
         TrackerConfig(camera_motion="gyro")
     with pytest.raises(ValueError, match="warp= must be"):
         as_homography(np.eye(2))

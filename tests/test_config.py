@@ -82,7 +82,7 @@ def test_track_buffer_follows_frame_rate():
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
-        ({"track_high_thresh": 1.5}, "track_high_thresh must be in"),
+        ({"track_high_thresh": 1.5}, "detections.high_thresh must be in"),
         ({"nsa": "on"}, "nsa must be one of"),
         ({"k1": 2.5}, "k1 must be an integer"),
         ({"class_aware": "yes"}, "class_aware must be true or false"),
@@ -123,7 +123,8 @@ def test_yaml_round_trip_and_user_files(tmp_path):
 
 def test_search_space_has_ranges_inside_validation_bounds():
     space = search_space("croptrack")
-    assert space["track_high_thresh"] == {"default": 0.6, "type": "uniform", "range": [0.3, 0.8]}
+    expected = {"default": 0.6, "type": "uniform", "range": [0.3, 0.8]}
+    assert space["detections.high_thresh"] == expected
     for key, spec in space.items():
         values = spec.get("range", spec.get("options"))
         for v in values:

@@ -55,7 +55,14 @@ def test_count_scores_ignores_gt_ids_of_ignored_regions() -> None:
         + [[1, 9, 0, 0, 5, 5, 1, -1, -1, -1]]
     )
     scores = count_scores(gt, res, min_track_length=2)
-    assert scores == {"true": 3, "predicted": 2, "CountErr": pytest.approx(1 / 3)}
+    assert scores == {
+        "true": 3,
+        "predicted": 2,
+        "CountErr": pytest.approx(1 / 3),
+        "double": 0,
+        "missed": 3,  # the results' boxes at x 0 lie on no object (object k is at x 10 k)
+        "false": 2,
+    }
 
 
 def test_count_sequences_combines_absolute_errors(tmp_path: Path) -> None:
@@ -66,7 +73,8 @@ def test_count_sequences_combines_absolute_errors(tmp_path: Path) -> None:
     assert out["a"]["CountErr"] == pytest.approx(0.2)
     assert out["b"]["predicted"] == 8
     # +2 and -2 do not cancel: 4 missed of 20
-    assert out[COMBINED] == {"true": 20, "predicted": 20, "CountErr": pytest.approx(0.2)}
+    assert out[COMBINED]["predicted"] == 20
+    assert out[COMBINED]["CountErr"] == pytest.approx(0.2)
     (tmp_path / "res" / "b.txt").unlink()
     assert count_sequences(tmp_path / "gt", tmp_path / "res", ["b"])["b"]["predicted"] == 0
     with pytest.raises(InputError, match="ground truth of sequence 'c'"):

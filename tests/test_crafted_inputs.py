@@ -665,7 +665,7 @@ case(
     "writes",
     "ok",
     "track", "{root}/in/cotton-0", "--out", "out", *FAST, "--overwrite",
-    setup=_earlier_run(video=False), changes=OURS, check=exists(*OURS),
+    setup=_earlier_run(video=False), changes=(*OURS, "out/report.html"), check=exists(*OURS),
 )  # fmt: skip
 case(
     "writes-overwrite-earlier-run-refused-without-flag",
@@ -1403,10 +1403,10 @@ BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
     f"{b}: &{b} [{', '.join(['*' + a] * 9)}]\n" for a, b in zip("abcdefgh", "bcdefghi", strict=True)
 )
 for label, text in (
-    ("alias-bomb", BOMB + "track_buffer: 30\n"),
-    ("track-buffer-nan", "track_buffer: .nan\n"),
-    ("track-buffer-inf", "track_buffer: .inf\n"),
-    ("min-hits-huge", "min_hits: 1" + "0" * 40 + "\n"),
+    ("alias-bomb", BOMB + "lifecycle: {track_buffer: 30}\n"),
+    ("track-buffer-nan", "lifecycle:\n  track_buffer: .nan\n"),
+    ("track-buffer-inf", "lifecycle:\n  track_buffer: .inf\n"),
+    ("min-hits-huge", "lifecycle:\n  min_hits: 1" + "0" * 40 + "\n"),
 ):
     case(f"bounded-yaml-{label}", "bounded", "error", *TRACK, "--config", "{root}/my.yaml",
          setup=steps(put_seq, lambda r, t=text: put_text(r / "my.yaml", t)),
@@ -1504,7 +1504,7 @@ case("traceback-manifest-entry-without-runs-ok", "traceback", "ok",
      "batch", "{root}/in", "--out", "out", *FAST, *THREADS,
      setup=_manifest(lambda d: d["sources"]["cotton-0"].pop("runs")),
      changes=("out/manifest.json", "out/cotton-0/cotton-0.txt", "out/cotton-0/counts.csv",
-              "out/cotton-0/summary.json"),
+              "out/cotton-0/summary.json", "out/cotton-0/report.html", "out/report.html"),
      check=lambda r, o: None if json.loads((r / "out/manifest.json").read_text())["sources"][
          "cotton-0"]["status"] == "done" else pytest.fail(o))  # fmt: skip
 

@@ -71,11 +71,12 @@ def test_compare_table_comes_from_trackeval_and_features_are_cached(
         results = out / "results" / row["tracker"]
         combined = evaluate(data, results)[COMBINED]
         for key in TABLE_KEYS:
-            if key != "CountErr":
+            if key not in ("CountErr", "double", "missed"):
                 assert float(row[key]) == pytest.approx(combined[key])
         seqs = ["cotton-00", "cotton-01"]
         counts = count_sequences(data, results, seqs, DEFAULT_MIN_TRACK_LENGTH)
-        assert float(row["CountErr"]) == pytest.approx(counts[COMBINED]["CountErr"])
+        for key in ("CountErr", "double", "missed"):
+            assert float(row[key]) == pytest.approx(counts[COMBINED][key])
         seq = data / "cotton-00"
         single = evaluate_arrays(
             read_gt(seq / "gt" / "gt.txt"),

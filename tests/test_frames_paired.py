@@ -24,7 +24,6 @@ import pytest
 from croptrack import CropTrack, TrackerConfig, backfill
 from croptrack.appearance import get_embedder
 from croptrack.backfill import HeldImages
-from croptrack.background import ReadAhead
 from croptrack.data.synth import render_sequence
 from croptrack.errors import ConfigError, InputError
 from croptrack.io.frames import ImageFolderFrames, StreamFrames, image_size, open_frames
@@ -38,6 +37,7 @@ from croptrack.pipeline import (
 )
 from croptrack.sinks import SummarySink, VideoSink
 from croptrack.sinks.summary import Warnings
+from croptrack.threads import ReadAhead
 
 N_FRAMES, GAP = 24, 12
 OPTIONS = TrackOptions(embedder="hsv", min_track_length=1)

@@ -31,18 +31,7 @@ from croptrack import config as config_module
 from croptrack.config import TrackerConfig, parse_overrides
 from croptrack.errors import CropTrackError
 from croptrack.eval import COMBINED, METRIC_KEYS, evaluate
-from croptrack.io import (
-    MotSequence,
-    SeqInfo,
-    find_duplicate_ids,
-    load_sequence,
-    read_det,
-    read_features,
-    read_gt,
-    read_results,
-    read_seqinfo,
-)
-from croptrack.io.mot import MAX_FRAMES, MAX_SIDE
+from croptrack.io import mot
 
 SEED = 11
 TIME_LIMIT_S = 5.0  # per call: a tiny file takes milliseconds, 4x more under tracemalloc
@@ -299,17 +288,17 @@ def _check_rows(label: str, rows: np.ndarray, width: int, unique_ids: bool) -> N
     assert rows.dtype == np.float64 and rows.ndim == 2 and rows.shape[1] == width, label
     assert np.isfinite(rows).all(), label
     frames, ids = rows[:, 0], rows[:, 1]
-    assert (frames >= 1).all() and (frames <= MAX_FRAMES).all(), label
+    assert (frames >= 1).all() and (frames <= mot.MAX_FRAMES).all(), label
     assert (frames == np.round(frames)).all() and (ids == np.round(ids)).all(), label
     assert (rows[:, 4] > 0).all() and (rows[:, 5] > 0).all(), label
-    assert not unique_ids or find_duplicate_ids(frames, ids) is None, label
+    assert not unique_ids or mot.find_duplicate_ids(frames, ids) is None, label
 
 
-def _check_seqinfo(label: str, info: SeqInfo) -> None:
+def _check_seqinfo(label: str, info: mot.SeqInfo) -> None:
     assert info.name.strip() and "/" not in info.name, label
     assert np.isfinite(info.frame_rate) and info.frame_rate > 0, label
-    assert 1 <= info.seq_length <= MAX_FRAMES, label
-    assert 1 <= info.width <= MAX_SIDE and 1 <= info.height <= MAX_SIDE, label
+    assert 1 <= info.seq_length <= mot.MAX_FRAMES, label
+    assert 1 <= info.width <= mot.MAX_SIDE and 1 <= info.height <= mot.MAX_SIDE, label
     assert ".." not in Path(info.im_dir).parts and not Path(info.im_dir).is_absolute(), label
 
 
@@ -319,7 +308,11 @@ def _check_seqinfo(label: str, info: SeqInfo) -> None:
 @pytest.mark.usefixtures("traced")
 @pytest.mark.parametrize(
     ("reader", "valid", "width", "unique_ids"),
-    [(read_det, DET, 10, False), (read_gt, GT, 9, True), (read_results, RESULTS, 10, True)],
+    [
+        (mot.read_det, DET, 10, False),
+        (mot.read_gt, GT, 9, True),
+        (mot.read_results, RESULTS, 10, True),
+    ],
     ids=["det", "gt", "results"],
 )
 def test_table_readers(tmp_path: Path, reader, valid: str, width: int, unique_ids: bool) -> None:
@@ -361,7 +354,7 @@ def _ini_op(rng: random.Random, lines: list[str]) -> None:
 @pytest.mark.usefixtures("traced")
 def test_seqinfo_reader(tmp_path: Path) -> None:
     mutants = _mutants(SEQINFO, 250, SEED + 1, "=", extra=(_ini_op,) * 3)
-    _fuzz_file(tmp_path / "seqinfo.ini", mutants, "read_seqinfo", _check_seqinfo, read_seqinfo)
+    _fuzz_file(tmp_path / "seqinfo.ini", mutants, "read_seqinfo", _check_seqinfo, mot.read_seqinfo)
 
 
 # --------------------------------------------------------------------------- folders
@@ -400,11 +393,11 @@ def test_load_sequence(tmp_path: Path) -> None:
     for key, case, data in _folder_cases(("seqinfo", "det", "gt"), 60, SEED + 2):
         files[key].write_bytes(data)
         label = f"load_sequence case {case} ({key})"
-        out = _call(label, load_sequence, seq)
+        out = _call(label, mot.load_sequence, seq)
         if isinstance(out, CropTrackError):
             _check_message(label, out, str(files[key]), tmp_path)
         else:
-            assert isinstance(out, MotSequence) and out.info is not None, label
+            assert isinstance(out, mot.MotSequence) and out.info is not None, label
             _check_seqinfo(label, out.info)
             _check_rows(label, out.det, 10, False)
             _check_rows(label, out.gt, 9, True)
@@ -497,7 +490,7 @@ def test_read_features(tmp_path: Path) -> None:
         assert out.ndim == 2 and np.isfinite(out).all(), label
 
     path, det = tmp_path / "det.npy", tmp_path / "det.txt"
-    _fuzz_file(path, mutants, "read_features", check, read_features, N_FEATURE_ROWS, det)
+    _fuzz_file(path, mutants, "read_features", check, mot.read_features, N_FEATURE_ROWS, det)
 
 
 def test_npz_archives_whole_or_cut_are_refused_and_closed(tmp_path: Path) -> None:
@@ -511,7 +504,7 @@ def test_npz_archives_whole_or_cut_are_refused_and_closed(tmp_path: Path) -> Non
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             with pytest.raises(CropTrackError, match=r"det\.npy: expected one \.npy array, found"):
-                read_features(path, N_FEATURE_ROWS)
+                mot.read_features(path, N_FEATURE_ROWS)
             gc.collect()
         assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
 

@@ -55,6 +55,11 @@ def blocks(frame):
 """
 
 
+def without_video(name: str) -> list[str]:
+    """The outputs a run that failed before its first frame lists: all but the video."""
+    return [f"{name}.txt", f"{name}.counted.txt", "counts.csv", "counts.png", "summary.json"]
+
+
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One small rendered sequence folder (IN of a batch is its parent folder)."""
@@ -153,7 +158,8 @@ def test_detector_exception_is_one_line_and_the_summary_says_failed(
         False,
     )
     assert summary["frames"] == 3
-    names = [f"{seq.name}.txt", f"{seq.name}.mp4", "counts.csv", "summary.json"]
+    names = [f"{seq.name}.txt", f"{seq.name}.mp4", f"{seq.name}.counted.txt", "counts.csv"]
+    names += ["counts.png", "summary.json"]
     assert summary["outputs"] == names  # 3 frames were tracked: the video exists
     assert all((out / n).is_file() for n in names)
 
@@ -178,7 +184,7 @@ def test_detector_failing_on_frame_1_lists_only_written_outputs(
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and summary["error"] == f"{spec} {problem}"
     assert summary["interrupted"] is False and summary["frames"] == 0
-    assert summary["outputs"] == [f"{seq.name}.txt", "counts.csv", "summary.json"]
+    assert summary["outputs"] == without_video(seq.name)
     assert not (out / f"{seq.name}.mp4").exists()
 
 
@@ -287,7 +293,12 @@ def test_second_batch_on_a_locked_folder_fails_and_nothing_is_redone_or_lost(
     assert first["result"].done == [seq.name] and first["result"].failed == []
     m = _manifest(out)[seq.name]
     assert (m["status"], m["runs"], m["frames"]) == ("done", 1, N_FRAMES)
-    assert sorted(p.name for p in out.iterdir()) == [seq.name, "manifest.json"]  # lock gone
+    assert sorted(p.name for p in out.iterdir()) == [
+        seq.name,
+        "counts.csv",  # the season's
+        "manifest.json",
+        "report.html",
+    ]
     summary = json.loads((out / seq.name / "summary.json").read_text())
     assert summary["status"] == "done" and summary["frames"] == N_FRAMES
 
@@ -339,12 +350,16 @@ def test_track_refuses_earlier_results_unless_overwrite(seq: Path, tmp_path: Pat
         "notes.txt",
         f"{seq.name}.txt",
         f"{seq.name}.mp4",
+        f"{seq.name}.counted.txt",
         "counts.csv",
+        "counts.png",
         "summary.json",
+        "report.html",
     }
 
     line = _one_line_error(_cli(*args), f"{out}: holds the results of an earlier run")
-    assert f"({seq.name}.txt, {seq.name}.mp4, counts.csv, summary.json)" in line
+    listed = f"{seq.name}.txt, {seq.name}.mp4, {seq.name}.counted.txt, counts.csv, counts.png"
+    assert f"({listed}, summary.json, report.html)" in line
     assert "--overwrite" in line
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing touched
 
@@ -354,8 +369,8 @@ def test_track_refuses_earlier_results_unless_overwrite(seq: Path, tmp_path: Pat
     assert result.exit_code == 2, result.output
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed"
-    assert summary["outputs"] == [f"{seq.name}.txt", "counts.csv", "summary.json"]
-    assert not (out / f"{seq.name}.mp4").exists()
+    assert summary["outputs"] == without_video(seq.name)
+    assert not (out / f"{seq.name}.mp4").exists() and not (out / "report.html").exists()
     assert (out / "notes.txt").read_text() == "mine\n"
 
 

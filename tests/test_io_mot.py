@@ -9,23 +9,7 @@ import pytest
 
 from croptrack.errors import InputError
 from croptrack.files import atomic_write_text
-from croptrack.io import (
-    SeqInfo,
-    clip_boxes,
-    frame_index,
-    load_sequence,
-    read_det,
-    read_features,
-    read_gt,
-    read_results,
-    read_seqinfo,
-    tlwh_to_xyxy,
-    write_det,
-    write_gt,
-    write_results,
-    write_seqinfo,
-    xyxy_to_tlwh,
-)
+from croptrack.io import mot
 
 SEQINFO = """[Sequence]
 name=MOT17-02
@@ -66,7 +50,7 @@ def test_read_det_keeps_file_order_pads_short_lines_and_tolerates_quirks(tmp_pat
         "  1,-1,100,200,10,20,0.75 , \r\n"  # surrounding whitespace, CRLF
         "3,-1,1,2,3,4,1,7,8\n"
     )
-    det = read_det(_file(tmp_path, text))
+    det = mot.read_det(_file(tmp_path, text))
     expected = np.array(
         [
             [2, -1, 10, 20, 30, 40, 0.9, -1, -1, -1],
@@ -80,13 +64,13 @@ def test_read_det_keeps_file_order_pads_short_lines_and_tolerates_quirks(tmp_pat
 
 
 def test_empty_files_have_zero_rows(tmp_path: Path) -> None:
-    assert read_det(_file(tmp_path, "")).shape == (0, 10)
-    assert read_gt(_file(tmp_path, "\n\n", "gt.txt")).shape == (0, 9)
-    assert read_results(_file(tmp_path, "", "r.txt")).shape == (0, 10)
+    assert mot.read_det(_file(tmp_path, "")).shape == (0, 10)
+    assert mot.read_gt(_file(tmp_path, "\n\n", "gt.txt")).shape == (0, 9)
+    assert mot.read_results(_file(tmp_path, "", "r.txt")).shape == (0, 10)
 
 
 def test_read_gt_defaults_for_short_lines(tmp_path: Path) -> None:
-    gt = read_gt(
+    gt = mot.read_gt(
         _file(tmp_path, "1,1,10,20,30,40\n1,2,5,5,5,5,0\n2,1,1,1,2,2,1,3,0.25\n", "gt.txt")
     )
     np.testing.assert_array_equal(
@@ -104,7 +88,7 @@ def test_read_100k_lines(tmp_path: Path) -> None:
     n = 100_000
     lines = [f"{i // 100 + 1},-1,{i * 0.5:.2f},{i % 700},50.5,60.25,0.9,-1,-1,-1" for i in range(n)]
     path = _file(tmp_path, "\n".join(lines) + "\n")
-    det = read_det(path)
+    det = mot.read_det(path)
     assert det.shape == (n, 10)
     assert det[-1, 0] == 1000 and det[-1, 2] == (n - 1) * 0.5 and det[-1, 3] == (n - 1) % 700
 
@@ -132,7 +116,7 @@ def test_det_errors_name_file_line_and_problem(tmp_path: Path, bad_line: str, pr
     # the bad line is line 4: a good line, a blank line, another good line come first
     text = f"1,-1,1,2,3,4,0.5\n\n1,-1,1,2,3,4,0.5,-1,-1,-1\n{bad_line}\n2,-1,1,2,3,4,0.5\n"
     path = _file(tmp_path, text)
-    _raises(path, 4, problem, lambda: read_det(path))
+    _raises(path, 4, problem, lambda: mot.read_det(path))
 
 
 @pytest.mark.parametrize(
@@ -149,22 +133,24 @@ def test_det_errors_name_file_line_and_problem(tmp_path: Path, bad_line: str, pr
 )
 def test_gt_errors_name_file_line_and_problem(tmp_path: Path, bad_line: str, problem: str) -> None:
     path = _file(tmp_path, f"1,7,1,2,3,4\n2,7,1,2,3,4,1,1,1\n{bad_line}\n", "gt.txt")
-    _raises(path, 3, problem, lambda: read_gt(path))
+    _raises(path, 3, problem, lambda: mot.read_gt(path))
 
 
 def test_results_errors(tmp_path: Path) -> None:
     path = _file(tmp_path, "1,1,1,2,3,4,1\n1,2,1,2,3,4,1\n1,1,5,5,5,5,1\n", "seq.txt")
-    _raises(path, 3, "id 1 appears twice in frame 1 (first at line 1)", lambda: read_results(path))
+    _raises(
+        path, 3, "id 1 appears twice in frame 1 (first at line 1)", lambda: mot.read_results(path)
+    )
     path = _file(tmp_path, "1,1,1,2,3,4\n", "short.txt")
-    _raises(path, 1, "found 6 columns, expected 7 to 10", lambda: read_results(path))
+    _raises(path, 1, "found 6 columns, expected 7 to 10", lambda: mot.read_results(path))
 
 
 def test_missing_and_binary_files(tmp_path: Path) -> None:
     missing = tmp_path / "nope.txt"
-    _raises(missing, None, "file not found", lambda: read_det(missing))
+    _raises(missing, None, "file not found", lambda: mot.read_det(missing))
     binary = tmp_path / "bin.txt"
     binary.write_bytes(b"\xff\xfe\x00garbage")
-    _raises(binary, None, "not UTF-8 text", lambda: read_gt(binary))
+    _raises(binary, None, "not UTF-8 text", lambda: mot.read_gt(binary))
 
 
 # --------------------------------------------------------------------------- writing
@@ -173,27 +159,27 @@ def test_missing_and_binary_files(tmp_path: Path) -> None:
 def test_det_round_trip_and_atomic_write(tmp_path: Path) -> None:
     rows = np.array([[3, -1, 1.25, 2.5, 30.125, 40, 0.8765], [1, -1, 1e-3, 1234.5678, 5, 6, 1.0]])
     path = tmp_path / "seq" / "det" / "det.txt"  # parent folders are created
-    write_det(path, rows)
+    mot.write_det(path, rows)
     assert path.read_text().splitlines()[0] == "3,-1,1.25,2.5,30.125,40,0.8765,-1,-1,-1"
-    back = read_det(path)
+    back = mot.read_det(path)
     np.testing.assert_array_equal(back[:, :7], rows)
     np.testing.assert_array_equal(back[:, 7:], -1)
     assert sorted(p.name for p in path.parent.iterdir()) == ["det.txt"]  # no temp file left
     with pytest.raises(ValueError, match="NaN or inf"):
-        write_det(path, np.array([[1, -1, np.nan, 2, 3, 4, 1]]))
+        mot.write_det(path, np.array([[1, -1, np.nan, 2, 3, 4, 1]]))
     with pytest.raises(ValueError, match=r"\(N, 7..10\)"):
-        write_det(path, np.zeros((2, 5)))
-    np.testing.assert_array_equal(read_det(path)[:, :7], rows)  # failed writes left it intact
+        mot.write_det(path, np.zeros((2, 5)))
+    np.testing.assert_array_equal(mot.read_det(path)[:, :7], rows)  # failed writes left it intact
 
 
 def test_gt_round_trip(tmp_path: Path) -> None:
     rows = np.array([[1, 4, 10.5, 20, 30, 40, 1, 2, 0.5], [2, 4, 11, 21, 30, 40, 0, 3, 1]])
     path = tmp_path / "gt.txt"
-    write_gt(path, rows)
+    mot.write_gt(path, rows)
     assert path.read_text() == "1,4,10.5,20,30,40,1,2,0.5\n2,4,11,21,30,40,0,3,1\n"
-    np.testing.assert_array_equal(read_gt(path), rows)
-    write_gt(path, np.empty((0, 9)))
-    assert path.read_text() == "" and read_gt(path).shape == (0, 9)
+    np.testing.assert_array_equal(mot.read_gt(path), rows)
+    mot.write_gt(path, np.empty((0, 9)))
+    assert path.read_text() == "" and mot.read_gt(path).shape == (0, 9)
 
 
 def test_results_are_sorted_by_frame_then_id(tmp_path: Path) -> None:
@@ -205,13 +191,13 @@ def test_results_are_sorted_by_frame_then_id(tmp_path: Path) -> None:
         ]
     )
     path = tmp_path / "res" / "seq.txt"
-    write_results(path, rows)
+    mot.write_results(path, rows)
     assert path.read_text().splitlines() == [
         "1,9,1,1,2,2,0.8,-1,-1,-1",
         "2,1,3,3,2,2,0.7,-1,-1,-1",
         "2,5,1,1,2,2,0.9,-1,-1,-1",
     ]
-    np.testing.assert_array_equal(read_results(path)[:, 1], [9, 1, 5])
+    np.testing.assert_array_equal(mot.read_results(path)[:, 1], [9, 1, 5])
 
 
 def test_atomic_write_text_replaces_existing_file(tmp_path: Path) -> None:
@@ -227,18 +213,18 @@ def test_atomic_write_text_replaces_existing_file(tmp_path: Path) -> None:
 
 def test_seqinfo_round_trip_file_or_folder(tmp_path: Path) -> None:
     (tmp_path / "seqinfo.ini").write_text(SEQINFO)
-    info = read_seqinfo(tmp_path)
-    assert info == SeqInfo("MOT17-02", 30.0, 600, 1920, 1080, "img1", ".jpg")
-    assert read_seqinfo(tmp_path / "seqinfo.ini") == info
+    info = mot.read_seqinfo(tmp_path)
+    assert info == mot.SeqInfo("MOT17-02", 30.0, 600, 1920, 1080, "img1", ".jpg")
+    assert mot.read_seqinfo(tmp_path / "seqinfo.ini") == info
     out = tmp_path / "copy"
-    write_seqinfo(out, SeqInfo("x", 29.97, 10, 64, 48))
+    mot.write_seqinfo(out, mot.SeqInfo("x", 29.97, 10, 64, 48))
     assert (out / "seqinfo.ini").read_text() == (
         "[Sequence]\nname=x\nimDir=img1\nframeRate=29.97\nseqLength=10\n"
         "imWidth=64\nimHeight=48\nimExt=.jpg\n"
     )
-    assert read_seqinfo(out) == SeqInfo("x", 29.97, 10, 64, 48)
+    assert mot.read_seqinfo(out) == mot.SeqInfo("x", 29.97, 10, 64, 48)
     with pytest.raises(ValueError, match="frameRate must be > 0"):
-        write_seqinfo(out, SeqInfo("x", 0.0, 10, 64, 48))
+        mot.write_seqinfo(out, mot.SeqInfo("x", 0.0, 10, 64, 48))
 
 
 @pytest.mark.parametrize(
@@ -258,12 +244,15 @@ def test_seqinfo_round_trip_file_or_folder(tmp_path: Path) -> None:
 )
 def test_seqinfo_errors(tmp_path: Path, text: str, line: int | None, problem: str) -> None:
     path = _file(tmp_path, text, "seqinfo.ini")
-    _raises(path, line, problem, lambda: read_seqinfo(tmp_path))
+    _raises(path, line, problem, lambda: mot.read_seqinfo(tmp_path))
 
 
 def test_missing_seqinfo(tmp_path: Path) -> None:
     _raises(
-        tmp_path / "seqinfo.ini", None, "seqinfo.ini file not found", lambda: read_seqinfo(tmp_path)
+        tmp_path / "seqinfo.ini",
+        None,
+        "seqinfo.ini file not found",
+        lambda: mot.read_seqinfo(tmp_path),
     )
 
 
@@ -272,15 +261,15 @@ def test_missing_seqinfo(tmp_path: Path) -> None:
 
 def test_load_sequence_reads_what_is_present(tmp_path: Path) -> None:
     (tmp_path / "seqinfo.ini").write_text(SEQINFO.replace("seqLength=600", "seqLength=3"))
-    write_gt(tmp_path / "gt" / "gt.txt", np.array([[3, 1, 1, 1, 2, 2, 1, 1, 1]]))
-    seq = load_sequence(tmp_path)
+    mot.write_gt(tmp_path / "gt" / "gt.txt", np.array([[3, 1, 1, 1, 2, 2, 1, 1, 1]]))
+    seq = mot.load_sequence(tmp_path)
     assert seq.info is not None and seq.info.seq_length == 3
     assert seq.det is None
     assert seq.gt is not None and seq.gt.shape == (1, 9)
     assert seq.path == tmp_path
     bare = tmp_path / "bare"
     bare.mkdir()
-    assert load_sequence(bare).info is None
+    assert mot.load_sequence(bare).info is None
 
 
 def test_load_sequence_rejects_frames_beyond_seq_length(tmp_path: Path) -> None:
@@ -292,7 +281,7 @@ def test_load_sequence_rejects_frames_beyond_seq_length(tmp_path: Path) -> None:
         det,
         4,
         f"frame 3 is beyond seqLength=2 of {tmp_path / 'seqinfo.ini'}",
-        lambda: load_sequence(tmp_path),
+        lambda: mot.load_sequence(tmp_path),
     )
 
 
@@ -303,7 +292,7 @@ def test_read_features(tmp_path: Path) -> None:
     feats = np.arange(12, dtype=np.float64).reshape(3, 4)
     path = tmp_path / "det.npy"
     np.save(path, feats)
-    out = read_features(path, 3)
+    out = mot.read_features(path, 3)
     assert out.dtype == np.float32 and out.shape == (3, 4)
     np.testing.assert_array_equal(out, feats)
     det = tmp_path / "det.txt"
@@ -311,20 +300,22 @@ def test_read_features(tmp_path: Path) -> None:
         path,
         None,
         f"3 feature rows but {det} has 5 detection rows",
-        lambda: read_features(path, 5, det),
+        lambda: mot.read_features(path, 5, det),
     )
     np.save(path, np.zeros(3))
     _raises(
         path,
         None,
         "must be a 2-D array (rows, dims), got shape (3,)",
-        lambda: read_features(path, 3),
+        lambda: mot.read_features(path, 3),
     )
     feats[1, 2] = np.inf
     np.save(path, feats)
-    _raises(path, None, "feature row 1 (0-based) has NaN or inf", lambda: read_features(path, 3))
+    _raises(
+        path, None, "feature row 1 (0-based) has NaN or inf", lambda: mot.read_features(path, 3)
+    )
     path.write_text("not numpy")
-    _raises(path, None, "not a readable .npy array", lambda: read_features(path, 3))
+    _raises(path, None, "not a readable .npy array", lambda: mot.read_features(path, 3))
 
 
 # --------------------------------------------------------------------------- boxes and frames
@@ -332,19 +323,19 @@ def test_read_features(tmp_path: Path) -> None:
 
 def test_box_conversions_and_clipping() -> None:
     tlwh = np.array([[10.0, 20.0, 30.0, 40.0], [-5.0, 700.0, 20.0, 50.0]])
-    xyxy = tlwh_to_xyxy(tlwh)
+    xyxy = mot.tlwh_to_xyxy(tlwh)
     np.testing.assert_array_equal(xyxy, [[10, 20, 40, 60], [-5, 700, 15, 750]])
-    np.testing.assert_array_equal(xyxy_to_tlwh(xyxy), tlwh)
+    np.testing.assert_array_equal(mot.xyxy_to_tlwh(xyxy), tlwh)
     np.testing.assert_array_equal(
-        clip_boxes(xyxy, 1280, 720), [[10, 20, 40, 60], [0, 700, 15, 720]]
+        mot.clip_boxes(xyxy, 1280, 720), [[10, 20, 40, 60], [0, 700, 15, 720]]
     )
     assert tlwh[1, 0] == -5.0  # inputs are not modified
 
 
 def test_frame_index_keeps_file_order() -> None:
-    index = frame_index(np.array([3.0, 1.0, 3.0, 2.0, 1.0]))
+    index = mot.frame_index(np.array([3.0, 1.0, 3.0, 2.0, 1.0]))
     assert sorted(index) == [1, 2, 3]
     np.testing.assert_array_equal(index[1], [1, 4])
     np.testing.assert_array_equal(index[2], [3])
     np.testing.assert_array_equal(index[3], [0, 2])
-    assert frame_index(np.empty(0)) == {}
+    assert mot.frame_index(np.empty(0)) == {}

@@ -34,12 +34,17 @@ class Adapter:
 class Confirming(Adapter):
     """A tracker that confirms id 1 at its second match: the first is a tentative row."""
 
-    backfill_window = 2
+    window = 2
 
     def __init__(self) -> None:
         super().__init__()
         self.matches = 0
         self.tentative = NO_TRACKS
+        self.told: list[bool] = []  # what each loop told it
+
+    def hold_back(self, on: bool) -> int:
+        self.told.append(on)
+        return self.window if on else 0
 
     def update(
         self, dets: np.ndarray, features: np.ndarray | None = None, frame: np.ndarray | None = None
@@ -97,6 +102,7 @@ def test_a_tracker_that_holds_back_gets_its_first_match_backfilled() -> None:
     assert all(r.tracks[:, 4].tolist() == [1] for r in results)  # frame 1's row kept
     live = list(track_stream(tracker, _dets(4), hold_back=False))
     assert [len(r.tracks) for r in live] == [0, 1, 1, 1]  # as update returns them
+    assert tracker.told == [True, False]  # each loop said whether it holds results back
 
 
 def test_held_results_come_late_and_the_rest_at_the_end() -> None:
@@ -110,7 +116,7 @@ def test_held_results_come_late_and_the_rest_at_the_end() -> None:
 
 def test_a_window_of_zero_holds_nothing_back() -> None:
     tracker = Confirming()
-    tracker.backfill_window = 0  # type: ignore[misc] (CropTrack with backfill off)
+    tracker.window = 0  # CropTrack with backfill off
     assert [len(r.tracks) for r in track_stream(tracker, _dets(3))] == [0, 1, 1]
 
 
@@ -144,8 +150,9 @@ def test_croptrack_names_its_embedder_only_with_appearance_on() -> None:
 
 
 def test_a_timed_tracker_holds_back_as_the_tracker_it_wraps() -> None:
-    assert TimedTracker(Adapter()).backfill_window == 0
+    assert TimedTracker(Adapter()).hold_back(True) == 0
     assert len(TimedTracker(Adapter()).tentative) == 0
-    assert TimedTracker(Confirming()).backfill_window == 2
+    confirming = Confirming()
+    assert TimedTracker(confirming).hold_back(True) == 2 and confirming.told == [True]
     held = list(track_stream(TimedTracker(Confirming()), _dets(3)))
     assert all(r.tracks[:, 4].tolist() == [1] for r in held)

@@ -14,7 +14,7 @@ from croptrack.cmc import get_camera_motion
 from croptrack.errors import ConfigError
 from croptrack.experiments.sequences import check_trackers, make_tracker
 from croptrack.experiments.trackers import SequenceContext
-from croptrack.track import TrackState
+from croptrack.tracks import TrackState
 
 TRACKED, LOST = int(TrackState.TRACKED), int(TrackState.LOST)
 METHODS = ("agrisort", "pinesort", "ntrack", "fasttracker")
@@ -27,6 +27,7 @@ def cfg(**changes):
     base = {
         "camera_motion": "none",
         "appearance_metric": "none",
+        "backfill": False,  # min_hits in every loop (live_min_hits: tests/test_tracker.py)
         "unconfirmed_buffer": 0,
         "loose_thresh": 0.0,
         "noise_adaptation": 0.0,
@@ -463,10 +464,10 @@ def test_track_flow_without_frames_falls_back_to_velocity(flow_tracker, caplog):
     assert len(said) == 1 and said[0].name == "croptrack.tracker"
 
 
-def test_track_flow_needs_camera_motion_none():
-    with pytest.raises(ConfigError, match="camera_motion"):
+def test_track_flow_needs_motion_camera_none():
+    with pytest.raises(ConfigError, match="motion.camera"):
         TrackerConfig(track_flow=True)
-    with pytest.raises(ConfigError, match="camera_motion"):
+    with pytest.raises(ConfigError, match="motion.camera"):
         TrackerConfig(track_flow=True, camera_motion="detections")
 
 

@@ -13,7 +13,7 @@ from croptrack.motion import MOTION_MODELS, build_motion_model, motion_model_nam
 from croptrack.motion.constant_position import ConstantPosition
 from croptrack.motion.constant_velocity import ConstantVelocity
 from croptrack.motion.dense_flow import DenseFlowMotion
-from croptrack.track import Tracks, TrackState
+from croptrack.tracks import Tracks, TrackState
 
 # A 20 x 40 box centred on (100, 50), moving 2 px right and 1 px up a frame, growing 0.5 px.
 MEAN = [100.0, 50.0, 0.5, 40.0, 2.0, -1.0, 0.0, 0.5]
@@ -53,6 +53,20 @@ def test_constant_velocity_stops_a_lost_tracks_growth():
 def test_constant_position_keeps_the_box():
     box = predicted_box(ConstantPosition(TrackerConfig(**QUIET)), one_track(MEAN))
     assert box == pytest.approx([90.0, 30.0, 110.0, 70.0])
+
+
+def test_constant_position_has_a_covariance_of_its_own():
+    """No velocity, no velocity variance: the position's variance grows by the position noise
+    alone (h / 20 a frame: 40 / 20 = 2 px, variance 4), not by an unknown velocity's."""
+    model = ConstantPosition(TrackerConfig(**QUIET))
+    tracks = one_track([100.0, 50.0, 0.5, 40.0, 0.0, 0.0, 0.0, 0.0])
+    tracks.mean, tracks.cov = model.initiate(np.array([[90.0, 30.0, 110.0, 70.0]]))
+    start = tracks.cov[0, kalman.VAR, 0]  # (2 * 40 / 20) ** 2 = 16
+    assert start == pytest.approx(16.0) and not tracks.cov[0, kalman.VEL_VAR].any()
+    for _ in range(3):
+        model.predict(tracks)
+    assert tracks.cov[0, kalman.VAR, 0] == pytest.approx(16.0 + 3 * 4.0)  # 28
+    assert not tracks.cov[0, kalman.COV].any() and not tracks.mean[0, 4:].any()
 
 
 class ShiftBy:
@@ -97,7 +111,7 @@ def test_an_unknown_motion_model_is_a_one_line_error():
     assert "\n" not in message and "motion.model" in message and "velocity" in message
 
 
-class Drift(ConstantPosition):
+class Drift(ConstantVelocity):
     """A plug-in model: every box drifts 5 px right a frame, whatever its own velocity."""
 
     def moving(self, tracks: Tracks) -> np.ndarray:

@@ -39,7 +39,7 @@ from croptrack.experiments.sequences import cached_features  # noqa: E402
 from croptrack.io import SeqInfo, write_gt, write_results, write_seqinfo  # noqa: E402
 from croptrack.io.mot import write_det  # noqa: E402
 from croptrack.pipeline import TrackOptions, track_to_folder  # noqa: E402
-from test_onnx_detector import save_model  # noqa: E402 (pytest puts tests/ on sys.path)
+from test_onnx_detector import save_graph, save_model  # noqa: E402 (pytest puts tests/ on sys.path)
 
 MB = 1 << 20
 
@@ -67,12 +67,7 @@ def one_line(exc: BaseException) -> str:
 
 def _save(path: Path, nodes, inputs, outputs, initializer=(), names: str | None = None) -> Path:
     graph = helper.make_graph(nodes, "crafted", inputs, outputs, initializer=list(initializer))
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    if names is not None:
-        helper.set_model_props(model, {"names": names})
-    onnx.save(model, str(path))
-    return path
+    return save_graph(path, graph, names)
 
 
 def yolo_model(path: Path, output: np.ndarray, size=(64, 64), names: str | None = None) -> Path:

@@ -46,6 +46,11 @@ def save_model(path: Path, output: np.ndarray, *, size=(640, 640), names: str | 
         [helper.make_tensor_value_info("output0", TensorProto.FLOAT, list(output.shape))],
         initializer=[zero],
     )
+    return save_graph(path, graph, names)
+
+
+def save_graph(path: Path, graph, names: str | None = None) -> Path:
+    """`graph` as an opset-17 model at `path`, with the class `names` a YOLO export carries."""
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
     if names is not None:

@@ -146,7 +146,15 @@ def test_track_beside_the_video_under_another_name_works(tmp_path: Path, field: 
     after = _hashes(tmp_path)
     assert {k: after[k] for k in inputs} == inputs  # the video and det.txt as they were
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["outputs"] == ["tracked.txt", "tracked.mp4", "counts.csv", "summary.json"]
+    assert summary["outputs"] == [
+        "tracked.txt",
+        "tracked.mp4",
+        "tracked.counted.txt",
+        "counts.csv",
+        "counts.png",
+        "summary.json",
+        "report.html",
+    ]
     assert set(after) - set(inputs) == {str(tmp_path / n) for n in summary["outputs"]}
 
 

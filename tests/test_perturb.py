@@ -30,8 +30,9 @@ def _matches(det: np.ndarray, gt: np.ndarray) -> np.ndarray:
 
 
 def test_levels_are_the_papers_table() -> None:
-    table = {k: (p.ln_prob, p.fn_rate, p.fp_rate) for k, p in NOISE_LEVELS.items()}
+    table = {k: (p.ln_prob, p.fn_rate, p.fp_rate) for k, p in NOISE_LEVELS.items() if k in "ABCD"}
     assert table == {"A": (0.4, 0.2, 0.2), "B": (0.4, 0, 0), "C": (0.2, 0, 0), "D": (0, 0, 0)}
+    assert all(NOISE_LEVELS[k].detector is None for k in "ABCD")
     assert noise_params("b") is NOISE_LEVELS["B"]
 
 

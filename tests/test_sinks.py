@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from croptrack.counting import ZoneSpec
 from croptrack.errors import ConfigError, InputError
 from croptrack.io import read_results
 from croptrack.pipeline import FrameResult, TrackOptions, run_sinks
@@ -36,7 +37,7 @@ def test_mot_sink_writes_rows_on_close(tmp_path: Path) -> None:
 
 
 def test_counts_sink_filters_short_tracks_and_uses_majority_class(tmp_path: Path) -> None:
-    sink = CountsSink(tmp_path / "counts.csv", min_track_length=3)
+    sink = CountsSink(tmp_path, min_track_length=3, names={4: "ripe"})
     for frame, cls in enumerate((4, 4, 1, 4), start=1):  # id 1: class 4 three times of four
         sink.add(frame, None, _tracks((0, 0, 9, 9, 1, 0.9, cls, 0), (20, 0, 29, 9, 9, 0.9, 1, 1)))
     sink.add(5, None, _tracks((40, 0, 49, 9, 5, 0.9, 1, 0)))  # id 5: one frame, not counted
@@ -44,13 +45,15 @@ def test_counts_sink_filters_short_tracks_and_uses_majority_class(tmp_path: Path
     sink.close()
     rows = list(csv.reader((tmp_path / "counts.csv").open()))
     assert rows == [
-        ["class", "objects", "min_track_length"],
-        ["1", "1", "3"],
-        ["4", "1", "3"],
-        ["all", "2", "3"],
+        ["class", "objects", "min_track_length", "name"],
+        ["1", "1", "3", "1"],
+        ["4", "1", "3", "ripe"],
+        ["all", "2", "3", "all"],
     ]
+    assert (tmp_path / "counts.png").read_bytes().startswith(b"\x89PNG")
+    assert not (tmp_path / "zones.csv").exists()  # no line, no zone
     with pytest.raises(ValueError):
-        CountsSink(tmp_path / "x.csv", min_track_length=0)
+        CountsSink(tmp_path, min_track_length=0)
 
 
 def test_video_sink_renames_a_complete_file_at_close(tmp_path: Path) -> None:
@@ -217,5 +220,14 @@ def test_run_sinks_closes_sinks_after_ctrl_c() -> None:
 
 def test_output_sinks_lists_the_outputs(tmp_path: Path) -> None:
     sinks = output_sinks(tmp_path, "seq", fps=30, min_track_length=5, video=False)
-    assert [type(s).__name__ for s in sinks] == ["MotSink", "CountsSink", "SummarySink"]
-    assert sinks[-1].meta["outputs"] == ["seq.txt", "counts.csv", "summary.json"]
+    assert [type(s).__name__ for s in sinks] == [
+        "MotSink",
+        "CountedSink",
+        "CountsSink",
+        "SummarySink",
+    ]
+    counts = ["counts.csv", "counts.png"]
+    assert sinks[-1].meta["outputs"] == ["seq.txt", "seq.counted.txt", *counts, "summary.json"]
+    line = ZoneSpec("line1", (0, 5, 9, 5))
+    sinks = output_sinks(tmp_path, "seq", fps=30, min_track_length=5, video=False, zones=[line])
+    assert sinks[-1].meta["outputs"][2:-1] == [*counts, "zones.csv"]

@@ -150,16 +150,24 @@ def test_track_buffer_scales_with_frame_rate():
     assert len(gap_then_return(10, 11)) == 0
 
 
-def test_unconfirmed_until_matched_three_times():
-    tracker = CropTrack()
-    tracker.update(np.array([box(10, 10) + [0.9]]))
+def test_a_live_loop_confirms_at_the_second_match_a_held_one_at_the_third():
+    one = np.array([box(10, 10) + [0.9]])
     both = np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]])
-    out = tracker.update(both)
-    assert out[:, 4].tolist() == [1]  # the newcomer of frame 2 is not output yet,
-    assert tracker.tentative[:, 4].tolist() == [2]  # only offered for backfill
-    assert tracker.update(both)[:, 4].tolist() == [1]  # its second match
-    assert sorted(tracker.update(both)[:, 4].tolist()) == [1, 2]  # its third
-    assert len(tracker.tentative) == 0
+    live = CropTrack()  # update() alone: lifecycle.live_min_hits, 2
+    live.update(one)
+    assert live.update(both)[:, 4].tolist() == [1]  # the newcomer of frame 2 not output yet,
+    assert live.tentative[:, 4].tolist() == [2]  # only offered
+    assert sorted(live.update(both)[:, 4].tolist()) == [1, 2]  # its second match
+    held = CropTrack()
+    # held back by a loop that writes files: min_hits 3, each frame (3 - 1) * (2 + 1) = 6 late
+    assert held.hold_back(True) == 6
+    held.update(one)
+    assert held.update(both)[:, 4].tolist() == [1]
+    assert held.tentative[:, 4].tolist() == [2]  # offered for backfill
+    assert held.update(both)[:, 4].tolist() == [1]  # its second match
+    assert sorted(held.update(both)[:, 4].tolist()) == [1, 2]  # its third
+    assert len(held.tentative) == 0
+    assert held.hold_back(False) == 0 and held.life.min_hits == 2  # live again
 
 
 def test_low_score_detection_keeps_a_track_alive():

@@ -330,7 +330,7 @@ def test_max_detections_keeps_the_highest_scores_and_their_row_numbers(caplog):
             expected[:, 7] = np.array([1, 3])[expected[:, 7].astype(int)]
             np.testing.assert_array_equal(out, expected)
     assert sorted(out[:, 7].tolist()) == [1.0, 3.0]
-    said = [r.message for r in caplog.records if "max_detections=2" in r.message]
+    said = [r.message for r in caplog.records if "detections.max_per_frame=2" in r.message]
     assert len(said) == 1  # once a run, not once a frame
 
 
@@ -357,9 +357,9 @@ def test_the_unmatched_tracks_are_bounded_keeping_the_most_recent(caplog):
 
 
 def test_max_detections_is_validated():
-    with pytest.raises(ConfigError, match=r"max_detections must be in \[1, 10000\]"):
+    with pytest.raises(ConfigError, match=r"detections.max_per_frame must be in \[1, 10000\]"):
         TrackerConfig(max_detections=0)
-    with pytest.raises(ConfigError, match="max_detections must be an integer"):
+    with pytest.raises(ConfigError, match="detections.max_per_frame must be an integer"):
         TrackerConfig(max_detections=2.5)
 
 
@@ -370,9 +370,10 @@ def test_a_kalman_state_that_is_no_box_is_written_as_the_last_detection(caplog):
     box = [10.0, 20.0, 50.0, 100.0]
     tracker.update(np.array([[*box, 0.9]]))
     tracker.tracks.mean[0, 2] = -0.5  # a negative aspect ratio: x2 < x1
+    boxes = kalman.xyah_to_xyxy(tracker.tracks.mean)  # as update gives them to the output
     with caplog.at_level(logging.WARNING, logger="croptrack.tracker"):
-        out = tracker._output()
-        tracker._output()
+        out = tracker._output(boxes)
+        tracker._output(boxes)
     np.testing.assert_array_equal(out[0, :4], box)
     assert sum("came out empty" in r.message for r in caplog.records) == 1
 

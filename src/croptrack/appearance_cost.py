@@ -19,7 +19,7 @@ from threadpoolctl import ThreadpoolController
 from croptrack.notices import Notices
 from croptrack.prototypes import gallery, min_over_prototypes, nearest_prototype, prototype_slots
 from croptrack.reranking import original_distance, rerank
-from croptrack.track import Tracks
+from croptrack.tracks import Tracks
 
 if TYPE_CHECKING:
     from croptrack.config import TrackerConfig

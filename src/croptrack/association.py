@@ -51,18 +51,15 @@ def coverage(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _intersection(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, M) intersection areas of (N, 4) and (M, 4) x1y1x2y2 boxes.
 
-    Width and height as separate (N, M) arrays: broadcasting over a trailing axis of 2 makes
-    numpy loop two elements at a time, several times slower at a frame's few dozen boxes.
+    The overlaps in x and y as one (2, N, M) array, from contiguous (4, N) copies of the
+    coordinates: half the numpy calls of separate x and y arrays, and the loops still run along
+    M (a trailing axis of 2, or strided columns, makes numpy loop a few elements at a time).
     """
-    w = np.minimum(a[:, 2, None], b[None, :, 2])
-    h = np.minimum(a[:, 3, None], b[None, :, 3])
-    start = np.maximum(a[:, 0, None], b[None, :, 0])
-    w -= start
-    h -= np.maximum(a[:, 1, None], b[None, :, 1], out=start)
-    np.maximum(w, 0.0, out=w)
-    np.maximum(h, 0.0, out=h)
-    w *= h
-    return w
+    at, bt = np.ascontiguousarray(a[:, :4].T), np.ascontiguousarray(b[:, :4].T)
+    overlap = np.minimum(at[2:, :, None], bt[2:, None, :])
+    overlap -= np.maximum(at[:2, :, None], bt[:2, None, :])
+    np.maximum(overlap, 0.0, out=overlap)
+    return np.multiply(overlap[0], overlap[1], out=overlap[0])
 
 
 def _area(boxes: np.ndarray) -> np.ndarray:
@@ -167,11 +164,10 @@ def linear_assignment(cost: np.ndarray, thresh: float) -> Matches:
     if per_row.max() <= 1 and per_col.max() <= 1:
         # No track or detection has two candidates (most of a real frame's pairs): taking
         # every gaining pair is the optimum, with no solver to call.
-        r, c = np.nonzero(gains)
-        return r.astype(np.intp), c.astype(np.intp)
+        return gains.nonzero()  # intp already
     live_r, live_c = per_row.nonzero()[0], per_col.nonzero()[0]
     gain_cost = np.where(gains, cost - thresh, 0.0)
-    r, c = linear_sum_assignment(gain_cost[np.ix_(live_r, live_c)])
+    r, c = linear_sum_assignment(gain_cost.take(live_r, axis=0).take(live_c, axis=1))  # not ix_
     r, c = live_r[r], live_c[c]
     ok = gain_cost[r, c] < 0
-    return r[ok].astype(np.intp), c[ok].astype(np.intp)
+    return r[ok], c[ok]  # intp, as live_r and live_c

@@ -1,7 +1,7 @@
 """TrackerConfig: every parameter of the tracker, validated once, with the paper's defaults.
 
-A few values at the top, the rest in one section per part (`first`, `appearance`, ...); a part
-that is off is a None section. Keys are `SECTION.key` (`--set first.iou_thresh=0.7`); the flat
+The frame rate at the top, the rest in one section per part (`detections`, `first`, ...); a
+part that is off is a None section. Keys are `SECTION.key` (`--set first.iou_thresh=0.7`); the flat
 names of before the sections are still read (files and `--set` note the new name).
 
 Presets live in `croptrack/presets/*.yaml` in BoxMOT's shape: each key has a `default` and,
@@ -72,6 +72,31 @@ class Section:
         for f in dataclasses.fields(self):
             key = f"{self.name}.{f.name}"
             object.__setattr__(self, f.name, _check_value(key, getattr(self, f.name)))
+
+
+@dataclass(frozen=True)
+class Detections(Section):
+    """The detection split (Algorithm 1, lines 3-10: D_high above `high_thresh`, D_low between
+    the two) and how boxes are compared (the IoU every stage's motion cost is made of)."""
+
+    name = "detections"
+    high_thresh: Unit = 0.45  # tau: D_high has score > tau (paper 0.6)
+    low_thresh: Unit = 0.1  # ByteTrack's floor: detections at or below it are dropped
+    # Bounded work: a frame's boxes beyond this many are dropped, lowest scores first (said
+    # once), and so are the unmatched tracks beyond this many, longest unmatched first: every
+    # association matrix is then at most (3 x this) x this, whatever the input. Real frames are
+    # far under it (the benchmark data: at most 42 boxes a frame).
+    max_per_frame: Annotated[int, Range(1, 10_000)] = 1000
+    iou_buffer: Annotated[float, Range(0.0, 2.0)] = 0.0  # C-BIoU: every IoU's boxes grown so
+    class_aware: bool = False  # only match detections and tracks of the same class
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.low_thresh > self.high_thresh:
+            raise ConfigError(
+                f"detections.low_thresh ({self.low_thresh}) must not exceed "
+                f"detections.high_thresh ({self.high_thresh})"
+            )
 
 
 @dataclass(frozen=True)
@@ -166,9 +191,23 @@ class Leftover(Section):
 
 @dataclass(frozen=True)
 class Lifecycle(Section):
-    """Births, the miss grace and merging (lifecycle.Lifecycle)."""
+    """Births, confirmation, the miss grace, removal and merging (lifecycle.Lifecycle)."""
 
     name = "lifecycle"
+    new_track_thresh: Unit = 0.45  # unmatched D_high at or above this start tracks (paper 0.6)
+    # ByteTrack: a track is shown from its second match, dies unconfirmed on a miss. An id is
+    # shown from its `min_hits`-th match (birth included; paper, ByteTrack: 2), and runs that
+    # write files (or video) then show it from its birth (croptrack.backfill; paper: no), each
+    # frame held back `confirm_window` frames. Together: every track that reaches 3 matches,
+    # whole; the tracks of false boxes and of a jittered box's echo, never.
+    min_hits: Annotated[int, Range(1, 1000)] = 3
+    backfill: bool = True
+    # A live loop cannot wait for the backfill (`CropTrack.update` alone, `track_stream(...,
+    # hold_back=False)`): with `backfill` on it shows an id from this match instead. The third
+    # match hides a short track's first frames for good there, and at 5-10 fps that is much of
+    # a track (HOTA on the 14 field sets, live, 3 -> 2: +0.6 to +10.9; docs/configuration.md).
+    live_min_hits: Annotated[int, Range(1, 1000)] = 2
+    track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost
     # No new track overlapping an alive one more than this (IoU, or DIoU under the metric); None
     # (or 1, which no overlap exceeds): no such rule.
@@ -201,10 +240,15 @@ class Occlusion(Section):
 @dataclass(frozen=True)
 class Motion(Section):
     """The motion model (croptrack.motion): velocity (the paper's), position (AgriSORT), flow
-    (NTrack) or a plug-in's, and the constant-velocity filter's noise."""
+    (NTrack) or a plug-in's, the camera-motion estimator (croptrack.cmc) that moves its
+    predictions with the camera, the constant-velocity filter's noise and the box written."""
 
     name = "motion"
     model: str = "velocity"
+    camera: str = "auto"  # estimator (croptrack.cmc): frames, else boxes (paper: none)
+    # The written box: the motion model's filtered one smooths a noisy detector's jitter (under
+    # NSA a confident box moves it most). Paper: the matched detection's box.
+    output_box: OutputBox = "kalman"
     nsa: NSAMode = "paper"
     # The aspect ratio's process noise (std a frame). ByteTrack's 0.01 suits a walking person;
     # a crop's box changes shape as the camera turns, climbs or passes it (and as leaves cover
@@ -223,44 +267,23 @@ class Motion(Section):
 
 @dataclass(frozen=True, init=False)
 class TrackerConfig:
-    """All tracker parameters: the detection split and the run's bounds at the top, each part's
-    own in its section (`first`, `appearance`, ...; None: the part is off). The defaults are the
+    """All tracker parameters: the frame rate at the top, each part's own in its section
+    (`detections`, `first`, `appearance`, ...; None: the part is off). The defaults are the
     best configuration measured on field-like video (moving camera, 5-30 fps, noisy detections;
     docs/results.md): the paper's CropTrack (the `croptrack` preset, Algorithm 1) with
     camera-motion compensation, looser gates and process noise adapted to the video.
     Each departure from the paper is marked where it is set. Every default is written here
     once; a preset file (`croptrack/presets/`) holds only its differences and search ranges.
 
-    Made from keywords: top-level fields, sections (a Section, a mapping or None), `SECTION.key`
+    Made from keywords: `frame_rate`, sections (a Section, a mapping or None), `SECTION.key`
     (`**{"first.iou_thresh": 0.7}`) or the flat names of before the sections
-    (`first_iou_thresh=0.7`, read silently here; files and `--set` note the new name). A flat
-    name still reads (`cfg.first_iou_thresh`) for users' code; the parts read sections."""
+    (`first_iou_thresh=0.7`, `track_buffer=60`, read silently here; files and `--set` note the
+    new name). A flat name still reads (`cfg.track_buffer`) for users' code; the parts read
+    sections."""
 
-    # Detection split (Algorithm 1, lines 3-10) and track birth.
-    track_high_thresh: Unit = 0.45  # tau: D_high has score > tau (paper 0.6)
-    track_low_thresh: Unit = 0.1  # ByteTrack's floor: detections at or below it are dropped
-    new_track_thresh: Unit = 0.45  # unmatched D_high at or above this start tracks (paper 0.6)
-    # Track life. ByteTrack: a track is shown from its second match, dies unconfirmed on a miss.
-    # An id is shown from its `min_hits`-th match (birth included; paper, ByteTrack: 2), and
-    # runs that write files (or video) then show it from its birth (croptrack.backfill; paper:
-    # no), each frame held back `confirm_window` frames. Together: every track that reaches 3
-    # matches, whole; the tracks of false boxes and of a jittered box's echo, never.
-    min_hits: Annotated[int, Range(1, 1000)] = 3
-    backfill: bool = True
-    track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     frame_rate: Annotated[float, Range(1e-3, 10_000.0)] = 30.0
-    camera_motion: str = "auto"  # estimator (croptrack.cmc): frames, else boxes (paper: none)
-    iou_buffer: Annotated[float, Range(0.0, 2.0)] = 0.0  # C-BIoU: every IoU's boxes grown so
-    # Bounded work: a frame's boxes beyond this many are dropped, lowest scores first (said
-    # once), and so are the unmatched tracks beyond this many, longest unmatched first: every
-    # association matrix is then at most (3 x this) x this, whatever the input. Real frames are
-    # far under it (the benchmark data: at most 42 boxes a frame).
-    max_detections: Annotated[int, Range(1, 10_000)] = 1000
-    # The written box: the Kalman-filtered one smooths a noisy detector's jitter (under NSA a
-    # confident box moves it most). Paper: the matched detection's box.
-    output_box: OutputBox = "kalman"
-    class_aware: bool = False  # only match detections and tracks of the same class
     # The parts' sections.
+    detections: Detections = field(default_factory=Detections)
     first: First = field(default_factory=First)
     appearance: Appearance = field(default_factory=Appearance)
     second: Second = field(default_factory=Second)
@@ -275,15 +298,10 @@ class TrackerConfig:
     def __init__(self, **values: Any) -> None:
         for name, value in _resolve(None, values).items():
             object.__setattr__(self, name, value)
-        if self.motion.model == "flow" and self.camera_motion != "none":
+        if self.motion.model == "flow" and self.motion.camera != "none":
             raise ConfigError(
                 "the dense flow (motion.model flow) already moves tracks with the camera: "
-                f"set camera_motion to none (got {self.camera_motion!r})"
-            )
-        if self.track_low_thresh > self.track_high_thresh:
-            raise ConfigError(
-                f"track_low_thresh ({self.track_low_thresh}) must not exceed "
-                f"track_high_thresh ({self.track_high_thresh})"
+                f"set motion.camera to none (got {self.motion.camera!r})"
             )
 
     def __getattr__(self, name: str) -> Any:
@@ -307,7 +325,7 @@ class TrackerConfig:
     @property
     def max_time_lost(self) -> int:
         """Frames a lost track is kept: the track buffer scaled to the sequence frame rate."""
-        return max(1, self.frames(self.track_buffer))
+        return max(1, self.frames(self.lifecycle.track_buffer))
 
     @property
     def unconfirmed_wait(self) -> int:
@@ -321,7 +339,7 @@ class TrackerConfig:
         """Frames from a new track's first match to its confirmation, at most: `min_hits` - 1
         more matches, each at most `unconfirmed_wait` missed frames after the last (the next
         frame without the buffer). How long `backfill` holds a frame back."""
-        return (self.min_hits - 1) * (self.unconfirmed_wait + 1)
+        return (self.lifecycle.min_hits - 1) * (self.unconfirmed_wait + 1)
 
     def frames(self, at_30fps: int) -> int:
         """A duration given in frames at 30 fps, in frames of this sequence's frame rate."""
@@ -355,7 +373,7 @@ class TrackerConfig:
         spec = preset_spec(name)  # each default is checked there, at its line
         try:
             return cls(**{k: v["default"] for k, v in spec.items() if "default" in v})
-        except ConfigError as exc:  # defaults that conflict (track_low_thresh > high)
+        except ConfigError as exc:  # defaults that conflict (detections.low_thresh > high)
             raise ConfigError(f"{_preset_source(name)}: {exc}") from None
 
     @classmethod
@@ -508,12 +526,18 @@ def _unread_reason(config: TrackerConfig, key: str) -> str | None:
     metric = config.appearance.metric
     if section == "second" and metric == "none":
         return "never read: the second association (stages.AppearanceReid) needs appearance.metric"
+    if section == "appearance" and sub != "metric" and sub and metric == "none":
+        return "never read: appearance.metric is none (motion only)"
     if section == "appearance" and sub in ("k1", "k2", "lambda_r") and metric != "reranking":
         return "never read: re-ranking (appearance_cost) reads it under appearance.metric reranking"
     if key in ("first.delta", "delta_first") and config.first.association == "iou":
         return "never read: the first association reads it under first.association greedy/hungarian"
     if section == "unconfirmed" and sub == "thresh" and config.first.unconfirmed_first:
         return "never read: stages.UnconfirmedPass runs only with first.unconfirmed_first false"
+    if key == "lifecycle.live_min_hits" and not config.lifecycle.backfill:
+        return "never read: lifecycle.min_hits holds in every loop without lifecycle.backfill"
+    if key in ("motion.lost_motion", "lost_motion") and config.motion.model == "position":
+        return "never read: motion.model position keeps a lost track where it was last seen"
     return None
 
 
@@ -639,8 +663,18 @@ def _preset_spec(name: Any, chain: tuple[str, ...]) -> dict[str, dict[str, Any]]
 
 
 def search_space(name: str) -> dict[str, dict[str, Any]]:
-    """The tunable keys of a preset (those with a `range` or `options`)."""
-    return {k: v for k, v in preset_spec(name).items() if "range" in v or "options" in v}
+    """The tunable keys of a preset (those with a `range` or `options`), less those its parts
+    never read whatever the space's choices pick (`second.*` under `appearance.metric: none`,
+    the agrisort preset inheriting the croptrack preset's ranges): a trial that varies a value
+    nothing reads is a trial wasted."""
+    space = {k: v for k, v in preset_spec(name).items() if "range" in v or "options" in v}
+    base = TrackerConfig.preset(name)
+    variants = [base] + [
+        base.replace(**{key: option})
+        for key, spec in space.items()
+        for option in spec.get("options", ())
+    ]
+    return {k: v for k, v in space.items() if any(not c.unread([k]) for c in variants)}
 
 
 def _check_value(name: str, value: Any) -> Any:
@@ -745,8 +779,8 @@ def _spec_default(key: str, value: Any) -> Any:
 
 _SECTIONS: dict[str, type[Section]] = {
     kind.name: kind
-    for kind in (First, Appearance, Second, Low, Unconfirmed, Loose, Leftover, Lifecycle)
-    + (Occlusion, Motion)
+    for kind in (Detections, First, Appearance, Second, Low, Unconfirmed, Loose, Leftover)
+    + (Lifecycle, Occlusion, Motion)
 }
 
 
@@ -784,6 +818,15 @@ _OFF = {"loose.thresh": 0.0, "leftover.thresh": 0.0, "occlusion.cover": 1.0}
 _OFF["lifecycle.birth_overlap"] = 1.0  # None in its section, which is never off
 # The flat names of before the sections -> `SECTION.key` (a name the same in both is top-level).
 _FLAT: dict[str, str] = {
+    "track_high_thresh": "detections.high_thresh",
+    "track_low_thresh": "detections.low_thresh",
+    "max_detections": "detections.max_per_frame",
+    "iou_buffer": "detections.iou_buffer",
+    "class_aware": "detections.class_aware",
+    **{name: f"lifecycle.{name}" for name in ("new_track_thresh", "min_hits", "backfill")},
+    "track_buffer": "lifecycle.track_buffer",
+    "camera_motion": "motion.camera",
+    "output_box": "motion.output_box",
     "first_association": "first.association",
     "first_iou_thresh": "first.iou_thresh",
     "fuse_score_first": "first.fuse_score",
@@ -825,7 +868,7 @@ _FLAT: dict[str, str] = {
 }
 # Fields whose choices are a registry's names (a new entry there needs no change here).
 _STRING_CHOICES: dict[str, Any] = {
-    "camera_motion": camera_motion_names,
+    "motion.camera": camera_motion_names,
     "motion.model": motion_model_names,
 }
 _SPEC_KEYS = frozenset({"default", "type", "range", "options"})  # BoxMOT's per-key spec

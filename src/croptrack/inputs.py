@@ -1,7 +1,7 @@
 """What `CropTrack.update` is given, checked once: detections, features, and the work bound.
 
 Each problem is one ValueError saying what is wrong with which row. Work is bounded whatever
-the input: at most `max_detections` rows a frame are tracked (the highest scores), and the
+the input: at most `detections.max_per_frame` rows a frame are tracked (the highest scores), and the
 caller's row number of each is kept, so that `det_index` still names the caller's rows.
 """
 
@@ -32,11 +32,11 @@ class FrameInput(NamedTuple):
 
 
 class InputCheck:
-    """The checks on one frame's input, with the `max_detections` cap (`__call__`)."""
+    """The checks on one frame's input, with the `detections.max_per_frame` cap (`__call__`)."""
 
     def __init__(self, config: TrackerConfig, notices: Notices) -> None:
-        self.max_detections = config.max_detections
-        self.floor = config.track_low_thresh
+        self.max_per_frame = config.detections.max_per_frame
+        self.floor = config.detections.low_thresh
         self.appearance = config.appearance.metric != "none"
         self.notices = notices
 
@@ -70,10 +70,10 @@ class InputCheck:
         return FrameInput(dets, *unit_features(features), kept)
 
     def _kept(self, dets: np.ndarray, frame_id: int) -> np.ndarray | None:
-        """The `max_detections` highest-scoring rows (ties: the first), in input order; None
-        where all are. Said once when a dropped row could have been tracked (scored above
-        `track_low_thresh`)."""
-        cap = self.max_detections
+        """The `detections.max_per_frame` highest-scoring rows (ties: the first), in input order;
+        None where all are. Said once when a dropped row could have been tracked (scored above
+        `detections.low_thresh`)."""
+        cap = self.max_per_frame
         if len(dets) <= cap:
             return None
         kept = np.sort(np.argsort(-dets[:, 4], kind="stable")[:cap])
@@ -83,7 +83,7 @@ class InputCheck:
             self.notices.warning(
                 "cap",
                 f"frame {frame_id} has {len(dets)} boxes: tracked the "
-                f"max_detections={cap} highest-scoring (raise it to track more)",
+                f"detections.max_per_frame={cap} highest-scoring (raise it to track more)",
             )
         return kept
 
@@ -98,8 +98,8 @@ def checked_dets(dets: np.ndarray) -> np.ndarray:
         raise ValueError(
             f"dets must be (N, 5) or (N, 6) x1, y1, x2, y2, score[, cls]; got {dets.shape}"
         )
-    if dets.shape[1] == 5:
-        dets = np.column_stack([dets, np.zeros(len(dets))])
+    if dets.shape[1] == 5:  # cls 0 (np.column_stack costs several times more)
+        dets = np.concatenate([dets, np.zeros((len(dets), 1))], axis=1)
     if not np.isfinite(dets).all():
         bad = int(np.flatnonzero(~np.isfinite(dets).all(axis=1))[0])  # an error: not hot
         raise ValueError(f"dets row {bad} is not finite: {dets[bad].tolist()}")
@@ -108,10 +108,10 @@ def checked_dets(dets: np.ndarray) -> np.ndarray:
         raise ValueError(
             f"dets row {bad} has a coordinate beyond +-{MAX_COORD} px: {dets[bad, :4].tolist()}"
         )
-    degenerate = (dets[:, 2] <= dets[:, 0]) | (dets[:, 3] <= dets[:, 1])
-    if degenerate.any():
+    if (dets[:, 2:4] <= dets[:, :2]).any():  # one test for the usual frame with none
         # Zero-area boxes cannot be tracked (aspect ratio undefined): give them no score so
         # that the split drops them, keeping row numbers intact for det_index.
+        degenerate = (dets[:, 2] <= dets[:, 0]) | (dets[:, 3] <= dets[:, 1])
         dets = dets.copy()
         dets[degenerate, 4] = -1.0
     return dets
@@ -136,8 +136,11 @@ def checked_features(features: np.ndarray, n: int, what: str = "features") -> np
         )
     if raw.dtype.kind not in "biuf":
         raise ValueError(f"{what} must be real numbers, got dtype {raw.dtype}")
-    with np.errstate(over="ignore", invalid="ignore"):
-        feats = raw.astype(np.float32, copy=False)
+    if raw.dtype == np.float32:  # nothing to cast, no errstate (it costs more than the cast)
+        feats = raw
+    else:
+        with np.errstate(over="ignore", invalid="ignore"):
+            feats = raw.astype(np.float32)
     finite = np.isfinite(feats).all(axis=1)
     if not finite.all():
         row = int(np.argmin(finite))

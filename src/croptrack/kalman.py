@@ -27,6 +27,7 @@ a difference no estimator here can produce (partial affine = similarity).
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
@@ -77,6 +78,11 @@ def initiate(measurements: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, cov
 
 
+# multi_predict's process-noise std over the height, of x, y, a, h (a's is set apart): values,
+# then velocities
+_PROCESS_WEIGHTS = np.array([[STD_WEIGHT_POSITION] * 4, [STD_WEIGHT_VELOCITY] * 4])
+
+
 def _stds(h: np.ndarray, weight: float, aspect_std: float) -> np.ndarray:
     """(T, 4) standard deviations: weight * h for x, y, h and a constant for the aspect ratio."""
     std = h[:, None] * np.array([weight, weight, 0.0, weight])
@@ -101,11 +107,33 @@ def multi_predict(
     size_velocity[size_velocity < -SHRINK_LIMIT * mean[:, 2:4]] = 0.0
     new_mean[:, :4] += new_mean[:, 4:]
     p, pv, v = cov[:, VAR], cov[:, COV], cov[:, VEL_VAR]
+    # Q's position and velocity variances as one (T, 2, 4) array, and every sum written in
+    # place: a frame's few dozen tracks make the number of numpy calls the cost.
+    q = h[:, None, None] * (_PROCESS_WEIGHTS * noise_scale)
+    q[:, :, 2] = aspect_std, 1e-5
+    q *= q
     new_cov = np.empty_like(cov)
-    position = _stds(h, STD_WEIGHT_POSITION * noise_scale, aspect_std)
-    new_cov[:, VAR] = p + 2 * pv + v + position**2
-    new_cov[:, COV] = pv + v
-    new_cov[:, VEL_VAR] = v + _stds(h, STD_WEIGHT_VELOCITY * noise_scale, 1e-5) ** 2
+    var = np.multiply(pv, 2, out=new_cov[:, VAR])  # p + 2 pv + v + Q, in that order
+    var += p
+    var += v
+    var += q[:, 0]
+    np.add(pv, v, out=new_cov[:, COV])
+    np.add(v, q[:, 1], out=new_cov[:, VEL_VAR])
+    return new_mean, new_cov
+
+
+def position_predict(
+    mean: np.ndarray, cov: np.ndarray, aspect_std: float = ASPECT_STD, noise_scale: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """One constant-position step (AgriSORT: crops stand still, the camera's warp moves them):
+    the means stay, velocities and their variances are zero, and only the position noise of
+    `multi_predict` is added (P <- P + Q), so the uncertainty grows by a box's own jitter and
+    not by an unknown velocity's."""
+    h = mean[:, 3]
+    new_mean = mean.copy()
+    new_mean[:, 4:] = 0.0
+    new_cov = np.zeros_like(cov)
+    new_cov[:, VAR] = cov[:, VAR] + _stds(h, STD_WEIGHT_POSITION * noise_scale, aspect_std) ** 2
     return new_mean, new_cov
 
 
@@ -154,16 +182,22 @@ class NoiseScale:
         that are not finite (a degenerate box) are left out, so they cannot poison the scale."""
         if self.rate == 0.0 or len(current) == 0:
             return
-        finite = np.isfinite(previous).all(axis=1) & np.isfinite(current).all(axis=1)
-        previous, current = previous[finite], current[finite]
-        squares = 0.5 * float((previous**2).sum() + (current**2).sum())
+        squares, products = _sums(previous, current)
+        if not math.isfinite(squares + products):  # rare: find the rows, leave them out
+            finite = np.isfinite(previous).all(axis=1) & np.isfinite(current).all(axis=1)
+            squares, products = _sums(previous[finite], current[finite])
         if squares == 0.0:
             return
-        self._products = WHITENESS_MEMORY * self._products + float((previous * current).sum())
+        self._products = WHITENESS_MEMORY * self._products + products
         self._squares = WHITENESS_MEMORY * self._squares + squares
         correlation = self._products / self._squares
         low, high = self.bounds
         self.log_scale = min(max(self.log_scale + self.rate * correlation, low), high)
+
+
+def _sums(previous: np.ndarray, current: np.ndarray) -> tuple[float, float]:
+    """Half the sum of both innovations' squares, and the sum of their products."""
+    return 0.5 * float((previous**2).sum() + (current**2).sum()), float((previous * current).sum())
 
 
 def measurement_noise(
@@ -191,17 +225,15 @@ def multi_update(
     nsa: NSAMode = "off",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Kalman correction of T tracks with their matched (T, 4) xyah measurements."""
-    p, pv, v = cov[:, VAR], cov[:, COV], cov[:, VEL_VAR]
+    p, pv = cov[:, VAR], cov[:, COV]
     s = p + measurement_noise(mean, scores, nsa)  # innovation variance, per coordinate
-    gain_p, gain_v = p / s, pv / s
+    gain = cov[:, :2] / s[:, None]  # (T, 2, 4): the value's gain, the velocity's
     innovation = measurements - mean[:, :4]
     new_mean = mean.copy()
-    new_mean[:, :4] += gain_p * innovation
-    new_mean[:, 4:] += gain_v * innovation
+    new_mean.reshape(-1, 2, 4)[:] += gain * innovation[:, None]  # values, then velocities
     new_cov = np.empty_like(cov)
-    new_cov[:, VAR] = p - gain_p * p
-    new_cov[:, COV] = pv - gain_p * pv
-    new_cov[:, VEL_VAR] = v - gain_v * pv
+    np.subtract(cov[:, :2], gain[:, :1] * cov[:, :2], out=new_cov[:, :2])  # p, pv less gain_p p, pv
+    np.subtract(cov[:, VEL_VAR], gain[:, 1] * pv, out=new_cov[:, VEL_VAR])
     return new_mean, new_cov
 
 
@@ -236,7 +268,8 @@ def warp(
     if len(mean) == 0:
         return mean, cov
     h = np.asarray(homography, dtype=np.float64)
-    if (h[:2, :2] == np.eye(2)).all() and (h[2] == (0.0, 0.0, 1.0)).all():
+    (a, b, _), (c, d, _), last = h.tolist()  # plain floats: tested every frame
+    if a == d == 1.0 and b == c == 0.0 and last == [0.0, 0.0, 1.0]:
         # A pure shift (the detection estimator's warp): J = I, so only the centres move.
         new_mean = mean.copy()
         new_mean[:, :2] += h[:2, 2]

@@ -16,8 +16,9 @@ import numpy as np
 from croptrack.association import diou_distance, iou_distance
 from croptrack.config import TrackerConfig
 from croptrack.kalman import xyah_to_xyxy
+from croptrack.notices import Notices
 from croptrack.occlusion import OcclusionRestoration
-from croptrack.track import Tracks, TrackState
+from croptrack.tracks import Tracks, TrackState
 
 # Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
 TRACKED, LOST, REMOVED = int(TrackState.TRACKED), int(TrackState.LOST), int(TrackState.REMOVED)
@@ -30,9 +31,18 @@ class TrackLifecycle:
         self.config = config
         self.occlusion = OcclusionRestoration.from_config(config)
         self.grace = config.frames(config.lifecycle.miss_grace)
+        self.max_lost, self.unconfirmed_wait = config.max_time_lost, config.unconfirmed_wait
         self._overlap = (
             diou_distance if config.lifecycle.birth_overlap_metric == "diou" else iou_distance
         )
+        self.hold_back(False)
+
+    def hold_back(self, held: bool) -> None:
+        """The confirmation rule of the loop that runs the tracker: `lifecycle.min_hits` where
+        results are held back for the backfill (or there is no backfill), else (a live loop)
+        `lifecycle.live_min_hits`."""
+        life = self.config.lifecycle
+        self.min_hits = life.min_hits if held or not life.backfill else life.live_min_hits
 
     @property
     def history(self) -> int:
@@ -41,7 +51,7 @@ class TrackLifecycle:
 
     def confirmed_at_birth(self, frame_id: int) -> bool:
         """ByteTrack: the first frame's tracks, or every track when one match confirms."""
-        return frame_id == 1 or self.config.min_hits <= 1
+        return frame_id == 1 or self.min_hits <= 1
 
     def pools(self, t: Tracks) -> tuple[np.ndarray, np.ndarray]:
         """The tracks of the main association steps, and those left to ByteTrack's unconfirmed
@@ -54,7 +64,7 @@ class TrackLifecycle:
     def births(self, t: Tracks, det_idx: np.ndarray, dets: np.ndarray) -> np.ndarray:
         """The detections among `det_idx` (left unmatched) that start new tracks."""
         cfg = self.config
-        det_idx = det_idx[dets[det_idx, 4] >= cfg.new_track_thresh]
+        det_idx = det_idx[dets[det_idx, 4] >= cfg.lifecycle.new_track_thresh]
         alive = t.state != REMOVED
         limit = cfg.lifecycle.birth_overlap
         if limit is None or len(det_idx) == 0 or not alive.any():
@@ -63,12 +73,13 @@ class TrackLifecycle:
         return det_idx[overlap.max(axis=1) <= limit]
 
     def matched(self, t: Tracks, rows: np.ndarray, frame_id: int) -> None:
-        """Matched tracks are tracked; a new one is confirmed at its `min_hits`-th match."""
+        """Matched tracks are tracked; a new one is confirmed at its `min_hits`-th match (the
+        rule `hold_back` chose)."""
         revived = (t.state[rows] == LOST) & t.activated[rows]
-        t.length[rows] = np.where(revived, 0, t.length[rows] + 1)
+        length = t.length[rows] = np.where(revived, 0, t.length[rows] + 1)
         t.state[rows] = TRACKED
         # matches so far: the birth and `length` more (a revived track was confirmed long ago)
-        t.activated[rows] |= t.length[rows] + 1 >= self.config.min_hits
+        t.activated[rows] |= length >= self.min_hits - 1
         t.last_frame[rows] = frame_id
         t.misses[rows] = 0
         if self.occlusion is not None:
@@ -80,7 +91,7 @@ class TrackLifecycle:
         buffer (unless recently occluded)."""
         cfg = self.config
         going = unmatched & (t.state == TRACKED) & t.activated
-        t.misses[unmatched] += 1
+        t.misses += unmatched  # one call, where a masked += is three
         stay = t.misses <= self.grace
         if self.occlusion is not None:
             self.occlusion.occlude(
@@ -88,41 +99,48 @@ class TrackLifecycle:
             )
             stay |= self.occlusion.keeps_tracked(t, frame_id)
         t.state[going & ~stay] = LOST
+        unconfirmed = ~t.activated
         if cfg.unconfirmed.buffer:
-            t.state[unmatched & ~t.activated & (t.state == TRACKED)] = LOST
+            t.state[unmatched & unconfirmed & (t.state == TRACKED)] = LOST
         else:
-            t.state[unmatched & ~t.activated] = REMOVED
+            t.state[unmatched & unconfirmed] = REMOVED
         waited = frame_id - t.last_frame
-        expired = (t.state == LOST) & (waited > cfg.max_time_lost)
+        lost = t.state == LOST
+        expired = lost & (waited > self.max_lost)
         if cfg.unconfirmed.buffer:
-            expired |= (t.state == LOST) & ~t.activated & (waited > cfg.unconfirmed_wait)
+            expired |= lost & unconfirmed & (waited > self.unconfirmed_wait)
         if self.occlusion is not None:
             expired &= ~self.occlusion.keeps_lost(t, frame_id)
         t.state[expired] = REMOVED
 
-    def bound(self, t: Tracks, unmatched: np.ndarray) -> int:
-        """At most `max_detections` tracks wait unmatched (coasting or lost); beyond, the
-        longest unmatched are removed. Births of hundreds of boxes a frame would otherwise grow
-        the lost pool to births x `track_buffer`, and every cost matrix with it. Returns how
-        many waited when some were removed, else 0."""
+    def bound(self, t: Tracks, unmatched: np.ndarray, frame_id: int, notices: Notices) -> None:
+        """At most `detections.max_per_frame` tracks wait unmatched (coasting or lost); beyond, the
+        longest unmatched are removed (said once a run). Births of hundreds of boxes a frame
+        would otherwise grow the lost pool to births x `track_buffer`, and every cost matrix
+        with it."""
         waiting = (unmatched & (t.state != REMOVED)).nonzero()[0]
-        cap = self.config.max_detections
+        cap = self.config.detections.max_per_frame
         if len(waiting) <= cap:
-            return 0
+            return
         recent_first = np.argsort(-t.last_frame[waiting], kind="stable")
         t.state[waiting[recent_first[cap:]]] = REMOVED
-        return len(waiting)
+        notices.warning(
+            "lost",
+            f"{len(waiting)} tracks unmatched at frame {frame_id}: kept the "
+            f"detections.max_per_frame={cap} most recently matched",
+        )
 
-    def remove_duplicates(self, t: Tracks, frame_id: int) -> None:
-        """ByteTrack: a tracked and a lost track on the same box; keep the older one."""
+    def remove_duplicates(self, t: Tracks, frame_id: int, boxes: np.ndarray) -> None:
+        """ByteTrack: a tracked and a lost track on the same box (`boxes`: every track's x1y1x2y2
+        Kalman box); keep the older one."""
         tracked = (t.state == TRACKED).nonzero()[0]
         lost = (t.state == LOST).nonzero()[0]
         if len(tracked) == 0 or len(lost) == 0:
             return
-        boxes = xyah_to_xyxy(t.mean)
-        p, q = np.nonzero(
-            iou_distance(boxes[tracked], boxes[lost]) < self.config.lifecycle.duplicate_iou
-        )
+        duplicate = iou_distance(boxes[tracked], boxes[lost]) < self.config.lifecycle.duplicate_iou
+        p, q = duplicate.nonzero()
+        if len(p) == 0:  # most frames
+            return
         p, q = tracked[p], lost[q]
         age = frame_id - t.start_frame
         t.state[q[age[p] > age[q]]] = REMOVED

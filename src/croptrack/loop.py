@@ -20,10 +20,10 @@ import numpy as np
 
 from croptrack.appearance import Embedder
 from croptrack.backfill import Backfill, HeldImages
-from croptrack.background import ReadAhead
 from croptrack.detectors import Detector
 from croptrack.io.mot import frame_index, tlwh_to_xyxy
 from croptrack.sinks import mot_rows
+from croptrack.threads import ReadAhead
 
 log = logging.getLogger(__name__)
 
@@ -62,14 +62,15 @@ class FrameTracker(Protocol):
 class HoldsBack(Protocol):
     """A tracker whose tracks are confirmed after their first match (ByteTrack's `min_hits`).
 
-    `backfill_window`: the frames within which a track is confirmed or never is (0: the tracker
-    holds nothing back now); `tentative`: the last update's (M, 8) rows of tracks matched but
-    not confirmed yet, as `update` returns rows. A run that can wait holds each frame back
-    `backfill_window` frames and writes the tentative rows of the tracks confirmed meanwhile.
+    `hold_back(on)`: told once before the first frame whether the loop holds results back (a
+    run that writes files: `on`; a live loop: not), the tracker confirms as that loop needs and
+    returns the frames within which a track is confirmed or never is (0: nothing held back);
+    `tentative`: the last update's (M, 8) rows of tracks matched but not confirmed yet, as
+    `update` returns rows. A run that can wait holds each frame back that many frames and
+    writes the tentative rows of the tracks confirmed meanwhile.
     """
 
-    @property
-    def backfill_window(self) -> int: ...
+    def hold_back(self, on: bool) -> int: ...
 
     @property
     def tentative(self) -> np.ndarray: ...
@@ -144,16 +145,17 @@ def track_stream(
     tracker is reset before its first frame.
 
     `read_ahead` overlaps the stages on two background threads, a few frames ahead of this
-    loop (`croptrack.background.ReadAhead`): one decodes `frames`, the other pairs them with
+    loop (`croptrack.threads.ReadAhead`): one decodes `frames`, the other pairs them with
     the detections (or runs the detector) and, for an `EmbedsAhead` tracker, computes the
     features its `update` would have; tracking stays here, frame by frame, in order, with the
     same results. Errors from those threads are raised here, at their frame. Close the stream
     (`contextlib.closing`) before closing the frame source: closing stops and joins the threads.
 
     With `hold_back` and a `HoldsBack` tracker (CropTrack with `backfill`), each frame's result
-    comes `backfill_window` frames late, with the rows of the tracks confirmed since
+    comes the tracker's window late, with the rows of the tracks confirmed since
     (`croptrack.backfill`); the last frames come when the input ends. False: each frame's
-    result as `update` returns it, at once (a live loop).
+    result as `update` returns it, at once (a live loop; CropTrack confirms at its
+    `lifecycle.live_min_hits` there).
     """
     stages: list[ReadAhead] = []
     try:
@@ -173,7 +175,7 @@ def track_stream(
             steps = ReadAhead(steps, name="croptrack-detect-embed")
             stages.append(steps)
         tracker.reset()
-        yield from _tracked(tracker, steps, _backfill(tracker) if hold_back else None)
+        yield from _tracked(tracker, steps, _backfill(tracker, hold_back))
     finally:
         for stage in reversed(stages):  # the pairing thread reads the decoding one: stop it first
             stage.close()
@@ -217,10 +219,11 @@ def _results(
     return (FrameResult(f, tracks, held.release(image)) for f, image, tracks in released)
 
 
-def _backfill(tracker: FrameTracker) -> Backfill[np.ndarray | bytes | None] | None:
-    """The backfill of a `HoldsBack` tracker with a window, or None: a tracker that does not
-    hold back, or one whose window is 0 (CropTrack with backfill off, or min_hits 1)."""
-    window = tracker.backfill_window if isinstance(tracker, HoldsBack) else 0
+def _backfill(tracker: FrameTracker, on: bool) -> Backfill[np.ndarray | bytes | None] | None:
+    """The backfill of a `HoldsBack` tracker told to hold back (`on`) with a window, or None: a
+    tracker that does not hold back, one told not to (it confirms as a live loop needs), or one
+    whose window is 0 (CropTrack with backfill off, or min_hits 1)."""
+    window = tracker.hold_back(on) if isinstance(tracker, HoldsBack) else 0
     return Backfill(window) if window else None
 
 

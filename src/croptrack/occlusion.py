@@ -14,7 +14,7 @@ import numpy as np
 from croptrack.association import coverage
 from croptrack.config import TrackerConfig
 from croptrack.kalman import xyah_to_xyxy
-from croptrack.track import Tracks
+from croptrack.tracks import Tracks
 
 
 class OcclusionRestoration:

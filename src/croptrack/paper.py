@@ -5,30 +5,38 @@ A module of its own, free of heavy imports: the CLI's help lists the names.
 
 TABLE1_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDP", "IDsw", "Frag")
 
-# The paper's Table 1 ("tracker benchmarks"): each method on TexCot22 and AgriSORT-Grapes, in
-# the order of TABLE1_KEYS, keyed by the name of the croptrack tracker that reimplements it.
-_TABLE1_ROWS: dict[str, dict[str, tuple[float, ...]]] = {
-    "TexCot22": {
-        "bytetrack": (70.11, 83.10, 70.83, 85.56, 86.57, 1380, 974),
-        "fasttracker": (70.99, 80.88, 72.58, 85.23, 84.09, 1342, 871),
-        "agrisort": (57.19, 46.99, 60.63, 70.35, 59.90, 1411, 870),
-        "pinesort": (70.73, 78.25, 70.35, 85.97, 85.78, 4640, 1163),
-        "ntrack": (72.25, 84.13, 74.81, 89.95, 90.74, 1028, 920),
-        "croptrack": (72.17, 84.03, 74.68, 89.86, 90.88, 1020, 897),
-    },
-    "AgriSORT-Grapes": {
-        "bytetrack": (44.59, 47.57, 50.78, 57.64, 76.41, 37, 193),
-        "fasttracker": (46.58, 48.33, 50.13, 60.10, 68.98, 56, 130),
-        "agrisort": (43.90, 30.13, 46.09, 55.00, 50.68, 82, 236),
-        "pinesort": (45.81, 44.90, 46.44, 61.33, 72.44, 703, 312),
-        "ntrack": (24.74, 39.37, 17.08, 29.62, 40.39, 310, 343),
-        "croptrack": (46.04, 48.30, 53.35, 59.69, 79.05, 23, 207),
-    },
-}
-PAPER_TABLE1: dict[str, dict[str, dict[str, float]]] = {
-    dataset: {m: dict(zip(TABLE1_KEYS, v, strict=True)) for m, v in rows.items()}
-    for dataset, rows in _TABLE1_ROWS.items()
-}
+_TABLE1_DATASETS = ("TexCot22", "AgriSORT-Grapes")
+
+# The paper's Table 1 ("tracker benchmarks"), a row per method keyed by the name of the
+# croptrack tracker that reimplements it: TABLE1_KEYS on each of _TABLE1_DATASETS in turn.
+_TABLE1 = """
+bytetrack   | 70.11 83.10 70.83 85.56 86.57 1380  974 | 44.59 47.57 50.78 57.64 76.41  37 193
+fasttracker | 70.99 80.88 72.58 85.23 84.09 1342  871 | 46.58 48.33 50.13 60.10 68.98  56 130
+agrisort    | 57.19 46.99 60.63 70.35 59.90 1411  870 | 43.90 30.13 46.09 55.00 50.68  82 236
+pinesort    | 70.73 78.25 70.35 85.97 85.78 4640 1163 | 45.81 44.90 46.44 61.33 72.44 703 312
+ntrack      | 72.25 84.13 74.81 89.95 90.74 1028  920 | 24.74 39.37 17.08 29.62 40.39 310 343
+croptrack   | 72.17 84.03 74.68 89.86 90.88 1020  897 | 46.04 48.30 53.35 59.69 79.05  23 207
+"""
+
+
+def _figure(text: str) -> float:
+    """A figure as the paper prints it: a count (IDsw, Frag) as an int, a percentage a float."""
+    return float(text) if "." in text else int(text)
+
+
+def _read_table1(text: str) -> dict[str, dict[str, dict[str, float]]]:
+    """Table 1's rows as dataset -> method -> key -> figure."""
+    table: dict[str, dict[str, dict[str, float]]] = {dataset: {} for dataset in _TABLE1_DATASETS}
+    for line in text.strip().splitlines():
+        method, *groups = line.split("|")
+        for dataset, figures in zip(_TABLE1_DATASETS, groups, strict=True):
+            row = map(_figure, figures.split())
+            table[dataset][method.strip()] = dict(zip(TABLE1_KEYS, row, strict=True))
+    return table
+
+
+PAPER_TABLE1 = _read_table1(_TABLE1)
+
 # The paper's names of the methods, for the tables.
 PAPER_NAMES = {
     "bytetrack": "ByteTrack",

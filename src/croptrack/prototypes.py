@@ -63,11 +63,15 @@ def learn(
 ) -> None:
     """Eq. 7 in place for the tracks `rows` of (T, P, D) `banks`, one (len(rows), D) unit
     feature each; a bank's first feature (`counts` 0) fills all its prototypes. Counts += 1."""
-    fresh = counts[rows] == 0
-    banks[rows[fresh]] = new_banks(features[fresh], len(alphas))
-    old = ~fresh
-    banks[rows[old]] = update_banks(banks[rows[old]], features[old], alphas, renormalise)
-    counts[rows] += 1
+    seen = counts[rows]
+    counts[rows] = seen + 1
+    fresh = seen == 0
+    if fresh.any():  # rare: a track's first feature normally fills its bank at birth
+        banks[rows[fresh]] = new_banks(features[fresh], len(alphas))
+        rows, features = rows[~fresh], features[~fresh]
+    # One gather (`take`: cheaper than fancy indexing) and one scatter of (P, D) rows: the
+    # update is memory-bound, a few passes over (rows, P, D) float32.
+    banks[rows] = update_banks(banks.take(rows, axis=0), features, alphas, renormalise)
 
 
 def gallery(

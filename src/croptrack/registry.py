@@ -10,7 +10,7 @@ Standard library only.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Iterator, MutableMapping
+from collections.abc import Callable, Iterator, Mapping, MutableMapping
 from typing import Any, TypeVar, overload
 
 from croptrack.errors import ConfigError
@@ -24,16 +24,19 @@ class Registry(MutableMapping[str, T]):
     """Names of one `kind` (as its errors say it: "embedder", "camera motion") -> entries.
 
     An entry is the object itself or, lazily, the "module:attribute" path of one (so a str
-    entry is always a path). `REGISTRY.register(name, entry)` adds one, `@REGISTRY.register(name)`
-    above a definition adds that; `get(name)` gives it back (imported on demand) or says the
+    entry is always a path). `Registry(kind, {name: entry, ...})` starts with a package's
+    built-ins, `REGISTRY.register(name, entry)` adds one, `@REGISTRY.register(name)` above a
+    definition adds that; `get(name)` gives it back (imported on demand) or says the
     known names in one line. Names keep the order they were registered in, which is the order
     `--help` and errors show. As a mapping, `REGISTRY[name] = entry` replaces an entry where
     `register` refuses a name already taken (two plug-ins of one name would hide one silently).
     """
 
-    def __init__(self, kind: str) -> None:
+    def __init__(self, kind: str, entries: Mapping[str, T | str] | None = None) -> None:
         self.kind = kind
         self._entries: dict[str, T | str] = {}
+        for name, entry in (entries or {}).items():
+            self.register(name, entry)
 
     @overload
     def register(self, name: str) -> Callable[[T], T]: ...

@@ -27,6 +27,8 @@ from croptrack.appearance.precomputed import det_features
 from croptrack.cmc import get_camera_motion
 from croptrack.config import TrackerConfig
 from croptrack.config_files import parse_yaml, read_config_text
+from croptrack.counting.tables import resolve_class_names
+from croptrack.counting.zones import ZoneSpec
 from croptrack.detectors import ClassFilter, Detector, keep_classes, load_detector
 from croptrack.errors import ConfigError, InputError
 from croptrack.io.frames import STREAM_TIMEOUT
@@ -42,6 +44,7 @@ from croptrack.loop import (
 )
 from croptrack.names import DEFAULT_EMBEDDER, DEFAULT_MIN_TRACK_LENGTH, PRESETS
 from croptrack.outputs import run_inputs
+from croptrack.report import write_or_warn, write_run_report
 from croptrack.sinks import Sink, feed, output_sinks
 from croptrack.sinks.summary import Warnings
 from croptrack.sinks.video import check_video_width
@@ -92,7 +95,7 @@ def _det_streams(
 
 def _reads_frames(config: TrackerConfig) -> bool:
     """Whether a CropTrack of `config` reads frames without an embedder (its camera motion)."""
-    camera = get_camera_motion(config.camera_motion, config.frame_rate)
+    camera = get_camera_motion(config.motion.camera, config.frame_rate)
     return camera is not None and camera.uses_frames
 
 
@@ -244,6 +247,9 @@ class TrackOptions:
     classes: str | None = None  # --classes: detector classes to keep (ids or names)
     show: bool = False  # a live window (after sinks.show.display_problem found a display)
     timeout: float = STREAM_TIMEOUT  # --timeout: seconds a stream may take to open, each frame
+    class_names: dict[int, str] | None = None  # --class-names (else the detector's, classes.json)
+    zones: tuple[ZoneSpec, ...] = ()  # --line, --zone: zones.csv
+    counting: bool = True  # --no-counting: no counting stage (NAME.counted.txt)
 
     def __post_init__(self) -> None:
         check_video_width(self.video_width)  # before a batch starts, not at its first video
@@ -388,10 +394,17 @@ def track_to_folder(
         video_width=options.video_width,
         summary=summary,
         overwrite=overwrite,
-        class_names=detect.names if detect is not None else None,
+        class_names=resolve_class_names(
+            options.class_names,
+            detect.names if detect is not None else None,
+            src.seqinfo_path.parent if src.seqinfo_path is not None else source,  # classes.json
+        ),
         show=options.show,
         inputs=run_inputs(source, src, options),
         blank=None if src.images else src.size,
+        zones=options.zones,
+        detections=src.det if detect is None else None,  # for the counting stage
+        counting=options.counting,
     )
     if src.fps_from == NO_FRAME_RATE:
         log.warning("%s: no frame rate in the source, assuming %g fps", source, src.fps)
@@ -403,4 +416,5 @@ def track_to_folder(
         features=features,
         progress=progress,
     )
+    write_or_warn(write_run_report, out, name or src.name)  # last: it reads every output
     return summary, stats, src

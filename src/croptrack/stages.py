@@ -27,7 +27,7 @@ from croptrack.association import (
 )
 from croptrack.kalman import xyah_to_xyxy
 from croptrack.registry import Registry
-from croptrack.track import Tracks, TrackState
+from croptrack.tracks import Tracks, TrackState
 
 if TYPE_CHECKING:
     from croptrack.config import TrackerConfig
@@ -104,8 +104,10 @@ class FirstAssociation(Stage):
         cfg = self.config
         tracks, det_idx = frame.free_pool(), frame.free_high()
         motion = frame.costs.motion_cost(tracks, det_idx)
-        if cfg.first.unconfirmed_margin:  # a new track must overlap clearly better to take a box
-            motion = motion + cfg.first.unconfirmed_margin * ~frame.tracks.activated[tracks, None]
+        unconfirmed = ~frame.tracks.activated[tracks]
+        if cfg.first.unconfirmed_margin and unconfirmed.any():
+            # a new track must overlap clearly better to take a box
+            motion = motion + cfg.first.unconfirmed_margin * unconfirmed[:, None]
         if cfg.first.association == "iou":
             if cfg.first.fuse_score:
                 motion = fuse_score(motion, frame.dets[det_idx, 4])
@@ -141,9 +143,15 @@ class AppearanceReid(Stage):
             return no_matches()
         # Pairs may match only inside the spatial gate and, by default, where the motion model
         # can have taken the object (look-alikes elsewhere must not re-identify a lost track).
-        allowed = frame.costs.near(tracks, det_idx, frame.dets, cfg.second.delta)
+        # The motion gate first: in most frames it leaves no pair, and the spatial gate is then
+        # not computed.
+        near = frame.costs.near
         if cfg.second.gate == "mahalanobis":
-            allowed &= frame.costs.motion.gate(frame.tracks, tracks, frame.dets[det_idx, :4])
+            allowed = frame.costs.motion.gate(frame.tracks, tracks, frame.dets[det_idx, :4])
+            if allowed.any():
+                allowed &= near(tracks, det_idx, frame.dets, cfg.second.delta)
+        else:
+            allowed = near(tracks, det_idx, frame.dets, cfg.second.delta)
         if not allowed.any():
             return no_matches()
         motion = frame.costs.motion_cost(tracks, det_idx)
@@ -167,6 +175,8 @@ class IoUStage(Stage):
 
     def match(self, frame: Frame) -> Matches:
         tracks, det_idx = self.candidates(frame)
+        if len(tracks) == 0 or len(det_idx) == 0:  # often: no low box, or no high box left
+            return no_matches()
         cost = frame.costs.motion_cost(tracks, det_idx)
         if self.with_score:
             cost = fuse_score(cost, frame.dets[det_idx, 4])
@@ -228,7 +238,7 @@ class Leftover(Stage):
 
     def __init__(self, config: TrackerConfig) -> None:
         self.thresh = config.leftover.thresh
-        self.class_aware = config.class_aware
+        self.class_aware = config.detections.class_aware
 
     @staticmethod
     def wanted(config: TrackerConfig) -> bool:
@@ -251,10 +261,13 @@ def associate(stages: list[Stage], frame: Frame) -> Matches:
     tracks, det_idx = [], []
     for stage in stages:
         t, d = stage.match(frame)
-        frame.free_t[t] = False
-        frame.free_d[d] = False
-        tracks.append(t)
-        det_idx.append(d)
+        if len(t):
+            frame.free_t[t] = False
+            frame.free_d[d] = False
+            tracks.append(t)
+            det_idx.append(d)
+    if not tracks:
+        return no_matches()
     return np.concatenate(tracks), np.concatenate(det_idx)
 
 

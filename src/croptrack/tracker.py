@@ -25,7 +25,7 @@ from croptrack.motion import build_motion_model
 from croptrack.notices import Notices
 from croptrack.prototypes import learn, new_banks
 from croptrack.stages import Frame, associate, stages_for
-from croptrack.track import Tracks, TrackState
+from croptrack.tracks import Tracks, TrackState
 
 # Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
 TRACKED, REMOVED = int(TrackState.TRACKED), int(TrackState.REMOVED)
@@ -39,7 +39,7 @@ class CropTrack:
     x1, y1, x2, y2, id, score, cls, det_index (det_index = the input row that updated the track).
     Features (N, D), one per detection row, drive the appearance steps; without them (and without
     an embedder and a frame) every appearance step falls back to IoU. Work is bounded whatever
-    the input: at most `max_detections` rows a frame are tracked (the highest scores).
+    the input: at most `detections.max_per_frame` rows a frame are tracked (the highest scores).
     """
 
     def __init__(
@@ -82,13 +82,19 @@ class CropTrack:
     def backfill_window(self) -> int:
         """Frames a run that writes files holds each frame back, to show the tracks confirmed
         meanwhile from their first match (`tentative` rows; croptrack.backfill); 0: none."""
-        return self.config.confirm_window if self.config.backfill else 0
+        return self.config.confirm_window if self.config.lifecycle.backfill else 0
+
+    def hold_back(self, on: bool) -> int:
+        """Told by the loop that runs it (croptrack.loop's HoldsBack) whether it holds results
+        back: then tracks are confirmed at `lifecycle.min_hits` and shown from their birth
+        (`backfill_window` frames late); else, as `update` alone, at `live_min_hits`."""
+        self.life.hold_back(on)
+        return self.backfill_window if on else 0
 
     @property
     def tentative(self) -> np.ndarray:
         """The last frame's rows, as `update` returns them, of the tracks matched but not yet
-        confirmed (`min_hits`): what a run that writes files shows once they are
-        (croptrack.backfill). Computed when asked, so `update` alone pays nothing for it."""
+        confirmed: what a run that writes files shows once they are (croptrack.backfill)."""
         t = self.tracks
         waiting = (t.state == TRACKED) & ~t.activated & (t.last_frame == self.frame_id)
         return self._rows(waiting.nonzero()[0])
@@ -120,8 +126,9 @@ class CropTrack:
         scores = dets[:, 4]
 
         # Lines 3-10: split by the score threshold tau (below the floor: dropped, as ByteTrack).
-        d_high = (scores > cfg.track_high_thresh).nonzero()[0]
-        d_low = ((scores > cfg.track_low_thresh) & (scores <= cfg.track_high_thresh)).nonzero()[0]
+        high, low = cfg.detections.high_thresh, cfg.detections.low_thresh
+        d_high = (scores > high).nonzero()[0]
+        d_low = ((scores > low) & (scores <= high)).nonzero()[0]
 
         # Lines 11-13: predict new locations of all tracks, tracked and lost, then move the
         # predictions by the camera's motion (CMC; not in the paper, see cmc/).
@@ -140,10 +147,9 @@ class CropTrack:
         self._update_matched(matched_t, matched_d, dets, feats)
 
         # Lines 22-23: unmatched tracks go lost; unconfirmed ones and expired lost ones are removed.
-        unmatched = np.ones(len(t), bool)
-        unmatched[matched_t] = False
+        unmatched = state.free_t  # what no stage matched
         self.life.missed(t, unmatched, matched_t, self.frame_id)
-        self._bound_unmatched(unmatched)
+        self.life.bound(t, unmatched, self.frame_id, self.notices)
 
         # Lines 25-27: initialise new tracks from the remaining high-score detections (and, with
         # the leftover stage, the low ones it left), unless they sit on an alive track.
@@ -151,11 +157,12 @@ class CropTrack:
         if self._births_from_low:
             left = np.concatenate([left, state.free_low()])
         self._start_tracks(self.life.births(t, left, dets), dets, feats)
-        self.life.remove_duplicates(self.tracks, self.frame_id)
+        boxes = kalman.xyah_to_xyxy(self.tracks.mean)  # the duplicates' test's and the output's
+        self.life.remove_duplicates(self.tracks, self.frame_id, boxes)
         alive = self.tracks.state != REMOVED
         if not alive.all():
-            self.tracks = self.tracks.take(alive)
-        return self._output()
+            self.tracks, boxes = self.tracks.take(alive), boxes[alive]
+        return self._output(boxes)
 
     def _checked(
         self,
@@ -177,7 +184,7 @@ class CropTrack:
     def _predicted_iou(self, dets: np.ndarray) -> np.ndarray:
         """IoU distance of every predicted track box to every detection (other classes gated
         out), computed once a frame and sliced by each stage (`motion_cost`)."""
-        cfg = self.config
+        cfg = self.config.detections
         t = self.tracks
         iou = iou_distance(
             grow(kalman.xyah_to_xyxy(t.mean), cfg.iou_buffer), grow(dets[:, :4], cfg.iou_buffer)
@@ -225,22 +232,12 @@ class CropTrack:
         t.det_index[tracks] = det_idx
         if feats is None:
             return
-        high = matched[:, 4] > cfg.track_high_thresh
+        high = matched[:, 4] > cfg.detections.high_thresh
         use = (high | cfg.appearance.update_bank_on_low) & self._has_feature[det_idx]
         rows, feats = tracks[use], feats[det_idx[use]]
         learn(
             t.banks, t.n_features, rows, feats, self._alphas, cfg.appearance.renormalise_prototypes
         )
-
-    def _bound_unmatched(self, unmatched: np.ndarray) -> None:
-        """The lifecycle's bound on the tracks waiting unmatched, said once when it removes."""
-        waiting = self.life.bound(self.tracks, unmatched)
-        if waiting:
-            self.notices.warning(
-                "lost",
-                f"{waiting} tracks unmatched at frame {self.frame_id}: kept the "
-                f"max_detections={self.config.max_detections} most recently matched",
-            )
 
     def _start_tracks(
         self, det_idx: np.ndarray, dets: np.ndarray, feats: np.ndarray | None
@@ -266,23 +263,28 @@ class CropTrack:
             new.n_features[has] = 1
         self.tracks = self.tracks.extend(new)
 
-    def _output(self) -> np.ndarray:
-        """The confirmed tracks' rows (the unconfirmed ones: `tentative`)."""
+    def _output(self, boxes: np.ndarray) -> np.ndarray:
+        """The confirmed tracks' rows (the unconfirmed ones: `tentative`); `boxes` are the
+        tracks' Kalman boxes."""
         t = self.tracks
         show = (t.state == TRACKED) & t.activated
-        if self.config.output_box == "detection":  # a track coasting unmatched has no detection
+        if self.config.motion.output_box == "detection":  # one coasting unmatched has none
             show &= t.last_frame == self.frame_id
-        return self._rows(show.nonzero()[0])
+        return self._rows(show.nonzero()[0], boxes)
 
-    def _rows(self, show: np.ndarray) -> np.ndarray:
+    def _rows(self, show: np.ndarray, boxes: np.ndarray | None = None) -> np.ndarray:
+        """The tracks `show` as output rows; `boxes`: all tracks' Kalman boxes (None: computed
+        for these)."""
         t = self.tracks
         out = np.empty((len(show), 8))
-        if self.config.output_box == "kalman":
-            out[:, :4] = kalman.xyah_to_xyxy(t.mean[show])
+        if self.config.motion.output_box == "kalman":
+            out[:, :4] = kalman.xyah_to_xyxy(t.mean[show]) if boxes is None else boxes[show]
+            box = out[:, :4]
             # The filter keeps sizes positive (kalman.multi_predict); a box that rounding
             # still left empty (a tiny box far from the origin) is the last detection's box.
-            empty = ~(np.isfinite(out[:, :4]).all(axis=1) & (out[:, 2:4] > out[:, :2]).all(axis=1))
-            if empty.any():
+            # Tested on the whole array first: a frame seldom has one.
+            if not (np.isfinite(box).all() and (box[:, 2:4] > box[:, :2]).all()):
+                empty = ~(np.isfinite(box).all(axis=1) & (box[:, 2:4] > box[:, :2]).all(axis=1))
                 out[empty, :4] = t.box[show[empty]]
                 self.notices.warning(
                     "box", "a Kalman box came out empty: wrote its detection's box"

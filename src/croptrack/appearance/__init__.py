@@ -67,13 +67,17 @@ EmbedderFactory = Callable[..., Embedder | None]  # options and the context it t
 
 # name -> factory, in the order `--help` lists them. A name "PREFIX:ARG" (onnx:PATH) stands for
 # every name starting with "PREFIX:"; its factory gets the text after the prefix first.
-EMBEDDER_FACTORIES: Registry[EmbedderFactory] = Registry("embedder")
-EMBEDDER_FACTORIES.register("mobilenet", "croptrack.appearance.mobilenet:mobilenet")
-EMBEDDER_FACTORIES.register("mobilenet-global", "croptrack.appearance.mobilenet:mobilenet_global")
-EMBEDDER_FACTORIES.register("hsv", "croptrack.appearance.hsv:HSVEmbedder")
-EMBEDDER_FACTORIES.register("onnx:PATH", "croptrack.appearance.onnx_model:OnnxEmbedder")
-EMBEDDER_FACTORIES.register("precomputed", "croptrack.appearance.precomputed:from_det")
-EMBEDDER_FACTORIES.register("none", "croptrack.appearance:no_embedder")
+EMBEDDER_FACTORIES: Registry[EmbedderFactory] = Registry(
+    "embedder",
+    {
+        "mobilenet": "croptrack.appearance.mobilenet:mobilenet",
+        "mobilenet-global": "croptrack.appearance.mobilenet:mobilenet_global",
+        "hsv": "croptrack.appearance.hsv:HSVEmbedder",
+        "onnx:PATH": "croptrack.appearance.onnx_model:OnnxEmbedder",
+        "precomputed": "croptrack.appearance.precomputed:from_det",
+        "none": "croptrack.appearance:no_embedder",
+    },
+)
 EMBEDDERS = EMBEDDER_FACTORIES.names()  # the built-in names, as the CLI shows them
 DEFAULT_EMBEDDER = "mobilenet"
 

@@ -18,6 +18,7 @@ from croptrack.batch.manifest import MANIFEST, Manifest
 from croptrack.batch.sources import BatchSource, Skipped
 from croptrack.errors import ConfigError
 from croptrack.outputs import check_inputs, read_record
+from croptrack.report import write_batch_report, write_or_warn
 from croptrack.sinks import SUMMARY
 
 if TYPE_CHECKING:
@@ -118,6 +119,7 @@ def _run(
             manifest.finish(s.name, "done", frames=summary["frames"], seconds=summary["seconds"])
             done.append(s.name)
         fut.release()
+    write_or_warn(write_batch_report, out)
     return BatchResult(manifest, done, failed, resumed, [s.name for s in skipped])
 
 

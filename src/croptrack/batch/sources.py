@@ -10,12 +10,13 @@ from croptrack.batch.lock import LOCK
 from croptrack.batch.manifest import MANIFEST
 from croptrack.errors import ConfigError, InputError
 from croptrack.io.mot import read_text
+from croptrack.report.output import REPORT
 
 # Files of an IN folder taken as videos; any other file is recorded as skipped.
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm", ".wmv")
 # Names the batch itself writes into OUT; hidden names (staging folders, the lock, temporary
 # files) are refused as a whole. Compared case-insensitively, as some file systems do.
-RESERVED = frozenset(n.casefold() for n in (MANIFEST, LOCK))
+RESERVED = frozenset(n.casefold() for n in (MANIFEST, LOCK, REPORT))
 
 
 @dataclass(frozen=True)

@@ -308,7 +308,7 @@ def plan_search(
         raise ConfigError(f"unknown metric {metric!r}; choose one of {', '.join(METRIC_KEYS)}")
     dataset, out = Path(dataset).resolve(), Path(out).resolve()
     seqs = [p.name for p in find_sequences(dataset)]
-    overrides = dict(overrides or {})
+    overrides = {config_key(k): v for k, v in (overrides or {}).items()}
     base = TrackerConfig.preset(preset).replace(**overrides)
     space = _unfixed(tuning_space(preset, params), overrides, searched=params is not None)
     plan = plan_trials(base, space, n_trials, grid=grid, grid_points=grid_points, seed=seed)
@@ -398,8 +398,16 @@ def _unfixed(
 
 def write_best(path: Path, preset: str, params: Params) -> None:
     """best.yaml: the preset and the parameters tuning chose or was given, nothing else, so it
-    reads as what tuning found (and later preset defaults still apply to the rest)."""
-    atomic_write_text(path, yaml.safe_dump({"preset": preset, **params}, sort_keys=False))
+    reads as what tuning found (and later preset defaults still apply to the rest); keys in
+    their sections, as a configuration file has them."""
+    nested: dict[str, Any] = {"preset": preset}
+    for key, value in params.items():
+        section, _, sub = key.partition(".")
+        if sub:
+            nested.setdefault(section, {})[sub] = value
+        else:
+            nested[key] = value
+    atomic_write_text(path, yaml.safe_dump(nested, sort_keys=False))
 
 
 def _features(

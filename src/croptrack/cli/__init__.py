@@ -37,12 +37,14 @@ def _options(
 _COMMAND_MODULES = (
     "demo",
     "track",
+    "count",
     "batch",
     "tune",
     "synth",
     "perturb",
     "convert",
     "eval",
+    "report",
     "experiment",
 )
 

@@ -35,15 +35,17 @@ class Group(TyperGroup):
         return option
 
 
-Sets = Annotated[
-    list[str] | None,
-    typer.Option(
-        "--set",
-        metavar="KEY=VALUE",
-        help="Tracker parameter over --config (repeatable), e.g. --set track_high_thresh=0.4; "
-        "unknown keys and bad values are refused.",
-    ),
-]
+def repeatable(flag: str, metavar: str, help: str) -> Any:  # noqa: A002 (typer's name)
+    """The type of a repeatable option (`--set A --set B`): a list, None when not given."""
+    return Annotated[list[str] | None, typer.Option(flag, metavar=metavar, help=help)]
+
+
+Sets = repeatable(
+    "--set",
+    "KEY=VALUE",
+    "Tracker parameter over --config (repeatable), e.g. --set detections.high_thresh=0.4; "
+    "unknown keys and bad values are refused.",
+)
 
 # Options that `track` and `batch` (and `demo`, for the last) declare alike.
 ConfigName = Annotated[str, typer.Option(help=f"Preset ({', '.join(PRESETS)}) or a YAML file.")]
@@ -106,13 +108,29 @@ def with_sets(config: TrackerConfig, sets: list[str] | None) -> TrackerConfig:
     return config.replace(**parse_sets(sets))
 
 
+NoCounting = Annotated[
+    bool,
+    typer.Option(
+        "--no-counting",
+        help="Skip the counting stage (NAME.counted.txt: one id per object, broken identities "
+        "joined and false tracks dropped over the whole video; counts.csv's counted column).",
+    ),
+]
+
+
 def track_options(
-    *, config: str, sets: list[str] | None, no_images: bool, no_video: bool, **fields: Any
+    *,
+    config: str,
+    sets: list[str] | None,
+    no_images: bool,
+    no_video: bool,
+    no_counting: bool = False,
+    **fields: Any,
 ) -> TrackOptions:
     """The `TrackOptions` of `croptrack track`'s flags, or of `croptrack batch`'s for each of
-    its sources: --config loaded with its --set overrides, --no-images and --no-video turned
-    round; `fields` are the flags named as TrackOptions fields (embedder, detector, ...), those
-    a command lacks keep their defaults."""
+    its sources: --config loaded with its --set overrides, --no-images, --no-video and
+    --no-counting turned round; `fields` are the flags named as TrackOptions fields (embedder,
+    detector, ...), those a command lacks keep their defaults."""
     from croptrack.config import TrackerConfig  # not at import: fast --help
     from croptrack.runs import TrackOptions
 
@@ -121,6 +139,7 @@ def track_options(
         config_name=config,
         images=not no_images,
         video=not no_video,
+        counting=not no_counting,
         **fields,
     )
 

@@ -14,6 +14,7 @@ from croptrack.cli._common import (
     ConfigName,
     EmbedderName,
     MinTrackLength,
+    NoCounting,
     Sets,
     VideoWidth,
     Workers,
@@ -21,6 +22,7 @@ from croptrack.cli._common import (
     track_options,
     user_errors,
 )
+from croptrack.cli.count import ClassNames, CrossingFrames, Lines, Zones, names_option, zone_options
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_EMBEDDER, DEFAULT_MIN_TRACK_LENGTH
 
@@ -80,9 +82,14 @@ def batch_command(
         typer.Option(min=0.001, max=MAX_FPS, help="Frame rate (default: each source's)."),
     ] = None,
     min_track_length: MinTrackLength = DEFAULT_MIN_TRACK_LENGTH,
+    class_names: ClassNames = None,
+    line: Lines = None,
+    zone: Zones = None,
+    crossing_frames: CrossingFrames = 1,
     no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated videos.")] = (
         False
     ),
+    no_counting: NoCounting = False,
     video_width: VideoWidth = 0,
     scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
     workers: Workers = None,
@@ -125,7 +132,10 @@ def batch_command(
         fps=fps,
         min_track_length=min_track_length,
         no_video=no_video,
+        no_counting=no_counting,
         video_width=video_width,
+        class_names=names_option(class_names),
+        zones=zone_options(line, zone, crossing_frames),
     )
     found, skipped = find_sources(sources)
     resources = parse_resources(embed_resources)

@@ -27,8 +27,9 @@ if TYPE_CHECKING:
 
 PRESETS = ("bytetrack", "croptrack", "default")
 VIDEO_PRESET = "default"
+COUNTED_ROW = "default counted"  # its counting stage (croptrack.counting): one id per object
 DATA, SEQ_NAME = "data", "cotton-demo"  # OUT/data/cotton-demo/: the rendered sequence
-DEMO_FILES = ("metrics.json", "counts.csv", "metrics.png")
+DEMO_FILES = ("metrics.json", "counts.csv", "metrics.png", "report.html")
 MAX_DEMO_FRAMES = 100_000  # as synth
 PLOT_KEYS = ("HOTA", "AssA", "IDF1", "MOTA")
 SPEED_KEYS = ("tracker_ms", "pipeline_fps")
@@ -88,11 +89,13 @@ def _plot(rows: dict[str, dict], counted: dict[str, np.ndarray], truth: np.ndarr
 def _counts_csv(rows: dict[str, dict], min_track_length: int) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["preset", "objects", "true_objects", "CountErr", "min_track_length"])
+    writer.writerow(
+        ["preset", "objects", "true_objects", "CountErr", "double", "missed", "min_track_length"]
+    )
     for preset, r in rows.items():
-        writer.writerow(
-            [preset, r["predicted"], r["true"], f"{r['CountErr']:.4f}", min_track_length]
-        )
+        length = 1 if preset == COUNTED_ROW else min_track_length  # each of its ids counts
+        err = f"{r['CountErr']:.4f}"
+        writer.writerow([preset, r["predicted"], r["true"], err, r["double"], r["missed"], length])
     return buf.getvalue()
 
 
@@ -124,7 +127,7 @@ def _timed(tracker: CropTrack) -> list[float]:
 def _table(rows: dict[str, dict], title: str) -> Table:
     from rich.table import Table
 
-    keys = (*METRIC_KEYS, "predicted", "CountErr", *SPEED_KEYS)
+    keys = (*METRIC_KEYS, "predicted", "CountErr", "double", "missed", *SPEED_KEYS)
     table = Table(title=title)
     table.add_column("preset")
     for key in keys:
@@ -173,10 +176,12 @@ def demo_command(
     # the heavy parts: when the demo runs, not at import (fast --help)
     from croptrack.appearance import get_embedder
     from croptrack.config import TrackerConfig
+    from croptrack.counting import count_objects
     from croptrack.data.synth import render_sequence
     from croptrack.eval import count_scores, evaluate_arrays
+    from croptrack.eval.keys import COUNTED
     from croptrack.files import atomic_write_bytes, atomic_write_text
-    from croptrack.io.mot import read_gt
+    from croptrack.io.mot import read_gt, write_results
     from croptrack.io.source import open_source
     from croptrack.runs import track_source
     from croptrack.sinks import MotSink, Sink, VideoSink
@@ -208,6 +213,12 @@ def demo_command(
         speed = {"tracker_ms": round(tracker_ms, 2), "pipeline_fps": round(stats.fps, 1)}
         rows[preset] = {**scores, **counts, **speed}
         counted[preset] = _counted_by_frame(mot.rows, frames, min_track_length)
+        if preset == VIDEO_PRESET:  # and the count to trust: its counting stage's
+            objects = count_objects(mot.rows, frame_rate=src.fps, detections=src.det)
+            write_results(out / preset / f"{seq.name}{COUNTED}", objects)
+            scores = evaluate_arrays(gt, objects, seq.name, num_frames=frames)[seq.name]
+            rows[COUNTED_ROW] = {**scores, **count_scores(gt, objects, 1), **speed}
+            counted[COUNTED_ROW] = _counted_by_frame(objects, frames, 1)
     truth = _counted_by_frame(gt, frames, 1)
     table = _table(rows, f"{seq.name}: TrackEval and counting, embedder {embedder}")
     # numbers, not ellipses: let a wide table overflow a narrow terminal (as `croptrack eval`)
@@ -218,6 +229,10 @@ def demo_command(
     atomic_write_text(out / "metrics.json", json.dumps(rows, indent=2) + "\n")
     atomic_write_text(out / "counts.csv", _counts_csv(rows, min_track_length))
     atomic_write_bytes(out / "metrics.png", _plot(rows, counted, truth))
+    from croptrack.cli.report import write_demo_report
+    from croptrack.report import write_or_warn
+
+    write_or_warn(write_demo_report, out)
     console.print(
         f"wrote {video}, metrics.json, counts.csv and metrics.png to {out}/ "
         f"in {time.perf_counter() - started:.0f} s"

@@ -45,6 +45,19 @@ def _csv_text(
     return buf.getvalue()
 
 
+def _with_counted(
+    tracks: dict[str, dict[str, float | int]], counted: dict[str, dict[str, float | int]]
+) -> dict[str, dict[str, float | int]]:
+    """The rows of the track files, each followed by its counted file's row (`<seq>.counted`),
+    COMBINED by the counted files' COMBINED."""
+    out = {}
+    for seq, row in tracks.items():
+        out[seq] = row
+        if seq in counted:
+            out[f"{seq}.counted"] = counted[seq]
+    return out
+
+
 def check_outputs(outputs: dict[str, Path | None], gt: Path, results: Path) -> None:
     """ConfigError (one line, before scoring) for an output file that is an input of eval (a
     file inside the ground-truth folder, a result file or the summary.json beside them), a
@@ -92,25 +105,35 @@ def eval_command(
     ] = DEFAULT_MIN_TRACK_LENGTH,
     counts_out: Annotated[
         Path | None,
-        typer.Option("--counts", help="Write the counting table (true, predicted, CountErr)."),
+        typer.Option("--counts", help="Write the counting table (CountErr, double, missed)."),
     ] = None,
 ) -> None:
     """Score tracker output with TrackEval: HOTA, DetA, AssA, MOTA, IDF1, IDP, IDR, IDsw, Frag.
 
     A second table gives the counting error |predicted - true| / true objects (NTrack's
-    measure), predicted objects being result ids seen in >= --min-track-length frames.
+    measure), predicted objects being result ids seen in >= --min-track-length frames, and
+    the objects counted twice, missed and false (each counted id matched to the true object
+    it overlaps, IoU > 0.5, in most of its frames). A <seq>.counted.txt beside <seq>.txt (the
+    counting stage of `croptrack track`) is scored too, as row <seq>.counted, each of its ids
+    counted.
     """
     from rich.console import Console
     from rich.measure import Measurement
 
     # NumPy, TrackEval and SciPy: not at import (fast --help)
     from croptrack.eval import COMBINED, COUNT_KEYS, count_sequences, evaluate
+    from croptrack.eval.keys import COUNTED
     from croptrack.files import atomic_write_text
 
     check_outputs({"--json": json_out, "--csv": csv_out, "--counts": counts_out}, gt, results)
     names = [s.strip() for s in seqs.split(",") if s.strip()] if seqs else None
     scores = evaluate(gt, results, names)
-    counts = count_sequences(gt, results, [s for s in scores if s != COMBINED], min_track_length)
+    scored = [s for s in scores if s != COMBINED]
+    counts = count_sequences(gt, results, scored, min_track_length)
+    counted = [s for s in scored if (results / f"{s}{COUNTED}").is_file()]
+    if counted:  # the counting stage's files: every id of them is one counted object
+        scores = _with_counted(scores, evaluate(gt, results, counted, suffix=COUNTED))
+        counts = _with_counted(counts, count_sequences(gt, results, counted, 1, suffix=COUNTED))
     console, table, count_table = Console(), _table(scores), _table(counts, COUNT_KEYS)
     # never squeeze numbers into ellipses: let a wide table overflow a narrow terminal
     natural = Measurement.get(console, console.options.update_width(10_000), table).maximum

@@ -3,15 +3,19 @@ a folder of MOTChallenge sequences, and `report`, which writes docs/results.md f
 
 from __future__ import annotations
 
+import functools
+import inspect
 import os
 import shlex
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from croptrack.cli._common import Group, user_errors
+from croptrack.cli._common import Group, repeatable, user_errors
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_EMBEDDER
 from croptrack.paper import PAPER_DELTAS
@@ -56,30 +60,17 @@ Paper = Annotated[
     typer.Option(help=f"Paper deltas to compare with: {', '.join(PAPER_DELTAS)}."),
 ]
 
-Sets = Annotated[
-    list[str] | None,
-    typer.Option(
-        "--set",
-        help="KEY=VALUE tracker parameter for every CropTrack preset of the run (repeatable), "
-        "e.g. --set second_gate=none for the paper's ungated second association.",
-    ),
-]
+Sets = repeatable(
+    "--set",
+    "KEY=VALUE",
+    "KEY=VALUE tracker parameter for every CropTrack preset of the run (repeatable), "
+    "e.g. --set second.gate=none for the paper's ungated second association.",
+)
 
 
 def _command() -> str:
     """The command line as typed (for the report), whatever program name ran it."""
     return "croptrack " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-
-
-def _claim(out: Path, names: list[str], dataset: Path, overwrite: bool) -> None:
-    """The output policy (`croptrack.outputs`) for a run folder: OUT outside the dataset, only
-    an earlier experiment's results replaced (with `overwrite`), all checked before any work."""
-    from croptrack.outputs import RECORD, claim, read_record, remove, write_record
-
-    names = [*names, *RUN_FILES]
-    recorded = read_record(out / RECORD)
-    remove(out, claim(out, names, inputs=[dataset], recorded=recorded, overwrite=overwrite))
-    write_record(out, "experiment", names)  # first: a stopped run is still known as ours
 
 
 def _cache(cache: Path | None) -> Path:
@@ -88,21 +79,70 @@ def _cache(cache: Path | None) -> Path:
     return cache if cache is not None else cache_dir() / "features"
 
 
-def _options(
-    embedder: str, cache: Path | None, jobs: int, title: str | None, sets: list[str] | None
-) -> ExperimentOptions:
-    """The ExperimentOptions of the flags every experiment command has."""
-    from croptrack.config import parse_overrides  # YAML and NumPy: not at import (fast --help)
-    from croptrack.experiments.sequences import ExperimentOptions
+@dataclass(frozen=True)
+class RunFlags:
+    """The flags every experiment command has: `_experiment` sets them around the command's own
+    options, those named in `_LAST` after them (the order `--help` lists them in)."""
 
-    return ExperimentOptions(
-        embedder=embedder,
-        cache=_cache(cache),
-        jobs=jobs,
-        title=title,
-        command=_command(),
-        overrides=parse_overrides(sets or []),
-    )
+    out: Out
+    embedder: Embedder = DEFAULT_EMBEDDER
+    cache: Cache = None
+    jobs: Jobs = 1
+    title: Title = None
+    sets: Sets = None
+    overwrite: Overwrite = False
+
+    def claim(self, dataset: Path, names: list[str]) -> ExperimentOptions:
+        """The run's ExperimentOptions, then OUT claimed by the output policy
+        (`croptrack.outputs`) for `names` and RUN_FILES: OUT outside the dataset, only an
+        earlier experiment's results replaced (with --overwrite), all checked before any work."""
+        from croptrack.config import parse_overrides  # YAML and NumPy: not at import (fast --help)
+        from croptrack.experiments.sequences import ExperimentOptions
+        from croptrack.outputs import RECORD, claim, read_record, remove, write_record
+
+        options = ExperimentOptions(
+            embedder=self.embedder,
+            cache=_cache(self.cache),
+            jobs=self.jobs,
+            title=self.title,
+            command=_command(),
+            overrides=parse_overrides(self.sets or []),
+        )
+        out, names = self.out, [*names, *RUN_FILES]
+        recorded = read_record(out / RECORD)
+        taken = claim(out, names, inputs=[dataset], recorded=recorded, overwrite=self.overwrite)
+        remove(out, taken)
+        write_record(out, "experiment", names)  # first: a stopped run is still known as ours
+        return options
+
+
+_LAST = ("sets", "overwrite")  # the RunFlags listed after a command's own options
+
+
+def _experiment(name: str) -> Callable[[Callable[..., None]], Callable[..., None]]:
+    """Register `run(flags, dataset, **own)` as `croptrack experiment NAME`, its parameters
+    after `flags` with the RunFlags set in: a command declares only its own options."""
+
+    def register(run: Callable[..., None]) -> Callable[..., None]:
+        _, dataset, *own = inspect.signature(run, eval_str=True).parameters.values()
+        flags = inspect.signature(RunFlags, eval_str=True).parameters.values()
+        params = [
+            dataset,
+            *(p for p in flags if p.name not in _LAST),
+            *own,
+            *(p for p in flags if p.name in _LAST),
+        ]
+
+        @functools.wraps(run)
+        def command(**kwargs: Any) -> None:
+            given = RunFlags(**{p.name: kwargs.pop(p.name) for p in flags})
+            run(given, **kwargs)
+
+        command.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
+        command.__annotations__ = {p.name: p.annotation for p in params}
+        return app.command(name)(user_errors(command))
+
+    return register
 
 
 # The experiments (matplotlib, SciPy, TrackEval, Dask) are imported when a command runs, not
@@ -145,15 +185,10 @@ def _show(summary: Summary) -> None:
     typer.echo(markdown_table(summary.rows, columns(summary)))
 
 
-@app.command("compare")
-@user_errors
+@_experiment("compare")
 def compare_command(
+    flags: RunFlags,
     dataset: Dataset,
-    out: Out,
-    embedder: Embedder = DEFAULT_EMBEDDER,
-    cache: Cache = None,
-    jobs: Jobs = 1,
-    title: Title = None,
     paper: Paper = None,
     trackers: Annotated[
         str | None,
@@ -162,66 +197,32 @@ def compare_command(
             "external tracker, e.g. roboflow:bytetrack, boxmot:strongsort)."
         ),
     ] = None,
-    sets: Sets = None,
-    overwrite: Overwrite = False,
 ) -> None:
     """Every preset plus external trackers: the paper's table and bubble plot."""
     names = [t.strip() for t in trackers.split(",") if t.strip()] if trackers else None
-    options = _options(embedder, cache, jobs, title, sets)  # checked before any removal
-    _claim(out, [*SEQUENCE_RUN, "bubble.png"], dataset, overwrite)
-    _show(compare(dataset, out, options, trackers=names, paper=paper))
+    options = flags.claim(dataset, [*SEQUENCE_RUN, "bubble.png"])
+    _show(compare(dataset, flags.out, options, trackers=names, paper=paper))
 
 
-@app.command("ablation")
-@user_errors
-def ablation_command(
-    dataset: Dataset,
-    out: Out,
-    embedder: Embedder = DEFAULT_EMBEDDER,
-    cache: Cache = None,
-    jobs: Jobs = 1,
-    title: Title = None,
-    paper: Paper = None,
-    sets: Sets = None,
-    overwrite: Overwrite = False,
-) -> None:
+@_experiment("ablation")
+def ablation_command(flags: RunFlags, dataset: Dataset, paper: Paper = None) -> None:
     """The ablation ladder bytetrack -> reid -> reranking -> greedy -> croptrack."""
-    options = _options(embedder, cache, jobs, title, sets)
-    _claim(out, list(SEQUENCE_RUN), dataset, overwrite)
-    _show(ablation(dataset, out, options, paper=paper))
+    options = flags.claim(dataset, list(SEQUENCE_RUN))
+    _show(ablation(dataset, flags.out, options, paper=paper))
 
 
-@app.command("association")
-@user_errors
-def association_command(
-    dataset: Dataset,
-    out: Out,
-    embedder: Embedder = DEFAULT_EMBEDDER,
-    cache: Cache = None,
-    jobs: Jobs = 1,
-    title: Title = None,
-    sets: Sets = None,
-    overwrite: Overwrite = False,
-) -> None:
+@_experiment("association")
+def association_command(flags: RunFlags, dataset: Dataset) -> None:
     """CropTrack's greedy one-to-many first association vs Hungarian."""
-    options = _options(embedder, cache, jobs, title, sets)
-    _claim(out, list(SEQUENCE_RUN), dataset, overwrite)
-    _show(association(dataset, out, options))
+    _show(association(dataset, flags.out, flags.claim(dataset, list(SEQUENCE_RUN))))
 
 
-@app.command("noise")
-@user_errors
+@_experiment("noise")
 def noise_command(
+    flags: RunFlags,
     gt: Annotated[Path, typer.Argument(help="Folder of <seq>/ with gt/gt.txt and seqinfo.ini.")],
-    out: Out,
-    embedder: Embedder = DEFAULT_EMBEDDER,
-    cache: Cache = None,
-    jobs: Jobs = 1,
-    title: Title = None,
     levels: Annotated[str, typer.Option(help="Noise levels to run, e.g. ABCD.")] = "ABCD",
     seed: Annotated[int, typer.Option(min=0, help="Seed of the noise (sequence i: seed + i).")] = 0,
-    sets: Sets = None,
-    overwrite: Overwrite = False,
 ) -> None:
     """CropTrack vs ByteTrack at noise levels A-D: table and 6-panel figure."""
     from croptrack.data.perturb import NOISE_LEVELS
@@ -229,9 +230,8 @@ def noise_command(
     wanted = list(dict.fromkeys(levels.upper()))
     if not wanted or any(level not in NOISE_LEVELS for level in wanted):
         raise ConfigError(f"--levels {levels!r}: give levels of {''.join(NOISE_LEVELS)}, e.g. AC")
-    options = _options(embedder, cache, jobs, title, sets)
-    _claim(out, ["noise.png", *(f"level-{level}" for level in wanted)], gt, overwrite)
-    _show(noise(gt, out, options, levels=levels, seed=seed))
+    options = flags.claim(gt, ["noise.png", *(f"level-{level}" for level in wanted)])
+    _show(noise(gt, flags.out, options, levels=levels, seed=seed))
 
 
 @app.command("report")

@@ -1,13 +1,16 @@
-"""`croptrack perturb`: detections from ground truth by the paper's detection-noise protocol."""
+"""`croptrack perturb`: detections from ground truth by the detection-noise protocol."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from croptrack.cli._common import user_errors
+
+if TYPE_CHECKING:
+    from croptrack.data.perturb import NoiseParams
 
 DET = "det/det.txt"
 
@@ -17,7 +20,15 @@ def perturb_command(
     seq_dir: Annotated[
         Path, typer.Argument(help="Sequence folder with gt/gt.txt and seqinfo.ini.")
     ],
-    level: Annotated[str, typer.Option("--level", help="Noise level A, B, C or D (paper table).")],
+    level: Annotated[
+        str,
+        typer.Option(
+            "--level",
+            help="Noise level A, B, C or D (paper table), or R: a real detector's correlated "
+            "errors (miss streaks, duplicates, merged neighbours, persistent false boxes; "
+            "docs/noise.md).",
+        ),
+    ],
     seed: Annotated[
         int, typer.Option(min=0, help="Random seed; the same seed gives the same boxes.")
     ] = 0,
@@ -48,6 +59,9 @@ def perturb_command(
 ) -> None:
     """Write det/det.txt: ground-truth boxes jittered, dropped and padded with false boxes.
 
+    Levels A-D draw each error independently per frame; R draws them in runs, as a real
+    detector makes them.
+
     The folder's croptrack.json records the det.txt as perturb's, so a rerun may replace it
     with --overwrite; a det.txt croptrack did not write (a dataset's own) is never replaced.
     """
@@ -61,8 +75,18 @@ def perturb_command(
     claim(target, names, inputs=inputs, recorded=read_record(target / RECORD), overwrite=overwrite)
     path = perturb_sequence(seq_dir, params, seed=seed, out=out)
     write_record(target, "perturb", names)
-    typer.echo(
-        f"wrote {path} (LN {params.ln_prob:g}, FN {params.fn_rate:g}, FP {params.fp_rate:g})"
+    typer.echo(f"wrote {path} ({_describe(params)})")
+
+
+def _describe(params: NoiseParams) -> str:
+    """The rates a run used, for its one-line report."""
+    text = f"LN {params.ln_prob:g}, FN {params.fn_rate:g}, FP {params.fp_rate:g}"
+    e = params.detector
+    if e is None:
+        return text
+    return (
+        f"{text}; misses {e.miss_rate:g} in streaks of {e.mean_miss_streak:.2g} frames, "
+        f"duplicates {e.dup_rate:g}, merges {e.merge_rate:g}, persistent false {e.false_rate:g}"
     )
 
 

@@ -15,12 +15,14 @@ from croptrack.cli._common import (
     EmbedderName,
     Fps,
     MinTrackLength,
+    NoCounting,
     Sets,
     VideoWidth,
     interrupted_code,
     track_options,
     user_errors,
 )
+from croptrack.cli.count import ClassNames, CrossingFrames, Lines, Zones, names_option, zone_options
 from croptrack.names import DEFAULT_EMBEDDER, DEFAULT_MIN_TRACK_LENGTH
 
 if TYPE_CHECKING:
@@ -96,7 +98,12 @@ def track_command(
         ),
     ] = 10.0,
     min_track_length: MinTrackLength = DEFAULT_MIN_TRACK_LENGTH,
+    class_names: ClassNames = None,
+    line: Lines = None,
+    zone: Zones = None,
+    crossing_frames: CrossingFrames = 1,
     no_video: Annotated[bool, typer.Option("--no-video", help="Skip the annotated video.")] = False,
+    no_counting: NoCounting = False,
     video_width: VideoWidth = 0,
     show: Annotated[
         bool,
@@ -152,8 +159,11 @@ def track_command(
         timeout=timeout,
         min_track_length=min_track_length,
         no_video=no_video,
+        no_counting=no_counting,
         video_width=video_width,
         show=show,  # as the display allows
+        class_names=names_option(class_names),
+        zones=zone_options(line, zone, crossing_frames),
     )
     opened: list[Source] = []
     try:

@@ -52,13 +52,17 @@ class CameraMotion(Protocol):
 
 CameraMotionFactory = Callable[[float], CameraMotion | None]  # frame rate (fps) -> estimator
 
-CAMERA_MOTION: Registry[CameraMotionFactory] = Registry("camera motion")
-CAMERA_MOTION.register("none", "croptrack.cmc:no_camera_motion")
-CAMERA_MOTION.register("detections", "croptrack.cmc.detections:detection_shift")
-CAMERA_MOTION.register("sparse-flow", "croptrack.cmc.frames:sparse_flow")
-CAMERA_MOTION.register("orb", "croptrack.cmc.frames:orb")
-CAMERA_MOTION.register("agrisort-flow", "croptrack.cmc.frames:agrisort_flow")
-CAMERA_MOTION.register("auto", "croptrack.cmc.auto:auto")
+CAMERA_MOTION: Registry[CameraMotionFactory] = Registry(
+    "camera motion",
+    {
+        "none": "croptrack.cmc:no_camera_motion",
+        "detections": "croptrack.cmc.detections:detection_shift",
+        "sparse-flow": "croptrack.cmc.frames:sparse_flow",
+        "orb": "croptrack.cmc.frames:orb",
+        "agrisort-flow": "croptrack.cmc.frames:agrisort_flow",
+        "auto": "croptrack.cmc.auto:auto",
+    },
+)
 register = CAMERA_MOTION.register  # the decorator this package had before its registry
 
 

@@ -15,7 +15,7 @@ from croptrack.cmc import as_homography, get_camera_motion
 from croptrack.errors import ConfigError
 from croptrack.kalman import xyah_to_xyxy
 from croptrack.notices import Notices
-from croptrack.track import Tracks, TrackState
+from croptrack.tracks import Tracks, TrackState
 
 if TYPE_CHECKING:
     from croptrack.config import TrackerConfig
@@ -28,9 +28,9 @@ class CameraCompensation:
     """The configured estimator (None: `camera_motion: none`) and the warp's application."""
 
     def __init__(self, config: TrackerConfig, notices: Notices) -> None:
-        self.name = config.camera_motion
-        self.floor = config.track_low_thresh  # the boxes an estimator sees: those tracked
-        self.estimator = get_camera_motion(config.camera_motion, config.frame_rate)
+        self.name = config.motion.camera
+        self.floor = config.detections.low_thresh  # the boxes an estimator sees: those tracked
+        self.estimator = get_camera_motion(config.motion.camera, config.frame_rate)
         self.notices = notices
 
     def reset(self) -> None:

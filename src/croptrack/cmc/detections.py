@@ -116,9 +116,8 @@ class DetectionShift:
             shift = self.prior
         else:
             self.prior, self._since = shift, 0
-        out = np.eye(3)
-        out[:2, 2] = shift
-        return out
+        sx, sy = shift.tolist()  # a literal: np.eye and a slice write cost more than the rest
+        return np.array([[1.0, 0.0, sx], [0.0, 1.0, sy], [0.0, 0.0, 1.0]])
 
     def shift(self, dets: np.ndarray, tracks: np.ndarray) -> np.ndarray | None:
         """The (2,) common displacement of `tracks` onto `dets` (x1y1x2y2 rows), or None.
@@ -132,19 +131,23 @@ class DetectionShift:
             return None
         if n_t > self.max_tracks:  # a camera's shift needs dozens of boxes, not hundreds
             tracks = tracks[np.linspace(0, n_t - 1, self.max_tracks).astype(np.intp)]
-        area = (dets[:, 2] - dets[:, 0]) * (dets[:, 3] - dets[:, 1])
-        size = float(np.sqrt(np.maximum(area, 0.0)).sum()) / n_d  # the frame's box size (mean)
+        wh = dets[:, 2:4] - dets[:, :2]
+        size = float(np.sqrt(np.maximum(wh[:, 0] * wh[:, 1], 0.0)).sum()) / n_d  # mean box size
         if size <= 0:
             return None
-        sx = ((dets[:, 0] + dets[:, 2]) - (tracks[:, 0:1] + tracks[:, 2:3])) / 2.0  # (T, N)
-        sy = ((dets[:, 1] + dets[:, 3]) - (tracks[:, 1:2] + tracks[:, 3:4])) / 2.0
-        px, py = self.prior
-        ti, di = np.nonzero((sx - px) ** 2 + (sy - py) ** 2 <= (self.radius * size) ** 2)
-        first = _starts(ti)  # the first pair of each track (ti is sorted)
+        # twice the centres (x and y in one call) of the boxes and of the tracks
+        twice_d, twice_t = dets[:, :2] + dets[:, 2:4], tracks[:, :2] + tracks[:, 2:4]
+        sx = (twice_d[:, 0] - twice_t[:, 0:1]) / 2.0  # (T, N)
+        sy = (twice_d[:, 1] - twice_t[:, 1:2]) / 2.0
+        px, py = self.prior.tolist()  # floats: unpacking the array makes numpy scalars
+        window = (sx - px) ** 2 + (sy - py) ** 2 <= (self.radius * size) ** 2
+        pairs = window.ravel().nonzero()[0]  # (K,) flat indices, track-major
+        ti = pairs // n_d  # each pair's track (sorted)
+        first = _starts(ti)  # the first pair of each track
         starts = first.nonzero()[0]
         if len(starts) < self.min_inliers:
             return None
-        kx, ky = sx[ti, di], sy[ti, di]  # (K,) candidate shifts
+        kx, ky = sx.take(pairs), sy.take(pairs)  # (K,) candidate shifts
         step = max(1, len(kx) // self.max_hypotheses)
         hx, hy = kx[::step], ky[::step]  # (H,) hypotheses
         tol2 = (self.tolerance * size) ** 2
@@ -182,7 +185,7 @@ class DetectionShift:
         number of inlier tracks. One pass (see the module docstring for its error)."""
         resid = (kx - x) ** 2 + (ky - y) ** 2
         best = np.minimum.reduceat(resid, starts)
-        keep = ((resid <= best[rank]) & (resid <= tol2)).nonzero()[0]
+        keep = (resid <= np.minimum(best[rank], tol2)).nonzero()[0]
         keep = keep[_starts(ti[keep])]  # one pair per track
         if len(keep) == 0:
             return np.array([x, y]), 0

@@ -10,22 +10,33 @@ Scores matter to the tracker (ByteTrack splits detections at tau = 0.6 and CropT
 Kalman filter trusts a box by its score), so the protocol also gives scores: clean boxes score
 high, jittered boxes lower and false boxes lowest, with ranges that straddle 0.6 so that
 some noisy boxes reach the low-score association only.
+
+Level R adds a real detector's correlated errors (croptrack.data.detector_errors: miss streaks,
+duplicates, merged neighbours, persistent false boxes), with rates measured on public detections.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
-from numbers import Real
 from pathlib import Path
 
 import numpy as np
 
+from croptrack.data.detector_errors import (
+    DetectorErrors,
+    ExtraBoxes,
+    check_range,
+    degrade,
+    is_number,
+    jitter_boxes,
+    uniform,
+)
 from croptrack.errors import ConfigError
 from croptrack.io.mot import read_gt, read_seqinfo, write_det, write_seqinfo
 
 __all__ = [
+    "DetectorErrors",
     "MAX_FP_RATE",
     "MAX_SIGMA",
     "NoiseParams",
@@ -45,20 +56,6 @@ MAX_FP_RATE = 10.0
 MAX_SIGMA = 1.0
 
 
-def _is_number(value: object) -> bool:
-    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _check_range(name: str, value: tuple[float, float]) -> None:
-    """Score ranges are (low, high) with 0 <= low <= high <= 1."""
-    try:
-        low, high = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a (low, high) pair, got {value!r}") from None
-    if not (0.0 <= low <= high <= 1.0):
-        raise ConfigError(f"{name} must satisfy 0 <= low <= high <= 1, got ({low:g}, {high:g})")
-
-
 @dataclass(frozen=True)
 class NoiseParams:
     """How ground-truth boxes are degraded into detections.
@@ -73,6 +70,9 @@ class NoiseParams:
         +-10 %). Both sigmas are at most MAX_SIGMA.
     clean_score, jitter_score, false_score: uniform score ranges of untouched, jittered and
         false boxes.
+    detector: a real detector's correlated errors (miss streaks, duplicates, merged
+        neighbours, persistent false boxes), drawn before the independent ones; None for
+        the paper's levels.
     """
 
     ln_prob: float = 0.0
@@ -83,31 +83,64 @@ class NoiseParams:
     clean_score: tuple[float, float] = (0.75, 1.0)
     jitter_score: tuple[float, float] = (0.45, 0.9)
     false_score: tuple[float, float] = (0.1, 0.7)
+    detector: DetectorErrors | None = None
 
     def __post_init__(self) -> None:
         for name in ("ln_prob", "fn_rate"):
             value = getattr(self, name)
-            if not (_is_number(value) and 0.0 <= value <= 1.0):
+            if not (is_number(value) and 0.0 <= value <= 1.0):
                 raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
         bounds = {"fp_rate": MAX_FP_RATE, "centre_sigma": MAX_SIGMA, "scale_sigma": MAX_SIGMA}
         for name, high in bounds.items():
             value = getattr(self, name)
-            if not (_is_number(value) and 0 <= value <= high):
+            if not (is_number(value) and 0 <= value <= high):
                 raise ConfigError(f"{name} must be in [0, {high:g}], got {value!r}")
         for name in ("clean_score", "jitter_score", "false_score"):
-            _check_range(name, getattr(self, name))
+            check_range(name, getattr(self, name))
+        if self.detector is not None and not isinstance(self.detector, DetectorErrors):
+            raise ConfigError(f"detector must be DetectorErrors or None, got {self.detector!r}")
 
+
+# Level R ("real detector"): measured on the public detections of two real detectors
+# (../shared/data/public-detections: TexCot22, 13 cotton sequences; AgriSORT-Grapes, 4 vineyard
+# sequences) against their own long tracks (the default tracker's tracks spanning >= 30 frames,
+# filled over their span), each detector weighing one half (cotton, grapes in brackets);
+# docs/noise.md has the definitions and the command. Frames are the videos' own.
+_REAL_DETECTOR = NoiseParams(
+    ln_prob=0.09,  # boxes beyond 3 core sigmas (0.05, 0.12)
+    centre_sigma=0.15,  # their rms centre error / size (0.16, 0.14; y, x inflated by motion)
+    scale_sigma=0.16,  # their rms log width / height error (0.15, 0.18)
+    clean_score=(0.55, 0.95),  # matched boxes' 5-95 % scores (0.71-1.00, 0.40-0.91)
+    false_score=(0.25, 0.95),  # unmatched boxes' 5-95 % scores (0.23-1.00, 0.32-0.89)
+    detector=DetectorErrors(
+        miss_rate=0.12,  # frames of a track without a box (0.037, 0.201)
+        miss_single=0.50,  # share of one-frame streaks (0.55, 0.45)
+        miss_run=6.6,  # mean of the longer streaks (5.8, 7.4): mean streak 3.8 (3.2, 4.5)
+        dup_rate=0.013,  # second box at IoU > 0.3 with an object, per match (0.009, 0.017)
+        dup_iou=(0.30, 0.49),  # its IoU with the matched box, 5-95 % (0.30-0.49, 0.29-0.48)
+        dup_score=(0.25, 0.85),  # (0.21-0.91, 0.32-0.81)
+        merge_rate=0.004,  # one box over two touching tracks, per pair and frame (0.005, 0.0025)
+        merge_ratio=1.2,  # pairs whose union box <= 1.2 x their areas (90 % of merges: 1.18)
+        merge_drop=0.45,  # parts missed too (8 of 154, 7 of 8: few grape merges)
+        merge_score=(0.25, 0.65),  # (0.21-0.63, 0.34-0.63)
+        false_rate=0.11,  # other boxes per object box (0.057, 0.167)
+        false_single=0.57,  # share seen one frame (0.65, 0.49; linked at IoU > 0.3)
+        false_run=6.2,  # mean of the longer runs (6.0, 6.4)
+        core_sigma=0.025,  # robust sigma of every box's centre and log size (0.031, 0.021)
+    ),
+)
 
 NOISE_LEVELS: dict[str, NoiseParams] = {
     "A": NoiseParams(ln_prob=0.4, fn_rate=0.2, fp_rate=0.2),
     "B": NoiseParams(ln_prob=0.4, fn_rate=0.0, fp_rate=0.0),
     "C": NoiseParams(ln_prob=0.2, fn_rate=0.0, fp_rate=0.0),
     "D": NoiseParams(ln_prob=0.0, fn_rate=0.0, fp_rate=0.0),
+    "R": _REAL_DETECTOR,
 }
 
 
 def noise_params(level_or_params: str | NoiseParams) -> NoiseParams:
-    """A level name (A-D, any case) or NoiseParams -> NoiseParams; ConfigError if unknown."""
+    """A level name (A-D or R, any case) or NoiseParams -> NoiseParams; ConfigError if unknown."""
     if isinstance(level_or_params, NoiseParams):
         return level_or_params
     key = str(level_or_params).strip().upper()
@@ -116,10 +149,6 @@ def noise_params(level_or_params: str | NoiseParams) -> NoiseParams:
             f"unknown noise level {level_or_params!r} (choose one of {', '.join(NOISE_LEVELS)})"
         )
     return NOISE_LEVELS[key]
-
-
-def _uniform(rng: np.random.Generator, bounds: tuple[float, float], n: int) -> np.ndarray:
-    return rng.uniform(bounds[0], bounds[1], n)
 
 
 def perturb(
@@ -133,6 +162,8 @@ def perturb(
     boxes follow the boxes-per-frame and size distributions) and is placed uniformly in the
     image. Boxes are clipped to the image, rounded to 0.01 px, and dropped when a side falls
     under one pixel; detections within a frame are shuffled so row order carries no identity.
+    With `params.detector` (level R), its correlated errors are drawn first and N counts the
+    boxes the detector kept.
     """
     p = noise_params(params)
     if int(width) < 1 or int(height) < 1:
@@ -142,6 +173,11 @@ def perturb(
         raise ValueError(f"gt must be an (N, 9) array, got shape {gt.shape}")
     rng = np.random.default_rng(seed)
     gt = gt[gt[:, 6] != 0]
+    extra = ExtraBoxes(np.empty(0), np.empty((0, 4)), np.empty(0))
+    if p.detector is not None:
+        gt, extra = degrade(
+            gt, p.detector, rng, width=int(width), height=int(height), false_score=p.false_score
+        )
     n = len(gt)
 
     keep = np.ones(n, dtype=bool)
@@ -149,15 +185,11 @@ def perturb(
     frames = gt[keep, 0]
     boxes = gt[keep, 2:6].copy()
     jitter = rng.random(len(boxes)) < p.ln_prob
-    k = int(jitter.sum())
-    size = boxes[jitter, 2:4]
-    centre = boxes[jitter, 0:2] + size / 2 + rng.normal(0.0, p.centre_sigma, (k, 2)) * size
-    size = size * np.exp(rng.normal(0.0, p.scale_sigma, (k, 2)))
-    boxes[jitter] = np.hstack([centre - size / 2, size])
+    boxes[jitter] = jitter_boxes(boxes[jitter], p.centre_sigma, p.scale_sigma, rng)
     scores = np.where(
         jitter,
-        _uniform(rng, p.jitter_score, len(boxes)),
-        _uniform(rng, p.clean_score, len(boxes)),
+        uniform(rng, p.jitter_score, len(boxes)),
+        uniform(rng, p.clean_score, len(boxes)),
     )
 
     n_fp = round(p.fp_rate * n) if n else 0
@@ -165,9 +197,9 @@ def perturb(
     fp_size = gt[source, 4:6]
     room = np.maximum(np.array([width, height]) - fp_size, 0.0)
     fp_boxes = np.hstack([rng.random((n_fp, 2)) * room, fp_size])
-    frames = np.concatenate([frames, gt[source, 0]])
-    boxes = np.vstack([boxes, fp_boxes])
-    scores = np.concatenate([scores, _uniform(rng, p.false_score, n_fp)])
+    frames = np.concatenate([frames, gt[source, 0], extra.frames])
+    boxes = np.vstack([boxes, fp_boxes, extra.boxes])
+    scores = np.concatenate([scores, uniform(rng, p.false_score, n_fp), extra.scores])
 
     lo = np.round(np.clip(boxes[:, 0:2], 0, [width, height]), 2)
     hi = np.round(np.clip(boxes[:, 0:2] + boxes[:, 2:4], 0, [width, height]), 2)

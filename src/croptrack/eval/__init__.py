@@ -1,4 +1,5 @@
-"""Evaluation: tracking metrics computed by TrackEval, and counting error."""
+"""Evaluation: tracking metrics computed by TrackEval, and counting error (with the objects
+counted twice, missed and false)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from croptrack.eval.counting import (
     COUNT_KEYS,
     DEFAULT_MIN_TRACK_LENGTH,
     count_error,
+    count_matches,
     count_scores,
     count_sequences,
     unique_objects,
@@ -24,6 +26,7 @@ __all__ = [
     "DEFAULT_MIN_TRACK_LENGTH",
     "METRIC_KEYS",
     "count_error",
+    "count_matches",
     "count_scores",
     "count_sequences",
     "evaluate",

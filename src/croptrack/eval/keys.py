@@ -4,3 +4,4 @@
 from croptrack.names import METRIC_KEYS as METRIC_KEYS
 
 COMBINED = "COMBINED"
+COUNTED = ".counted.txt"  # the counting stage's file, <name>.counted.txt beside <name>.txt

@@ -21,7 +21,7 @@ from trackeval.datasets._base_dataset import _BaseDataset
 from trackeval.metrics import CLEAR, HOTA, Identity
 
 from croptrack.errors import InputError
-from croptrack.eval.keys import COMBINED, METRIC_KEYS
+from croptrack.eval.keys import COMBINED, COUNTED, METRIC_KEYS
 from croptrack.io.mot import (
     check_frames,
     find_duplicate_ids,
@@ -168,20 +168,20 @@ def _listed(names: list[str], most: int = 5) -> str:
     return ", ".join(names[:most]) + more
 
 
-def _check_matches(gt_dir: Path, results_dir: Path, seqs: list[str]) -> None:
+def _check_matches(gt_dir: Path, results_dir: Path, seqs: list[str], suffix: str) -> None:
     """InputError when no sequence has a result file (a wrong folder, or files named after
     something else), naming the files found and the ones expected; a warning naming result
-    files that match no ground-truth sequence when some do match."""
+    files that match no ground-truth sequence when some do match (a counted file of one does)."""
     found = sorted(p.name for p in results_dir.glob("*.txt") if p.is_file())
-    if not any(f"{seq}.txt" in found for seq in seqs):
+    if not any(f"{seq}{suffix}" in found for seq in seqs):
         files = f"its files: {_listed(found)}" if found else "it has no .txt files"
         raise InputError(
             results_dir,
             f"no result file matches a ground-truth sequence ({files}); "
-            f"expected <seq>.txt for {_listed(seqs)}",
+            f"expected <seq>{suffix} for {_listed(seqs)}",
         )
     known = {p.name for p in gt_dir.iterdir() if (p / "gt" / "gt.txt").is_file()} | set(seqs)
-    stray = [name for name in found if name[: -len(".txt")] not in known]
+    stray = [n for n in found if n.removesuffix(COUNTED).removesuffix(".txt") not in known]
     if stray:
         log.warning(
             "%s: %d result files match no ground-truth sequence and are not scored: %s",
@@ -225,9 +225,14 @@ def _read_results(res_file: Path, seq: str) -> np.ndarray:
 
 
 def evaluate(
-    gt_dir: str | Path, results_dir: str | Path, seqs: list[str] | None = None
+    gt_dir: str | Path,
+    results_dir: str | Path,
+    seqs: list[str] | None = None,
+    *,
+    suffix: str = ".txt",
 ) -> dict[str, Metrics]:
-    """Score `results_dir/<seq>.txt` against `gt_dir/<seq>/gt/gt.txt` for every sequence.
+    """Score `results_dir/<seq><suffix>` against `gt_dir/<seq>/gt/gt.txt` for every sequence
+    (suffix COUNTED: the counting stage's files).
 
     `seqs` defaults to every folder of gt_dir holding gt/gt.txt. A missing result file counts as
     an empty result (with a warning), but none at all is an InputError naming what the folder
@@ -252,12 +257,12 @@ def evaluate(
         gt_file = gt_dir / seq / "gt" / "gt.txt"
         if not gt_file.is_file():
             raise InputError(gt_file, f"ground truth of sequence {seq!r} not found")
-    _check_matches(gt_dir, results_dir, seqs)
+    _check_matches(gt_dir, results_dir, seqs, suffix)
     data: dict[str, dict] = {}
     for seq in seqs:
         gt_file = gt_dir / seq / "gt" / "gt.txt"
         gt = read_gt(gt_file)
-        res_file = results_dir / f"{seq}.txt"
+        res_file = results_dir / f"{seq}{suffix}"
         results = _read_results(res_file, seq)
         ini = gt_dir / seq / "seqinfo.ini"
         num_frames = None

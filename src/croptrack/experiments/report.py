@@ -25,9 +25,9 @@ from croptrack.paper import (  # the reports' columns
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-TABLE_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDP", "IDsw", "Frag", "CountErr")
+TABLE_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDP", "IDsw", "Frag", "CountErr", "double", "missed")
 NOISE_KEYS = ("HOTA", "MOTA", "AssA", "IDF1", "IDsw", "Frag")
-LOWER_IS_BETTER = {"IDsw", "Frag", "CountErr"}
+LOWER_IS_BETTER = {"IDsw", "Frag", "CountErr", "double", "missed"}
 FIELD_KEYS = ("HOTA", "IDF1", "IDsw", "CountErr")  # the field-video summary's columns
 MERGED_JOIN = "` and `"  # between the commands of runs merged into one section
 PACKAGES = ("croptrack", "trackeval", "numpy", "onnxruntime", "trackers", "boxmot", "dask")
@@ -293,8 +293,8 @@ def load_run(spec: Path) -> tuple[Summary, str]:
 
 def _with_count(row: dict[str, Any], folder: Path, summary: Summary) -> dict[str, Any]:
     """The row with `CountErr` (NTrack's |counted - true| / true, tracks of at least the default
-    minimum length) computed from the run's result files, if it lacks one."""
-    if "CountErr" in row or summary.kind != "compare":
+    minimum length), double and missed computed from the run's result files, if it lacks them."""
+    if "missed" in row or summary.kind != "compare":
         return row
     from croptrack.eval import DEFAULT_MIN_TRACK_LENGTH
     from croptrack.eval.counting import count_sequences
@@ -303,7 +303,7 @@ def _with_count(row: dict[str, Any], folder: Path, summary: Summary) -> dict[str
     if not results.is_dir():
         return row
     counts = count_sequences(summary.dataset, results, summary.sequences, DEFAULT_MIN_TRACK_LENGTH)
-    return {**row, "CountErr": counts["COMBINED"]["CountErr"]}
+    return {**row, **{k: counts["COMBINED"][k] for k in ("CountErr", "double", "missed")}}
 
 
 def field_summary(summaries: list[Summary], ours: str = "default") -> str:
@@ -371,7 +371,10 @@ def write_report(
             "## Field video: the default configuration against the best peer\n\n"
             "Bold: the default is at least as good as the best of the external trackers "
             "(roboflow `trackers` and BoxMOT) on that metric; the best peer is named per metric. "
-            "CountErr is |counted - true| / true with tracks of at least 5 frames.\n"
+            "CountErr is |counted - true| / true with tracks of at least 5 frames (every id "
+            "of `default.counted`, the counting stage's file); double and missed count the "
+            "objects counted twice and not at all, each counted id matched to the true object "
+            "it overlaps (IoU > 0.5) in most of its frames.\n"
         )
         lines.append(field_summary(compares))
     tables = [t for t in (table1(s) for s in compares) if t]

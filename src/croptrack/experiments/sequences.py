@@ -30,6 +30,7 @@ from tqdm.auto import tqdm
 from croptrack.appearance import get_embedder
 from croptrack.appearance.cache import cache_features, features_cache_file
 from croptrack.config import PRESETS, TrackerConfig
+from croptrack.counting.stitch import count_objects
 from croptrack.errors import InputError
 from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate
 from croptrack.eval.counting import count_sequences
@@ -42,7 +43,14 @@ from croptrack.experiments.adapters import (
 from croptrack.experiments.report import Summary, write_outputs
 from croptrack.experiments.trackers import SequenceContext, TimedTracker
 from croptrack.files import atomic_write_bytes
-from croptrack.io.mot import SeqInfo, blank_frame_size, write_results
+from croptrack.io.mot import (
+    SeqInfo,
+    blank_frame_size,
+    read_det,
+    read_results,
+    read_seqinfo,
+    write_results,
+)
 from croptrack.io.source import DEFAULT_FPS, find_sequences, has_images, open_source
 from croptrack.loop import (
     FrameResult,
@@ -100,9 +108,20 @@ def cached_features(seq_dir: Path, embedder: str, cache: Path) -> tuple[np.ndarr
 # --------------------------------------------------------------------------- trackers
 
 
+LIVE = "@live"  # `default@live`: the preset as a live loop runs it (no results held back)
+
+
+def own_preset(name: str) -> str | None:
+    """The CropTrack preset a tracker name runs (`default`, or `default@live`: the library's
+    front door, `update()` frame by frame with nothing held back), None for an external one."""
+    preset = name.removesuffix(LIVE)
+    return preset if preset in PRESETS else None
+
+
 def preset_config(name: str, overrides: Mapping[str, Any] | None = None) -> TrackerConfig:
-    """Preset `name` with the experiment's `--set` overrides (the same for every preset)."""
-    return TrackerConfig.preset(name).replace(**dict(overrides or {}))
+    """Preset `name` (or `name@live`) with the experiment's `--set` overrides (the same for
+    every preset)."""
+    return TrackerConfig.preset(own_preset(name) or name).replace(**dict(overrides or {}))
 
 
 def make_tracker(
@@ -110,7 +129,7 @@ def make_tracker(
 ) -> FrameTracker:
     """A fresh tracker called `name`: a CropTrack preset (with `overrides`), or
     `package:tracker` (adapters)."""
-    if name in PRESETS:
+    if own_preset(name):
         return CropTrack(preset_config(name, overrides).replace(frame_rate=ctx.frame_rate))
     return make_external(name, ctx)
 
@@ -119,14 +138,14 @@ def check_trackers(names: Iterable[str]) -> list[str]:
     """The names, each a preset or an installed external tracker; ConfigError otherwise."""
     names = list(names)
     for name in names:
-        if name not in PRESETS:
+        if not own_preset(name):
             check_external(name)
     return names
 
 
 def uses_features(name: str, overrides: Mapping[str, Any] | None = None) -> bool:
     """Whether tracker `name` reads appearance features (so its rows need them computed)."""
-    if name in PRESETS:
+    if own_preset(name):
         return preset_config(name, overrides).appearance.metric != "none"
     return external_uses_features(name)
 
@@ -147,10 +166,10 @@ def frames_note(
         text = f"Frames: on {with_images} of {sequences} sequences (those with images)"
         state = "on (with images only)"
     parts = [text]
-    cmc = [t for t in trackers if t not in PRESETS and external_has_cmc(t)]
+    cmc = [t for t in trackers if not own_preset(t) and external_has_cmc(t)]
     if cmc:
         parts.append(f"camera-motion compensation {state} for {', '.join(cmc)}")
-    own = {t: preset_config(t, overrides).camera_motion for t in trackers if t in PRESETS}
+    own = {t: preset_config(t, overrides).motion.camera for t in trackers if own_preset(t)}
     if any(m != "none" for m in own.values()):
         moving = ", ".join(f"{t} ({m})" for t, m in own.items() if m != "none")
         parts.append(f"CropTrack camera_motion: {moving}")
@@ -221,9 +240,9 @@ def run_sequence(
         for i, (name, tracker) in enumerate(zip(trackers, timed, strict=True)):
             feats = features if uses_features(name, overrides) else None
             dets, feat_stream = detection_streams(per_frame[i], feats)
-            streams.append(
-                track_stream(tracker, dets, copies[i] if copies is not None else None, feat_stream)
-            )
+            images = copies[i] if copies is not None else None
+            held = not name.endswith(LIVE)
+            streams.append(track_stream(tracker, dets, images, feat_stream, hold_back=held))
         for step in zip(*streams, strict=True):
             for out, r in zip(collected, step, strict=True):
                 out.append(FrameResult(r.frame, r.tracks))  # the tracks only: drop the image
@@ -275,6 +294,22 @@ class ExperimentRun:
         return json.dumps(self.__dict__, indent=1)
 
 
+STAGE = ".counted"  # the row (and results folder) of a preset's tracks after the counting stage
+STAGED = ("default",)  # the preset `croptrack track` runs: a compare shows its counting stage
+COUNT_COLUMNS = ("CountErr", "double", "missed")  # the count's columns of every tracker
+
+
+def write_counted(seqs: Sequence[Path], tracks: Path, out: Path) -> None:
+    """`count_objects` of each sequence's `tracks/<seq>.txt` and det.txt as `out/<seq>.txt`, at
+    the sequence's frame rate (seqinfo.ini's, else the default): what `croptrack track` writes."""
+    for seq in seqs:
+        ini = seq / "seqinfo.ini"
+        rate = read_seqinfo(ini).frame_rate if ini.is_file() else DEFAULT_FPS
+        rows, det = read_results(tracks / f"{seq.name}.txt"), read_det(seq / "det" / "det.txt")
+        counted = count_objects(rows, frame_rate=rate, detections=det)
+        write_results(out / f"{seq.name}.txt", counted)
+
+
 def _run_one(args: tuple[Path, list[str], str, Path, Path, dict[str, Any]]) -> SequenceRun:
     return run_sequence(*args)
 
@@ -289,11 +324,13 @@ def run_trackers(
     jobs: int = 1,
     desc: str = "sequences",
     overrides: Mapping[str, Any] | None = None,
+    staged: Sequence[str] = (),
 ) -> ExperimentRun:
     """Every tracker on every sequence, scored by TrackEval (`evaluate`) on the written files.
 
     `overrides` (tracker parameters) apply to every CropTrack preset; they are validated here,
-    before any work starts.
+    before any work starts. The trackers in `staged` get a second row, `<tracker>.counted`: the
+    counting stage (`croptrack.counting.stitch`) on their tracks.
     """
     trackers = check_trackers(trackers)
     overrides = dict(overrides or {})
@@ -304,16 +341,21 @@ def run_trackers(
     frames = sum(r.frames for r in runs) or 1
     gt_root = seqs[0].parent
     names = [s.name for s in seqs]
-    scores = {t: evaluate(gt_root, results / t.replace(":", "-"), names) for t in trackers}
-    for t in trackers:  # counting error (NTrack's measure) beside TrackEval's scores
-        counts = count_sequences(
-            gt_root, results / t.replace(":", "-"), names, DEFAULT_MIN_TRACK_LENGTH
-        )
-        scores[t][COMBINED]["CountErr"] = counts[COMBINED]["CountErr"]
+    ms = {t: 1000 * sum(r.seconds[t] for r in runs) / frames for t in trackers}
+    staged = [t for t in trackers if t in staged]
+    for t in staged:  # and the counting stage on its tracks
+        write_counted(seqs, results / t, results / f"{t}{STAGE}")
+        ms[f"{t}{STAGE}"] = ms[t]
+    shown = [*trackers, *(f"{t}{STAGE}" for t in staged)]
+    scores = {t: evaluate(gt_root, results / t.replace(":", "-"), names) for t in shown}
+    for t in shown:  # counting (NTrack's CountErr, objects counted twice, missed) beside them
+        rule = 1 if t.endswith(STAGE) else DEFAULT_MIN_TRACK_LENGTH  # the stage's ids all count
+        counts = count_sequences(gt_root, results / t.replace(":", "-"), names, rule)
+        scores[t][COMBINED].update({k: counts[COMBINED][k] for k in COUNT_COLUMNS})
     run = ExperimentRun(
-        trackers=list(trackers),
+        trackers=shown,
         scores=scores,
-        ms_per_frame={t: 1000 * sum(r.seconds[t] for r in runs) / frames for t in trackers},
+        ms_per_frame=ms,
         feature_ms_per_frame=1000
         * sum(r.feature_seconds for r in runs if r.features_computed)
         / frames,
@@ -362,6 +404,7 @@ def run_summary(
         out=out,
         jobs=options.jobs,
         overrides=options.overrides,
+        staged=STAGED if kind == "compare" else (),
     )
     summary = Summary(
         kind=kind,

@@ -49,9 +49,8 @@ class TimedTracker:
     def reset(self) -> None:
         self.tracker.reset()
 
-    @property
-    def backfill_window(self) -> int:  # the wrapped tracker's hold-back (HoldsBack), 0: none
-        return self.tracker.backfill_window if self._holds else 0  # type: ignore[attr-defined]
+    def hold_back(self, on: bool) -> int:  # the wrapped tracker's (HoldsBack), 0: none
+        return self.tracker.hold_back(on) if self._holds else 0  # type: ignore[attr-defined]
 
     @property
     def tentative(self) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-from croptrack.track import Tracks
+from croptrack.tracks import Tracks
 
 
 class MotionModel(Protocol):

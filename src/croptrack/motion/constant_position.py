@@ -1,24 +1,31 @@
 """AgriSORT's motion model: crops stand still, only the camera's motion (the warp) moves them.
 
-Today the constant-velocity filter with every velocity zeroed before each prediction: the
-means stay put, but the covariance still grows as the constant-velocity filter's does (its
-velocity variance feeds the position variance), and `motion.lost_motion` is not read. Kept so that
-the `agrisort` preset's outputs stay as measured; a covariance of its own (position noise only)
-is the next change, and a change of outputs.
+A constant-position Kalman filter of its own: no velocity in the state (zero, with zero
+variance), the position's variance grown by the position noise alone each frame
+(`kalman.position_predict`). A lost track stays where it was last seen, so `motion.lost_motion`
+is not read (the configuration says so).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from croptrack import kalman
 from croptrack.motion.constant_velocity import ConstantVelocity
-from croptrack.track import Tracks
+from croptrack.tracks import Tracks
 
 
 class ConstantPosition(ConstantVelocity):
-    """Every track keeps its box from frame to frame (before the camera's warp)."""
+    """Every track keeps its box from frame to frame (before the camera's warp); the NSA
+    update, the gate and the adapted noise are the constant-velocity filter's."""
+
+    def initiate(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mean, cov = kalman.initiate(kalman.xyxy_to_xyah(boxes))
+        cov[:, kalman.VEL_VAR] = 0.0
+        return mean, cov
 
     def moving(self, tracks: Tracks) -> np.ndarray:
-        mean = tracks.mean.copy()
-        mean[:, 4:] = 0.0
-        return mean
+        return tracks.mean.copy()  # no velocity to choose: `step` zeroes it
+
+    def step(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return kalman.position_predict(mean, cov, self.aspect_std, self.noise.scale)

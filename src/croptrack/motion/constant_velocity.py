@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from croptrack import kalman
-from croptrack.track import Tracks, TrackState
+from croptrack.tracks import Tracks, TrackState
 
 if TYPE_CHECKING:
     from croptrack.config import TrackerConfig

@@ -14,7 +14,7 @@ import numpy as np
 
 from croptrack import kalman
 from croptrack.motion.constant_velocity import ConstantVelocity
-from croptrack.track import Tracks
+from croptrack.tracks import Tracks
 
 if TYPE_CHECKING:
     from croptrack.config import TrackerConfig

@@ -7,13 +7,9 @@
 # mask them), the lost buffer is 10 frames at 30 fps scaled to the frame rate (fixed 10 frames
 # in the code), and the code's integer rounding of the state is not copied.
 inherit: croptrack
-track_high_thresh: {default: 0.3}
-track_low_thresh: {default: 0.3}
-new_track_thresh: {default: 0.3}
-min_hits: {default: 4}
-track_buffer: {default: 10}
-camera_motion: {default: agrisort-flow}
-output_box: {default: kalman}
+detections:
+  high_thresh: {default: 0.3}
+  low_thresh: {default: 0.3}
 first:
   association: {default: iou}
   iou_thresh: {default: 0.7}
@@ -23,7 +19,12 @@ appearance:
 unconfirmed:
   buffer: {default: 10}
 lifecycle:
+  new_track_thresh: {default: 0.3}
+  min_hits: {default: 4}
+  track_buffer: {default: 10}
   duplicate_iou: {default: 0.0}
 motion:
+  camera: {default: agrisort-flow}
+  output_box: {default: kalman}
   nsa: {default: "off"}
   model: {default: position}

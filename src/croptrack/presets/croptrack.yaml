@@ -4,16 +4,11 @@
 # Every default is written once, in TrackerConfig (config.py): a `default` here is where the
 # paper differs from it (the default configuration's departures, docs/results.md); `type` with
 # `range` or `options` is the search space of `croptrack tune`.
-track_buffer: {default: 30, type: randint, range: [10, 90]}
-camera_motion: {default: "none", type: choice, options: ["none", detections]}
-min_hits: {default: 2}
-backfill: {default: false}
-track_high_thresh: {default: 0.6, type: uniform, range: [0.3, 0.8]}
-new_track_thresh: {default: 0.6, type: uniform, range: [0.3, 0.9]}
+detections:
+  high_thresh: {default: 0.6, type: uniform, range: [0.3, 0.8]}
+  low_thresh: {type: uniform, range: [0.05, 0.3]}
+  iou_buffer: {type: uniform, range: [0.0, 0.5]}
 # Search space of keys where the paper and the default agree (here and in the sections).
-track_low_thresh: {type: uniform, range: [0.05, 0.3]}
-output_box: {default: detection, type: choice, options: [detection, kalman]}
-iou_buffer: {type: uniform, range: [0.0, 0.5]}
 first:
   association: {default: greedy}
   iou_thresh: {type: uniform, range: [0.5, 0.95]}
@@ -37,7 +32,14 @@ unconfirmed:
   thresh: {default: 0.7, type: uniform, range: [0.5, 0.9]}
   buffer: {default: 0}
 loose: null  # the paper has no loose pass
+lifecycle:
+  track_buffer: {default: 30, type: randint, range: [10, 90]}
+  min_hits: {default: 2}
+  backfill: {default: false}
+  new_track_thresh: {default: 0.6, type: uniform, range: [0.3, 0.9]}
 motion:
+  camera: {default: "none", type: choice, options: ["none", detections]}
+  output_box: {default: detection, type: choice, options: [detection, kalman]}
   nsa: {type: choice, options: ["off", paper]}
   lost_motion: {type: choice, options: [own, static, neighbours]}
   aspect_noise: {default: 0.01}

@@ -1,12 +1,8 @@
 # The default configuration, TrackerConfig(): its values are the dataclass defaults (written
 # once, in config.py); this file only declares the search space of `croptrack tune`.
-track_high_thresh: {type: uniform, range: [0.3, 0.8]}
-new_track_thresh: {type: uniform, range: [0.4, 0.9]}
-iou_buffer: {type: uniform, range: [0.0, 0.5]}
-track_buffer: {type: randint, range: [10, 90]}
-camera_motion: {type: choice, options: ["none", detections, auto]}
-output_box: {type: choice, options: [detection, kalman]}
-min_hits: {type: randint, range: [1, 5]}
+detections:
+  high_thresh: {type: uniform, range: [0.3, 0.8]}
+  iou_buffer: {type: uniform, range: [0.0, 0.5]}
 first:
   association: {type: choice, options: [iou, greedy, hungarian]}
   iou_thresh: {type: uniform, range: [0.5, 0.95]}
@@ -19,11 +15,15 @@ second:
   thresh: {type: uniform, range: [0.4, 0.95]}
 low:
   thresh: {type: uniform, range: [0.5, 0.95]}
-unconfirmed:
-  thresh: {type: uniform, range: [0.5, 0.95]}
 loose:
   thresh: {type: uniform, range: [0.0, 0.95]}
+lifecycle:
+  new_track_thresh: {type: uniform, range: [0.4, 0.9]}
+  track_buffer: {type: randint, range: [10, 90]}
+  min_hits: {type: randint, range: [1, 5]}
 motion:
+  camera: {type: choice, options: ["none", detections, auto]}
+  output_box: {type: choice, options: [detection, kalman]}
   lost_motion: {type: choice, options: [own, static, neighbours]}
   aspect_noise: {type: uniform, range: [0.01, 0.3]}
   noise_adaptation: {type: uniform, range: [0.0, 0.3]}

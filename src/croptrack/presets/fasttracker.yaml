@@ -8,15 +8,15 @@
 # Departures (docs/results.md): the position roll-back (3 updates) is left out: under camera
 # motion an earlier position is in an earlier frame's pixels. Frame counts are at 30 fps, scaled.
 inherit: bytetrack
-track_high_thresh: {default: 0.7}
-new_track_thresh: {default: 0.7}
-output_box: {default: kalman}
+detections:
+  high_thresh: {default: 0.7}
 first:
   iou_thresh: {default: 0.85}
   fuse_score: {default: false}
 unconfirmed:
   buffer: {default: 30}
 lifecycle:
+  new_track_thresh: {default: 0.7}
   miss_grace: {default: 2}
   birth_overlap: {default: 0.7}
 occlusion:
@@ -26,3 +26,5 @@ occlusion:
   rollback: {default: 5}
   damping: {default: 0.89}
   enlarge: {default: 1.1}
+motion:
+  output_box: {default: kalman}

@@ -8,12 +8,13 @@
 # the Kalman filter (its estimate is a weighted mean of a unimodal cloud), and the neighbours'
 # per-axis line fits become their median velocity.
 inherit: bytetrack
-new_track_thresh: {default: 0.7}
-track_buffer: {default: 60}
-camera_motion: {default: "none"}
-output_box: {default: kalman}
 first:
   iou_thresh: {default: 0.9}
+lifecycle:
+  new_track_thresh: {default: 0.7}
+  track_buffer: {default: 60}
 motion:
+  camera: {default: "none"}
+  output_box: {default: kalman}
   model: {default: flow}
   lost_motion: {default: neighbours}

@@ -8,11 +8,9 @@
 # OC-SORT's direction term, and croptrack's ByteTrack Kalman filter (xyah) in place of its
 # fading-memory xywh filter.
 inherit: croptrack
-track_high_thresh: {default: 0.4}
-track_low_thresh: {default: 0.3}
-new_track_thresh: {default: 0.3}
-track_buffer: {default: 5}
-camera_motion: {default: orb}
+detections:
+  high_thresh: {default: 0.4}
+  low_thresh: {default: 0.3}
 first:
   association: {default: iou}
   iou_thresh: {default: 0.7}
@@ -27,8 +25,11 @@ unconfirmed:
 leftover:
   thresh: {default: 0.9}
 lifecycle:
+  new_track_thresh: {default: 0.3}
+  track_buffer: {default: 5}
   birth_overlap: {default: 0.1}
   birth_overlap_metric: {default: diou}
   duplicate_iou: {default: 0.0}
 motion:
+  camera: {default: orb}
   nsa: {default: "off"}

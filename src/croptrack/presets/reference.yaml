@@ -4,8 +4,6 @@
 # of the first feature with no re-normalisation and low-score updates, Zhong's k1/k2 of
 # the code (15, 5), the Kalman-filtered box written out, and no appearance guard.
 inherit: croptrack
-new_track_thresh: {default: 0.7}
-output_box: {default: kalman}
 first:
   iou_thresh: {default: 0.875}
 appearance:
@@ -24,5 +22,8 @@ low:
   thresh: {default: 0.6}
 unconfirmed:
   thresh: {default: 0.6}
+lifecycle:
+  new_track_thresh: {default: 0.7}
 motion:
+  output_box: {default: kalman}
   nsa: {default: "off"}

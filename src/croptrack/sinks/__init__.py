@@ -13,7 +13,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from croptrack.counting.tables import count_outputs
+from croptrack.counting.zones import ZoneSpec
+from croptrack.eval.keys import COUNTED
 from croptrack.outputs import check_name, claim, read_record, remove
+from croptrack.report.output import REPORT
+from croptrack.sinks.counted import CountedSink
 from croptrack.sinks.counts import CountsSink
 from croptrack.sinks.mot import MotSink, mot_rows
 from croptrack.sinks.show import ShowSink
@@ -61,6 +66,9 @@ def output_sinks(
     show: bool = False,
     inputs: Iterable[str | Path | None] = (),
     blank: tuple[int, int] | None = None,
+    zones: Sequence[ZoneSpec] = (),
+    detections: np.ndarray | None = None,
+    counting: bool = True,
 ) -> list[Sink]:
     """The outputs of `croptrack track` in `out`: <name>.txt, <name>.mp4, counts.csv, summary.json.
 
@@ -70,18 +78,28 @@ def output_sinks(
     `overwrite`, else removed now, so that the summary never lists an earlier run's video as
     this one's. The summary comes last so that it is written after (and lists) the other files.
     `blank` (width, height): the run has no images; the video draws on black of that size.
-    `class_names` label the video's per-class counts; `video_width` > 0 shrinks wider frames for
-    the video; `show` adds a live window (ShowSink: call `display_problem` first).
+    `zones` (lines, polygons) add zones.csv; counts.png is the running count; `counting` adds
+    the counting stage (<name>.counted.txt, counts.csv's `counted`), which also weighs the
+    `detections` (det.txt rows) the tracks left unexplained. `class_names`
+    label the counts and the video's; `video_width` > 0 shrinks wider frames for the video;
+    `show` adds a live window (ShowSink: call `display_problem` first).
     """
     out = Path(out)
     check_name(name)
-    outputs = [f"{name}.txt", *([f"{name}.mp4"] if video else []), "counts.csv", SUMMARY]
+    counted = f"{name}{COUNTED}"  # the counting stage's merged ids (croptrack.counting.stitch)
+    outputs = [f"{name}.txt", *([f"{name}.mp4"] if video else []), *([counted] if counting else [])]
+    outputs += count_outputs(bool(zones))
+    outputs.append(SUMMARY)
     recorded = read_record(out / SUMMARY)
+    claimed = [*outputs, REPORT]  # report.html: written after the run (croptrack.report)
+    claimed += [counted] if not counting else []  # an earlier run's, which this one would not be
+    claimed += [n for n in count_outputs(zones=True) if n not in outputs]  # an earlier zones.csv
     earlier = claim(
-        out, outputs, inputs=inputs, recorded=recorded, record=SUMMARY, overwrite=overwrite
+        out, claimed, inputs=inputs, recorded=recorded, record=SUMMARY, overwrite=overwrite
     )
     remove(out, earlier)
-    sinks: list[Sink] = [MotSink(out / outputs[0])]
+    stage = CountedSink(out / counted, fps, detections) if counting else None
+    sinks: list[Sink] = [MotSink(out / outputs[0]), *([stage] if stage else [])]
     if video:
         sinks.append(
             VideoSink(
@@ -95,7 +113,11 @@ def output_sinks(
         )
     if show:
         sinks.append(ShowSink(min_track_length=min_track_length, class_names=class_names))
-    sinks.append(CountsSink(out / "counts.csv", min_track_length=min_track_length))
+    sinks.append(
+        CountsSink(
+            out, min_track_length=min_track_length, names=class_names, zones=zones, counted=stage
+        )
+    )
     meta = {**(summary or {}), "outputs": outputs}
     sinks.append(SummarySink(out / SUMMARY, min_track_length=min_track_length, meta=meta))
     return sinks

@@ -1,68 +1,45 @@
-"""counts.csv: distinct objects per class, the yield count, with a minimum track length."""
+"""counts.csv, counts.png and zones.csv of a run: its SequenceCounts fed live, written on close."""
 
 from __future__ import annotations
 
-import csv
-import io
-from collections import Counter, defaultdict
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from croptrack.files import atomic_write_text
+from croptrack.counting.tables import ClassCounter, SequenceCounts, write_counts
+from croptrack.counting.zones import ZoneSpec
+from croptrack.sinks.counted import CountedSink
+
+__all__ = ["ClassCounter", "CountsSink"]
 
 
-class ClassCounter:
-    """Counts ids seen in >= `min_track_length` frames; an id's class is its most common one.
+class CountsSink(SequenceCounts):
+    """The counts of a run (`croptrack.counting.tables`), written into `out` on close (also
+    after Ctrl-C: the frames so far). `names` label the classes; `counted`, the run's counting
+    stage, adds its objects per class."""
 
-    Shared by counts.csv and the video's header, so the two never disagree. Kept up to date
-    per frame (only the ids in that frame can change), so the header costs O(tracks), not
-    O(every id so far).
-    """
-
-    def __init__(self, *, min_track_length: int = 1) -> None:
-        if min_track_length < 1:
-            raise ValueError(f"min_track_length must be >= 1, got {min_track_length}")
-        self.min_track_length = min_track_length
-        self._classes: defaultdict[int, Counter[int]] = defaultdict(Counter)
-        self._counted: dict[int, int] = {}  # id -> its class, once it is long enough
-        self._totals: Counter[int] = Counter()
-
-    def update(self, tracks: np.ndarray) -> None:
-        """Count one frame's (M, 8) tracks (id in column 4, class in column 6)."""
-        ids, classes = tracks[:, 4].astype(int).tolist(), tracks[:, 6].astype(int).tolist()
-        for track_id, cls in zip(ids, classes, strict=True):
-            per_class = self._classes[track_id]
-            per_class[cls] += 1
-            if per_class.total() >= self.min_track_length:
-                new, old = per_class.most_common(1)[0][0], self._counted.get(track_id)
-                if new != old:
-                    if old is not None:
-                        self._totals[old] -= 1
-                    self._counted[track_id] = new
-                    self._totals[new] += 1
-
-    def counts(self) -> dict[int, int]:
-        """{class: objects} of the frames so far, classes in ascending order."""
-        return dict(sorted((c, n) for c, n in self._totals.items() if n > 0))
-
-
-class CountsSink(ClassCounter):
-    """counts.csv of a run: a ClassCounter written on close."""
-
-    def __init__(self, path: str | Path, *, min_track_length: int = 1) -> None:
-        super().__init__(min_track_length=min_track_length)
-        self.path = Path(path)
+    def __init__(
+        self,
+        out: str | Path,
+        *,
+        min_track_length: int = 1,
+        names: Mapping[int, str] | None = None,
+        zones: Sequence[ZoneSpec] = (),
+        counted: CountedSink | None = None,
+    ) -> None:
+        super().__init__(min_track_length=min_track_length, zones=zones)
+        self.out, self.names, self.stage = Path(out), names, counted
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:  # noqa: ARG002 (Sink protocol)
-        self.update(tracks)
+        self.update(frame, tracks)
+
+    def counts(self) -> dict[int, int]:
+        """{class: objects} of the frames so far."""
+        return self.objects.counts()
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
-        counts = self.counts()
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(["class", "objects", "min_track_length"])
-        for cls, n in counts.items():
-            writer.writerow([cls, n, self.min_track_length])
-        writer.writerow(["all", sum(counts.values()), self.min_track_length])
-        atomic_write_text(self.path, buf.getvalue())
+        """Written after the counting stage's sink (earlier in the run's sinks) has closed."""
+        rows = self.stage.counted if self.stage is not None else None
+        counted = self.objects.classes_of(np.unique(rows[:, 1])) if rows is not None else None
+        write_counts(self.out, self, self.names, counted)

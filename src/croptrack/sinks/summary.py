@@ -11,7 +11,6 @@ import sys
 import threading
 import time
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import cv2
@@ -25,7 +24,7 @@ LOGGER = "croptrack"
 MAX_WARNINGS = 100  # distinct lines kept; a run that warns per frame says how many more
 
 # The run whose warnings a thread's records belong to. Threads the run starts copy it
-# (`croptrack.background`), so records from its read-ahead and writer threads count as its.
+# (`croptrack.threads`), so records from its read-ahead and writer threads count as its.
 _RUN: contextvars.ContextVar[Warnings | None] = contextvars.ContextVar(
     "croptrack_run", default=None
 )
@@ -127,12 +126,7 @@ class Warnings:
     def __enter__(self) -> Warnings:
         return self.open()
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 

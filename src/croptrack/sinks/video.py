@@ -27,10 +27,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from croptrack.background import Behind
+from croptrack.counting.tables import ClassCounter
 from croptrack.errors import ConfigError, InputError
 from croptrack.files import AtomicFile
-from croptrack.sinks.counts import ClassCounter
+from croptrack.threads import Behind
 
 _GOLDEN = 0.618033988749895  # hue step: consecutive ids get well separated colours
 # Bits per pixel per frame: 15.6 Mbit/s at 1920x1080 and 30 fps. On rendered cotton at 1080p:

@@ -14,6 +14,7 @@ the true camera motion (`read_camera_motion`), to measure camera-motion compensa
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,20 +41,13 @@ def render_sequence(
     *,
     name: str | None = None,
     seed: int = 0,
-    width: int = 960,
-    height: int = 540,
-    n_frames: int = 300,
-    density: float | None = None,
-    difficulty: float = 0.5,
-    fps: float = 30.0,
-    noise: str = "B",
-    min_visibility: float = 0.25,
     images: bool = True,
-    camera: str = "row",
-    frame_step: int = 1,
+    **scene: Any,
 ) -> Path:
     """Render one sequence into `out_dir/<name>` (default `<preset>-<seed>`); returns its folder.
 
+    `scene`: SynthConfig's other fields (width, height, n_frames, density, difficulty, fps,
+    noise, min_visibility, camera, frame_step, jpeg_quality); those not given keep its defaults.
     The same arguments give byte-identical gt.txt / det.txt / camera.txt and identical images.
     `images=False` writes only the annotations (same boxes as with images).
     `camera`: "row" (the original motion), "robot" or "drone" (see SynthConfig).
@@ -61,19 +55,7 @@ def render_sequence(
     `n_frames` frames at fps / K (seqinfo frameRate) showing the same scene speed; gt/det
     frames are the kept frames renumbered 1..n_frames.
     """
-    cfg = SynthConfig(
-        preset=preset,
-        width=width,
-        height=height,
-        n_frames=n_frames,
-        density=density,
-        difficulty=difficulty,
-        fps=fps,
-        noise=noise,
-        min_visibility=min_visibility,
-        camera=camera,
-        frame_step=frame_step,
-    )
+    cfg = SynthConfig(preset=preset, **scene)
     from croptrack.data.synth.render import render  # OpenCV: not needed to read the presets
 
     return render(cfg, out_dir, name=name or f"{preset}-{seed}", seed=seed, images=images)

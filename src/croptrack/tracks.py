@@ -115,7 +115,10 @@ class Tracks:
 
     def take(self, index: np.ndarray) -> Tracks:
         """The rows `index` (integer or boolean), as a new Tracks."""
-        return Tracks(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+        index = np.asarray(index)
+        if index.dtype == bool:  # one nonzero, not one per column
+            index = index.nonzero()[0]
+        return Tracks(**{name: getattr(self, name).take(index, axis=0) for name in _COLUMNS})
 
     def extend(self, other: Tracks) -> Tracks:
         """These rows followed by `other`'s."""
@@ -127,9 +130,9 @@ class Tracks:
         else:
             a, b = self.banks, other.banks
         merged = {
-            f.name: np.concatenate([getattr(self, f.name), getattr(other, f.name)])
-            for f in fields(self)
-            if f.name != "banks"
+            name: np.concatenate([getattr(self, name), getattr(other, name)])
+            for name in _COLUMNS
+            if name != "banks"
         }
         return Tracks(**merged, banks=np.concatenate([a, b]))
 
@@ -141,6 +144,9 @@ class Tracks:
             raise ValueError(
                 f"features have {dim} dimensions but earlier frames had {self.banks.shape[2]}"
             )
+
+
+_COLUMNS = tuple(f.name for f in fields(Tracks))  # dataclasses.fields costs a call each time
 
 
 def _widen(banks: np.ndarray, dim: int) -> np.ndarray:

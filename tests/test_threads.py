@@ -15,13 +15,13 @@ from typer.testing import CliRunner
 
 from croptrack import CropTrack, TrackerConfig
 from croptrack.appearance import get_embedder
-from croptrack.background import Behind, ReadAhead
 from croptrack.cli import app
 from croptrack.data.synth import render_sequence
 from croptrack.errors import InputError
 from croptrack.io import read_results
 from croptrack.pipeline import open_source, output_sinks, run_sinks, track_source
 from croptrack.sinks import VideoSink
+from croptrack.threads import Behind, ReadAhead
 
 N_FRAMES, WIDTH, HEIGHT = 16, 256, 160
 

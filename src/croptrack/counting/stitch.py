@@ -1,0 +1,417 @@
+"""The counting stage: one id per object over a whole sequence, from its track rows (and the
+detections they left, where there are some).
+
+A tracker decides frame by frame; a count has the whole video. Tracklets that are one object
+(hidden by a leaf, missed by the detector, and found again under a new id) are joined by one
+global assignment of track ends to later track starts (a min-cost chain cover, solved with
+SciPy per group of tracklets that could be linked), and tracks whose evidence says false are
+dropped. Camera-compensated position alone does not tell a fruit from its neighbour after
+10-20 hidden frames (parallax moves a near fruit as far as the spacing of two fruits), so a
+link is judged by the offsets to tracks seen both before and after the gap (neighbours at the
+same depth move alike), the box size, the time hidden and the motion on either side. The
+camera's path comes from the tracks themselves (the median step of the ids seen in consecutive
+frames), so the stage needs no frames. A short track counts on its evidence (a strong mean
+score and a steady motion against the camera), not on its length alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+from scipy import ndimage, spatial
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_array
+from scipy.sparse.csgraph import connected_components
+
+from croptrack.errors import ConfigError
+from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
+
+__all__ = ["CountingConfig", "camera_path", "count_objects", "link_tracklets"]
+
+_END_FRAMES = 5  # rows at each end of a tracklet that give its size and own velocity
+_NEIGHBOURS = 3  # co-visible tracks, those moving most like the hidden one, that judge a link
+_EXPLAINED = 0.3  # IoU with a track box from which a detection is that track's
+_RUN_GAP = 2  # frames between two detections the tracks left that may still be one run
+_CAMERA_SLACK = 3.0  # position gates the camera path may be off where neighbours judge (parallax)
+_LINKS_PER_END = 8  # the nearest candidates of a track end that the neighbours' layout judges
+
+
+@dataclass(frozen=True)
+class CountingConfig:
+    """Thresholds of the counting stage (sizes in box sides: the square root of a box's area)."""
+
+    max_gap: float = 2.0
+    """Seconds a tracklet may be hidden and still be continued by a later one."""
+    position_gate: float = 0.6
+    """Box sides between where a hidden object is expected and where a tracklet starts."""
+    position_growth: float = 0.015
+    """Box sides the position gate widens per hidden frame (parallax, own motion)."""
+    size_ratio: float = 1.5
+    """Largest ratio of the box sides at either side of a gap."""
+    min_frames: int = DEFAULT_MIN_TRACK_LENGTH
+    """Frames from which a track counts on its length (with a mean score >= min_score)."""
+    min_score: float = 0.3
+    """Mean detector score below which a track never counts."""
+    strong_score: float = 0.55
+    """Mean score from which a track shorter than min_frames counts (if its motion is steady)."""
+    new_score: float = 0.7
+    """Mean score from which detections no track holds count as an object (two frames on)."""
+    max_jitter: float = 1.0
+    """Box sides per frame a short track's camera-compensated velocity may change."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value, (low, inclusive, high) = getattr(self, f.name), _RANGES[f.name]
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            above = number and (value >= low if inclusive else value > low)
+            if not (above and value <= high and np.isfinite(value)):
+                top = f" and <= {high:g}" if np.isfinite(high) else ""
+                bound = f"{'>=' if inclusive else '>'} {low:g}{top}"
+                raise ConfigError(f"counting.{f.name} must be a number {bound}, got {value!r}")
+        if not isinstance(self.min_frames, int):
+            raise ConfigError(f"counting.min_frames must be whole, got {self.min_frames!r}")
+
+
+# Each field's (lowest, whether the lowest is allowed, highest): the values that mean something.
+_RANGES = {
+    "max_gap": (0.0, False, np.inf),
+    "position_gate": (0.0, False, np.inf),
+    "position_growth": (0.0, True, np.inf),
+    "size_ratio": (1.0, False, np.inf),
+    "min_frames": (1, True, np.inf),
+    "min_score": (0.0, True, 1.0),
+    "strong_score": (0.0, True, 1.0),
+    "new_score": (0.0, True, 1.0),
+    "max_jitter": (0.0, True, np.inf),
+}
+
+
+@dataclass(frozen=True)
+class _Tracklets:
+    """Per id (sorted): first and last frame, centre, size and own velocity at either end."""
+
+    ids: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    start: np.ndarray  # (T, 2) centre in the first frame
+    end: np.ndarray  # (T, 2) centre in the last frame
+    start_size: np.ndarray
+    end_size: np.ndarray
+    start_velocity: np.ndarray  # (T, 2) px/frame, the camera's motion taken out
+    end_velocity: np.ndarray
+    end_span: np.ndarray  # frames from the first row of the end's rows to the last
+    end_from: np.ndarray  # (T, 2) centre at that first row
+
+
+def _centres(rows: np.ndarray) -> np.ndarray:
+    return rows[:, 2:4] + rows[:, 4:6] / 2
+
+
+def _sides(rows: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.maximum(rows[:, 4] * rows[:, 5], 1e-12))
+
+
+def camera_path(rows: np.ndarray) -> np.ndarray:
+    """(last frame + 2, 2): the image offset of the scene at each frame, path[0] = 0.
+
+    The step from frame t to t + 1 is the median step of the ids seen in both; a frame with no
+    such id takes the step interpolated between its neighbours (the camera keeps moving).
+    """
+    rows = rows[np.lexsort((rows[:, 0], rows[:, 1]))]
+    n = int(rows[:, 0].max(initial=0)) + 1
+    same = (rows[1:, 1] == rows[:-1, 1]) & (rows[1:, 0] == rows[:-1, 0] + 1)
+    moved = (_centres(rows[1:]) - _centres(rows[:-1]))[same]
+    frames = rows[:-1, 0][same].astype(np.int64)
+    steps = np.zeros((n, 2))
+    if len(frames):
+        known = np.unique(frames)
+        for k in range(2):
+            medians = ndimage.median(moved[:, k], labels=frames, index=known)
+            steps[:, k] = np.interp(np.arange(n), known, medians)
+    return np.vstack([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
+
+
+def _end_summary(
+    rows: np.ndarray, path: np.ndarray, pick: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Median box side and own velocity (px/frame, the camera's path taken out) over the rows
+    `pick` (T, k) of each tracklet's end, in frame order."""
+    chosen = rows[pick]  # (T, k, cols)
+    frames = chosen[..., 0].astype(np.int64)
+    centres = chosen[..., 2:4] + chosen[..., 4:6] / 2
+    sides = np.sqrt(np.maximum(chosen[..., 4] * chosen[..., 5], 1e-12))
+    span = np.maximum(frames[:, -1] - frames[:, 0], 1)[:, None]
+    own = centres[:, -1] - centres[:, 0] - (path[frames[:, -1]] - path[frames[:, 0]])
+    return np.median(sides, axis=1), own / span
+
+
+def _tracklets(rows: np.ndarray, path: np.ndarray) -> _Tracklets:
+    order = np.lexsort((rows[:, 0], rows[:, 1]))
+    rows = rows[order]
+    ids, starts, lengths = np.unique(rows[:, 1], return_index=True, return_counts=True)
+    ends = starts + lengths - 1
+    k = np.arange(_END_FRAMES)
+    head = np.minimum(starts[:, None] + k, ends[:, None])  # the first rows, in frame order
+    tail = np.maximum(ends[:, None] - k[::-1], starts[:, None])  # the last rows, in frame order
+    start_size, start_velocity = _end_summary(rows, path, head)
+    end_size, end_velocity = _end_summary(rows, path, tail)
+    return _Tracklets(
+        ids=ids,
+        first=rows[starts, 0].astype(np.int64),
+        last=rows[ends, 0].astype(np.int64),
+        start=_centres(rows[starts]),
+        end=_centres(rows[ends]),
+        start_size=start_size,
+        end_size=end_size,
+        start_velocity=start_velocity,
+        end_velocity=end_velocity,
+        end_span=rows[ends, 0].astype(np.int64) - rows[tail[:, 0], 0].astype(np.int64),
+        end_from=_centres(rows[tail[:, 0]]),
+    )
+
+
+def _candidates(
+    t: _Tracklets, path: np.ndarray, config: CountingConfig, max_gap: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every (a, b) that may pass the gates: b starts 1..max_gap frames after a ends, near where
+    a's end, the camera path and their own velocities put it. Per start frame, a KD-tree of the
+    starts there, asked around each end before it with a radius that bounds the position gate
+    (the size gate bounds the side; the fastest start there bounds b's share of the motion):
+    the same links as trying every pair in time, with work near linear in the tracklets."""
+    by_last = np.argsort(t.last, kind="stable")
+    last = t.last[by_last]
+    speed = np.hypot(*t.start_velocity.T)
+    reach = _CAMERA_SLACK * np.sqrt(config.size_ratio) * t.end_size
+    pairs_a, pairs_b = [], []
+    for frame in np.unique(t.first):
+        starts = np.flatnonzero(t.first == frame)
+        ends = by_last[np.searchsorted(last, frame - max_gap) : np.searchsorted(last, frame)]
+        if len(ends) == 0:
+            continue
+        gap = (frame - t.last[ends]).astype(np.float64)
+        moved = path[frame] - path[t.last[ends]] + t.end_velocity[ends] * gap[:, None] / 2
+        radius = reach[ends] * (config.position_gate + config.position_growth * gap)
+        radius += speed[starts].max() * gap / 2
+        radius = radius * (1 + 1e-9) + 1e-9  # a link exactly on the gate stays a candidate
+        found = spatial.cKDTree(t.start[starts]).query_ball_point(t.end[ends] + moved, radius)
+        counts = np.fromiter(map(len, found), np.intp, len(found))
+        pairs_a.append(np.repeat(ends, counts))
+        pairs_b.append(
+            starts[np.concatenate(found).astype(np.intp)] if counts.sum() else starts[:0]
+        )
+    if not pairs_a:
+        return np.empty(0, np.intp), np.empty(0, np.intp)
+    a, b = np.concatenate(pairs_a), np.concatenate(pairs_b)
+    order = np.lexsort((b, t.first[b], a))  # by end, then by start frame
+    return a[order], b[order]
+
+
+class _Positions:
+    """Centres by frame, for the neighbours' offsets across a gap."""
+
+    def __init__(self, rows: np.ndarray) -> None:
+        order = np.argsort(rows[:, 0], kind="stable")
+        self.frames = rows[order, 0].astype(np.int64)
+        self.ids = rows[order, 1]
+        self.centres = _centres(rows[order])
+
+    def at(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = np.searchsorted(self.frames, [frame, frame + 1])
+        return self.ids[lo:hi], self.centres[lo:hi]
+
+
+def _layout_error(p: _Positions, t: _Tracklets, a: int, b: int) -> float | None:
+    """Median change of the offsets from a (at its end) and b (at its start) to the tracks seen
+    in both frames that moved most like a before its end (those at its depth: parallax moves
+    them alike), then the nearest; None without such a track."""
+    end = int(t.last[a])
+    ids_a, at_a = p.at(end)
+    ids_b, at_b = p.at(int(t.first[b]))
+    both, ia, ib = np.intersect1d(ids_a, ids_b, assume_unique=True, return_indices=True)
+    keep = (both != t.ids[a]) & (both != t.ids[b])
+    if not keep.any():
+        return None
+    both, ia, ib = both[keep], ia[keep], ib[keep]
+    before, after = t.end[a] - at_a[ia], t.start[b] - at_b[ib]
+    unlike = np.full(len(both), np.inf)  # how far each moved from a over a's last frames
+    span = int(t.end_span[a])
+    if span > 0:
+        ids_s, at_s = p.at(end - span)
+        seen, js, ks = np.intersect1d(both, ids_s, assume_unique=True, return_indices=True)
+        moved = at_a[ia[js]] - at_s[ks]
+        unlike[js] = np.hypot(*(moved - (t.end[a] - t.end_from[a])).T)
+    chosen = np.lexsort((np.hypot(*before.T), unlike))[:_NEIGHBOURS]
+    return float(np.median(np.hypot(*(after[chosen] - before[chosen]).T)))
+
+
+def _gated(
+    t: _Tracklets, path: np.ndarray, config: CountingConfig, max_gap: int
+) -> tuple[np.ndarray, ...]:
+    """(a, b, gap, gate, size, position) of the candidate links that pass the size gate and the
+    camera path's position gate (with the slack the layout may take back)."""
+    a, b = _candidates(t, path, config, max_gap)
+    gap = (t.first[b] - t.last[a]).astype(np.float64)
+    side = np.sqrt(t.end_size[a] * t.start_size[b])
+    size = np.abs(np.log(t.start_size[b] / t.end_size[a])) / np.log(config.size_ratio)
+    own = (t.end_velocity[a] + t.start_velocity[b]) / 2
+    expected = t.end[a] + path[t.first[b]] - path[t.last[a]] + own * gap[:, None]
+    gate = side * (config.position_gate + config.position_growth * gap)
+    position = np.hypot(*(t.start[b] - expected).T) / gate
+    keep = (size <= 1) & (position <= _CAMERA_SLACK)
+    return tuple(x[keep] for x in (a, b, gap, gate, size, position))
+
+
+def _link_costs(
+    rows: np.ndarray, t: _Tracklets, path: np.ndarray, config: CountingConfig, max_gap: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a, b, cost) of the links that pass every gate: size, then position (camera path and
+    motion on either side), then the neighbours' layout where there are neighbours."""
+    a, b, gap, gate, size, position = _gated(t, path, config, max_gap)
+    nearest = np.lexsort((position, a))  # per end, its candidates nearest first
+    rank = np.arange(len(a)) - np.searchsorted(a[nearest], a[nearest])
+    keep = np.sort(nearest[rank < _LINKS_PER_END])
+    a, b, gap, gate, size, position = (x[keep] for x in (a, b, gap, gate, size, position))
+    positions = _Positions(rows)
+    for i in range(len(a)):
+        layout = _layout_error(positions, t, int(a[i]), int(b[i]))
+        if layout is not None:
+            position[i] = layout / gate[i]
+    keep = position <= 1
+    cost = position**2 + size**2 + gap / max_gap
+    return a[keep], b[keep], cost[keep]
+
+
+def link_tracklets(
+    rows: np.ndarray,
+    *,
+    frame_rate: float,
+    config: CountingConfig | None = None,
+    path: np.ndarray | None = None,
+) -> dict[float, float]:
+    """Old id -> the id of the first tracklet of its chain, for every id that continues another:
+    the min-cost chain cover of the links that pass the gates (ends -> later starts). `path`
+    (as from `camera_path`, to the rows' last frame) defaults to the rows' own."""
+    config = config if config is not None else CountingConfig()
+    rows = np.asarray(rows, dtype=np.float64)
+    if len(rows) == 0:
+        return {}
+    path = camera_path(rows) if path is None else path
+    t = _tracklets(rows, path)
+    a, b, cost = _link_costs(rows, t, path, config, max(1, round(config.max_gap * frame_rate)))
+    if len(a) == 0:
+        return {}
+    n = len(t.ids)
+    # one assignment per group of tracklets joined by candidate links (small, independent)
+    _, group = connected_components(coo_array((cost, (a, b + n)), shape=(2 * n, 2 * n)))
+    chosen_a, chosen_b = [], []
+    for g in np.unique(group[a]):
+        mine = group[a] == g
+        ends, a_local = np.unique(a[mine], return_inverse=True)
+        starts, b_local = np.unique(b[mine], return_inverse=True)
+        matrix = np.full((len(ends), len(starts)), np.inf)
+        matrix[a_local, b_local] = cost[mine]
+        big = np.where(np.isfinite(matrix), matrix, 1e9)
+        r, c = linear_sum_assignment(big)
+        ok = np.isfinite(matrix[r, c])
+        chosen_a.append(ends[r[ok]])
+        chosen_b.append(starts[c[ok]])
+    la, lb = np.concatenate(chosen_a), np.concatenate(chosen_b)
+    _, chain = connected_components(coo_array((np.ones(len(la)), (la, lb)), shape=(n, n)))
+    first = np.full(chain.max() + 1, np.iinfo(np.int64).max)
+    np.minimum.at(first, chain, t.first)
+    head = {c: i for i, c in enumerate(chain) if t.first[i] == first[c]}
+    return {float(t.ids[i]): float(t.ids[head[c]]) for i, c in enumerate(chain) if head[c] != i}
+
+
+def _unexplained(rows: np.ndarray, detections: np.ndarray) -> np.ndarray:
+    """The detections no track box covers (IoU < _EXPLAINED in their frame) as one-row
+    tracklets of new ids above `rows`' (10 MOT columns): objects the tracker never confirmed."""
+    from croptrack.association import iou_distance
+    from croptrack.io.mot import frame_index, tlwh_to_xyxy
+
+    detections = np.asarray(detections, dtype=np.float64).reshape(-1, detections.shape[-1])
+    free = np.ones(len(detections), dtype=bool)
+    tracks = frame_index(rows[:, 0])
+    for frame, d in frame_index(detections[:, 0]).items():
+        t = tracks.get(frame)
+        if t is not None:
+            iou = 1.0 - iou_distance(tlwh_to_xyxy(detections[d, 2:6]), tlwh_to_xyxy(rows[t, 2:6]))
+            free[d] = iou.max(axis=1) < _EXPLAINED
+    out = np.full((int(free.sum()), 10), -1.0)
+    out[:, [0, *range(2, 7)]] = detections[free][:, [0, 2, 3, 4, 5, 6]]
+    out[:, 1] = rows[:, 1].max(initial=0) + 1 + np.arange(len(out))
+    return out
+
+
+def _evidence(
+    rows: np.ndarray, tracked: np.ndarray, path: np.ndarray, config: CountingConfig
+) -> np.ndarray:
+    """Per id of `rows` (sorted), whether it counts: long enough with a score above the floor,
+    or short with a strong mean score and a steady camera-compensated motion. An id without a
+    `tracked` row (only detections the tracker left) counts by the second rule alone, with
+    new_score, from two frames on."""
+    order = np.lexsort((rows[:, 0], rows[:, 1]))
+    rows = rows[order]
+    ids, label, frames = np.unique(rows[:, 1], return_inverse=True, return_counts=True)
+    own = np.bincount(label, weights=tracked[order]) > 0
+    score = np.bincount(label, weights=rows[:, 6]) / frames
+    place = _centres(rows) - path[rows[:, 0].astype(np.int64)]
+    dt = np.maximum(np.diff(rows[:, 0]), 1)[:, None]
+    velocity = np.diff(place, axis=0) / dt
+    steady = label[2:] == label[:-2]  # three rows of one id
+    change = np.hypot(*(velocity[1:] - velocity[:-1]).T) / _sides(rows[1:-1])
+    jitter = np.zeros(len(ids))
+    if steady.any():
+        known = np.unique(label[2:][steady])
+        jitter[known] = ndimage.median(change[steady], labels=label[2:][steady], index=known)
+    long = (frames >= config.min_frames) & (score >= config.min_score) & own
+    steady = jitter <= config.max_jitter
+    strong = steady & np.where(own, score >= config.strong_score, score >= config.new_score)
+    return long | strong & (own | (frames >= 2))
+
+
+def _relabel(rows: np.ndarray, merged: dict[float, float]) -> None:
+    """Each id of `rows` that `merged` maps, replaced in place by its chain's id."""
+    ids, label = np.unique(rows[:, 1], return_inverse=True)
+    rows[:, 1] = np.array([merged.get(i, i) for i in ids.tolist()])[label]
+
+
+def count_objects(
+    rows: np.ndarray,
+    *,
+    frame_rate: float,
+    detections: np.ndarray | None = None,
+    config: CountingConfig | None = None,
+) -> np.ndarray:
+    """The rows of the objects a count should hold, one id each (MOT rows in, MOT rows out).
+
+    Tracklets of one object are merged (`link_tracklets`; the merged track keeps its first
+    tracklet's id) and tracks whose evidence says false are dropped (`CountingConfig`): every
+    id of the result counts as one object. `detections` (det.txt rows), where given, add the
+    objects the tracker never confirmed: the detections no track covers join the association
+    as one-row tracklets, and those that end up in no track count by the short tracks' rule,
+    from two frames on. Rows are sorted by frame, then id.
+    """
+    config = config if config is not None else CountingConfig()
+    if not (np.isfinite(frame_rate) and frame_rate > 0):
+        raise ConfigError(f"frame_rate must be > 0, got {frame_rate!r}")
+    rows = np.array(rows, dtype=np.float64)
+    if len(rows) == 0:
+        return rows.reshape(0, max(rows.shape[-1] if rows.ndim == 2 else 10, 7))
+    tracked = np.ones(len(rows), dtype=bool)
+    path = camera_path(rows)
+    if detections is not None and len(detections):
+        left = _unexplained(rows, detections)
+        end = int(left[:, 0].max(initial=0)) + 2  # the camera holds still past the tracks
+        path = np.vstack([path, np.repeat(path[-1:], max(end - len(path), 0), axis=0)])
+        # runs of them first (a detection missed now and then), then with the tracks
+        runs = replace(config, max_gap=_RUN_GAP / frame_rate)
+        _relabel(left, link_tracklets(left, frame_rate=frame_rate, config=runs, path=path))
+        rows = np.vstack([rows[:, :10], left])
+        tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
+    _relabel(rows, link_tracklets(rows, frame_rate=frame_rate, config=config, path=path))
+    counts = _evidence(rows, tracked, path, config)
+    kept = np.isin(rows[:, 1], np.unique(rows[:, 1])[counts])
+    rows = rows[kept]
+    return rows[np.lexsort((rows[:, 1], rows[:, 0]))]

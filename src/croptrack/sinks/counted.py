@@ -1,0 +1,48 @@
+"""The counted tracks of a run (<name>.counted.txt): the counting stage on the whole run's rows.
+
+Written beside the frame-by-frame result file, never instead of it, so that the tracks and
+their metrics stay as they are; each id of this file is one counted object.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from croptrack.counting.stitch import CountingConfig, count_objects
+from croptrack.io.mot import write_results
+from croptrack.sinks.mot import MotSink
+
+
+class CountedSink(MotSink):
+    """Collects the result rows like MotSink and writes `count_objects` of them on close (also
+    after a stop: the objects of the frames tracked so far). `detections` (the run's det.txt
+    rows, None with a detector) let the stage count objects the tracker never confirmed."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        frame_rate: float,
+        detections: np.ndarray | None = None,
+        config: CountingConfig | None = None,
+    ) -> None:
+        super().__init__(path)
+        self.frame_rate = frame_rate
+        self.detections = detections
+        self.config = config
+        self._last = 0
+        self.counted: np.ndarray | None = None  # the stage's rows, once closed
+
+    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
+        super().add(frame, image, tracks)
+        self._last = frame
+
+    def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
+        dets = self.detections
+        if dets is not None:  # those of the frames tracked (all but after a stop)
+            dets = dets[dets[:, 0] <= self._last]
+        self.counted = count_objects(
+            self.rows, frame_rate=self.frame_rate, detections=dets, config=self.config
+        )
+        write_results(self.path, self.counted)

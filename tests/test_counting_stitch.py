@@ -1,0 +1,123 @@
+"""The counting stage on hand-built tracklets: merges one object's tracklets, keeps neighbours
+apart, drops tracks whose evidence says false."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from croptrack.counting.stitch import CountingConfig, camera_path, count_objects, link_tracklets
+from croptrack.errors import ConfigError
+
+PAN = 10.0  # px per frame: the camera pans, the scene moves right in the image
+
+
+def _track(tid: int, frames: range, x0: float, side: float = 40.0, score: float = 0.9) -> list:
+    """Rows of an object static in the scene at image x0 in frame 1 (centre y 300)."""
+    return [
+        [t, tid, x0 + PAN * (t - 1) - side / 2, 300 - side / 2, side, side, score, -1, -1, -1]
+        for t in frames
+    ]
+
+
+def _scene(*tracks: list) -> np.ndarray:
+    """Three neighbours seen throughout (they give the camera path and the layout), plus tracks."""
+    rows = [
+        r for k, x in enumerate((100.0, 300.0, 500.0)) for r in _track(10 + k, range(1, 101), x)
+    ]
+    return np.array(rows + [r for t in tracks for r in t], dtype=np.float64)
+
+
+def test_camera_path_is_the_median_step_of_the_tracks() -> None:
+    path = camera_path(_scene())
+    assert path[60] - path[20] == pytest.approx([400.0, 0.0])  # 40 frames of 10 px
+
+
+def test_one_fruit_hidden_40_frames_under_a_panning_camera_is_one_object() -> None:
+    # fruit at x 200 (between two neighbours): frames 1-30, hidden 31-70, found again as id 2
+    rows = _scene(_track(1, range(1, 31), 200.0), _track(2, range(71, 101), 200.0))
+    assert link_tracklets(rows, frame_rate=30) == {2.0: 1.0}
+    out = count_objects(rows, frame_rate=30)
+    assert sorted(np.unique(out[:, 1])) == [1, 10, 11, 12]
+    assert len(out) == len(rows)  # every row kept, id 2's rows now id 1
+    assert (out[out[:, 0] > 70][:, 1] != 2).all()
+
+
+def test_a_neighbour_at_the_same_compensated_position_with_another_size_stays_apart() -> None:
+    rows = _scene(_track(1, range(1, 31), 200.0), _track(2, range(71, 101), 200.0, side=80.0))
+    assert link_tracklets(rows, frame_rate=30) == {}
+    assert len(np.unique(count_objects(rows, frame_rate=30)[:, 1])) == 5
+
+
+def test_a_gap_longer_than_max_gap_is_not_bridged() -> None:
+    rows = _scene(_track(1, range(1, 31), 200.0), _track(2, range(71, 101), 200.0))
+    # last seen in frame 30, seen again in frame 71: 41 frames on
+    assert link_tracklets(rows, frame_rate=10, config=CountingConfig(max_gap=4.1)) == {2.0: 1.0}
+    assert link_tracklets(rows, frame_rate=10, config=CountingConfig(max_gap=4.0)) == {}
+
+
+def test_a_fruit_found_again_off_its_layout_is_another_fruit() -> None:
+    # id 2 starts 60 px (1.5 box sides) right of where fruit 1 would be: outside the gate
+    rows = _scene(_track(1, range(1, 31), 200.0), _track(2, range(71, 101), 260.0))
+    assert link_tracklets(rows, frame_rate=30) == {}
+
+
+def test_evidence_not_length_alone_decides_what_counts() -> None:
+    rows = _scene(
+        _track(1, range(40, 43), 200.0, score=0.9),  # 3 frames, strong and steady: counts
+        _track(2, range(40, 42), 400.0, score=0.3),  # 2 weak frames: false
+        _track(3, range(1, 21), 600.0, score=0.2),  # 20 frames of score 0.2: false
+    )
+    ids = np.unique(count_objects(rows, frame_rate=30)[:, 1])
+    assert ids.tolist() == [1, 10, 11, 12]
+    jumpy = _track(4, range(40, 43), 200.0, score=0.9)
+    jumpy[1][2] += 80.0  # 2 box sides off the steady path in the middle frame
+    # its velocity against the camera changes by 160 px = 4 box sides a frame: not a fruit
+    assert np.unique(count_objects(_scene(jumpy), frame_rate=30)[:, 1]).tolist() == [10, 11, 12]
+
+
+def test_empty_rows_and_bad_thresholds() -> None:
+    assert count_objects(np.empty((0, 10)), frame_rate=30).shape == (0, 10)
+    with pytest.raises(ConfigError, match="counting.size_ratio must be a number > 1, got 1"):
+        CountingConfig(size_ratio=1)
+    with pytest.raises(ConfigError, match="counting.min_score must be a number >= 0 and <= 1"):
+        CountingConfig(min_score=1.5)
+    with pytest.raises(ConfigError, match="counting.min_frames must be whole, got 2.5"):
+        CountingConfig(min_frames=2.5)
+    with pytest.raises(ConfigError, match="frame_rate must be > 0"):
+        count_objects(np.empty((0, 10)), frame_rate=0)
+
+
+def _moving(tid: int, frames: range, x0: float, speed: float, y: float) -> list:
+    """A 40 px box whose centre is at (x0, y) in frame 1 and moves `speed` px a frame."""
+    return [[t, tid, x0 + speed * (t - 1) - 20, y - 20, 40, 40, 0.9, -1, -1, -1] for t in frames]
+
+
+def test_parallax_the_layout_of_near_neighbours_tells_the_fruit_from_a_far_one() -> None:
+    # a near row moves 12 px a frame, a far row 8: the median step (the camera) is 8 to 10
+    near = [_moving(20 + k, range(1, 101), x, 12.0, 300.0) for k, x in enumerate((0.0, 400.0))]
+    far = [_moving(30 + k, range(1, 101), x, 8.0, 100.0) for k, x in enumerate((100.0, 300.0))]
+    far.append(_moving(32, range(1, 101), 500.0, 8.0, 100.0))
+    fruit = _moving(1, range(1, 31), 200.0, 12.0, 300.0)  # near, hidden in frames 31-70
+    again = _moving(2, range(71, 101), 200.0, 12.0, 300.0)
+    # another fruit of its size starts where the camera's path alone puts the hidden one after
+    # 41 frames (548 + 41 * 8 = 876 px), 4 box sides behind where it is (1040 px)
+    decoy = _moving(3, range(71, 101), 36.0, 12.0, 300.0)
+    rows = np.array([r for t in (*near, *far, fruit, again, decoy) for r in t], dtype=np.float64)
+    assert camera_path(rows)[71, 0] - camera_path(rows)[30, 0] == pytest.approx(41 * 8)
+    # the near neighbours kept their offsets to the fruit, not to the decoy
+    assert link_tracklets(rows, frame_rate=30) == {2.0: 1.0}
+
+
+def test_detections_the_tracker_never_confirmed_count_on_their_evidence() -> None:
+    rows = _scene()
+    dets = np.array(
+        _track(-1, range(50, 53), 200.0, score=0.9)  # 3 strong frames in a steady place: counts
+        + _track(-1, range(60, 61), 400.0, score=0.95)  # one frame alone: no evidence
+        + _track(-1, range(70, 73), 600.0, score=0.4)  # 3 weak frames: false
+        + _track(-1, range(1, 4), 300.0, score=0.9)  # on neighbour 11: its own detections
+    )
+    out = count_objects(rows, frame_rate=30, detections=dets)
+    assert np.unique(out[:, 1]).tolist() == [10, 11, 12, 13]
+    assert out[out[:, 1] == 13][:, 0].tolist() == [50, 51, 52]
+    assert len(out) == len(rows) + 3
