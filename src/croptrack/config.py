@@ -203,9 +203,10 @@ class Lifecycle(Section):
     min_hits: Annotated[int, Range(1, 1000)] = 3
     backfill: bool = True
     # A live loop cannot wait for the backfill (`CropTrack.update` alone, `track_stream(...,
-    # hold_back=False)`): with `backfill` on it shows an id from this match instead. The third
-    # match hides a short track's first frames for good there, and at 5-10 fps that is much of
-    # a track (HOTA on the 14 field sets, live, 3 -> 2: +0.6 to +10.9; docs/configuration.md).
+    # hold_back=False)`): with `backfill` on it shows an id from this match (or `min_hits`, if
+    # sooner) instead. The third match hides a short track's first frames for good there, and
+    # at 5-10 fps that is much of a track (HOTA on the 14 field sets, live, 3 -> 2: +0.6 to
+    # +10.9; docs/configuration.md).
     live_min_hits: Annotated[int, Range(1, 1000)] = 2
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost

@@ -40,9 +40,10 @@ class TrackLifecycle:
     def hold_back(self, held: bool) -> None:
         """The confirmation rule of the loop that runs the tracker: `lifecycle.min_hits` where
         results are held back for the backfill (or there is no backfill), else (a live loop)
-        `lifecycle.live_min_hits`."""
+        `lifecycle.live_min_hits`, never later than `min_hits`."""
         life = self.config.lifecycle
-        self.min_hits = life.min_hits if held or not life.backfill else life.live_min_hits
+        live = min(life.min_hits, life.live_min_hits)
+        self.min_hits = life.min_hits if held or not life.backfill else live
 
     @property
     def history(self) -> int:
