@@ -34,7 +34,10 @@ from croptrack.experiments.sequences import (
 )
 from croptrack.experiments.trackers import SequenceContext
 from croptrack.io.mot import read_det, read_gt, read_results, write_results
+from croptrack.io.source import open_source
+from croptrack.loop import FrameResult, frame_detections, results_rows
 from croptrack.pipeline import NO_TRACKS, track_sequence
+from croptrack.tracker import CropTrack
 
 runner = CliRunner()
 
@@ -187,6 +190,29 @@ def test_runner_and_track_sequence_are_one_loop(tmp_path: Path) -> None:
         write_results(expected, track_sequence(seq, TrackerConfig.preset(name), features=features))
         got = tmp_path / "res" / name / f"{seq.name}.txt"
         assert got.read_bytes() == expected.read_bytes(), name
+
+
+def test_the_live_front_door_is_update_frame_by_frame(tmp_path: Path) -> None:
+    """`default@live` in a compare run is `CropTrack.update` alone, frame by frame: its result
+    file is byte for byte that of a hand-written loop of update() calls, and differs from the
+    held-back `default` (an id from its second match, no rows written back)."""
+    (seq,) = render_split(
+        "cotton", tmp_path / "d", n_sequences=1, seed=0, n_frames=30, width=320, height=180
+    )
+    run_sequence(seq, ["default", "default@live"], "hsv", tmp_path / "c", tmp_path / "res")
+    features, _ = cached_features(seq, "hsv", tmp_path / "c")
+    src = open_source(seq, images=True)
+    tracker = CropTrack(TrackerConfig().replace(frame_rate=src.fps))
+    results = []
+    with src.frames as frames:  # update() by hand, frame by frame
+        steps = frame_detections(src.det, src.n_frames)
+        for (f, image), (_, dets, rows) in zip(frames, steps, strict=True):
+            out = tracker.update(dets, features=features[rows], frame=image)
+            results.append(FrameResult(f, out))
+    write_results(tmp_path / "loop.txt", results_rows(results))
+    live = (tmp_path / "res" / "default@live" / f"{seq.name}.txt").read_bytes()
+    assert live == (tmp_path / "loop.txt").read_bytes()
+    assert live != (tmp_path / "res" / "default" / f"{seq.name}.txt").read_bytes()
 
 
 class _Echo:

@@ -14,6 +14,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from croptrack.experiments.trackers import LIVE
 from croptrack.files import atomic_write_text
 from croptrack.paper import (  # the reports' columns
     PAPER_DELTAS,
@@ -306,6 +307,9 @@ def _with_count(row: dict[str, Any], folder: Path, summary: Summary) -> dict[str
     return {**row, **{k: counts["COMBINED"][k] for k in ("CountErr", "double", "missed")}}
 
 
+LIVE_DEFAULT = f"default{LIVE}"  # the default as a live loop runs it
+
+
 def field_summary(summaries: list[Summary], ours: str = "default") -> str:
     """One line per compare run: `ours` against the best peer (external tracker) on each of
     FIELD_KEYS, and whether it is at least as good."""
@@ -377,6 +381,13 @@ def write_report(
             "it overlaps (IoU > 0.5) in most of its frames.\n"
         )
         lines.append(field_summary(compares))
+        if any(any(r["tracker"] == LIVE_DEFAULT for r in s.rows) for s in compares):
+            lines.append(
+                "The same for the library's front door, your own loop (`CropTrack.update` frame "
+                "by frame, `track_stream(..., hold_back=False)`: nothing held back, an id from its "
+                "second match; `default@live` in `experiment compare`):\n"
+            )
+            lines.append(field_summary(compares, ours=LIVE_DEFAULT))
     tables = [t for t in (table1(s) for s in compares) if t]
     if tables:
         lines.append(

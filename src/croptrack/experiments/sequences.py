@@ -41,7 +41,7 @@ from croptrack.experiments.adapters import (
     make_external,
 )
 from croptrack.experiments.report import Summary, write_outputs
-from croptrack.experiments.trackers import SequenceContext, TimedTracker
+from croptrack.experiments.trackers import LIVE, SequenceContext, TimedTracker
 from croptrack.files import atomic_write_bytes
 from croptrack.io.mot import (
     SeqInfo,
@@ -106,9 +106,6 @@ def cached_features(seq_dir: Path, embedder: str, cache: Path) -> tuple[np.ndarr
 
 
 # --------------------------------------------------------------------------- trackers
-
-
-LIVE = "@live"  # `default@live`: the preset as a live loop runs it (no results held back)
 
 
 def own_preset(name: str) -> str | None:

@@ -11,6 +11,8 @@ import numpy as np
 
 from croptrack.loop import NO_TRACKS, FrameTracker, HoldsBack
 
+LIVE = "@live"  # `default@live`: a preset as a live loop runs it (no results held back)
+
 
 @dataclass(frozen=True)
 class SequenceContext:
