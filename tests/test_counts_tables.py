@@ -157,6 +157,34 @@ def test_a_batch_never_replaces_a_counts_csv_it_did_not_write(tmp_path: Path) ->
         Manifest.load(tmp_path)
 
 
+def test_the_seasons_table_sums_the_counting_stages_counts_where_every_source_has_them(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "out"
+    _done(out, "row1", counts_csv({0: 3, 2: 1}, 5, {0: "ripe"}, counted={0: 4, 2: 1}))
+    _done(out, "row2", counts_csv({0: 4}, 5, {0: "ripe"}, counted={0: 5}))
+    manifest = Manifest.load(out)
+    for name in ("row1", "row2"):
+        manifest.set(name, "pending", save=False)
+        manifest.finish(name, "done")
+    rows = list(csv.reader((out / "counts.csv").open()))
+    assert rows == [
+        ["source", "class", "name", "objects", "counted"],
+        ["row1", "0", "ripe", "3", "4"],
+        ["row1", "2", "2", "1", "1"],
+        ["row1", "all", "all", "4", "5"],
+        ["row2", "0", "ripe", "4", "5"],
+        ["row2", "all", "all", "4", "5"],
+        ["all", "0", "ripe", "7", "9"],
+        ["all", "2", "2", "1", "1"],
+        ["all", "all", "all", "8", "10"],
+    ]
+    _done(out, "row3", counts_csv({0: 2}, 5, None))  # --no-counting: no season's counted
+    manifest.set("row3", "pending", save=False)
+    manifest.finish("row3", "done")
+    assert next(csv.reader((out / "counts.csv").open())) == ["source", "class", "name", "objects"]
+
+
 def test_read_counts_names_a_file_that_is_not_a_counts_csv(tmp_path: Path) -> None:
     (tmp_path / "counts.csv").write_text("class,objects\nripe,many\n")
     with pytest.raises(InputError, match=r"counts.csv: not a croptrack counts.csv"):

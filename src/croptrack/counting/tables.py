@@ -266,15 +266,16 @@ def resolve_class_names(
     return None
 
 
-def read_counts(path: str | Path) -> list[tuple[int, str, int]]:
-    """(class, name, objects) rows of a run's counts.csv, `all` left out; one of croptrack before
-    names has none: the class id is its name."""
+def read_counts(path: str | Path) -> list[tuple[int, str, int, int | None]]:
+    """(class, name, objects, counted) rows of a run's counts.csv, `all` left out; one of
+    croptrack before names has none: the class id is its name; `counted` is None where the run
+    had no counting stage."""
     path = Path(path)
     try:
         with path.open(encoding="utf-8", newline="") as fh:
             table = list(csv.DictReader(fh))
         return [
-            (int(r["class"]), r.get("name") or r["class"], int(r["objects"]))
+            (int(r["class"]), r.get("name") or r["class"], int(r["objects"]), _counted(r))
             for r in table
             if r["class"] != ALL
         ]
@@ -282,16 +283,31 @@ def read_counts(path: str | Path) -> list[tuple[int, str, int]]:
         raise InputError(path, f"not a croptrack counts.csv ({exc})") from None
 
 
-def season_csv(per_source: Mapping[str, Sequence[tuple[int, str, int]]]) -> str:
+def _counted(row: Mapping[str, str]) -> int | None:
+    return int(row["counted"]) if row.get("counted") not in (None, "") else None
+
+
+def season_csv(per_source: Mapping[str, Sequence[tuple[int, str, int, int | None]]]) -> str:
     """A batch's counts.csv: each source's objects per class and in all, then the season's
-    (source `all`): per class (id and name) summed over the sources, and everything."""
+    (source `all`): per class (id and name) summed over the sources, and everything; with the
+    counting stage's `counted` beside them where every source has it (a season's total of it
+    that left a source out would read as the whole season's)."""
     rows: list[tuple[object, ...]] = []
-    season: Counter[tuple[int, str]] = Counter()
-    for source, counts in per_source.items():
-        for cls, name, n in counts:
-            rows.append((source, cls, name, n))
-            season[cls, name] += n
-        rows.append((source, ALL, ALL, sum(n for _, _, n in counts)))
-    rows += [(ALL, cls, name, n) for (cls, name), n in sorted(season.items())]
-    rows.append((ALL, ALL, ALL, sum(season.values())))
-    return _csv(("source", "class", "name", "objects"), rows)
+    season: Counter[tuple[int, str, str]] = Counter()
+    counts = [c for cs in per_source.values() for c in cs]
+    staged = bool(counts) and all(c[3] is not None for c in counts)
+    columns = ("objects", "counted") if staged else ("objects",)
+    for source, source_counts in per_source.items():
+        totals: Counter[str] = Counter()
+        for cls, name, *values in source_counts:
+            row = dict(zip(("objects", "counted"), values, strict=True))
+            rows.append((source, cls, name, *(row[c] for c in columns)))
+            for c in columns:
+                season[cls, name, c] += row[c]
+                totals[c] += row[c]
+        rows.append((source, ALL, ALL, *(totals[c] for c in columns)))
+    for cls, name in sorted({(cls, name) for cls, name, _ in season}):
+        rows.append((ALL, cls, name, *(season[cls, name, c] for c in columns)))
+    grand = [sum(n for (_, _, c), n in season.items() if c == col) for col in columns]
+    rows.append((ALL, ALL, ALL, *grand))
+    return _csv(("source", "class", "name", *columns), rows)

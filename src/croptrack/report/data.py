@@ -8,7 +8,6 @@ class when counts.csv has one, else unknown.
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from croptrack.counting import tables
 from croptrack.errors import InputError
 from croptrack.io.mot import read_results, read_text
 
@@ -91,14 +91,9 @@ def read_json(path: Path, what: str) -> dict[str, Any]:
 
 def read_counts(path: Path) -> dict[str, int]:
     """counts.csv as {class: objects}, its `all` row last; a class is shown by its `name`
-    where the file has one; InputError naming a bad line."""
-    rows: dict[str, int] = {}
-    for line, row in enumerate(csv.DictReader(read_text(path, "counts").splitlines()), 2):
-        try:
-            rows[row.get("name") or row["class"]] = int(row["objects"])
-        except (KeyError, TypeError, ValueError):
-            raise InputError(path, "expected class,objects columns with a count", line) from None
-    return rows
+    where the file has one (read by `croptrack.counting.tables`, which wrote it)."""
+    rows = {name: n for _, name, n, _ in tables.read_counts(path)}
+    return {**rows, "all": sum(rows.values())}
 
 
 @dataclass(frozen=True)
