@@ -51,7 +51,7 @@ def _streaks(det: np.ndarray, gt: np.ndarray) -> np.ndarray:
     return np.concatenate([_runs(~seen[gt[:, 1] == t]) for t in np.unique(gt[:, 1])])
 
 
-def test_level_r_holds_the_measured_rates() -> None:
+def test_level_r_is_the_documented_measured_constants() -> None:
     r = NOISE_LEVELS["R"]
     e = r.detector
     assert e is not None and r.fn_rate == 0 and r.fp_rate == 0

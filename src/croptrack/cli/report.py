@@ -101,14 +101,13 @@ def report_command(
     """
     from croptrack.report import write_report, write_run_report
     from croptrack.report.batch import MANIFEST
+    from croptrack.report.data import SUMMARY
 
     if not out.is_dir():
         raise typer.BadParameter(f"{out}: not a folder", param_hint="OUT")
     written = [write_demo_report(out) if _is_demo(out) else write_report(out)]
     if runs and (out / MANIFEST).is_file():
-        written += [
-            write_run_report(p) for p in sorted(out.iterdir()) if (p / "summary.json").is_file()
-        ]
+        written += [write_run_report(p) for p in sorted(out.iterdir()) if (p / SUMMARY).is_file()]
     for page in written:
         typer.echo(f"wrote {page} ({page.stat().st_size / 1024:.0f} KB)")
 

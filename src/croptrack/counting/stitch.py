@@ -184,8 +184,9 @@ def _candidates(
     speed = np.hypot(*t.start_velocity.T)
     reach = _CAMERA_SLACK * np.sqrt(config.size_ratio) * t.end_size
     pairs_a, pairs_b = [], []
-    for frame in np.unique(t.first):
-        starts = np.flatnonzero(t.first == frame)
+    by_first = np.argsort(t.first, kind="stable")
+    frames, at = np.unique(t.first[by_first], return_index=True)
+    for frame, starts in zip(frames, np.split(by_first, at[1:]), strict=True):
         ends = by_last[np.searchsorted(last, frame - max_gap) : np.searchsorted(last, frame)]
         if len(ends) == 0:
             continue
@@ -305,8 +306,9 @@ def link_tracklets(
     # one assignment per group of tracklets joined by candidate links (small, independent)
     _, group = connected_components(coo_array((cost, (a, b + n)), shape=(2 * n, 2 * n)))
     chosen_a, chosen_b = [], []
-    for g in np.unique(group[a]):
-        mine = group[a] == g
+    ga = group[a]
+    by_group = np.argsort(ga, kind="stable")  # each group's links, in their order
+    for mine in np.split(by_group, np.flatnonzero(np.diff(ga[by_group])) + 1):
         ends, a_local = np.unique(a[mine], return_inverse=True)
         starts, b_local = np.unique(b[mine], return_inverse=True)
         matrix = np.full((len(ends), len(starts)), np.inf)

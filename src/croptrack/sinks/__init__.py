@@ -98,8 +98,9 @@ def output_sinks(
         out, claimed, inputs=inputs, recorded=recorded, record=SUMMARY, overwrite=overwrite
     )
     remove(out, earlier)
-    stage = CountedSink(out / counted, fps, detections) if counting else None
-    sinks: list[Sink] = [MotSink(out / outputs[0]), *([stage] if stage else [])]
+    mot = MotSink(out / outputs[0])
+    stage = CountedSink(out / counted, fps, mot, detections) if counting else None
+    sinks: list[Sink] = [mot, *([stage] if stage else [])]
     if video:
         sinks.append(
             VideoSink(

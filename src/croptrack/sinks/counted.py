@@ -10,39 +10,35 @@ from pathlib import Path
 
 import numpy as np
 
-from croptrack.counting.stitch import CountingConfig, count_objects
+from croptrack.counting.stitch import count_objects
 from croptrack.io.mot import write_results
 from croptrack.sinks.mot import MotSink
 
 
-class CountedSink(MotSink):
-    """Collects the result rows like MotSink and writes `count_objects` of them on close (also
-    after a stop: the objects of the frames tracked so far). `detections` (the run's det.txt
-    rows, None with a detector) let the stage count objects the tracker never confirmed."""
+class CountedSink:
+    """Writes `count_objects` of the run's result rows (those its MotSink, `source`, collected)
+    on close, also after a stop: the objects of the frames tracked so far. `detections` (the
+    run's det.txt rows, None with a detector) let the stage count objects the tracker never
+    confirmed."""
 
     def __init__(
         self,
         path: str | Path,
         frame_rate: float,
+        source: MotSink,
         detections: np.ndarray | None = None,
-        config: CountingConfig | None = None,
     ) -> None:
-        super().__init__(path)
-        self.frame_rate = frame_rate
+        self.path, self.frame_rate, self.source = Path(path), frame_rate, source
         self.detections = detections
-        self.config = config
         self._last = 0
         self.counted: np.ndarray | None = None  # the stage's rows, once closed
 
-    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
-        super().add(frame, image, tracks)
+    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:  # noqa: ARG002 (Sink protocol)
         self._last = frame
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
         dets = self.detections
         if dets is not None:  # those of the frames tracked (all but after a stop)
             dets = dets[dets[:, 0] <= self._last]
-        self.counted = count_objects(
-            self.rows, frame_rate=self.frame_rate, detections=dets, config=self.config
-        )
+        self.counted = count_objects(self.source.rows, frame_rate=self.frame_rate, detections=dets)
         write_results(self.path, self.counted)

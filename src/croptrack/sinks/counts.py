@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from croptrack.counting.tables import ClassCounter, SequenceCounts, write_counts
+from croptrack.counting.tables import SequenceCounts, write_counts
 from croptrack.counting.zones import ZoneSpec
 from croptrack.sinks.counted import CountedSink
 
-__all__ = ["ClassCounter", "CountsSink"]
+__all__ = ["CountsSink"]
 
 
 class CountsSink(SequenceCounts):
