@@ -49,6 +49,7 @@ def test_default_is_the_paper_with_the_field_departures():
         "output_box": "kalman",
         "backfill": True,
         "min_hits": 3,
+        "motion_reid.gate": 1.0,  # on, with its section's defaults
     }
     assert TrackerConfig.preset("croptrack").replace(**departures) == TrackerConfig()
 

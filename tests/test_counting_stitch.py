@@ -121,3 +121,55 @@ def test_detections_the_tracker_never_confirmed_count_on_their_evidence() -> Non
     assert np.unique(out[:, 1]).tolist() == [10, 11, 12, 13]
     assert out[out[:, 1] == 13][:, 0].tolist() == [50, 51, 52]
     assert len(out) == len(rows) + 3
+
+
+def test_false_boxes_seconds_apart_chain_up_but_add_no_length() -> None:
+    # a weak one-frame track on a leaf (frame 10), then one weak detection of it every 30
+    # frames: the stage links them (max_gap 2 s), five rows in all, but the tracker held one,
+    # so the length rule (5 frames) does not apply and a mean score of 0.45 is not strong
+    rows = _scene(_track(3, range(10, 11), 200.0, score=0.45))
+    rows = np.vstack([rows, np.array(_track(10, range(101, 131), 100.0))])  # the path goes on
+    leaf = [r for t in (40, 70, 100, 130) for r in _track(-1, range(t, t + 1), 200.0, score=0.45)]
+    out = count_objects(rows, frame_rate=30, detections=np.array(leaf))
+    assert np.unique(out[:, 1]).tolist() == [10, 11, 12]
+
+
+def test_a_detection_that_joins_a_track_links_it_but_leaves_it_its_own_boxes() -> None:
+    # fruit 1 frames 1-30 and, as id 2, frames 46-100; detections only in frames 36-40 (the
+    # tracker coasted) bridge the gap. One object; its rows are the tracks' rows, no others.
+    rows = _scene(_track(1, range(1, 31), 200.0), _track(2, range(46, 101), 200.0))
+    dets = np.array(_track(-1, range(36, 41), 200.0))
+    out = count_objects(rows, frame_rate=30, detections=dets)
+    fruit = out[out[:, 1] == 1]
+    assert np.unique(out[:, 1]).tolist() == [1, 10, 11, 12]
+    assert len(fruit) == 30 + 55 and not np.isin(fruit[:, 0], range(31, 46)).any()
+
+
+def test_two_detections_of_an_untracked_near_fruit_are_one_object_despite_parallax() -> None:
+    # a near fruit moves 16 px a frame more than the camera's 10 (side 20: 0.8 box sides),
+    # seen in frames 50 and 51 only, score 0.9: one object of two rows
+    dets = np.array(
+        [
+            [50, -1, 640.0, 290.0, 20, 20, 0.9, -1, -1, -1],
+            [51, -1, 666.0, 290.0, 20, 20, 0.9, -1, -1, -1],
+        ]
+    )
+    out = count_objects(_scene(), frame_rate=10, detections=dets)
+    new = out[out[:, 1] == 13]
+    assert np.unique(out[:, 1]).tolist() == [10, 11, 12, 13] and new[:, 0].tolist() == [50, 51]
+
+
+def test_the_stage_reads_a_frames_strongest_detections_up_to_max_per_frame():
+    # two untracked objects seen in frames 50-52, scores 0.9 and 0.8: both count; read one
+    # detection a frame (the tracker's own bound, lowered) and only the 0.9 one does
+    dets = np.array(
+        _track(-1, range(50, 53), 200.0, score=0.9) + _track(-1, range(50, 53), 400.0, score=0.8)
+    )
+    assert len(np.unique(count_objects(_scene(), frame_rate=30, detections=dets)[:, 1])) == 5
+    one = CountingConfig(max_per_frame=1)
+    out = count_objects(_scene(), frame_rate=30, detections=dets, config=one)
+    assert (
+        np.unique(out[:, 1]).tolist() == [10, 11, 12, 13] and (out[out[:, 1] == 13, 6] == 0.9).all()
+    )
+    with pytest.raises(ConfigError, match="max_per_frame"):
+        CountingConfig(max_per_frame=0)

@@ -14,6 +14,7 @@ from croptrack.stages import (
     Leftover,
     LoosePass,
     LowScore,
+    MotionReid,
     Stage,
     UnconfirmedPass,
     stage_names,
@@ -26,13 +27,25 @@ def kinds(config: TrackerConfig) -> list[type]:
 
 
 def test_each_preset_is_a_composition_of_stages():
-    assert kinds(TrackerConfig()) == [FirstAssociation, AppearanceReid, LowScore, LoosePass]
+    assert kinds(TrackerConfig()) == [
+        FirstAssociation,
+        AppearanceReid,
+        LowScore,
+        LoosePass,
+        MotionReid,
+    ]
     assert kinds(TrackerConfig.preset("bytetrack")) == [FirstAssociation, LowScore, UnconfirmedPass]
     assert kinds(TrackerConfig.preset("pinesort"))[-1] is Leftover
 
 
 def test_a_presets_stages_are_registered_names_in_the_order_they_run():
-    assert stage_names(TrackerConfig()) == ("first", "appearance", "low-score", "loose")
+    assert stage_names(TrackerConfig()) == (
+        "first",
+        "appearance",
+        "low-score",
+        "loose",
+        "motion-reid",
+    )
     assert stage_names(TrackerConfig.preset("croptrack")) == (
         "first",
         "appearance",
@@ -45,6 +58,7 @@ def test_a_presets_stages_are_registered_names_in_the_order_they_run():
         "appearance",
         "low-score",
         "loose",
+        "motion-reid",
         "unconfirmed",
         "leftover",
     )
@@ -89,3 +103,53 @@ def test_a_detection_updates_at_most_one_track_whatever_the_stages():
             rows = rows[rows >= 0]
             shared += len(rows) - len(np.unique(rows))
     assert shared == 0
+
+
+def _hidden_fruit(
+    tracker: CropTrack,
+    back: tuple[float, float],
+    side: float = 40.0,
+    features: bool = False,
+    speed: float = 10.0,
+) -> list:
+    """Ids a tracker gives a fruit moving +10 px a frame for 10 frames, hidden 15 frames, then
+    seen again at `back` (its centre in frame 26) with box side `side`: one id per frame seen.
+    `features`: each frame's box with a feature unlike every other frame's."""
+    ids, basis = [], np.eye(32)
+    for frame in range(1, 31):
+        if 10 < frame <= 25:
+            tracker.update(np.empty((0, 5)))
+            continue
+        if frame <= 10:
+            cx, cy, s = 100.0 + speed * frame, 200.0, 40.0
+        else:
+            cx, cy, s = back[0] + speed * (frame - 26), back[1], side
+        box = np.array([[cx - s / 2, cy - s / 2, cx + s / 2, cy + s / 2, 0.9]])
+        rows = tracker.update(box, basis[frame : frame + 1] if features else None)
+        ids += rows[:, 4].astype(int).tolist()
+    return ids
+
+
+def test_without_features_a_lost_track_is_re_identified_by_motion_alone():
+    # Hidden 15 frames (last matched in frame 10), the fruit comes back 1.4 box sides (56 px)
+    # beyond where its +10 px a frame puts it (x 360): no IoU is left with the prediction,
+    # but 1.4 <= gate 1.0 + 0.05 * 16 frames lost = 1.8.
+    config = TrackerConfig(camera_motion="none", min_hits=1)
+    assert set(_hidden_fruit(CropTrack(config), back=(416.0, 200.0))) == {1}
+    # the paper's tracker (no motion re-identification) starts a new track
+    paper = config.replace(motion_reid=None)
+    assert set(_hidden_fruit(CropTrack(paper), back=(416.0, 200.0))) == {1, 2}
+    # 2.0 box sides off (80 px): outside the gate; twice the side: not the same fruit
+    assert set(_hidden_fruit(CropTrack(config), back=(440.0, 200.0))) == {1, 2}
+    assert set(_hidden_fruit(CropTrack(config), back=(416.0, 200.0), side=80.0)) == {1, 2}
+    # an object moving 2 px a frame (0.05 box sides, below min_speed 0.1: someone walking under
+    # a still camera) that vanished is taken for gone: back 1.4 sides beyond, a new id
+    assert set(_hidden_fruit(CropTrack(config), back=(208.0, 200.0), speed=2.0)) == {1, 2}
+    slow = config.replace(**{"motion_reid.min_speed": 0.0})
+    assert set(_hidden_fruit(CropTrack(slow), back=(208.0, 200.0), speed=2.0)) == {1}
+
+
+def test_with_features_motion_re_identification_leaves_it_to_appearance():
+    # the same return as above, but with features, which say another object: a new track
+    config = TrackerConfig(camera_motion="none", min_hits=1)
+    assert set(_hidden_fruit(CropTrack(config), (416.0, 200.0), features=True)) == {1, 2}

@@ -173,6 +173,32 @@ def test_a_live_loop_confirms_at_the_second_match_a_held_one_at_the_third():
     assert sorted(eager.update(both)[:, 4].tolist()) == [1, 2]  # the newcomer at its birth
 
 
+def test_a_live_loop_waits_for_min_hits_where_most_births_die_short():
+    # clean: the newcomer of frame 40 is shown from its 2nd match (frame 41)
+    live = CropTrack(TrackerConfig(camera_motion="none"))
+    for f in range(1, 42):
+        out = live.update(
+            np.array([box(10, 10) + [0.9]] + ([box(500, 300) + [0.9]] if f >= 40 else []))
+        )
+    assert out[:, 4].tolist() == [1, 2] and live.life.births_seen.tolist() == [0, 1]
+    # noisy: a one-frame false box in each of frames 1-38; from frame 2 each is a birth that
+    # dies before its second match (the first frame's tracks are confirmed at birth). At frame
+    # 24, 20 births seen and all short (above 0.4 of them): from then on a live loop waits for
+    # the 3rd match, and the newcomer of frame 40 is shown at frame 42, not 41
+    live = CropTrack(TrackerConfig(camera_motion="none"))
+    shown = []
+    for f in range(1, 43):
+        rows = [box(10, 10) + [0.9]]
+        rows += [box(100 + 60 * f, 700) + [0.9]] if f < 39 else []
+        rows += [box(500, 300) + [0.9]] if f >= 40 else []
+        shown.append(sorted(live.update(np.array(rows))[:, 4].tolist()))
+    newcomer = max(shown[-1])
+    assert [newcomer in s for s in shown[-3:]] == [False, False, True]
+    assert live.life.min_hits == 3 and live.life.births_seen.tolist() == [37, 1]
+    live.reset()  # a new video: its births not seen yet
+    assert live.life.min_hits == 2 and live.life.births_seen.tolist() == [0, 0]
+
+
 def test_low_score_detection_keeps_a_track_alive():
     tracker = CropTrack()
     tracker.update(np.array([box(10, 10) + [0.9]]))

@@ -180,6 +180,24 @@ class Loose(Section):
 
 
 @dataclass(frozen=True)
+class MotionReid(Section):
+    """Re-identification by motion alone (stages.MotionReid; not in the paper: `motion_reid:
+    null`): where no appearance feature comes with a frame's boxes (no embedder, no frames), a
+    lost track takes the high box left nearest its predicted centre, within `gate` box sides
+    plus `growth` a frame it has been lost, at sides within `size_ratio`, if it was moving at
+    least `min_speed` box sides a frame in the image. A fruit hidden 5-30 frames reappears 1-2
+    box sides from where the Kalman filter coasted it: no IoU is left, and without features the
+    appearance step cannot look. People or animals under a still or slowly panning camera
+    move slower than that in the image, and one who vanished is mostly gone."""
+
+    name = "motion_reid"
+    gate: Annotated[float, Range(1e-9, 10.0)] = 1.0  # box sides (sqrt of the track's area)
+    growth: Annotated[float, Range(0.0, 1.0)] = 0.05  # box sides per frame lost
+    size_ratio: Annotated[float, Range(1.0, 10.0)] = 1.5  # largest ratio of the box sides
+    min_speed: Annotated[float, Range(0.0, 10.0)] = 0.1  # box sides a frame, camera included
+
+
+@dataclass(frozen=True)
 class Leftover(Section):
     """PineSORT's leftover stage (stages.Leftover): detections left by every step, high and low,
     against the tracks left, by DIoU distance (1 - IoU plus the centre distance's share of the
@@ -208,6 +226,9 @@ class Lifecycle(Section):
     # at 5-10 fps that is much of a track (HOTA on the 14 field sets, live, 3 -> 2: +0.6 to
     # +10.9; docs/configuration.md).
     live_min_hits: Annotated[int, Range(1, 1000)] = 2
+    # ... while at most this share of the births seen so far died before that match (a noisy
+    # detector's false boxes); above it (after 20 births), a live loop waits for `min_hits`.
+    live_short_births: Unit = 0.4
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost
     # No new track overlapping an alive one more than this (IoU, or DIoU under the metric); None
@@ -291,6 +312,7 @@ class TrackerConfig:
     low: Low = field(default_factory=Low)
     unconfirmed: Unconfirmed = field(default_factory=Unconfirmed)
     loose: Loose | None = field(default_factory=Loose)
+    motion_reid: MotionReid | None = field(default_factory=MotionReid)
     leftover: Leftover | None = None
     lifecycle: Lifecycle = field(default_factory=Lifecycle)
     occlusion: Occlusion | None = None
@@ -780,8 +802,8 @@ def _spec_default(key: str, value: Any) -> Any:
 
 _SECTIONS: dict[str, type[Section]] = {
     kind.name: kind
-    for kind in (Detections, First, Appearance, Second, Low, Unconfirmed, Loose, Leftover)
-    + (Lifecycle, Occlusion, Motion)
+    for kind in (Detections, First, Appearance, Second, Low, Unconfirmed, Loose, MotionReid)
+    + (Leftover, Lifecycle, Occlusion, Motion)
 }
 
 
@@ -814,8 +836,9 @@ _FIELD_DEFAULTS: dict[str, Any] = {
 }
 # The sections that may be off (None), the key that turns each on, and the value that meant
 # "off" before the sections (what a flat read of an off section's key gives).
-_SWITCHES = {"loose": "thresh", "leftover": "thresh", "occlusion": "cover"}
+_SWITCHES = {"loose": "thresh", "leftover": "thresh", "occlusion": "cover", "motion_reid": "gate"}
 _OFF = {"loose.thresh": 0.0, "leftover.thresh": 0.0, "occlusion.cover": 1.0}
+_OFF["motion_reid.gate"] = 0.0
 _OFF["lifecycle.birth_overlap"] = 1.0  # None in its section, which is never off
 # The flat names of before the sections -> `SECTION.key` (a name the same in both is top-level).
 _FLAT: dict[str, str] = {

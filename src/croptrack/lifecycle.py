@@ -22,6 +22,8 @@ from croptrack.tracks import Tracks, TrackState
 
 # Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
 TRACKED, LOST, REMOVED = int(TrackState.TRACKED), int(TrackState.LOST), int(TrackState.REMOVED)
+_BIRTHS_SEEN = 20  # births a live loop sees before it judges how often they die short
+_NONE = np.empty(0, np.intp)
 
 
 class TrackLifecycle:
@@ -40,10 +42,30 @@ class TrackLifecycle:
     def hold_back(self, held: bool) -> None:
         """The confirmation rule of the loop that runs the tracker: `lifecycle.min_hits` where
         results are held back for the backfill (or there is no backfill), else (a live loop)
-        `lifecycle.live_min_hits`, never later than `min_hits`."""
+        `lifecycle.live_min_hits`, never later than `min_hits`, while the video's detector
+        errs little (`live_short_births`)."""
         life = self.config.lifecycle
-        live = min(life.min_hits, life.live_min_hits)
-        self.min_hits = life.min_hits if held or not life.backfill else live
+        self._live = min(life.min_hits, life.live_min_hits)
+        self.adapts = not held and life.backfill and self._live < life.min_hits
+        self.reset()
+
+    def reset(self) -> None:
+        """A new video: its births not seen yet."""
+        life = self.config.lifecycle
+        self.min_hits = self._live if self.adapts else life.min_hits
+        self.births_seen = np.zeros(2, np.int64)  # (died before the live match, reached it)
+        self._reached = _NONE
+
+    def _read_births(self, t: Tracks, reached: np.ndarray, removed: np.ndarray) -> None:
+        """Count the births that reached the live rule's match (`reached`) and the new tracks
+        `removed` short of it; past _BIRTHS_SEEN births, a live loop whose births die short
+        more often than `live_short_births` (false boxes: 7-8 % on aiwei_1 levels B-D at 30
+        fps, 73 % at level A) waits for `min_hits`, as a run that writes files does."""
+        short = removed & (t.length < self._live - 1)
+        self.births_seen += (int(np.count_nonzero(short)), int(np.count_nonzero(reached)))
+        died, seen = self.births_seen[0], self.births_seen.sum()
+        noisy = seen >= _BIRTHS_SEEN and died > self.config.lifecycle.live_short_births * seen
+        self.min_hits = self.config.lifecycle.min_hits if noisy else self._live
 
     @property
     def history(self) -> int:
@@ -76,11 +98,14 @@ class TrackLifecycle:
     def matched(self, t: Tracks, rows: np.ndarray, frame_id: int) -> None:
         """Matched tracks are tracked; a new one is confirmed at its `min_hits`-th match (the
         rule `hold_back` chose)."""
-        revived = (t.state[rows] == LOST) & t.activated[rows]
+        was = t.activated[rows]
+        revived = (t.state[rows] == LOST) & was
         length = t.length[rows] = np.where(revived, 0, t.length[rows] + 1)
         t.state[rows] = TRACKED
         # matches so far: the birth and `length` more (a revived track was confirmed long ago)
         t.activated[rows] |= length >= self.min_hits - 1
+        if self.adapts:
+            self._reached = rows[(length == self._live - 1) & ~was]
         t.last_frame[rows] = frame_id
         t.misses[rows] = 0
         if self.occlusion is not None:
@@ -112,6 +137,11 @@ class TrackLifecycle:
             expired |= lost & unconfirmed & (waited > self.unconfirmed_wait)
         if self.occlusion is not None:
             expired &= ~self.occlusion.keeps_lost(t, frame_id)
+        if self.adapts:
+            removed = ~t.activated & (t.state == REMOVED) & (t.last_frame == frame_id - 1)
+            removed |= expired & ~t.activated
+            self._read_births(t, self._reached, removed)
+            self._reached = _NONE
         t.state[expired] = REMOVED
 
     def bound(self, t: Tracks, unmatched: np.ndarray, frame_id: int, notices: Notices) -> None:

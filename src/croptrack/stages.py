@@ -4,7 +4,8 @@
 the tracks and detections it wants among those no earlier stage matched, and returns its
 matches. The paper's steps are the first association (line 14), appearance re-identification
 (line 17) and the low-score step (line 20); the loose pass, ByteTrack's unconfirmed step and
-PineSORT's DIoU leftover stage are added where the configuration turns them on. A preset's
+PineSORT's DIoU leftover stage are added where the configuration turns them on, and line 17
+by motion alone (`motion_reid`) where no appearance feature comes with a frame. A preset's
 stages are the names `stage_names(config)` lists, from the `STAGES` registry; a new stage is
 one `Stage` class (its `match`, and `wanted` where a setting turns it off) and one line there.
 """
@@ -67,6 +68,7 @@ class Frame:
     free_t: np.ndarray  # (T,) bool
     free_d: np.ndarray  # (N,) bool
     costs: Costs
+    frame_id: int  # the frame being associated (1 = the first)
 
     def free_pool(self) -> np.ndarray:
         return self.pool[self.free_t[self.pool]]
@@ -214,6 +216,45 @@ class LoosePass(IoUStage):
         return frame.free_pool(), frame.free_high()
 
 
+class MotionReid(Stage):
+    """Line 17 where no appearance feature came with the frame: the lost tracks left against the
+    high boxes left by predicted-centre distance in box sides, Hungarian, inside a gate that
+    widens with the frames lost (the Kalman filter's coasting drifts; parallax moves a near
+    fruit off the camera's path) and the size agreement. Only tracks that were moving in the
+    image (a row passing a moving camera): under a still camera an object that vanished has
+    mostly gone, and the box near where it was is someone else's."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.reid = config.motion_reid
+
+    @staticmethod
+    def wanted(config: TrackerConfig) -> bool:
+        return config.motion_reid is not None
+
+    def match(self, frame: Frame) -> Matches:
+        if frame.feats is not None:
+            return no_matches()  # appearance re-identifies (AppearanceReid)
+        t = frame.tracks
+        tracks, det_idx = frame.free_pool(), frame.free_high()
+        tracks = tracks[(t.state[tracks] != TRACKED) & t.activated[tracks]]
+        if len(tracks) == 0 or len(det_idx) == 0:
+            return no_matches()
+        boxes = frame.dets[det_idx, :4]
+        x, y, aspect, height = t.mean[tracks, :4].T
+        side = np.sqrt(np.maximum(aspect * height * height, 1e-12))[:, None]
+        sides = np.sqrt(
+            np.maximum((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]), 1e-12)
+        )
+        centres = (boxes[:, :2] + boxes[:, 2:4]) / 2
+        far = np.hypot(x[:, None] - centres[:, 0], y[:, None] - centres[:, 1]) / side
+        lost = (frame.frame_id - t.last_frame[tracks]).astype(np.float64)[:, None]
+        gate = self.reid.gate + self.reid.growth * lost
+        size = np.abs(np.log(side / sides)) <= np.log(self.reid.size_ratio)
+        moving = np.hypot(t.mean[tracks, 4], t.mean[tracks, 5])[:, None] / side
+        cost = np.where((far <= gate) & size & (moving >= self.reid.min_speed), far / gate, np.inf)
+        return lift(linear_assignment(cost, 1.0), tracks, det_idx)
+
+
 class UnconfirmedPass(IoUStage):
     """ByteTrack: unconfirmed tracks, kept out of the other steps, get one chance at the high
     boxes still unmatched."""
@@ -278,6 +319,7 @@ STAGES.register("first", FirstAssociation)
 STAGES.register("appearance", AppearanceReid)
 STAGES.register("low-score", LowScore)
 STAGES.register("loose", LoosePass)
+STAGES.register("motion-reid", MotionReid)
 STAGES.register("unconfirmed", UnconfirmedPass)
 STAGES.register("leftover", Leftover)
 

@@ -67,6 +67,7 @@ class CropTrack:
         self.frame_id = 0
         self._next_id = 1
         self.notices.reset()
+        self.life.reset()
         # Per-frame state, set again by every update: the input row of each detection tracked
         # (None: all), the IoU distance of each predicted track box to each detection, which
         # detections carry a feature (not an all-zero row) and the camera motion applied.
@@ -141,7 +142,9 @@ class CropTrack:
 
         # Lines 14-20 and the trackers' additions: each stage matches among what is left.
         free_t, free_d = np.ones(len(t), bool), np.ones(len(dets), bool)
-        state = Frame(t, dets, feats, d_high, d_low, pool, unconfirmed, free_t, free_d, self)
+        state = Frame(
+            t, dets, feats, d_high, d_low, pool, unconfirmed, free_t, free_d, self, self.frame_id
+        )
         matched_t, matched_d = associate(self.stages, state)
         # Track management: update matched tracks (motion model, appearance prototypes).
         self._update_matched(matched_t, matched_d, dets, feats)

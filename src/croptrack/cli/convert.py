@@ -9,6 +9,8 @@ import typer
 
 from croptrack.cli._common import MAX_FPS, MAX_SIDE, Group, user_errors
 
+JOINS = "joins.csv"  # what --join-reannotated joined
+
 convert_app = typer.Typer(
     cls=Group,
     help="Convert annotations to MOTChallenge sequences.",
@@ -38,20 +40,51 @@ def strawberry(
             "files croptrack did not write are never replaced.",
         ),
     ] = False,
+    join_ids: Annotated[
+        bool,
+        typer.Option(
+            "--join-reannotated",
+            help="Give a fruit annotated again under a new id after a gap its first id "
+            "(docs/counting.md), listing the joins in joins.csv; off: the ids as annotated.",
+        ),
+    ] = False,
 ) -> None:
     """Strawberry gt (named classes) -> gt/gt.txt, seqinfo.ini and classes.json in OUT."""
     from croptrack.io import convert_named_class_gt  # not at import: fast --help
-    from croptrack.outputs import RECORD, claim, read_record, write_record
+    from croptrack.outputs import RECORD, claim, read_record, remove, write_record
 
     names = ["gt/gt.txt", "seqinfo.ini", "classes.json"]
+    if join_ids:
+        names.append(JOINS)
     recorded = read_record(out / RECORD)
-    claim(out, names, inputs=[src_gt], recorded=recorded, overwrite=overwrite)
+    # an earlier run's joins.csv would describe ids this run does not write
+    stale = [JOINS] if not join_ids and JOINS in recorded else []
+    existing = claim(out, names + stale, inputs=[src_gt], recorded=recorded, overwrite=overwrite)
     classes = convert_named_class_gt(
         src_gt, out, width=width, height=height, frame_rate=fps, name=name
     )
+    remove(out, [n for n in stale if n in existing])
+    joined = _join_reannotated(out) if join_ids else ""
     write_record(out, "convert", names)
     mapping = ", ".join(f"{k}={v}" for k, v in classes.items())
-    typer.echo(f"wrote {out}: gt/gt.txt, seqinfo.ini, classes.json ({mapping})")
+    typer.echo(f"wrote {out}: {', '.join(names)} ({mapping})")
+    if joined:
+        typer.echo(joined)
+
+
+def _join_reannotated(out: Path) -> str:
+    """Rewrite OUT/gt/gt.txt with re-annotated ids joined, write OUT/joins.csv; the echo line."""
+    import numpy as np
+
+    from croptrack.io import join_reannotated, read_gt, write_gt
+    from croptrack.io.reannotated import write_joins
+
+    gt = read_gt(out / "gt" / "gt.txt")
+    joined, joins = join_reannotated(gt)
+    write_gt(out / "gt" / "gt.txt", joined)
+    write_joins(out / JOINS, joins)
+    before, after = len(np.unique(gt[:, 1])), len(np.unique(joined[:, 1]))
+    return f"joined {len(joins)} re-annotated ids: {before} -> {after}"
 
 
 def register(app: typer.Typer) -> None:

@@ -24,6 +24,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
+from croptrack.config import Detections
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
 
@@ -33,6 +34,7 @@ _END_FRAMES = 5  # rows at each end of a tracklet that give its size and own vel
 _NEIGHBOURS = 3  # co-visible tracks, those moving most like the hidden one, that judge a link
 _EXPLAINED = 0.3  # IoU with a track box from which a detection is that track's
 _RUN_GAP = 2  # frames between two detections the tracks left that may still be one run
+_RUN_GATE = 1.0  # box sides such a run may stray from the camera's path (parallax at 10 fps)
 _CAMERA_SLACK = 3.0  # position gates the camera path may be off where neighbours judge (parallax)
 _LINKS_PER_END = 8  # the nearest candidates of a track end that the neighbours' layout judges
 
@@ -59,6 +61,8 @@ class CountingConfig:
     """Mean score from which detections no track holds count as an object (two frames on)."""
     max_jitter: float = 1.0
     """Box sides per frame a short track's camera-compensated velocity may change."""
+    max_per_frame: int = Detections.max_per_frame
+    """Detections a frame the stage reads, the highest-scoring (the tracker's bound)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -69,8 +73,9 @@ class CountingConfig:
                 top = f" and <= {high:g}" if np.isfinite(high) else ""
                 bound = f"{'>=' if inclusive else '>'} {low:g}{top}"
                 raise ConfigError(f"counting.{f.name} must be a number {bound}, got {value!r}")
-        if not isinstance(self.min_frames, int):
-            raise ConfigError(f"counting.min_frames must be whole, got {self.min_frames!r}")
+        for name in ("min_frames", "max_per_frame"):
+            if not isinstance(getattr(self, name), int):
+                raise ConfigError(f"counting.{name} must be whole, got {getattr(self, name)!r}")
 
 
 # Each field's (lowest, whether the lowest is allowed, highest): the values that mean something.
@@ -84,6 +89,7 @@ _RANGES = {
     "strong_score": (0.0, True, 1.0),
     "new_score": (0.0, True, 1.0),
     "max_jitter": (0.0, True, np.inf),
+    "max_per_frame": (1, True, np.inf),
 }
 
 
@@ -326,6 +332,14 @@ def link_tracklets(
     return {float(t.ids[i]): float(t.ids[head[c]]) for i, c in enumerate(chain) if head[c] != i}
 
 
+def _strongest(detections: np.ndarray, k: int) -> np.ndarray:
+    """The `k` highest-scoring detections of each frame (all of a frame with fewer)."""
+    order = np.lexsort((-detections[:, 6], detections[:, 0]))
+    frames = detections[order, 0]
+    first = np.searchsorted(frames, frames)  # each row's frame starts here
+    return detections[order[np.arange(len(order)) - first < k]]
+
+
 def _unexplained(rows: np.ndarray, detections: np.ndarray) -> np.ndarray:
     """The detections no track box covers (IoU < _EXPLAINED in their frame) as one-row
     tracklets of new ids above `rows`' (10 MOT columns): objects the tracker never confirmed."""
@@ -349,14 +363,16 @@ def _unexplained(rows: np.ndarray, detections: np.ndarray) -> np.ndarray:
 def _evidence(
     rows: np.ndarray, tracked: np.ndarray, path: np.ndarray, config: CountingConfig
 ) -> np.ndarray:
-    """Per id of `rows` (sorted), whether it counts: long enough with a score above the floor,
-    or short with a strong mean score and a steady camera-compensated motion. An id without a
-    `tracked` row (only detections the tracker left) counts by the second rule alone, with
-    new_score, from two frames on."""
+    """Per id of `rows` (sorted), whether it counts: `tracked` rows (the tracker's) in at least
+    min_frames frames with a score above the floor, or else a strong mean score and a steady
+    camera-compensated motion. Detections the tracker left add no length (false boxes a few
+    seconds apart chain up as easily as a hidden object's); an id with only those counts by
+    the second rule alone, with new_score, from two frames on."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
     rows = rows[order]
     ids, label, frames = np.unique(rows[:, 1], return_inverse=True, return_counts=True)
-    own = np.bincount(label, weights=tracked[order]) > 0
+    held = np.bincount(label, weights=tracked[order])  # rows the tracker held
+    own = held > 0
     score = np.bincount(label, weights=rows[:, 6]) / frames
     place = _centres(rows) - path[rows[:, 0].astype(np.int64)]
     dt = np.maximum(np.diff(rows[:, 0]), 1)[:, None]
@@ -367,7 +383,7 @@ def _evidence(
     if steady.any():
         known = np.unique(label[2:][steady])
         jitter[known] = ndimage.median(change[steady], labels=label[2:][steady], index=known)
-    long = (frames >= config.min_frames) & (score >= config.min_score) & own
+    long = (held >= config.min_frames) & (score >= config.min_score)
     steady = jitter <= config.max_jitter
     strong = steady & np.where(own, score >= config.strong_score, score >= config.new_score)
     return long | strong & (own | (frames >= 2))
@@ -393,7 +409,8 @@ def count_objects(
     id of the result counts as one object. `detections` (det.txt rows), where given, add the
     objects the tracker never confirmed: the detections no track covers join the association
     as one-row tracklets, and those that end up in no track count by the short tracks' rule,
-    from two frames on. Rows are sorted by frame, then id.
+    from two frames on; those that joined a track link it but leave it its own (filtered)
+    boxes. Rows are sorted by frame, then id.
     """
     config = config if config is not None else CountingConfig()
     if not (np.isfinite(frame_rate) and frame_rate > 0):
@@ -404,16 +421,20 @@ def count_objects(
     tracked = np.ones(len(rows), dtype=bool)
     path = camera_path(rows)
     if detections is not None and len(detections):
-        left = _unexplained(rows, detections)
+        left = _unexplained(rows, _strongest(np.asarray(detections), config.max_per_frame))
         end = int(left[:, 0].max(initial=0)) + 2  # the camera holds still past the tracks
         path = np.vstack([path, np.repeat(path[-1:], max(end - len(path), 0), axis=0)])
         # runs of them first (a detection missed now and then), then with the tracks
-        runs = replace(config, max_gap=_RUN_GAP / frame_rate)
+        runs = replace(config, max_gap=_RUN_GAP / frame_rate, position_gate=_RUN_GATE)
         _relabel(left, link_tracklets(left, frame_rate=frame_rate, config=runs, path=path))
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
     _relabel(rows, link_tracklets(rows, frame_rate=frame_rate, config=config, path=path))
     counts = _evidence(rows, tracked, path, config)
     kept = np.isin(rows[:, 1], np.unique(rows[:, 1])[counts])
+    # a detection that joined a track linked it, but the track's own rows are its boxes (the
+    # tracker's, filtered); an object only detections saw keeps theirs
+    _, label = np.unique(rows[:, 1], return_inverse=True)
+    kept &= tracked | (np.bincount(label, weights=tracked) == 0)[label]
     rows = rows[kept]
     return rows[np.lexsort((rows[:, 1], rows[:, 0]))]

@@ -29,10 +29,12 @@ from croptrack.io.mot import (
     write_seqinfo,
     xyxy_to_tlwh,
 )
+from croptrack.io.reannotated import Join, join_reannotated
 
 __all__ = [
     "BlankFrames",
     "FrameSource",
+    "Join",
     "MotSequence",
     "SeqInfo",
     "blank_frame_size",
@@ -42,6 +44,7 @@ __all__ = [
     "find_duplicate_ids",
     "frame_index",
     "frames_without_images",
+    "join_reannotated",
     "load_sequence",
     "open_frames",
     "read_det",

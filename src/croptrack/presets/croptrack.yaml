@@ -32,6 +32,7 @@ unconfirmed:
   thresh: {default: 0.7, type: uniform, range: [0.5, 0.9]}
   buffer: {default: 0}
 loose: null  # the paper has no loose pass
+motion_reid: null  # the paper re-identifies by appearance alone
 lifecycle:
   track_buffer: {default: 30, type: randint, range: [10, 90]}
   min_hits: {default: 2}

@@ -17,6 +17,10 @@ low:
   thresh: {type: uniform, range: [0.5, 0.95]}
 loose:
   thresh: {type: uniform, range: [0.0, 0.95]}
+motion_reid:
+  gate: {type: uniform, range: [0.3, 2.0]}
+  growth: {type: uniform, range: [0.0, 0.1]}
+  min_speed: {type: uniform, range: [0.0, 0.3]}
 lifecycle:
   new_track_thresh: {type: uniform, range: [0.4, 0.9]}
   track_buffer: {type: randint, range: [10, 90]}
