@@ -23,7 +23,6 @@ from croptrack.tracks import Tracks, TrackState
 # Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
 TRACKED, LOST, REMOVED = int(TrackState.TRACKED), int(TrackState.LOST), int(TrackState.REMOVED)
 _BIRTHS_SEEN = 20  # births a live loop sees before it judges how often they die short
-_NONE = np.empty(0, np.intp)
 
 
 class TrackLifecycle:
@@ -54,15 +53,14 @@ class TrackLifecycle:
         life = self.config.lifecycle
         self.min_hits = self._live if self.adapts else life.min_hits
         self.births_seen = np.zeros(2, np.int64)  # (died before the live match, reached it)
-        self._reached = _NONE
 
-    def _read_births(self, t: Tracks, reached: np.ndarray, removed: np.ndarray) -> None:
-        """Count the births that reached the live rule's match (`reached`) and the new tracks
-        `removed` short of it; past _BIRTHS_SEEN births, a live loop whose births die short
+    def _read_births(self, t: Tracks, removed: np.ndarray) -> None:
+        """Count the new tracks `removed` short of the live rule's match (`matched` counts those
+        that reach it); past _BIRTHS_SEEN births, a live loop whose births die short
         more often than `live_short_births` (false boxes: 7-8 % on aiwei_1 levels B-D at 30
         fps, 73 % at level A) waits for `min_hits`, as a run that writes files does."""
         short = removed & (t.length < self._live - 1)
-        self.births_seen += (int(np.count_nonzero(short)), int(np.count_nonzero(reached)))
+        self.births_seen[0] += int(np.count_nonzero(short))
         died, seen = self.births_seen[0], self.births_seen.sum()
         noisy = seen >= _BIRTHS_SEEN and died > self.config.lifecycle.live_short_births * seen
         self.min_hits = self.config.lifecycle.min_hits if noisy else self._live
@@ -105,7 +103,7 @@ class TrackLifecycle:
         # matches so far: the birth and `length` more (a revived track was confirmed long ago)
         t.activated[rows] |= length >= self.min_hits - 1
         if self.adapts:
-            self._reached = rows[(length == self._live - 1) & ~was]
+            self.births_seen[1] += int(np.count_nonzero((length == self._live - 1) & ~was))
         t.last_frame[rows] = frame_id
         t.misses[rows] = 0
         if self.occlusion is not None:
@@ -140,8 +138,7 @@ class TrackLifecycle:
         if self.adapts:
             removed = ~t.activated & (t.state == REMOVED) & (t.last_frame == frame_id - 1)
             removed |= expired & ~t.activated
-            self._read_births(t, self._reached, removed)
-            self._reached = _NONE
+            self._read_births(t, removed)
         t.state[expired] = REMOVED
 
     def bound(self, t: Tracks, unmatched: np.ndarray, frame_id: int, notices: Notices) -> None:

@@ -26,7 +26,7 @@ from croptrack.association import (
     linear_assignment,
     no_matches,
 )
-from croptrack.kalman import xyah_to_xyxy
+from croptrack.kalman import xyah_to_xyxy, xyxy_to_xyah
 from croptrack.registry import Registry
 from croptrack.tracks import Tracks, TrackState
 
@@ -239,20 +239,22 @@ class MotionReid(Stage):
         tracks = tracks[(t.state[tracks] != TRACKED) & t.activated[tracks]]
         if len(tracks) == 0 or len(det_idx) == 0:
             return no_matches()
-        boxes = frame.dets[det_idx, :4]
-        x, y, aspect, height = t.mean[tracks, :4].T
-        side = np.sqrt(np.maximum(aspect * height * height, 1e-12))[:, None]
-        sides = np.sqrt(
-            np.maximum((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]), 1e-12)
-        )
-        centres = (boxes[:, :2] + boxes[:, 2:4]) / 2
-        far = np.hypot(x[:, None] - centres[:, 0], y[:, None] - centres[:, 1]) / side
+        side = _sides(t.mean[tracks])[:, None]
+        boxes = xyxy_to_xyah(frame.dets[det_idx, :4])
+        offset = t.mean[tracks, None, :2] - boxes[None, :, :2]  # (tracks, boxes, 2)
+        far = np.hypot(offset[..., 0], offset[..., 1]) / side
+        sides = _sides(boxes)
         lost = (frame.frame_id - t.last_frame[tracks]).astype(np.float64)[:, None]
         gate = self.reid.gate + self.reid.growth * lost
         size = np.abs(np.log(side / sides)) <= np.log(self.reid.size_ratio)
         moving = np.hypot(t.mean[tracks, 4], t.mean[tracks, 5])[:, None] / side
         cost = np.where((far <= gate) & size & (moving >= self.reid.min_speed), far / gate, np.inf)
         return lift(linear_assignment(cost, 1.0), tracks, det_idx)
+
+
+def _sides(xyah: np.ndarray) -> np.ndarray:
+    """The side of the square of each box's area (boxes as x, y, aspect, height)."""
+    return np.sqrt(np.maximum(xyah[:, 2] * xyah[:, 3] ** 2, 1e-12))
 
 
 class UnconfirmedPass(IoUStage):

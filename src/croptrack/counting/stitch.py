@@ -430,11 +430,10 @@ def count_objects(
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
     _relabel(rows, link_tracklets(rows, frame_rate=frame_rate, config=config, path=path))
-    counts = _evidence(rows, tracked, path, config)
-    kept = np.isin(rows[:, 1], np.unique(rows[:, 1])[counts])
+    counts = _evidence(rows, tracked, path, config)  # per id, in sorted order
+    _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
     # tracker's, filtered); an object only detections saw keeps theirs
-    _, label = np.unique(rows[:, 1], return_inverse=True)
-    kept &= tracked | (np.bincount(label, weights=tracked) == 0)[label]
+    kept = counts[label] & (tracked | (np.bincount(label, weights=tracked) == 0)[label])
     rows = rows[kept]
     return rows[np.lexsort((rows[:, 1], rows[:, 0]))]
