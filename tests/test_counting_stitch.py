@@ -173,3 +173,21 @@ def test_the_stage_reads_a_frames_strongest_detections_up_to_max_per_frame():
     )
     with pytest.raises(ConfigError, match="max_per_frame"):
         CountingConfig(max_per_frame=0)
+
+
+def test_an_object_that_comes_into_view_in_the_last_frame_counts_from_its_one_detection():
+    # the scene's tracks end at frame 100. An untracked strong detection there had no second
+    # frame to show itself in: it counts (last_frame 100, or the files' last frame by
+    # default). The same detection a frame earlier, a weak one, or a video that goes on to
+    # frame 120 (the object had frames to be seen again): it does not.
+    def new_ids(dets: list, **kw: int) -> list:
+        out = count_objects(_scene(), frame_rate=30, detections=np.array(dets), **kw)
+        return sorted(set(np.unique(out[:, 1]).tolist()) - {10, 11, 12})
+
+    assert new_ids(_track(-1, range(100, 101), 200.0, score=0.9)) == [13]
+    assert new_ids(_track(-1, range(100, 101), 200.0, score=0.9), last_frame=100) == [13]
+    assert new_ids(_track(-1, range(99, 100), 200.0, score=0.9)) == []
+    assert new_ids(_track(-1, range(100, 101), 200.0, score=0.6)) == []  # below new_score 0.7
+    assert new_ids(_track(-1, range(100, 101), 200.0, score=0.9), last_frame=120) == []
+    # last_frame never falls before the files' rows: a short one is the files' last frame
+    assert new_ids(_track(-1, range(100, 101), 200.0, score=0.9), last_frame=50) == [13]

@@ -171,3 +171,16 @@ def test_zone_specs_are_named_in_order_and_build_their_zone() -> None:
     assert built[2].min_frames == 3
     with pytest.raises(ConfigError, match="anchors must be some of"):
         LineZone(START, END, anchors=["middle"])
+
+
+def test_many_ids_each_count_once_per_direction_in_any_order() -> None:
+    # 300 ids, in an order that is not their numbering, each go up across the line (min_frames
+    # 1), come back down and go up again: 300 in and 300 out, once each, whatever the ids' slots
+    line = LineZone(START, END, min_frames=1)
+    ids = np.random.default_rng(0).permutation(np.arange(1, 301) * 7)
+    for top in (120, 60, 120, 60):
+        line.update(frame(*(box(top, track_id=int(i)) for i in ids)))
+    assert (line.in_count, line.out_count) == (300, 300)
+    line.reset()
+    line.update(frame(box(120, track_id=7)))
+    assert line.update(frame(box(60, track_id=7)))[0].tolist() == [True]  # counted again anew

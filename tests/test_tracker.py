@@ -168,6 +168,9 @@ def test_a_live_loop_confirms_at_the_second_match_a_held_one_at_the_third():
     assert sorted(held.update(both)[:, 4].tolist()) == [1, 2]  # its third
     assert len(held.tentative) == 0
     assert held.hold_back(False) == 0 and held.life.min_hits == 2  # live again
+    held.hold_back(True)
+    held.reset()  # a new video, in the user's own loop: live until a loop holds back again
+    assert held.life.min_hits == 2 and held.life.adapts
     eager = CropTrack(TrackerConfig(min_hits=1))  # live_min_hits never waits longer than this
     eager.update(one)
     assert sorted(eager.update(both)[:, 4].tolist()) == [1, 2]  # the newcomer at its birth

@@ -21,6 +21,7 @@ import numpy as np
 from croptrack.appearance import Embedder
 from croptrack.backfill import Backfill, HeldImages
 from croptrack.detectors import Detector
+from croptrack.inputs import checked_dets
 from croptrack.io.mot import frame_index, tlwh_to_xyxy
 from croptrack.sinks import mot_rows
 from croptrack.threads import ReadAhead
@@ -240,18 +241,18 @@ def _steps(
 ) -> Iterator[Step]:
     """(frame, image, dets, features): the given features in step, else `embedder`'s.
 
-    The embedder sees what `CropTrack.update` gives it (the boxes of well-formed dets as
-    float64); malformed dets get no features, so that `update` reports them as it always did.
+    The embedder sees what `CropTrack.update` gives it (the boxes of `inputs.checked_dets`);
+    malformed dets get no features, so that `update` reports them as it always did.
     """
     feat_iter = iter(features) if features is not None else None
     for f, image, dets in inputs:
         feats = next(feat_iter) if feat_iter is not None else None
         if feat_iter is None and embedder is not None and image is not None:
             try:
-                d = np.asarray(dets, dtype=np.float64)
+                d = checked_dets(dets)
             except (TypeError, ValueError):
-                d = np.empty(0)
-            if d.ndim == 2 and d.shape[1] in (5, 6) and len(d):
+                d = np.empty((0, 6))
+            if len(d):
                 feats = embedder.embed(image, d[:, :4])
         yield f, image, dets, feats
 

@@ -62,12 +62,13 @@ class CropTrack:
         self.reset()
 
     def reset(self) -> None:
-        """Forget all tracks; ids start again from 1."""
+        """Forget all tracks; ids start again from 1. The confirmation rule is a live loop's
+        again (`update` alone) until a loop that holds results back says so (`hold_back`)."""
         self.tracks = Tracks.empty(len(self._alphas), history=self.life.history)
         self.frame_id = 0
         self._next_id = 1
         self.notices.reset()
-        self.life.reset()
+        self.life.hold_back(False)
         # Per-frame state, set again by every update: the input row of each detection tracked
         # (None: all), the IoU distance of each predicted track box to each detection, which
         # detections carry a feature (not an all-zero row) and the camera motion applied.

@@ -28,7 +28,7 @@ from croptrack.config import Detections
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
 
-__all__ = ["CountingConfig", "camera_path", "count_objects", "link_tracklets"]
+__all__ = ["CountingConfig", "camera_path", "count_objects", "link_tracklets", "median_steps"]
 
 _END_FRAMES = 5  # rows at each end of a tracklet that give its size and own velocity
 _NEIGHBOURS = 3  # co-visible tracks, those moving most like the hidden one, that judge a link
@@ -118,23 +118,34 @@ def _sides(rows: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(rows[:, 4] * rows[:, 5], 1e-12))
 
 
-def camera_path(rows: np.ndarray) -> np.ndarray:
-    """(last frame + 2, 2): the image offset of the scene at each frame, path[0] = 0.
-
-    The step from frame t to t + 1 is the median step of the ids seen in both; a frame with no
-    such id takes the step interpolated between its neighbours (the camera keeps moving).
-    """
+def median_steps(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(frames t, (K, 2) steps): the median centre step from frame t to t + 1 of the ids seen
+    in both, for each t where some id is (MOT rows, any order): the camera's motion over
+    objects that stand still."""
     rows = rows[np.lexsort((rows[:, 0], rows[:, 1]))]
-    n = int(rows[:, 0].max(initial=0)) + 1
     same = (rows[1:, 1] == rows[:-1, 1]) & (rows[1:, 0] == rows[:-1, 0] + 1)
     moved = (_centres(rows[1:]) - _centres(rows[:-1]))[same]
     frames = rows[:-1, 0][same].astype(np.int64)
+    known = np.unique(frames)
+    if not len(known):
+        return known, np.zeros((0, 2))
+    medians = [ndimage.median(moved[:, k], labels=frames, index=known) for k in range(2)]
+    return known, np.column_stack(medians)
+
+
+def camera_path(rows: np.ndarray) -> np.ndarray:
+    """(last frame + 2, 2): the image offset of the scene at each frame, path[0] = 0.
+
+    The step from frame t to t + 1 is the median step of the ids seen in both
+    (`median_steps`); a frame with no such id takes the step interpolated between its
+    neighbours (the camera keeps moving).
+    """
+    n = int(rows[:, 0].max(initial=0)) + 1
+    known, medians = median_steps(rows)
     steps = np.zeros((n, 2))
-    if len(frames):
-        known = np.unique(frames)
+    if len(known):
         for k in range(2):
-            medians = ndimage.median(moved[:, k], labels=frames, index=known)
-            steps[:, k] = np.interp(np.arange(n), known, medians)
+            steps[:, k] = np.interp(np.arange(n), known, medians[:, k])
     return np.vstack([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
 
 
@@ -361,13 +372,18 @@ def _unexplained(rows: np.ndarray, detections: np.ndarray) -> np.ndarray:
 
 
 def _evidence(
-    rows: np.ndarray, tracked: np.ndarray, path: np.ndarray, config: CountingConfig
+    rows: np.ndarray,
+    tracked: np.ndarray,
+    path: np.ndarray,
+    config: CountingConfig,
+    last_frame: float,
 ) -> np.ndarray:
     """Per id of `rows` (sorted), whether it counts: `tracked` rows (the tracker's) in at least
     min_frames frames with a score above the floor, or else a strong mean score and a steady
     camera-compensated motion. Detections the tracker left add no length (false boxes a few
     seconds apart chain up as easily as a hidden object's); an id with only those counts by
-    the second rule alone, with new_score, from two frames on."""
+    the second rule alone, with new_score, from two frames on, or from one in `last_frame`:
+    the video's end cut short what would have been its second."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
     rows = rows[order]
     ids, label, frames = np.unique(rows[:, 1], return_inverse=True, return_counts=True)
@@ -386,7 +402,8 @@ def _evidence(
     long = (held >= config.min_frames) & (score >= config.min_score)
     steady = jitter <= config.max_jitter
     strong = steady & np.where(own, score >= config.strong_score, score >= config.new_score)
-    return long | strong & (own | (frames >= 2))
+    cut = rows[np.r_[label[1:] != label[:-1], True], 0] >= last_frame  # its last row, last
+    return long | strong & (own | (frames >= 2) | cut)
 
 
 def _relabel(rows: np.ndarray, merged: dict[float, float]) -> None:
@@ -401,6 +418,7 @@ def count_objects(
     frame_rate: float,
     detections: np.ndarray | None = None,
     config: CountingConfig | None = None,
+    last_frame: int | None = None,
 ) -> np.ndarray:
     """The rows of the objects a count should hold, one id each (MOT rows in, MOT rows out).
 
@@ -409,8 +427,10 @@ def count_objects(
     id of the result counts as one object. `detections` (det.txt rows), where given, add the
     objects the tracker never confirmed: the detections no track covers join the association
     as one-row tracklets, and those that end up in no track count by the short tracks' rule,
-    from two frames on; those that joined a track link it but leave it its own (filtered)
-    boxes. Rows are sorted by frame, then id.
+    from two frames on (from one in the video's `last_frame`, at least the last frame of
+    `rows` and `detections`: an object that came into view there had no second); those that
+    joined a track link it but leave it its own (filtered) boxes. Rows are sorted by frame,
+    then id.
     """
     config = config if config is not None else CountingConfig()
     if not (np.isfinite(frame_rate) and frame_rate > 0):
@@ -418,6 +438,9 @@ def count_objects(
     rows = np.array(rows, dtype=np.float64)
     if len(rows) == 0:
         return rows.reshape(0, max(rows.shape[-1] if rows.ndim == 2 else 10, 7))
+    video_end = max(float(rows[:, 0].max()), float(last_frame or 0))  # never before a row
+    if detections is not None and len(detections):
+        video_end = max(video_end, float(np.max(np.asarray(detections)[:, 0])))
     tracked = np.ones(len(rows), dtype=bool)
     path = camera_path(rows)
     if detections is not None and len(detections):
@@ -430,7 +453,7 @@ def count_objects(
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
     _relabel(rows, link_tracklets(rows, frame_rate=frame_rate, config=config, path=path))
-    counts = _evidence(rows, tracked, path, config)  # per id, in sorted order
+    counts = _evidence(rows, tracked, path, config, video_end)  # per id, in sorted order
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
     # tracker's, filtered); an object only detections saw keeps theirs

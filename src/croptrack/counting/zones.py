@@ -68,35 +68,41 @@ def anchor_points(boxes: np.ndarray, anchors: Sequence[str]) -> np.ndarray:
 
 class _Sides:
     """Per-id two-valued state (0 or 1) that changes once a new value is seen `min_frames`
-    times in a row; ids are kept in a sorted array, so one frame's update is vectorised."""
+    times in a row, and whether the id was counted moving to each value. Each id has a slot
+    (a dict from id to slot, arrays grown by doubling), so one frame's update costs its own
+    ids, not every id seen so far."""
 
     def __init__(self, min_frames: int, initial: int) -> None:
         self.min_frames, self.initial = min_frames, initial
-        self._ids = np.empty(0, dtype=np.int64)
+        self._slot: dict[int, int] = {}
         self._state = np.empty(0, dtype=np.int8)
         self._run = np.empty(0, dtype=np.int64)  # observations in a row on the other side
+        self.counted = np.zeros((0, 2), dtype=bool)  # per slot: counted moving to 0, to 1
 
     def _slots(self, ids: np.ndarray) -> np.ndarray:
-        """Positions of `ids` in the sorted id array, new ids added (at `initial`)."""
-        new = np.setdiff1d(ids, self._ids)
-        if len(new):
-            ids_all = np.concatenate([self._ids, new])
-            order = np.argsort(ids_all, kind="stable")
-            fresh = np.full(len(new), self.initial, dtype=np.int8)
-            self._ids = ids_all[order]
-            self._state = np.concatenate([self._state, fresh])[order]
-            self._run = np.concatenate([self._run, np.zeros(len(new), np.int64)])[order]
-        return np.searchsorted(self._ids, ids)
+        """The slots of `ids`, new ids given the next ones (at `initial`)."""
+        slot = self._slot
+        out = np.fromiter((slot.setdefault(i, len(slot)) for i in ids.tolist()), np.intp, len(ids))
+        grow = len(slot) - len(self._state)
+        if grow > 0:
+            grow = max(grow, len(self._state))  # doubling: amortised constant work an id
+            self._state = np.concatenate([self._state, np.full(grow, self.initial, np.int8)])
+            self._run = np.concatenate([self._run, np.zeros(grow, np.int64)])
+            self.counted = np.concatenate([self.counted, np.zeros((grow, 2), bool)])
+        return out
 
-    def update(self, ids: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(state before, state after) of each of one frame's (distinct) `ids` seen at `values`."""
+    def update(
+        self, ids: np.ndarray, values: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(slot, state before, state after) of each of one frame's (distinct) `ids` seen at
+        `values`."""
         slot = self._slots(ids)
         before = self._state[slot]
         run = np.where(values == before, 0, self._run[slot] + 1)
         after = np.where((before == _UNSEEN) | (run >= self.min_frames), values, before)
         self._state[slot] = after
         self._run[slot] = np.where(after != before, 0, run)
-        return before, after
+        return slot, before, after
 
 
 class _Zone:
@@ -115,7 +121,6 @@ class _Zone:
     def reset(self) -> None:
         """Forget every id and count: the zone as new, for another sequence."""
         self._sides = _Sides(self.min_frames, self._initial)
-        self._counted = [np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)]
         self._per_class: tuple[Counter[int], Counter[int]] = (Counter(), Counter())
 
     def _moves(self, tracks: np.ndarray, known: np.ndarray, values: np.ndarray) -> list[np.ndarray]:
@@ -126,11 +131,12 @@ class _Zone:
             return masks
         rows = np.flatnonzero(known)
         ids = tracks[rows, 4].astype(np.int64)
-        before, after = self._sides.update(ids, values[rows].astype(np.int8))
+        slot, before, after = self._sides.update(ids, values[rows].astype(np.int8))
         moved = (before != _UNSEEN) & (before != after)
+        counted = self._sides.counted
         for value in (0, 1):
-            hit = moved & (after == value) & ~np.isin(ids, self._counted[value])
-            self._counted[value] = np.concatenate([self._counted[value], ids[hit]])
+            hit = moved & (after == value) & ~counted[slot, value]
+            counted[slot[hit], value] = True
             classes, n = np.unique(tracks[rows[hit], 6].astype(np.int64), return_counts=True)
             self._per_class[value].update(dict(zip(classes.tolist(), n.tolist(), strict=True)))
             masks[value][rows[hit]] = True

@@ -301,9 +301,11 @@ def write_counted(seqs: Sequence[Path], tracks: Path, out: Path) -> None:
     the sequence's frame rate (seqinfo.ini's, else the default): what `croptrack track` writes."""
     for seq in seqs:
         ini = seq / "seqinfo.ini"
-        rate = read_seqinfo(ini).frame_rate if ini.is_file() else DEFAULT_FPS
+        info = read_seqinfo(ini) if ini.is_file() else None
+        rate = info.frame_rate if info is not None else DEFAULT_FPS
+        end = info.seq_length if info is not None else None  # else the last frame in the files
         rows, det = read_results(tracks / f"{seq.name}.txt"), read_det(seq / "det" / "det.txt")
-        counted = count_objects(rows, frame_rate=rate, detections=det)
+        counted = count_objects(rows, frame_rate=rate, detections=det, last_frame=end)
         write_results(out / f"{seq.name}.txt", counted)
 
 

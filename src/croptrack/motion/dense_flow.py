@@ -7,19 +7,17 @@ says (constant velocity).
 
 from __future__ import annotations
 
-import logging
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from croptrack import kalman
 from croptrack.motion.constant_velocity import ConstantVelocity
+from croptrack.notices import Notices
 from croptrack.tracks import Tracks
 
 if TYPE_CHECKING:
     from croptrack.config import TrackerConfig
-
-log = logging.getLogger("croptrack.tracker")  # said as the tracker says its other notes
 
 
 class DenseFlowMotion:
@@ -30,12 +28,12 @@ class DenseFlowMotion:
 
         self.flow = DenseFlow()
         self.inner = ConstantVelocity(config)
-        self._said_no_frames = False
+        self.notices = Notices()  # said as the tracker says its other notes, once a run
 
     def reset(self) -> None:
         self.inner.reset()
         self.flow.reset()
-        self._said_no_frames = False
+        self.notices.reset()
 
     def initiate(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.inner.initiate(boxes)
@@ -55,9 +53,7 @@ class DenseFlowMotion:
         """Each track's displacement by the flow in its box; None without a frame (the inner
         model then moves it, said once)."""
         if frame is None:
-            if not self._said_no_frames:
-                log.info("CropTrack: the dense flow needs frames and got none: motion only")
-                self._said_no_frames = True
+            self.notices.info("no-frames", "the dense flow needs frames and got none: motion only")
             return None
         return self.flow.shifts(frame, kalman.xyah_to_xyxy(tracks.mean))
 

@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from croptrack.counting import tables
+from croptrack.counting.stitch import median_steps
 from croptrack.errors import InputError
 from croptrack.io.mot import read_results, read_text
 
@@ -148,17 +148,12 @@ class TrackTable:
     def apparent_motion(self, n_frames: int) -> np.ndarray:
         """Median box-centre shift (px) from the previous frame of the tracks seen in both,
         frames 1..n_frames (NaN where none is): the camera's motion over static crops."""
-        centre = self.rows[:, 2:4] + self.rows[:, 4:6] / 2
-        step = (np.diff(self.rows[:, 1]) == 0) & (np.diff(self.rows[:, 0]) == 1)
-        shift = np.diff(centre, axis=0)[step]
-        at = self.rows[1:, 0][step].astype(int)
-        index = np.arange(1, n_frames + 1)
-        if not len(at):
-            return np.full(n_frames, np.nan)
-        dx = np.asarray(ndimage.median(shift[:, 0], labels=at, index=index), float)
-        dy = np.asarray(ndimage.median(shift[:, 1], labels=at, index=index), float)
-        seen = np.bincount(at, minlength=n_frames + 1)[1 : n_frames + 1] > 0
-        return np.where(seen, np.hypot(dx, dy), np.nan)
+        known, steps = median_steps(self.rows)  # the step from frame t to t + 1
+        motion = np.full(n_frames + 1, np.nan)  # [0] unused: frames count from 1
+        at = known + 1
+        inside = at <= n_frames
+        motion[at[inside]] = np.hypot(*steps[inside].T)
+        return motion[1:]
 
     def merged_groups(self, counted: TrackTable) -> dict[int, int]:
         """{track id: object id} for the tracks a counting stage merged with another: the

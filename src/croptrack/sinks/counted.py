@@ -40,5 +40,10 @@ class CountedSink:
         dets = self.detections
         if dets is not None:  # those of the frames tracked (all but after a stop)
             dets = dets[dets[:, 0] <= self._last]
-        self.counted = count_objects(self.source.rows, frame_rate=self.frame_rate, detections=dets)
+        self.counted = count_objects(
+            self.source.rows,
+            frame_rate=self.frame_rate,
+            detections=dets,
+            last_frame=self._last or None,
+        )
         write_results(self.path, self.counted)
