@@ -191,3 +191,52 @@ def test_an_object_that_comes_into_view_in_the_last_frame_counts_from_its_one_de
     assert new_ids(_track(-1, range(100, 101), 200.0, score=0.9), last_frame=120) == []
     # last_frame never falls before the files' rows: a short one is the files' last frame
     assert new_ids(_track(-1, range(100, 101), 200.0, score=0.9), last_frame=50) == [13]
+
+
+def test_with_a_clean_detector_a_one_frame_detection_alone_in_its_place_counts():
+    # six tracked objects 200 px (5 box sides) apart at y 300 (the scene's three and three
+    # more). A strong detection in frame 50 alone at y 700 (10 box sides below them) is an
+    # object seen once; one at y 420 (3 sides below neighbour 11) could be a tracked object's
+    # edge. One such detection for six tracked objects: a clean detector (0.3 or fewer each)
+    more = [_track(k, range(1, 101), x) for k, x in ((1, 700.0), (2, 900.0), (3, 1100.0))]
+
+    def new_ids(dets: list, **kw: object) -> list:
+        out = count_objects(_scene(*more), frame_rate=30, detections=np.array(dets), **kw)
+        return sorted(set(np.unique(out[:, 1]).tolist()) - {1, 2, 3, 10, 11, 12})
+
+    def once(x0: float, y: float, frame: int = 50, score: float = 0.9) -> list:
+        row = _track(-1, range(frame, frame + 1), x0, score=score)[0]
+        row[3] = y - 20
+        return [row]
+
+    assert new_ids(once(200.0, 700.0)) == [13]
+    assert new_ids(once(300.0, 420.0)) == []  # near neighbour 11 (x0 300)
+    assert new_ids(once(200.0, 700.0, score=0.6)) == []  # below new_score
+    assert new_ids(once(200.0, 700.0), config=CountingConfig(alone=12.0)) == []
+    # a noisy detector: more one-frame detections than 0.3 per tracked object (here 2 for 6),
+    # so one alone is no evidence of an object
+    noisy = once(200.0, 700.0) + once(900.0, 1500.0, frame=20)
+    assert new_ids(noisy) == []
+    assert len(new_ids(noisy, config=CountingConfig(clean_singles=1.0))) == 2
+    with pytest.raises(ConfigError, match="clean_singles"):
+        CountingConfig(clean_singles=-1.0)
+
+
+def test_with_a_noisy_detector_a_track_that_scores_as_its_false_boxes_is_not_counted():
+    # 12 objects tracked 100 frames at score 0.9, and 40 lone detections at score 0.4 (more
+    # than 0.3 per object: a noisy detector, whose false boxes score 0.4). An 8-frame track
+    # at 0.4 passes the length rule but scores as the false boxes: not counted; one at 0.85
+    # counts, and so does the 0.4 one where the video gives too few lone boxes to learn from
+    objects = [_track(k, range(1, 101), 100.0 + 150 * k) for k in range(20, 29)]
+    leaf = _track(1, range(30, 38), 130.0, score=0.4)
+    fruit = _track(2, range(60, 68), 700.0, score=0.85)
+    rows = _scene(*objects, leaf, fruit)
+    rows[rows[:, 1] == 1, 3] = 600.0  # the leaf and the fruit below the row of objects
+    rows[rows[:, 1] == 2, 3] = 600.0
+    lone = [_track(-1, range(f, f + 1), 40.0 * (f % 20), score=0.4)[0] for f in range(1, 81, 2)]
+    for row in lone:
+        row[3] = 900.0 + 3 * row[0]  # each alone, away from every track and each other
+    ids = set(np.unique(count_objects(rows, frame_rate=30, detections=np.array(lone))[:, 1]))
+    assert 2 in ids and 1 not in ids and {10, 11, 12, 20, 28} <= ids
+    few = np.array(lone[:9])  # 9: below the 10 needed to learn how false boxes score
+    assert {1, 2} <= set(np.unique(count_objects(rows, frame_rate=30, detections=few)[:, 1]))

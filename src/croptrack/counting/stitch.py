@@ -26,6 +26,7 @@ from scipy.sparse.csgraph import connected_components
 
 from croptrack.config import Detections
 from croptrack.errors import ConfigError
+from croptrack.io.mot import find_duplicate_ids
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
 
 __all__ = ["CountingConfig", "camera_path", "count_objects", "link_tracklets", "median_steps"]
@@ -37,6 +38,9 @@ _RUN_GAP = 2  # frames between two detections the tracks left that may still be 
 _RUN_GATE = 1.0  # box sides such a run may stray from the camera's path (parallax at 10 fps)
 _CAMERA_SLACK = 3.0  # position gates the camera path may be off where neighbours judge (parallax)
 _LINKS_PER_END = 8  # the nearest candidates of a track end that the neighbours' layout judges
+_SURE_FRAMES = 15  # tracker rows from which a track is surely an object (its scores: objects')
+_SCORE_BINS = 20  # of the detector scores' histograms (`_scored_as_false`)
+_SCORE_SAMPLES = 10  # sure tracks and one-frame detections needed to learn the histograms
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,12 @@ class CountingConfig:
     """Mean score from which a track shorter than min_frames counts (if its motion is steady)."""
     new_score: float = 0.7
     """Mean score from which detections no track holds count as an object (two frames on)."""
+    clean_singles: float = 0.3
+    """Detections seen in one frame that no track holds, per tracked object, up to which the
+    detector is taken to be clean: then such a detection, alone in its place, is an object."""
+    alone: float = 6.0
+    """Box sides (camera-compensated) from every tracked object's rows within `max_gap`, for
+    a one-frame detection to be alone in its place."""
     max_jitter: float = 1.0
     """Box sides per frame a short track's camera-compensated velocity may change."""
     max_per_frame: int = Detections.max_per_frame
@@ -88,6 +98,8 @@ _RANGES = {
     "min_score": (0.0, True, 1.0),
     "strong_score": (0.0, True, 1.0),
     "new_score": (0.0, True, 1.0),
+    "clean_singles": (0.0, True, np.inf),
+    "alone": (0.0, True, np.inf),
     "max_jitter": (0.0, True, np.inf),
     "max_per_frame": (1, True, np.inf),
 }
@@ -377,13 +389,16 @@ def _evidence(
     path: np.ndarray,
     config: CountingConfig,
     last_frame: float,
+    window: int,
 ) -> np.ndarray:
     """Per id of `rows` (sorted), whether it counts: `tracked` rows (the tracker's) in at least
     min_frames frames with a score above the floor, or else a strong mean score and a steady
     camera-compensated motion. Detections the tracker left add no length (false boxes a few
     seconds apart chain up as easily as a hidden object's); an id with only those counts by
-    the second rule alone, with new_score, from two frames on, or from one in `last_frame`:
-    the video's end cut short what would have been its second."""
+    the second rule alone, with new_score, from two frames on, or from one in `last_frame`
+    (the video's end cut short what would have been its second) or, with a clean detector
+    (`clean_singles`), where `_alone`. With a noisy one, a track not surely an object counts
+    only if its scores are not `_scored_as_false`."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
     rows = rows[order]
     ids, label, frames = np.unique(rows[:, 1], return_inverse=True, return_counts=True)
@@ -402,8 +417,81 @@ def _evidence(
     long = (held >= config.min_frames) & (score >= config.min_score)
     steady = jitter <= config.max_jitter
     strong = steady & np.where(own, score >= config.strong_score, score >= config.new_score)
+    once = ~own & (frames == 1)
+    clean = once.sum() <= config.clean_singles * own.sum()  # the detector, by its lone boxes
     cut = rows[np.r_[label[1:] != label[:-1], True], 0] >= last_frame  # its last row, last
-    return long | strong & (own | (frames >= 2) | cut)
+    if clean:
+        cut |= _alone(rows, label, own, once, place, config.alone, window)
+    counts = long | strong & (own | (frames >= 2) | cut)
+    if not clean:  # a track that scores as this detector's false boxes do is one of them
+        sure = own & (held >= _SURE_FRAMES)
+        counts &= sure | ~_scored_as_false(rows[:, 6], label, sure, once)
+    return counts
+
+
+def _score_density(bins: np.ndarray) -> np.ndarray:
+    """The share of `bins` in each score bin, mixed with a tenth of uniform: a bin empty in
+    both histograms says nothing either way, however many samples each has."""
+    hist = np.bincount(bins, minlength=_SCORE_BINS) / len(bins)
+    return 0.9 * hist + 0.1 / _SCORE_BINS
+
+
+def _scored_as_false(
+    scores: np.ndarray, label: np.ndarray, sure: np.ndarray, once: np.ndarray
+) -> np.ndarray:
+    """Per id, whether its rows' detector scores are likelier under the scores of the
+    video's one-frame detections (`once`: a noisy detector's false boxes, mostly) than under
+    those of its `sure` tracks (objects): a naive Bayes on 20 score bins, each histogram
+    learnt from this video (`_score_density`), even odds. False for every id where either
+    has fewer than _SCORE_SAMPLES ids: nothing to learn from.
+
+    A real detector's persistent false boxes (level R: on a leaf, for 2-15 frames, moving with
+    the camera as the crops do) are tracked like objects and pass every rule of length and
+    motion; they score lower than objects (level R: 0.25-0.95 against 0.55-0.95), and a track
+    of them has several such scores. Measured: false objects counted on aiwei_1 level R 61 ->
+    20 (seeds 1-3: 35-41 -> 8-14), rendered cotton 10 fps level R 62 -> 15."""
+    if sure.sum() < _SCORE_SAMPLES or once.sum() < _SCORE_SAMPLES:
+        return np.zeros(len(sure), dtype=bool)
+    bins = np.minimum((np.clip(scores, 0.0, 1.0) * _SCORE_BINS).astype(np.int64), _SCORE_BINS - 1)
+    objects = _score_density(bins[sure[label]])
+    false = _score_density(bins[once[label]])
+    ratio = np.log(objects) - np.log(false)
+    return np.bincount(label, weights=ratio[bins], minlength=len(sure)) < 0
+
+
+def _alone(
+    rows: np.ndarray,
+    label: np.ndarray,
+    own: np.ndarray,
+    once: np.ndarray,
+    place: np.ndarray,
+    sides: float,
+    window: int,
+) -> np.ndarray:
+    """Per id, whether it is `once` (a one-frame detection) and no row of an `own` id (a
+    tracked object) lies within `sides` of its box sides (camera-compensated `place`) within
+    `window` frames: nothing counted could be that object seen again.
+
+    Measured on aiwei_1 (real strawberry tracks): with a clean detector (levels B-D), 5 of its
+    9 one-frame detections at 30 fps are fruit annotated in one frame, the other 4 the edges of
+    fruit that are tracked (1.5-10 box sides away); at level A, 863 of 877 are false, and the
+    rule is off (`clean_singles`)."""
+    alone = np.zeros(len(own), dtype=bool)
+    mine = own[label]
+    single = np.flatnonzero(once[label])
+    if len(single) == 0:
+        return alone
+    alone[label[single]] = True
+    if not mine.any():
+        return alone
+    near = spatial.cKDTree(place[mine]).query_ball_point(
+        place[single], sides * _sides(rows[single])
+    )
+    seen = rows[mine, 0]
+    for row, hits in zip(single, near, strict=True):
+        if hits and (np.abs(seen[hits] - rows[row, 0]) <= window).any():
+            alone[label[row]] = False
+    return alone
 
 
 def _relabel(rows: np.ndarray, merged: dict[float, float]) -> None:
@@ -438,6 +526,10 @@ def count_objects(
     rows = np.array(rows, dtype=np.float64)
     if len(rows) == 0:
         return rows.reshape(0, max(rows.shape[-1] if rows.ndim == 2 else 10, 7))
+    twice = find_duplicate_ids(rows[:, 0], rows[:, 1])
+    if twice is not None:
+        frame, track = rows[twice[0], :2]
+        raise ValueError(f"rows: id {track:g} appears twice in frame {frame:g}")
     video_end = max(float(rows[:, 0].max()), float(last_frame or 0))  # never before a row
     if detections is not None and len(detections):
         video_end = max(video_end, float(np.max(np.asarray(detections)[:, 0])))
@@ -453,7 +545,8 @@ def count_objects(
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
     _relabel(rows, link_tracklets(rows, frame_rate=frame_rate, config=config, path=path))
-    counts = _evidence(rows, tracked, path, config, video_end)  # per id, in sorted order
+    window = max(1, round(config.max_gap * frame_rate))
+    counts = _evidence(rows, tracked, path, config, video_end, window)  # per id, sorted
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
     # tracker's, filtered); an object only detections saw keeps theirs
