@@ -449,7 +449,7 @@ def _scored_as_false(
     the camera as the crops do) are tracked like objects and pass every rule of length and
     motion; they score lower than objects (level R: 0.25-0.95 against 0.55-0.95), and a track
     of them has several such scores. Measured: false objects counted on aiwei_1 level R 61 ->
-    20 (seeds 1-3: 35-41 -> 8-14), rendered cotton 10 fps level R 62 -> 15."""
+    24 (seeds 1-3: 35-41 -> 8-16), rendered cotton 10 fps level R 62 -> 19."""
     if sure.sum() < _SCORE_SAMPLES or once.sum() < _SCORE_SAMPLES:
         return np.zeros(len(sure), dtype=bool)
     bins = np.minimum((np.clip(scores, 0.0, 1.0) * _SCORE_BINS).astype(np.int64), _SCORE_BINS - 1)
@@ -472,10 +472,10 @@ def _alone(
     tracked object) lies within `sides` of its box sides (camera-compensated `place`) within
     `window` frames: nothing counted could be that object seen again.
 
-    Measured on aiwei_1 (real strawberry tracks): with a clean detector (levels B-D), 5 of its
-    9 one-frame detections at 30 fps are fruit annotated in one frame, the other 4 the edges of
-    fruit that are tracked (1.5-10 box sides away); at level A, 863 of 877 are false, and the
-    rule is off (`clean_singles`)."""
+    Measured on aiwei_1 (real strawberry tracks): with a clean detector (level D), 5 of its 9
+    one-frame detections at 30 fps are fruit annotated in one frame, the other 4 lie on fruit
+    that are tracked, in frames their track is not in (up to 10 box sides from its nearest
+    row); at level A, 863 of 877 are false, and the rule is off (`clean_singles`)."""
     alone = np.zeros(len(own), dtype=bool)
     mine = own[label]
     single = np.flatnonzero(once[label])
