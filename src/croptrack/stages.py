@@ -237,18 +237,18 @@ class MotionReid(Stage):
         t = frame.tracks
         tracks, det_idx = frame.free_pool(), frame.free_high()
         tracks = tracks[(t.state[tracks] != TRACKED) & t.activated[tracks]]
+        side = _sides(t.mean[tracks])
+        moving = np.hypot(t.mean[tracks, 4], t.mean[tracks, 5]) >= self.reid.min_speed * side
+        tracks, side = tracks[moving], side[moving, None]
         if len(tracks) == 0 or len(det_idx) == 0:
             return no_matches()
-        side = _sides(t.mean[tracks])[:, None]
         boxes = xyxy_to_xyah(frame.dets[det_idx, :4])
         offset = t.mean[tracks, None, :2] - boxes[None, :, :2]  # (tracks, boxes, 2)
         far = np.hypot(offset[..., 0], offset[..., 1]) / side
-        sides = _sides(boxes)
         lost = (frame.frame_id - t.last_frame[tracks]).astype(np.float64)[:, None]
         gate = self.reid.gate + self.reid.growth * lost
-        size = np.abs(np.log(side / sides)) <= np.log(self.reid.size_ratio)
-        moving = np.hypot(t.mean[tracks, 4], t.mean[tracks, 5])[:, None] / side
-        cost = np.where((far <= gate) & size & (moving >= self.reid.min_speed), far / gate, np.inf)
+        size = np.abs(np.log(side / _sides(boxes))) <= np.log(self.reid.size_ratio)
+        cost = np.where((far <= gate) & size, far / gate, np.inf)
         return lift(linear_assignment(cost, 1.0), tracks, det_idx)
 
 

@@ -530,13 +530,14 @@ def count_objects(
     if twice is not None:
         frame, track = rows[twice[0], :2]
         raise ValueError(f"rows: id {track:g} appears twice in frame {frame:g}")
+    dets = None if detections is None or len(detections) == 0 else np.asarray(detections)
     video_end = max(float(rows[:, 0].max()), float(last_frame or 0))  # never before a row
-    if detections is not None and len(detections):
-        video_end = max(video_end, float(np.max(np.asarray(detections)[:, 0])))
+    if dets is not None:
+        video_end = max(video_end, float(dets[:, 0].max()))
     tracked = np.ones(len(rows), dtype=bool)
     path = camera_path(rows)
-    if detections is not None and len(detections):
-        left = _unexplained(rows, _strongest(np.asarray(detections), config.max_per_frame))
+    if dets is not None:
+        left = _unexplained(rows, _strongest(dets, config.max_per_frame))
         end = int(left[:, 0].max(initial=0)) + 2  # the camera holds still past the tracks
         path = np.vstack([path, np.repeat(path[-1:], max(end - len(path), 0), axis=0)])
         # runs of them first (a detection missed now and then), then with the tracks
