@@ -21,7 +21,7 @@ ratio 1.0 / 1.66 = 0.60 of that commit's default.
 Issue 28: the default <= 1.0 ms/frame on the look-alike row; on 2026-12-23 (a loaded machine)
 0.92 ms against 1.07 for that morning's tree, timed as `--against FOLDER` (a copy of the
 package not yet committed, e.g. `cp -r src/croptrack /tmp/start/croptrack`): 0.87 of it, 2.3x
-bytetrack (docs/speed.md).
+bytetrack (docs/speed.md). On 2026-12-24: 0.98-0.99 ms, 0.95-0.96 of `--against 5f52017`.
 
 The last rows are degenerate frames (issue 11): 1000 identical boxes with identical features,
 every box overlapping every track. Before candidate lists and neighbour sets were bounded, one

@@ -28,6 +28,28 @@ def test_update_is_equation_7_per_prototype():
     np.testing.assert_allclose(unit[0, 1], [np.sqrt(0.5), np.sqrt(0.5)])
 
 
+def test_renormalised_update_matches_normalising_the_sum():
+    # The norm comes from e.f (unit rows); 200 float32 steps stay within 1e-5 of the sum
+    # normalised explicitly, and unit.
+    rng = np.random.default_rng(3)
+    alphas = np.array([0.1, 0.5, 0.9], dtype=np.float32)
+
+    def unit(x):
+        return (x / np.linalg.norm(x, axis=-1, keepdims=True)).astype(np.float32)
+
+    look = rng.normal(size=64)
+    first = unit(look + rng.normal(size=(4, 64)))
+    fast, slow = new_banks(first, 3), new_banks(first, 3).astype(np.float64)
+    for _ in range(200):
+        f = unit(look + rng.normal(size=(4, 64)))
+        update_banks(fast, f, alphas)
+        slow = alphas[None, :, None] * slow + (1 - alphas)[None, :, None] * f[:, None, :]
+        slow /= np.linalg.norm(slow, axis=2, keepdims=True)
+    assert fast.dtype == np.float32
+    np.testing.assert_allclose(fast, slow, atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(fast, axis=2), 1.0, atol=1e-5)
+
+
 def test_gallery_skips_copies_and_empty_banks():
     counts = np.array([0, 1, 4])
     rows, protos = gallery(counts, 3, distinct_only=True)

@@ -137,16 +137,19 @@ def position_predict(
     return new_mean, new_cov
 
 
-def innovation_variance(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """(T, 4) variance of a measurement about each prediction, P + R (R without NSA)."""
-    return cov[:, VAR] + measurement_noise(mean, None, "off")
+def innovation_variance(
+    mean: np.ndarray, cov: np.ndarray, plain: np.ndarray | None = None
+) -> np.ndarray:
+    """(T, 4) variance of a measurement about each prediction, P + R (R without NSA: `plain`,
+    `measurement_noise(mean)`, where the caller has it)."""
+    return cov[:, VAR] + (measurement_noise(mean) if plain is None else plain)
 
 
 def normalised_innovation(
-    mean: np.ndarray, cov: np.ndarray, measurements: np.ndarray
+    mean: np.ndarray, cov: np.ndarray, measurements: np.ndarray, plain: np.ndarray | None = None
 ) -> np.ndarray:
     """(T, 2) centre residuals of matched measurements, each over its predicted std."""
-    std = np.sqrt(innovation_variance(mean, cov)[:, :2])
+    std = np.sqrt(innovation_variance(mean, cov, plain)[:, :2])
     return (measurements[:, :2] - mean[:, :2]) / std
 
 
@@ -201,10 +204,14 @@ def _sums(previous: np.ndarray, current: np.ndarray) -> tuple[float, float]:
 
 
 def measurement_noise(
-    mean: np.ndarray, scores: np.ndarray | None = None, nsa: NSAMode = "off"
+    mean: np.ndarray,
+    scores: np.ndarray | None = None,
+    nsa: NSAMode = "off",
+    plain: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Measurement noise variances (T, 4) of x, y, a, h, scaled by confidence under NSA."""
-    var = _stds(mean[:, 3], STD_WEIGHT_POSITION, 1e-1) ** 2
+    """Measurement noise variances (T, 4) of x, y, a, h, scaled by confidence under NSA
+    (`plain`: this function's result without NSA, where the caller has it already)."""
+    var = _stds(mean[:, 3], STD_WEIGHT_POSITION, 1e-1) ** 2 if plain is None else plain
     if nsa == "off":
         return var
     if scores is None:
@@ -223,10 +230,12 @@ def multi_update(
     measurements: np.ndarray,
     scores: np.ndarray | None = None,
     nsa: NSAMode = "off",
+    plain: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Kalman correction of T tracks with their matched (T, 4) xyah measurements."""
+    """Kalman correction of T tracks with their matched (T, 4) xyah measurements (`plain`:
+    `measurement_noise(mean)`, where the caller has it)."""
     p, pv = cov[:, VAR], cov[:, COV]
-    s = p + measurement_noise(mean, scores, nsa)  # innovation variance, per coordinate
+    s = p + measurement_noise(mean, scores, nsa, plain)  # innovation variance, per coordinate
     gain = cov[:, :2] / s[:, None]  # (T, 2, 4): the value's gain, the velocity's
     innovation = measurements - mean[:, :4]
     new_mean = mean.copy()

@@ -20,7 +20,8 @@ def unit_features(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     of squares is not finite; a finite entry too large to square is checked in float64).
     Embedders normalise with it too (croptrack.appearance.base.l2_normalise).
     """
-    norm = np.sqrt(np.einsum("nd,nd->n", features, features))
+    with np.errstate(over="ignore", invalid="ignore"):  # inf or NaN: told below
+        norm = np.sqrt(np.vecdot(features, features))  # half of einsum's time at 24 x 1024
     if not np.isfinite(norm).all():
         if not np.isfinite(features).all():
             raise ValueError("features contain NaN or inf")
@@ -43,13 +44,19 @@ def update_banks(
 ) -> np.ndarray:
     """Eq. 7 for T tracks at once, in place on `banks` (T, P, D), which is also returned.
 
-    Re-normalised so that cosine distances to the prototypes stay comparable across tracks.
+    Re-normalised so that cosine distances to the prototypes stay comparable across tracks. The
+    tracker's prototypes and features are unit rows, so the new norm follows from one dot product
+    per prototype, |a e + (1 - a) f|^2 = a^2 + (1 - a)^2 + 2 a (1 - a) e.f: one scaled sum, two
+    passes over the bank fewer than normalising the sum afterwards.
     """
-    banks *= alphas[None, :, None]
-    banks += (1.0 - alphas)[None, :, None] * features[:, None, :]
+    keep = alphas.astype(banks.dtype, copy=False)[None, :]  # (1, P) weights of e and of f
+    take = 1.0 - keep
     if renormalise:
-        norm = np.sqrt(np.einsum("tpd,tpd->tp", banks, banks))
-        banks /= np.maximum(norm, 1e-12)[..., None]
+        dots = np.vecdot(banks, features[:, None, :])  # (T, P) e.f
+        norm = np.sqrt(np.maximum(keep * keep + take * take + 2.0 * keep * take * dots, 1e-24))
+        keep, take = keep / norm, take / norm
+    banks *= keep[..., None]
+    banks += take[..., None] * features[:, None, :]
     return banks
 
 

@@ -62,13 +62,15 @@ class ConstantVelocity:
     def update(self, tracks: Tracks, rows: np.ndarray, dets: np.ndarray, frame_id: int) -> None:
         measurement = kalman.xyxy_to_xyah(dets[:, :4])
         mean, cov = tracks.mean[rows], tracks.cov[rows]
+        plain = None  # R without NSA, computed once for both uses
         if self.noise.rate:  # the process noise follows consecutive innovations' correlation
-            innovation = kalman.normalised_innovation(mean, cov, measurement)
+            plain = kalman.measurement_noise(mean)
+            innovation = kalman.normalised_innovation(mean, cov, measurement, plain)
             consecutive = tracks.last_frame[rows] == frame_id - 1  # (a new track's row: nan)
             self.noise.observe(tracks.innovation[rows[consecutive]], innovation[consecutive])
             tracks.innovation[rows] = innovation
         tracks.mean[rows], tracks.cov[rows] = kalman.multi_update(
-            mean, cov, measurement, dets[:, 4], self.nsa
+            mean, cov, measurement, dets[:, 4], self.nsa, plain
         )
 
     def warp(
