@@ -837,8 +837,12 @@ _FIELD_DEFAULTS: dict[str, Any] = {
 # The sections that may be off (None), the key that turns each on, and the value that meant
 # "off" before the sections (what a flat read of an off section's key gives).
 _SWITCHES = {"loose": "thresh", "leftover": "thresh", "occlusion": "cover", "motion_reid": "gate"}
-_OFF = {"loose.thresh": 0.0, "leftover.thresh": 0.0, "occlusion.cover": 1.0}
-_OFF["motion_reid.gate"] = 0.0
+_OFF = {
+    "loose.thresh": 0.0,
+    "leftover.thresh": 0.0,
+    "occlusion.cover": 1.0,
+    "motion_reid.gate": 0.0,
+}
 _OFF["lifecycle.birth_overlap"] = 1.0  # None in its section, which is never off
 # The flat names of before the sections -> `SECTION.key` (a name the same in both is top-level).
 _FLAT: dict[str, str] = {

@@ -312,6 +312,11 @@ def _link_costs(
     return a[keep], b[keep], cost[keep]
 
 
+def _gap_frames(config: CountingConfig, frame_rate: float) -> int:
+    """`max_gap` in frames (at least one)."""
+    return max(1, round(config.max_gap * frame_rate))
+
+
 def link_tracklets(
     rows: np.ndarray,
     *,
@@ -328,7 +333,7 @@ def link_tracklets(
         return {}
     path = camera_path(rows) if path is None else path
     t = _tracklets(rows, path)
-    a, b, cost = _link_costs(rows, t, path, config, max(1, round(config.max_gap * frame_rate)))
+    a, b, cost = _link_costs(rows, t, path, config, _gap_frames(config, frame_rate))
     if len(a) == 0:
         return {}
     n = len(t.ids)
@@ -546,7 +551,7 @@ def count_objects(
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
     _relabel(rows, link_tracklets(rows, frame_rate=frame_rate, config=config, path=path))
-    window = max(1, round(config.max_gap * frame_rate))
+    window = _gap_frames(config, frame_rate)
     counts = _evidence(rows, tracked, path, config, video_end, window)  # per id, sorted
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
