@@ -41,6 +41,7 @@ def test_default_is_the_paper_with_the_field_departures():
         "unconfirmed_thresh": 0.9,
         "unconfirmed_first": True,
         "unconfirmed_margin": 0.1,
+        "first.lost_margin": 0.1,
         "camera_motion": "auto",
         "appearance_metric": "cosine",
         "unconfirmed_buffer": 2,

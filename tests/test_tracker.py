@@ -425,6 +425,22 @@ def test_a_new_track_takes_a_box_only_when_it_overlaps_clearly_better(margin, ta
     assert t.ids[t.last_frame == 6].tolist() == [taker]
 
 
+@pytest.mark.parametrize(("margin", "taker"), [(0.1, 2), (0.0, 1)])
+def test_a_lost_track_gives_way_to_one_seen_in_the_last_frame(margin, taker):
+    # Tracks 1 (x 0-10) and 2 (x 12-22) stand still for five frames; track 1's box is then
+    # missed twice (lost), track 2's seen. Frame 8 has one box, x 5.8-15.8: IoU 42/158 = 0.266
+    # with track 1's prediction, 38/162 = 0.235 with track 2's (IoU distances 0.734 and 0.765).
+    # With the margin track 2's counts 0.665 and it takes the box; without, the lost track does.
+    tracker = CropTrack(TrackerConfig(camera_motion="none", **{"first.lost_margin": margin}))
+    a, b = [0.0, 0.0, 10.0, 10.0, 0.9, 0], [12.0, 0.0, 22.0, 10.0, 0.9, 0]
+    for _ in range(5):
+        tracker.update(np.array([a, b]))
+    for _ in range(2):
+        tracker.update(np.array([b]))
+    out = tracker.update(np.array([[5.8, 0.0, 15.8, 10.0, 0.9, 0]]))
+    assert out[out[:, 7] == 0, 4].tolist() == [taker]
+
+
 def test_a_weak_own_box_competes_with_a_neighbours_confident_one():
     # Two tracks standing still at x 0-10 and 14-24. Then A's own box comes in at score 0.5 and
     # B's box at 0.9, badly placed towards A (x 5-15): IoU 1/3 with A's track, 1/19 with B's.

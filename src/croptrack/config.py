@@ -116,6 +116,10 @@ class First(Section):
     # jittered or false box beside an object takes the object's box only when it overlaps it
     # clearly better than the object's own track (paper: no such competition, so 0).
     unconfirmed_margin: Unit = 0.1
+    # There, too, a track matched in the last frame gains this much more from a box than a lost
+    # one (each keeps its own gate): where both overlap one box, the lost track's coasted
+    # prediction takes it only if it overlaps clearly better (paper: no such rule, so 0).
+    lost_margin: Unit = 0.1
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from croptrack.motion import MotionModel
 
 TRACKED = int(TrackState.TRACKED)
+LOST = int(TrackState.LOST)
 CANDIDATES_PER_DETECTION = 16
 
 
@@ -110,9 +111,14 @@ class FirstAssociation(Stage):
         if cfg.first.unconfirmed_margin and unconfirmed.any():
             # a new track must overlap clearly better to take a box
             motion = motion + cfg.first.unconfirmed_margin * unconfirmed[:, None]
+        seen = frame.tracks.state[tracks] != LOST  # matched in the last frame (or new)
+        margin = cfg.first.lost_margin
         if cfg.first.association == "iou":
             if cfg.first.fuse_score:
                 motion = fuse_score(motion, frame.dets[det_idx, 4])
+            if margin and not seen.all():
+                gated = np.where(motion < cfg.first.iou_thresh, motion, np.inf)
+                motion = give_way(gated, seen, margin)
             return lift(linear_assignment(motion, cfg.first.iou_thresh), tracks, det_idx)
         # One-to-many candidates: every pair under the IoU gate (and eq. 5's spatial gate);
         # their cost is fused with the re-ranked appearance distance.
@@ -123,6 +129,8 @@ class FirstAssociation(Stage):
         appearance = frame.costs.appearance_cost(tracks, det_idx, frame.feats, candidates)
         cost = fuse_costs(appearance, motion, cfg.appearance.weight)
         valid = candidates & np.isfinite(cost)
+        if margin and not seen.all():
+            cost = give_way(cost, seen, margin)
         if cfg.first.association == "greedy":
             matches = greedy_match(cost, valid)
         else:
@@ -334,6 +342,19 @@ def stage_names(config: TrackerConfig) -> tuple[str, ...]:
 def stages_for(config: TrackerConfig) -> list[Stage]:
     """The stages of `config`, built, in the order they run."""
     return [STAGES[name](config) for name in stage_names(config)]
+
+
+def give_way(cost: np.ndarray, seen: np.ndarray, margin: float) -> np.ndarray:
+    """`cost` (tracks, dets) with the rows of the tracks `seen` in the last frame `margin`
+    cheaper: a lost track's prediction, coasted while its object was hidden, takes a box that a
+    seen track also overlaps only where it overlaps clearly better.
+
+    Measured (`first.lost_margin`): a walker's track lost for 45 frames where its walker left
+    the view, moved there by the camera estimate, took a passing walker's box from that
+    walker's own track (static camera, level B: IDsw 1 -> 0); grapes/drone 30 fps HOTA / IDsw
+    86.34 / 4 -> 86.69 / 2; the strawberry and cotton sets within 0.01 HOTA.
+    """
+    return cost - margin * seen[:, None]
 
 
 def cap_candidates(pairs: np.ndarray, motion: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ first:
   iou_thresh: {type: uniform, range: [0.5, 0.95]}
   unconfirmed_first: {default: false, type: choice, options: [false, true]}
   unconfirmed_margin: {default: 0.0}
+  lost_margin: {default: 0.0}
 appearance:
   metric: {default: reranking}
   weight: {type: uniform, range: [0.25, 0.95]}

@@ -7,6 +7,7 @@ first:
   association: {type: choice, options: [iou, greedy, hungarian]}
   iou_thresh: {type: uniform, range: [0.5, 0.95]}
   unconfirmed_margin: {type: uniform, range: [0.0, 0.3]}
+  lost_margin: {type: uniform, range: [0.0, 0.3]}
 appearance:
   weight: {type: uniform, range: [0.25, 0.95]}
   gate: {type: uniform, range: [0.1, 1.0]}
