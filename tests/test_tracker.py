@@ -441,6 +441,22 @@ def test_a_lost_track_gives_way_to_one_seen_in_the_last_frame(margin, taker):
     assert out[out[:, 7] == 0, 4].tolist() == [taker]
 
 
+@pytest.mark.parametrize(("margin", "taker"), [(0.1, 2), (0.0, 1)])
+def test_a_lost_track_gives_way_in_the_loose_pass_too(margin, taker):
+    # Tracks 1 (x 0-10) and 2 (x 15.3-25.3) stand still; track 1 is then missed twice (lost),
+    # track 2 seen. Frame 8 has one box, x 7.5-17.5, under the first gate for both (IoU 2.5 /
+    # 17.5 = 0.143 and 2.2 / 17.8 = 0.124, distances 0.857 and 0.876): the loose pass decides.
+    config = TrackerConfig(camera_motion="none", **{"loose.lost_margin": margin})
+    tracker = CropTrack(config)
+    a, b = [0.0, 0.0, 10.0, 10.0, 0.9, 0], [15.3, 0.0, 25.3, 10.0, 0.9, 0]
+    for _ in range(5):
+        tracker.update(np.array([a, b]))
+    for _ in range(2):
+        tracker.update(np.array([b]))
+    out = tracker.update(np.array([[7.5, 0.0, 17.5, 10.0, 0.9, 0]]))
+    assert out[out[:, 7] == 0, 4].tolist() == [taker]
+
+
 def test_a_weak_own_box_competes_with_a_neighbours_confident_one():
     # Two tracks standing still at x 0-10 and 14-24. Then A's own box comes in at score 0.5 and
     # B's box at 0.9, badly placed towards A (x 5-15): IoU 1/3 with A's track, 1/19 with B's.

@@ -181,6 +181,7 @@ class Loose(Section):
 
     name = "loose"
     thresh: Annotated[float, Range(1e-9, 1.0)] = 0.9
+    lost_margin: Unit = 0.1  # as first.lost_margin: a lost track gives way to one seen last frame
 
 
 @dataclass(frozen=True)

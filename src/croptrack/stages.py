@@ -117,8 +117,7 @@ class FirstAssociation(Stage):
             if cfg.first.fuse_score:
                 motion = fuse_score(motion, frame.dets[det_idx, 4])
             if margin and not seen.all():
-                gated = np.where(motion < cfg.first.iou_thresh, motion, np.inf)
-                motion = give_way(gated, seen, margin)
+                motion = give_way(motion, seen, margin, cfg.first.iou_thresh)
             return lift(linear_assignment(motion, cfg.first.iou_thresh), tracks, det_idx)
         # One-to-many candidates: every pair under the IoU gate (and eq. 5's spatial gate);
         # their cost is fused with the re-ranked appearance distance.
@@ -175,10 +174,12 @@ class AppearanceReid(Stage):
 
 
 class IoUStage(Stage):
-    """Tracks against detections by IoU distance alone, below `thresh`."""
+    """Tracks against detections by IoU distance alone, below `thresh`; a lost track gives way
+    to one matched in the last frame by `lost_margin` (`give_way`)."""
 
     thresh: float
     with_score = False
+    lost_margin = 0.0
 
     def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -190,6 +191,10 @@ class IoUStage(Stage):
         cost = frame.costs.motion_cost(tracks, det_idx)
         if self.with_score:
             cost = fuse_score(cost, frame.dets[det_idx, 4])
+        if self.lost_margin:
+            seen = frame.tracks.state[tracks] != LOST
+            if not seen.all():
+                cost = give_way(cost, seen, self.lost_margin, self.thresh)
         return lift(linear_assignment(cost, self.thresh), tracks, det_idx)
 
 
@@ -215,6 +220,7 @@ class LoosePass(IoUStage):
 
     def __init__(self, config: TrackerConfig) -> None:
         self.thresh = config.loose.thresh
+        self.lost_margin = config.loose.lost_margin
 
     @staticmethod
     def wanted(config: TrackerConfig) -> bool:
@@ -344,16 +350,23 @@ def stages_for(config: TrackerConfig) -> list[Stage]:
     return [STAGES[name](config) for name in stage_names(config)]
 
 
-def give_way(cost: np.ndarray, seen: np.ndarray, margin: float) -> np.ndarray:
+def give_way(
+    cost: np.ndarray, seen: np.ndarray, margin: float, thresh: float | None = None
+) -> np.ndarray:
     """`cost` (tracks, dets) with the rows of the tracks `seen` in the last frame `margin`
     cheaper: a lost track's prediction, coasted while its object was hidden, takes a box that a
-    seen track also overlaps only where it overlaps clearly better.
+    seen track also overlaps only where it overlaps clearly better. Pairs at `thresh` or above
+    (a stage's gate; None: none) are gated out first, so that each track keeps its own gate.
 
     Measured (`first.lost_margin`): a walker's track lost for 45 frames where its walker left
     the view, moved there by the camera estimate, took a passing walker's box from that
     walker's own track (static camera, level B: IDsw 1 -> 0); grapes/drone 30 fps HOTA / IDsw
-    86.34 / 4 -> 86.69 / 2; the strawberry and cotton sets within 0.01 HOTA.
+    86.34 / 4 -> 86.69 / 2; the strawberry and cotton sets within 0.01 HOTA. In the loose pass
+    too (`loose.lost_margin`): aiwei_1 10 fps level R 65.99 / 21 -> 66.16 / 19, level B 78.52 /
+    13 -> 78.57 / 12; no other set changed.
     """
+    if thresh is not None:
+        cost = np.where(cost < thresh, cost, np.inf)
     return cost - margin * seen[:, None]
 
 

@@ -18,6 +18,7 @@ low:
   thresh: {type: uniform, range: [0.5, 0.95]}
 loose:
   thresh: {type: uniform, range: [0.0, 0.95]}
+  lost_margin: {type: uniform, range: [0.0, 0.3]}
 motion_reid:
   gate: {type: uniform, range: [0.3, 2.0]}
   growth: {type: uniform, range: [0.0, 0.1]}
