@@ -425,35 +425,24 @@ def test_a_new_track_takes_a_box_only_when_it_overlaps_clearly_better(margin, ta
     assert t.ids[t.last_frame == 6].tolist() == [taker]
 
 
+@pytest.mark.parametrize(
+    ("stage", "b", "box"), [("first.lost_margin", 12.0, 5.8), ("loose.lost_margin", 15.3, 7.5)]
+)
 @pytest.mark.parametrize(("margin", "taker"), [(0.1, 2), (0.0, 1)])
-def test_a_lost_track_gives_way_to_one_seen_in_the_last_frame(margin, taker):
-    # Tracks 1 (x 0-10) and 2 (x 12-22) stand still for five frames; track 1's box is then
-    # missed twice (lost), track 2's seen. Frame 8 has one box, x 5.8-15.8: IoU 42/158 = 0.266
-    # with track 1's prediction, 38/162 = 0.235 with track 2's (IoU distances 0.734 and 0.765).
-    # With the margin track 2's counts 0.665 and it takes the box; without, the lost track does.
-    tracker = CropTrack(TrackerConfig(camera_motion="none", **{"first.lost_margin": margin}))
-    a, b = [0.0, 0.0, 10.0, 10.0, 0.9, 0], [12.0, 0.0, 22.0, 10.0, 0.9, 0]
+def test_a_lost_track_gives_way_to_one_seen_in_the_last_frame(stage, b, box, margin, taker):
+    # Tracks 1 (x 0-10) and 2 (x b to b + 10) stand still for five frames; track 1's box is then
+    # missed twice (lost), track 2's seen. Frame 8 has one box, x box to box + 10. First
+    # association: IoU 42/158 = 0.266 with track 1's prediction, 38/162 = 0.235 with track 2's
+    # (IoU distances 0.734 and 0.765); loose pass (both under the first gate): 25/175 = 0.143
+    # and 22/178 = 0.124 (0.857 and 0.876). With the margin track 2's counts 0.1 less and it
+    # takes the box; without, the lost track does.
+    tracker = CropTrack(TrackerConfig(camera_motion="none", **{stage: margin}))
+    one, two = [0.0, 0.0, 10.0, 10.0, 0.9, 0], [b, 0.0, b + 10.0, 10.0, 0.9, 0]
     for _ in range(5):
-        tracker.update(np.array([a, b]))
+        tracker.update(np.array([one, two]))
     for _ in range(2):
-        tracker.update(np.array([b]))
-    out = tracker.update(np.array([[5.8, 0.0, 15.8, 10.0, 0.9, 0]]))
-    assert out[out[:, 7] == 0, 4].tolist() == [taker]
-
-
-@pytest.mark.parametrize(("margin", "taker"), [(0.1, 2), (0.0, 1)])
-def test_a_lost_track_gives_way_in_the_loose_pass_too(margin, taker):
-    # Tracks 1 (x 0-10) and 2 (x 15.3-25.3) stand still; track 1 is then missed twice (lost),
-    # track 2 seen. Frame 8 has one box, x 7.5-17.5, under the first gate for both (IoU 2.5 /
-    # 17.5 = 0.143 and 2.2 / 17.8 = 0.124, distances 0.857 and 0.876): the loose pass decides.
-    config = TrackerConfig(camera_motion="none", **{"loose.lost_margin": margin})
-    tracker = CropTrack(config)
-    a, b = [0.0, 0.0, 10.0, 10.0, 0.9, 0], [15.3, 0.0, 25.3, 10.0, 0.9, 0]
-    for _ in range(5):
-        tracker.update(np.array([a, b]))
-    for _ in range(2):
-        tracker.update(np.array([b]))
-    out = tracker.update(np.array([[7.5, 0.0, 17.5, 10.0, 0.9, 0]]))
+        tracker.update(np.array([two]))
+    out = tracker.update(np.array([[box, 0.0, box + 10.0, 10.0, 0.9, 0]]))
     assert out[out[:, 7] == 0, 4].tolist() == [taker]
 
 
