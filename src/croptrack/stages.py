@@ -361,7 +361,7 @@ def give_way(
     Measured (`first.lost_margin`): a walker's track lost for 45 frames where its walker left
     the view, moved there by the camera estimate, took a passing walker's box from that
     walker's own track (static camera, level B: IDsw 1 -> 0); grapes/drone 30 fps HOTA / IDsw
-    86.34 / 4 -> 86.69 / 2; the strawberry and cotton sets within 0.01 HOTA. In the loose pass
+    86.34 / 4 -> 86.69 / 2; the strawberry and cotton sets within 0.03 HOTA. In the loose pass
     too (`loose.lost_margin`): aiwei_1 10 fps level R 65.99 / 21 -> 66.16 / 19, level B 78.52 /
     13 -> 78.57 / 12; no other set changed.
     """
