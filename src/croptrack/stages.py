@@ -111,13 +111,11 @@ class FirstAssociation(Stage):
         if cfg.first.unconfirmed_margin and unconfirmed.any():
             # a new track must overlap clearly better to take a box
             motion = motion + cfg.first.unconfirmed_margin * unconfirmed[:, None]
-        seen = frame.tracks.state[tracks] != LOST  # matched in the last frame (or new)
         margin = cfg.first.lost_margin
         if cfg.first.association == "iou":
             if cfg.first.fuse_score:
                 motion = fuse_score(motion, frame.dets[det_idx, 4])
-            if margin and not seen.all():
-                motion = give_way(motion, seen, margin, cfg.first.iou_thresh)
+            motion = give_way(motion, frame, tracks, margin, cfg.first.iou_thresh)
             return lift(linear_assignment(motion, cfg.first.iou_thresh), tracks, det_idx)
         # One-to-many candidates: every pair under the IoU gate (and eq. 5's spatial gate);
         # their cost is fused with the re-ranked appearance distance.
@@ -128,8 +126,7 @@ class FirstAssociation(Stage):
         appearance = frame.costs.appearance_cost(tracks, det_idx, frame.feats, candidates)
         cost = fuse_costs(appearance, motion, cfg.appearance.weight)
         valid = candidates & np.isfinite(cost)
-        if margin and not seen.all():
-            cost = give_way(cost, seen, margin)
+        cost = give_way(cost, frame, tracks, margin)
         if cfg.first.association == "greedy":
             matches = greedy_match(cost, valid)
         else:
@@ -191,10 +188,7 @@ class IoUStage(Stage):
         cost = frame.costs.motion_cost(tracks, det_idx)
         if self.with_score:
             cost = fuse_score(cost, frame.dets[det_idx, 4])
-        if self.lost_margin:
-            seen = frame.tracks.state[tracks] != LOST
-            if not seen.all():
-                cost = give_way(cost, seen, self.lost_margin, self.thresh)
+        cost = give_way(cost, frame, tracks, self.lost_margin, self.thresh)
         return lift(linear_assignment(cost, self.thresh), tracks, det_idx)
 
 
@@ -351,12 +345,17 @@ def stages_for(config: TrackerConfig) -> list[Stage]:
 
 
 def give_way(
-    cost: np.ndarray, seen: np.ndarray, margin: float, thresh: float | None = None
+    cost: np.ndarray,
+    frame: Frame,
+    tracks: np.ndarray,
+    margin: float,
+    thresh: float | None = None,
 ) -> np.ndarray:
-    """`cost` (tracks, dets) with the rows of the tracks `seen` in the last frame `margin`
-    cheaper: a lost track's prediction, coasted while its object was hidden, takes a box that a
-    seen track also overlaps only where it overlaps clearly better. Pairs at `thresh` or above
-    (a stage's gate; None: none) are gated out first, so that each track keeps its own gate.
+    """`cost` (`tracks`, dets) with the rows of the tracks not lost (matched in the last frame,
+    or new) `margin` cheaper: a lost track's prediction, coasted while its object was hidden,
+    takes a box that a seen track also overlaps only where it overlaps clearly better. Pairs at
+    `thresh` or above (a stage's gate; None: none) are gated out first, so that each track
+    keeps its own gate. `cost` itself where the margin is 0 or no track is lost.
 
     Measured (`first.lost_margin`): a walker's track lost for 45 frames where its walker left
     the view, moved there by the camera estimate, took a passing walker's box from that
@@ -365,6 +364,11 @@ def give_way(
     too (`loose.lost_margin`): aiwei_1 10 fps level R 65.99 / 21 -> 66.16 / 19, level B 78.52 /
     13 -> 78.57 / 12; no other set changed.
     """
+    if not margin:
+        return cost
+    seen = frame.tracks.state[tracks] != LOST
+    if seen.all():
+        return cost
     if thresh is not None:
         cost = np.where(cost < thresh, cost, np.inf)
     return cost - margin * seen[:, None]
