@@ -149,6 +149,30 @@ def test_without_features_a_lost_track_is_re_identified_by_motion_alone():
     assert set(_hidden_fruit(CropTrack(slow), back=(208.0, 200.0), speed=2.0)) == {1}
 
 
+def _carried_fruit(shift: float) -> set[int]:
+    """Ids of a fruit that stands still in the field while the camera moves it `shift` px a
+    frame (the warp given to `update`, as odometry would): seen in frames 1-10 (box side 40),
+    hidden 15 frames, seen again 56 px (1.4 box sides) beyond where the camera put it."""
+    tracker = CropTrack(TrackerConfig(camera_motion="none", min_hits=1))
+    warp = np.array([[1.0, 0.0, shift], [0.0, 1.0, 0.0]])
+    ids: set[int] = set()
+    for frame in range(1, 31):
+        cx = 100.0 + shift * frame + (56.0 if frame > 25 else 0.0)
+        box = np.array([[cx - 20, 180.0, cx + 20, 220.0, 0.9]])
+        rows = tracker.update(box if not 10 < frame <= 25 else np.empty((0, 5)), warp=warp)
+        ids |= set(rows[:, 4].astype(int).tolist())
+    return ids
+
+
+def test_a_fruit_the_camera_moves_is_re_identified_though_it_stands_still():
+    # The camera's warp moves the prediction, so the filter's own velocity stays near 0 (under
+    # min_speed 0.1). 12 px a frame is 0.3 box sides a frame in the image, over image_speed
+    # 0.2: the fruit keeps its id (1.4 sides <= gate 1.0 + 0.05 * 16 frames lost = 1.8).
+    assert _carried_fruit(12.0) == {1}
+    # 6 px a frame (0.15 box sides) is a camera too slow to say the object stood still
+    assert _carried_fruit(6.0) == {1, 2}
+
+
 def test_with_features_motion_re_identification_leaves_it_to_appearance():
     # the same return as above, but with features, which say another object: a new track
     config = TrackerConfig(camera_motion="none", min_hits=1)

@@ -190,16 +190,19 @@ class MotionReid(Section):
     null`): where no appearance feature comes with a frame's boxes (no embedder, no frames), a
     lost track takes the high box left nearest its predicted centre, within `gate` box sides
     plus `growth` a frame it has been lost, at sides within `size_ratio`, if it was moving at
-    least `min_speed` box sides a frame in the image. A fruit hidden 5-30 frames reappears 1-2
-    box sides from where the Kalman filter coasted it: no IoU is left, and without features the
-    appearance step cannot look. People or animals under a still or slowly panning camera
-    move slower than that in the image, and one who vanished is mostly gone."""
+    least `min_speed` box sides a frame on its own (the filter's velocity, the camera's motion
+    taken out) or `image_speed` in the image (that plus the camera's motion this frame). A fruit
+    hidden 5-30 frames reappears 1-2 box sides from where the Kalman filter coasted it: no IoU
+    is left, and without features the appearance step cannot look. People or animals under a
+    still or slowly panning camera move slower than that, and one who vanished is mostly gone.
+    The fruit stand still in the field, so a robot's camera alone moves them in the image."""
 
     name = "motion_reid"
     gate: Annotated[float, Range(1e-9, 10.0)] = 1.0  # box sides (sqrt of the track's area)
     growth: Annotated[float, Range(0.0, 1.0)] = 0.05  # box sides per frame lost
     size_ratio: Annotated[float, Range(1.0, 10.0)] = 1.5  # largest ratio of the box sides
-    min_speed: Annotated[float, Range(0.0, 10.0)] = 0.1  # box sides a frame, camera included
+    min_speed: Annotated[float, Range(0.0, 10.0)] = 0.1  # box sides a frame, own motion
+    image_speed: Annotated[float, Range(0.0, 10.0)] = 0.2  # box sides a frame, camera included
 
 
 @dataclass(frozen=True)

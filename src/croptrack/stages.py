@@ -70,6 +70,7 @@ class Frame:
     free_d: np.ndarray  # (N,) bool
     costs: Costs
     frame_id: int  # the frame being associated (1 = the first)
+    warp: np.ndarray | None = None  # the camera's motion applied to the predictions (3 x 3)
 
     def free_pool(self) -> np.ndarray:
         return self.pool[self.free_t[self.pool]]
@@ -228,9 +229,10 @@ class MotionReid(Stage):
     """Line 17 where no appearance feature came with the frame: the lost tracks left against the
     high boxes left by predicted-centre distance in box sides, Hungarian, inside a gate that
     widens with the frames lost (the Kalman filter's coasting drifts; parallax moves a near
-    fruit off the camera's path) and the size agreement. Only tracks that were moving in the
-    image (a row passing a moving camera): under a still camera an object that vanished has
-    mostly gone, and the box near where it was is someone else's."""
+    fruit off the camera's path) and the size agreement. Only tracks that were moving: on their
+    own (the filter's velocity), or in the image with the camera's motion this frame (a row
+    passing a moving camera, whose fruit stand still in the field). Under a still camera an
+    object that vanished has mostly gone, and the box near where it was is someone else's."""
 
     def __init__(self, config: TrackerConfig) -> None:
         self.reid = config.motion_reid
@@ -246,7 +248,11 @@ class MotionReid(Stage):
         tracks, det_idx = frame.free_pool(), frame.free_high()
         tracks = tracks[(t.state[tracks] != TRACKED) & t.activated[tracks]]
         side = _sides(t.mean[tracks])
-        moving = np.hypot(t.mean[tracks, 4], t.mean[tracks, 5]) >= self.reid.min_speed * side
+        own = t.mean[tracks, 4:6]
+        image = own + _carried(frame.warp, t.mean[tracks, :2])
+        moving = (np.hypot(own[:, 0], own[:, 1]) >= self.reid.min_speed * side) | (
+            np.hypot(image[:, 0], image[:, 1]) >= self.reid.image_speed * side
+        )
         tracks, side = tracks[moving], side[moving, None]
         if len(tracks) == 0 or len(det_idx) == 0:
             return no_matches()
@@ -258,6 +264,16 @@ class MotionReid(Stage):
         size = np.abs(np.log(side / _sides(boxes))) <= np.log(self.reid.size_ratio)
         cost = np.where((far <= gate) & size, far / gate, np.inf)
         return lift(linear_assignment(cost, 1.0), tracks, det_idx)
+
+
+def _carried(warp: np.ndarray | None, centres: np.ndarray) -> np.ndarray:
+    """How far the camera's motion this frame moved each centre (taken where it moved to: the
+    same for a shift, near it for any motion between two frames); zero with none applied."""
+    if warp is None:
+        return np.zeros_like(centres)
+    depth = centres @ warp[2, :2] + warp[2, 2]
+    moved = (centres @ warp[:2, :2].T + warp[:2, 2]) / np.where(depth > 0, depth, 1.0)[:, None]
+    return np.where(depth[:, None] > 0, moved - centres, 0.0)
 
 
 def _sides(xyah: np.ndarray) -> np.ndarray:

@@ -144,7 +144,18 @@ class CropTrack:
         # Lines 14-20 and the trackers' additions: each stage matches among what is left.
         free_t, free_d = np.ones(len(t), bool), np.ones(len(dets), bool)
         state = Frame(
-            t, dets, feats, d_high, d_low, pool, unconfirmed, free_t, free_d, self, self.frame_id
+            t,
+            dets,
+            feats,
+            d_high,
+            d_low,
+            pool,
+            unconfirmed,
+            free_t,
+            free_d,
+            self,
+            self.frame_id,
+            self.last_warp,
         )
         matched_t, matched_d = associate(self.stages, state)
         # Track management: update matched tracks (motion model, appearance prototypes).
