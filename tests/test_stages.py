@@ -149,17 +149,18 @@ def test_without_features_a_lost_track_is_re_identified_by_motion_alone():
     assert set(_hidden_fruit(CropTrack(slow), back=(208.0, 200.0), speed=2.0)) == {1}
 
 
-def _carried_fruit(shift: float) -> set[int]:
+def _carried_fruit(shift: float, hidden: int = 15, beyond: float = 56.0) -> set[int]:
     """Ids of a fruit that stands still in the field while the camera moves it `shift` px a
     frame (the warp given to `update`, as odometry would): seen in frames 1-10 (box side 40),
-    hidden 15 frames, seen again 56 px (1.4 box sides) beyond where the camera put it."""
+    hidden `hidden` frames, then seen `beyond` px past where the camera put it."""
     tracker = CropTrack(TrackerConfig(camera_motion="none", min_hits=1))
     warp = np.array([[1.0, 0.0, shift], [0.0, 1.0, 0.0]])
     ids: set[int] = set()
     for frame in range(1, 31):
-        cx = 100.0 + shift * frame + (56.0 if frame > 25 else 0.0)
+        cx = 100.0 + shift * frame + (beyond if frame > 10 + hidden else 0.0)
         box = np.array([[cx - 20, 180.0, cx + 20, 220.0, 0.9]])
-        rows = tracker.update(box if not 10 < frame <= 25 else np.empty((0, 5)), warp=warp)
+        seen = not 10 < frame <= 10 + hidden
+        rows = tracker.update(box if seen else np.empty((0, 5)), warp=warp)
         ids |= set(rows[:, 4].astype(int).tolist())
     return ids
 
@@ -171,6 +172,11 @@ def test_a_fruit_the_camera_moves_is_re_identified_though_it_stands_still():
     assert _carried_fruit(12.0) == {1}
     # 6 px a frame (0.15 box sides) is a camera too slow to say the object stood still
     assert _carried_fruit(6.0) == {1, 2}
+    # 42 px past (1.05 sides, no IoU with a 40 px box) after one frame missed (2 frames from
+    # its last match, under carried_min_lost 3): another object; after two missed (3 frames,
+    # gate 1.15), the fruit
+    assert _carried_fruit(12.0, hidden=1, beyond=42.0) == {1, 2}
+    assert _carried_fruit(12.0, hidden=2, beyond=42.0) == {1}
 
 
 def test_with_features_motion_re_identification_leaves_it_to_appearance():

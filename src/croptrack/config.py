@@ -191,7 +191,9 @@ class MotionReid(Section):
     lost track takes the high box left nearest its predicted centre, within `gate` box sides
     plus `growth` a frame it has been lost, at sides within `size_ratio`, if it was moving at
     least `min_speed` box sides a frame on its own (the filter's velocity, the camera's motion
-    taken out) or `image_speed` in the image (that plus the camera's motion this frame). A fruit
+    taken out) or `image_speed` in the image (that plus the camera's motion this frame) once
+    `carried_min_lost` frames from its last match (a still fruit missed in one frame stays
+    under its prediction, where the IoU steps take it: a box beyond any IoU is another's). A fruit
     hidden 5-30 frames reappears 1-2 box sides from where the Kalman filter coasted it: no IoU
     is left, and without features the appearance step cannot look. People or animals under a
     still or slowly panning camera move slower than that, and one who vanished is mostly gone.
@@ -203,6 +205,7 @@ class MotionReid(Section):
     size_ratio: Annotated[float, Range(1.0, 10.0)] = 1.5  # largest ratio of the box sides
     min_speed: Annotated[float, Range(0.0, 10.0)] = 0.1  # box sides a frame, own motion
     image_speed: Annotated[float, Range(0.0, 10.0)] = 0.2  # box sides a frame, camera included
+    carried_min_lost: Annotated[int, Range(1, 1000)] = 3  # frames, for a track only carried
 
 
 @dataclass(frozen=True)

@@ -247,23 +247,30 @@ class MotionReid(Stage):
         t = frame.tracks
         tracks, det_idx = frame.free_pool(), frame.free_high()
         tracks = tracks[(t.state[tracks] != TRACKED) & t.activated[tracks]]
-        side = _sides(t.mean[tracks])
-        own = t.mean[tracks, 4:6]
-        image = own + _carried(frame.warp, t.mean[tracks, :2])
-        moving = (np.hypot(own[:, 0], own[:, 1]) >= self.reid.min_speed * side) | (
-            np.hypot(image[:, 0], image[:, 1]) >= self.reid.image_speed * side
-        )
-        tracks, side = tracks[moving], side[moving, None]
+        side, lost = _sides(t.mean[tracks]), frame.frame_id - t.last_frame[tracks]
+        moving = self._moving(frame, tracks, side, lost)
+        tracks, side, lost = tracks[moving], side[moving, None], lost[moving, None]
         if len(tracks) == 0 or len(det_idx) == 0:
             return no_matches()
         boxes = xyxy_to_xyah(frame.dets[det_idx, :4])
         offset = t.mean[tracks, None, :2] - boxes[None, :, :2]  # (tracks, boxes, 2)
         far = np.hypot(offset[..., 0], offset[..., 1]) / side
-        lost = (frame.frame_id - t.last_frame[tracks]).astype(np.float64)[:, None]
         gate = self.reid.gate + self.reid.growth * lost
         size = np.abs(np.log(side / _sides(boxes))) <= np.log(self.reid.size_ratio)
         cost = np.where((far <= gate) & size, far / gate, np.inf)
         return lift(linear_assignment(cost, 1.0), tracks, det_idx)
+
+    def _moving(
+        self, frame: Frame, tracks: np.ndarray, side: np.ndarray, lost: np.ndarray
+    ) -> np.ndarray:
+        """Which tracks move: on their own, or carried by the camera and lost long enough (a
+        still fruit missed in one frame is where the camera put it, which the IoU steps cover;
+        a box beyond any IoU then is another object's)."""
+        own = frame.tracks.mean[tracks, 4:6]
+        image = own + _carried(frame.warp, frame.tracks.mean[tracks, :2])
+        by_itself = np.hypot(own[:, 0], own[:, 1]) >= self.reid.min_speed * side
+        carried = np.hypot(image[:, 0], image[:, 1]) >= self.reid.image_speed * side
+        return by_itself | (carried & (lost >= self.reid.carried_min_lost))
 
 
 def _carried(warp: np.ndarray | None, centres: np.ndarray) -> np.ndarray:

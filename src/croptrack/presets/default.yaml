@@ -24,6 +24,7 @@ motion_reid:
   growth: {type: uniform, range: [0.0, 0.1]}
   min_speed: {type: uniform, range: [0.0, 0.3]}
   image_speed: {type: uniform, range: [0.1, 0.5]}
+  carried_min_lost: {type: randint, range: [1, 10]}
 lifecycle:
   new_track_thresh: {type: uniform, range: [0.4, 0.9]}
   track_buffer: {type: randint, range: [10, 90]}
