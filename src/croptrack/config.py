@@ -334,8 +334,8 @@ class TrackerConfig:
             object.__setattr__(self, name, value)
         if self.motion.model == "flow" and self.motion.camera != "none":
             raise ConfigError(
-                "the dense flow (motion.model flow) already moves tracks with the camera: "
-                f"set motion.camera to none (got {self.motion.camera!r})"
+                "motion.camera must be none with the dense flow (motion.model flow), which "
+                f"already moves tracks with the camera (got {self.motion.camera!r})"
             )
 
     def __getattr__(self, name: str) -> Any:
