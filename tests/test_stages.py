@@ -17,6 +17,7 @@ from croptrack.stages import (
     MotionReid,
     Stage,
     UnconfirmedPass,
+    _carried,
     stage_names,
     stages_for,
 )
@@ -177,6 +178,20 @@ def test_a_fruit_the_camera_moves_is_re_identified_though_it_stands_still():
     # gate 1.15), the fruit
     assert _carried_fruit(12.0, hidden=1, beyond=42.0) == {1, 2}
     assert _carried_fruit(12.0, hidden=2, beyond=42.0) == {1}
+
+
+def test_the_camera_carries_each_centre_by_its_warp():
+    centres = np.array([[100.0, 50.0], [0.0, 0.0]])
+    shift = np.array([[1.0, 0.0, 5.0], [0.0, 1.0, -3.0], [0.0, 0.0, 1.0]])
+    assert np.allclose(_carried(shift, centres), [[5.0, -3.0], [5.0, -3.0]])
+    # a zoom x2 about the origin moves (100, 50) to (200, 100), the origin nowhere
+    assert np.allclose(_carried(np.diag([2.0, 2.0, 1.0]), centres), [[100, 50], [0, 0]])
+    # projective depth 1 + 0.01 x: (100, 0) goes to (50, 0); (-200, 0), at depth -1, is beyond
+    # the horizon and is not moved
+    horizon = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.01, 0.0, 1.0]])
+    points = np.array([[100.0, 0.0], [-200.0, 0.0]])
+    assert np.allclose(_carried(horizon, points), [[-50.0, 0.0], [0.0, 0.0]])
+    assert np.allclose(_carried(None, centres), 0.0)
 
 
 def test_with_features_motion_re_identification_leaves_it_to_appearance():
