@@ -60,7 +60,7 @@ def test_constant_position_has_a_covariance_of_its_own():
     alone (h / 20 a frame: 40 / 20 = 2 px, variance 4), not by an unknown velocity's."""
     model = ConstantPosition(TrackerConfig(**QUIET))
     tracks = one_track([100.0, 50.0, 0.5, 40.0, 0.0, 0.0, 0.0, 0.0])
-    tracks.mean, tracks.cov = model.initiate(np.array([[90.0, 30.0, 110.0, 70.0]]))
+    tracks.mean, tracks.cov = model.initiate(np.array([[90.0, 30.0, 110.0, 70.0]]), tracks)
     start = tracks.cov[0, kalman.VAR, 0]  # (2 * 40 / 20) ** 2 = 16
     assert start == pytest.approx(16.0) and not tracks.cov[0, kalman.VEL_VAR].any()
     for _ in range(3):
@@ -127,3 +127,39 @@ def test_a_registered_motion_model_is_used_when_its_name_is_configured(monkeypat
     tracker.update(np.array([[90.0, 30.0, 110.0, 70.0, 0.9]]))
     tracker.update(np.empty((0, 5)))  # missed: the prediction is all there is
     assert tracker.tracks.mean[0, 0] == pytest.approx(105.0)
+
+
+def test_a_new_track_starts_with_its_measured_neighbours_velocity():
+    model = ConstantVelocity(TrackerConfig(**QUIET))
+    neighbour = one_track([100.0, 50.0, 0.5, 40.0, 30.0, -2.0, 0.0, 0.0])
+    neighbour.activated[:], neighbour.det_index[:], neighbour.length[:] = True, 3, 2
+    box = np.array([[190.0, 30.0, 210.0, 70.0]])
+    assert model.initiate(box, neighbour)[0][0, 4:6].tolist() == [30.0, -2.0]
+    # not matched this frame, or matched only once since its birth: no velocity to go by
+    for column, value in (("det_index", -1), ("length", 1)):
+        unmeasured = dataclasses.replace(neighbour, **{column: np.array([value])})
+        assert not model.initiate(box, unmeasured)[0][0, 4:].any()
+    paper = ConstantVelocity(TrackerConfig(**QUIET, **{"motion.birth_motion": "zero"}))
+    assert not paper.initiate(box, neighbour)[0][0, 4:].any()
+
+
+def _ids_of_a_late_fruit(birth_motion: str) -> set[int]:
+    """Three fruit speed up by 5 px a frame to 35 px a frame (box side 40: consecutive boxes then
+    IoU 5 / 75 = 0.07, under every IoU gate) with no camera estimate, so the tracks' velocities
+    hold the motion; a fourth appears beside them in frame 12. The ids the fourth is shown with."""
+    config = TrackerConfig(**QUIET, min_hits=1, **{"motion.birth_motion": birth_motion})
+    tracker, ids, x = CropTrack(config), set(), 0.0
+    for frame in range(1, 21):
+        x += min(5.0 * frame, 35.0)
+        xs = np.array([x, x, x] + ([x + 120.0] if frame >= 12 else []))
+        ys = np.array([100.0, 200.0, 300.0, 400.0])[: len(xs)]
+        boxes = np.column_stack([xs - 20, ys - 20, xs + 20, ys + 20, np.full(len(xs), 0.9)])
+        rows = tracker.update(boxes)
+        ids |= set(rows[rows[:, 7] == 3, 4].astype(int).tolist())
+    return ids
+
+
+def test_a_fruit_seen_late_moves_with_the_others_from_its_first_frame():
+    # the three keep their ids 1-3 throughout; the fourth keeps id 4 only if it starts moving
+    assert _ids_of_a_late_fruit("neighbours") == {4}
+    assert len(_ids_of_a_late_fruit("zero")) > 1

@@ -37,6 +37,7 @@ AppearanceMetric = Literal["none", "cosine", "reranking"]
 OutputBox = Literal["detection", "kalman"]
 SecondGate = Literal["none", "mahalanobis"]
 LostMotion = Literal["own", "static", "neighbours"]
+BirthMotion = Literal["zero", "neighbours"]
 OverlapMetric = Literal["iou", "diou"]
 
 log = logging.getLogger("croptrack.config")
@@ -296,6 +297,9 @@ class Motion(Section):
     noise_scale_min: Annotated[float, Range(0.01, 1.0)] = 0.5
     noise_scale_max: Annotated[float, Range(1.0, 100.0)] = 1.0
     lost_motion: LostMotion = "own"  # a lost track moves by: own velocity, none, its neighbours'
+    # A new track's velocity: zero (ByteTrack; the paper), or its measured neighbours' median
+    # (where the camera's motion is in the tracks' velocities, a new fruit moves as they do).
+    birth_motion: BirthMotion = "neighbours"
 
 
 @dataclass(frozen=True, init=False)

@@ -263,7 +263,7 @@ class CropTrack:
         new = Tracks.born(
             dets[det_idx],
             det_idx,
-            *self.motion.initiate(dets[det_idx, :4]),
+            *self.motion.initiate(dets[det_idx, :4], self.tracks),
             first_id=self._next_id,
             frame_id=self.frame_id,
             activated=self.life.confirmed_at_birth(self.frame_id),

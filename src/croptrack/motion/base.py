@@ -21,8 +21,9 @@ class MotionModel(Protocol):
     def reset(self) -> None:
         """Forget what was learnt over the run (adapted noise, the previous frame)."""
 
-    def initiate(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(mean, cov) of new tracks from their (N, 4) x1y1x2y2 detection boxes."""
+    def initiate(self, boxes: np.ndarray, tracks: Tracks) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, cov) of new tracks from their (N, 4) x1y1x2y2 detection boxes; `tracks`: the
+        tracks already there, updated this frame (a model may start new ones as they move)."""
 
     def predict(self, tracks: Tracks, frame: np.ndarray | None) -> None:
         """Move every track (tracked and lost) one frame ahead; `frame` for image-based models."""

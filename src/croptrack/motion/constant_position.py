@@ -19,7 +19,7 @@ class ConstantPosition(ConstantVelocity):
     """Every track keeps its box from frame to frame (before the camera's warp); the NSA
     update, the gate and the adapted noise are the constant-velocity filter's."""
 
-    def initiate(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def initiate(self, boxes: np.ndarray, tracks: Tracks) -> tuple[np.ndarray, np.ndarray]:  # noqa: ARG002
         mean, cov = kalman.initiate(kalman.xyxy_to_xyah(boxes))
         cov[:, kalman.VEL_VAR] = 0.0
         return mean, cov

@@ -27,6 +27,7 @@ class ConstantVelocity:
         self.nsa = config.motion.nsa
         self.aspect_std = config.motion.aspect_noise
         self.lost_motion = config.motion.lost_motion
+        self.birth_motion = config.motion.birth_motion
         self._noise = (
             config.motion.noise_adaptation,
             config.motion.noise_scale_min,
@@ -37,8 +38,14 @@ class ConstantVelocity:
     def reset(self) -> None:
         self.noise = kalman.NoiseScale(*self._noise)
 
-    def initiate(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return kalman.initiate(kalman.xyxy_to_xyah(boxes))
+    def initiate(self, boxes: np.ndarray, tracks: Tracks) -> tuple[np.ndarray, np.ndarray]:
+        mean, cov = kalman.initiate(kalman.xyxy_to_xyah(boxes))
+        if self.birth_motion == "neighbours" and len(mean):
+            # measured: confirmed, matched this frame, with two velocity updates since (re)birth
+            measured = (tracks.det_index >= 0) & tracks.activated & (tracks.length >= 2)
+            if measured.any():
+                mean[:, 4:6] = neighbour_velocity(mean[:, :2], tracks.mean[measured])
+        return mean, cov
 
     def predict(self, tracks: Tracks, frame: np.ndarray | None = None) -> None:  # noqa: ARG002
         if len(tracks):
@@ -51,8 +58,8 @@ class ConstantVelocity:
         mean[lost, 7] = 0.0  # ByteTrack: a lost track's height stops changing
         if self.lost_motion == "static":
             mean[lost, 4:] = 0.0  # crops stand still; the camera's motion is the warp's
-        elif self.lost_motion == "neighbours" and lost.any():
-            mean[lost, 4:6] = neighbour_velocity(mean, lost, ~lost)
+        elif self.lost_motion == "neighbours" and lost.any() and not lost.all():
+            mean[lost, 4:6] = neighbour_velocity(mean[lost, :2], mean[~lost])
         return mean
 
     def step(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -84,14 +91,11 @@ class ConstantVelocity:
         return d2 <= kalman.CHI2_95_4DOF
 
 
-def neighbour_velocity(
-    mean: np.ndarray, lost: np.ndarray, tracked: np.ndarray, k: int = 5
-) -> np.ndarray:
-    """NTrack's idea: a lost track moves as its matched neighbours do (the median velocity of
-    its k nearest tracked tracks), not by its own velocity from before it was lost."""
-    if not tracked.any():
-        return mean[lost, 4:6]
-    d2 = np.sum((mean[lost, None, :2] - mean[None, tracked, :2]) ** 2, axis=2)
-    k = min(k, d2.shape[1])
+def neighbour_velocity(centres: np.ndarray, neighbours: np.ndarray, k: int = 5) -> np.ndarray:
+    """NTrack's idea: a track moves as its neighbours do. The median velocity (x, y) of the k
+    nearest of `neighbours` (M >= 1 rows of the state) to each of the (N, 2) `centres`: a lost
+    track's, not its own velocity from before it was lost; a new track's, not none."""
+    d2 = np.sum((centres[:, None, :] - neighbours[None, :, :2]) ** 2, axis=2)
+    k = min(k, len(neighbours))
     nearest = np.argpartition(d2, k - 1, axis=1)[:, :k]
-    return np.median(mean[tracked, 4:6][nearest], axis=1)
+    return np.median(neighbours[:, 4:6][nearest], axis=1)

@@ -35,8 +35,8 @@ class DenseFlowMotion:
         self.flow.reset()
         self.notices.reset()
 
-    def initiate(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.inner.initiate(boxes)
+    def initiate(self, boxes: np.ndarray, tracks: Tracks) -> tuple[np.ndarray, np.ndarray]:
+        return self.inner.initiate(boxes, tracks)
 
     def predict(self, tracks: Tracks, frame: np.ndarray | None = None) -> None:
         shifts = self._shifts(tracks, frame)  # before any track moves: flow starts at their boxes

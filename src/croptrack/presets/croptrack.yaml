@@ -44,5 +44,6 @@ motion:
   output_box: {default: detection, type: choice, options: [detection, kalman]}
   nsa: {type: choice, options: ["off", paper]}
   lost_motion: {type: choice, options: [own, static, neighbours]}
+  birth_motion: {default: zero, type: choice, options: [zero, neighbours]}
   aspect_noise: {default: 0.01}
   noise_adaptation: {default: 0.0}

@@ -33,6 +33,7 @@ motion:
   camera: {type: choice, options: ["none", detections, auto]}
   output_box: {type: choice, options: [detection, kalman]}
   lost_motion: {type: choice, options: [own, static, neighbours]}
+  birth_motion: {type: choice, options: [zero, neighbours]}
   aspect_noise: {type: uniform, range: [0.01, 0.3]}
   noise_adaptation: {type: uniform, range: [0.0, 0.3]}
   noise_scale_min: {type: uniform, range: [0.25, 1.0]}
