@@ -435,9 +435,9 @@ def test_convert_never_writes_over_its_source(tmp_path: Path) -> None:
 
 def test_a_huge_grid_is_refused_without_building_it() -> None:
     base = TrackerConfig.preset("croptrack")
-    space = tuning_space("croptrack")  # 15 numeric axes of 10 values, 6 of 2 choices, 1 of 3
-    with pytest.raises(ConfigError, match=r"^--grid: 10 x .* = 1\.92e\+17 points, above"):
-        plan_trials(base, space, 5, grid=True, grid_points=10)  # 10**15 * 2**6 * 3
+    space = tuning_space("croptrack")  # 15 numeric axes of 10 values, 7 of 2 choices, 1 of 3
+    with pytest.raises(ConfigError, match=r"^--grid: 10 x .* = 3\.84e\+17 points, above"):
+        plan_trials(base, space, 5, grid=True, grid_points=10)  # 10**15 * 2**7 * 3
     with pytest.raises(ConfigError, match="--grid-points must be an integer in"):
         plan_trials(base, space, 5, grid=True, grid_points=MAX_GRID)
     few = tuning_space("croptrack", ["k1", "k2"])
