@@ -264,6 +264,19 @@ def gating_distance(
 CHI2_95_4DOF = 9.4877
 
 
+def project(
+    centres: np.ndarray, homography: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(T, 2) centres through a 3 x 3 homography: (moved, depth, folded). A centre on or beyond
+    its horizon line (depth <= 0) has no image in this frame (no camera images a point there):
+    `folded`, with its depth taken as 1."""
+    depth = centres @ homography[2, :2] + homography[2, 2]  # 1 for an affine warp
+    folded = ~(depth > 0.0)
+    depth[folded] = 1.0
+    moved = (centres @ homography[:2, :2].T + homography[:2, 2]) / depth[:, None]
+    return moved, depth, folded
+
+
 def warp(
     mean: np.ndarray, cov: np.ndarray, homography: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -283,13 +296,7 @@ def warp(
         new_mean = mean.copy()
         new_mean[:, :2] += h[:2, 2]
         return new_mean, cov
-    centre = mean[:, :2]
-    w = centre @ h[2, :2] + h[2, 2]  # (T,) projective depth, 1 for an affine warp
-    # A centre on or beyond the homography's horizon line (w <= 0) has no image in this
-    # frame: that track keeps its prediction (no camera images a point there).
-    folded = ~(w > 0.0)
-    w[folded] = 1.0
-    moved = (centre @ h[:2, :2].T + h[:2, 2]) / w[:, None]
+    moved, w, folded = project(mean[:, :2], h)  # a folded track keeps its prediction
     # Jacobian of the projective map at each centre: (A - moved h3^T) / w, (T, 2, 2).
     jac = (h[None, :2, :2] - moved[:, :, None] * h[None, 2, None, :2]) / w[:, None, None]
     det = np.abs(jac[:, 0, 0] * jac[:, 1, 1] - jac[:, 0, 1] * jac[:, 1, 0])

@@ -26,7 +26,7 @@ from croptrack.association import (
     linear_assignment,
     no_matches,
 )
-from croptrack.kalman import xyah_to_xyxy, xyxy_to_xyah
+from croptrack.kalman import project, xyah_to_xyxy, xyxy_to_xyah
 from croptrack.registry import Registry
 from croptrack.tracks import Tracks, TrackState
 
@@ -278,9 +278,8 @@ def _carried(warp: np.ndarray | None, centres: np.ndarray) -> np.ndarray:
     same for a shift, near it for any motion between two frames); zero with none applied."""
     if warp is None:
         return np.zeros_like(centres)
-    depth = centres @ warp[2, :2] + warp[2, 2]
-    moved = (centres @ warp[:2, :2].T + warp[:2, 2]) / np.where(depth > 0, depth, 1.0)[:, None]
-    return np.where(depth[:, None] > 0, moved - centres, 0.0)
+    moved, _, folded = project(centres, warp)
+    return np.where(folded[:, None], 0.0, moved - centres)
 
 
 def _sides(xyah: np.ndarray) -> np.ndarray:
