@@ -88,9 +88,10 @@ def test_confirm_window_by_hand(changes, window):
     assert TrackerConfig(**changes).confirm_window == window
 
 
-def test_the_tracker_holds_back_only_with_backfill_on():
+def test_the_tracker_holds_back_only_with_backfill_or_gaps_on():
     assert CropTrack(cfg(min_hits=2, unconfirmed_buffer=2)).backfill_window == 3
-    assert CropTrack(cfg(backfill=False)).backfill_window == 0
+    assert CropTrack(cfg(backfill=False, **{"gaps.max_frames": 0})).backfill_window == 0
+    assert CropTrack(cfg(backfill=False)).backfill_window == 3  # gaps.max_frames: the fill's
     assert not TrackerConfig.preset("croptrack").backfill  # the paper: ByteTrack's rule
 
 
@@ -183,7 +184,7 @@ def test_backfill_writes_every_row_of_every_track_ever_confirmed(changes):
     # The window is long enough: the stream's rows are exactly update()'s rows plus the
     # unconfirmed rows of the ids that update() confirmed at some later frame.
     scene = noisy_scene(np.random.default_rng(3))
-    tracker = CropTrack(cfg(**changes))
+    tracker = CropTrack(cfg(**changes, **{"gaps.max_frames": 0}))  # the gaps' rows: test_gaps
     tracker.hold_back(True)  # update() by hand, confirming as the held stream below does
     confirmed, tentative = [], []
     for f, d in enumerate(scene, start=1):

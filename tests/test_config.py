@@ -52,6 +52,7 @@ def test_default_is_the_paper_with_the_field_departures():
         "min_hits": 3,
         "motion_reid.gate": 1.0,  # on, with its section's defaults
         "motion.birth_motion": "neighbours",
+        "gaps.max_frames": 3,  # on, with its section's defaults
     }
     assert TrackerConfig.preset("croptrack").replace(**departures) == TrackerConfig()
 

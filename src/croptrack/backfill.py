@@ -11,7 +11,8 @@ track that was ever confirmed, birth frame included; a live loop that cannot wai
 `CropTrack.update`, which shows a track from its `min_hits`-th match.
 
 The window grows with the frame rate (and `min_hits`): its images are held within a budget in
-bytes (`HeldImages`), its tracks always whole.
+bytes (`HeldImages`), its tracks always whole. While frames are held, a track seen again after
+a miss of a few frames can be drawn across it too (`croptrack.gaps.GapFill`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Generic, TypeVar
 import cv2
 import numpy as np
 
+from croptrack.gaps import GapFill
 from croptrack.notices import Notices
 
 T = TypeVar("T")
@@ -38,22 +40,41 @@ class Backfill(Generic[T]):
     (the image), `tracks` are the tracker's (M, 8) output (confirmed ids, column 4) and
     `tentative` the rows of tracks matched that frame but not confirmed yet. A tentative row
     is kept when its id is among the confirmed ids of the `window` frames after it: a track is
-    confirmed within `window` frames of any of its unconfirmed matches, or never.
+    confirmed within `window` frames of any of its unconfirmed matches, or never. With `fill`
+    (at most `window` frames long), the rows it gives for earlier frames are their tentative
+    rows: kept as theirs are.
     """
 
-    def __init__(self, window: int) -> None:
+    def __init__(self, window: int, fill: GapFill | None = None) -> None:
         if window < 0:
             raise ValueError(f"window must be >= 0, got {window}")
-        self.window = window
+        if fill is not None and fill.max_frames > window:
+            raise ValueError(f"a gap fill of {fill.max_frames} frames needs a window that long")
+        self.window, self.fill = window, fill
         self._held: deque[tuple[int, T, np.ndarray, np.ndarray]] = deque()
 
     def push(
         self, frame: int, item: T, tracks: np.ndarray, tentative: np.ndarray
     ) -> Iterator[tuple[int, T, np.ndarray]]:
         """Hold this frame; give (frame, item, tracks) for each frame now `window` frames old."""
+        if self.fill is not None:
+            rows = np.concatenate([tracks, tentative]) if len(tentative) else tracks
+            if len(rows):
+                self._add(self.fill.fills(frame, rows))
         self._held.append((frame, item, tracks, tentative))
         while len(self._held) > self.window:
             yield self._release()
+
+    def _add(self, filled: list[tuple[int, np.ndarray]]) -> None:
+        """Add rows to the tentative rows of the held frames they belong to."""
+        if not filled:
+            return
+        where = {held[0]: k for k, held in enumerate(self._held)}
+        for frame, rows in filled:
+            k = where.get(frame)
+            if k is not None:  # always, with the window at least the fill's length
+                f, item, tracks, tentative = self._held[k]
+                self._held[k] = (f, item, tracks, np.concatenate([tentative, rows]))
 
     def flush(self) -> Iterator[tuple[int, T, np.ndarray]]:
         """The frames still held, at the end of the stream (their unconfirmed rows dropped

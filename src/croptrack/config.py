@@ -256,6 +256,25 @@ class Lifecycle(Section):
 
 
 @dataclass(frozen=True)
+class Gaps(Section):
+    """Gap filling (backfill.GapFill; not in the paper: `gaps: null`): a run that holds results
+    back draws a track across the frames it was missed, at most `max_frames`, on the line
+    between its rows either side, while the video's detector misses boxes one frame at a time:
+    one-frame gaps at least `min_miss_rate` of the track rows so far. A detector that drops
+    boxes at random leaves many (13.6-15.6 % of the rows at the noise protocol's level A, which
+    drops a fifth), and there the object was in view; an object hidden or out of the truth
+    leaves few (at most 2.4 % of the rows in every truth we have: aiwei_1's, the rendered
+    rows' at 5 fps), and a gap there is no object (croptrack.gaps)."""
+
+    name = "gaps"
+    max_frames: Annotated[int, Range(1, 100)] = 3  # detector misses, not time: not rate-scaled
+    min_miss_rate: Unit = 0.05
+    # A live loop shows a confirmed track missed this many frames at its prediction instead
+    # (0: never), while the miss rate is as high; it cannot know the track comes back.
+    live_frames: Annotated[int, Range(0, 100)] = 1
+
+
+@dataclass(frozen=True)
 class Occlusion(Section):
     """Occlusion-aware restoration (FastTracker; occlusion.OcclusionPolicy): an unmatched track
     whose predicted box is covered by a matched track's box stays tracked longer, its velocity
@@ -330,6 +349,7 @@ class TrackerConfig:
     motion_reid: MotionReid | None = field(default_factory=MotionReid)
     leftover: Leftover | None = None
     lifecycle: Lifecycle = field(default_factory=Lifecycle)
+    gaps: Gaps | None = field(default_factory=Gaps)
     occlusion: Occlusion | None = None
     motion: Motion = field(default_factory=Motion)
 
@@ -818,7 +838,7 @@ def _spec_default(key: str, value: Any) -> Any:
 _SECTIONS: dict[str, type[Section]] = {
     kind.name: kind
     for kind in (Detections, First, Appearance, Second, Low, Unconfirmed, Loose, MotionReid)
-    + (Leftover, Lifecycle, Occlusion, Motion)
+    + (Leftover, Lifecycle, Gaps, Occlusion, Motion)
 }
 
 
@@ -851,12 +871,19 @@ _FIELD_DEFAULTS: dict[str, Any] = {
 }
 # The sections that may be off (None), the key that turns each on, and the value that meant
 # "off" before the sections (what a flat read of an off section's key gives).
-_SWITCHES = {"loose": "thresh", "leftover": "thresh", "occlusion": "cover", "motion_reid": "gate"}
+_SWITCHES = {
+    "loose": "thresh",
+    "leftover": "thresh",
+    "occlusion": "cover",
+    "motion_reid": "gate",
+    "gaps": "max_frames",
+}
 _OFF = {
     "loose.thresh": 0.0,
     "leftover.thresh": 0.0,
     "occlusion.cover": 1.0,
     "motion_reid.gate": 0.0,
+    "gaps.max_frames": 0,
 }
 _OFF["lifecycle.birth_overlap"] = 1.0  # None in its section, which is never off
 # The flat names of before the sections -> `SECTION.key` (a name the same in both is top-level).

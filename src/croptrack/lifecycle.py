@@ -15,6 +15,7 @@ import numpy as np
 
 from croptrack.association import diou_distance, iou_distance
 from croptrack.config import TrackerConfig
+from croptrack.gaps import Coasting
 from croptrack.kalman import xyah_to_xyxy
 from croptrack.notices import Notices
 from croptrack.occlusion import OcclusionRestoration
@@ -31,6 +32,7 @@ class TrackLifecycle:
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
         self.occlusion = OcclusionRestoration.from_config(config)
+        self.coasting = Coasting.from_config(config)
         self.grace = config.frames(config.lifecycle.miss_grace)
         self.max_lost, self.unconfirmed_wait = config.max_time_lost, config.unconfirmed_wait
         self._overlap = (
@@ -46,6 +48,8 @@ class TrackLifecycle:
         life = self.config.lifecycle
         self._live = min(life.min_hits, life.live_min_hits)
         self.adapts = not held and life.backfill and self._live < life.min_hits
+        if self.coasting is not None:
+            self.coasting.hold_back(held)
         self.reset()
 
     def reset(self) -> None:
@@ -53,6 +57,8 @@ class TrackLifecycle:
         life = self.config.lifecycle
         self.min_hits = self._live if self.adapts else life.min_hits
         self.births_seen = np.zeros(2, np.int64)  # (died before the live match, reached it)
+        if self.coasting is not None:
+            self.coasting.reset()
 
     def _read_births(self, t: Tracks, removed: np.ndarray) -> None:
         """Count the new tracks `removed` short of the live rule's match (`matched` counts those
@@ -82,6 +88,13 @@ class TrackLifecycle:
             return np.arange(len(t)), np.empty(0, np.intp)
         return t.activated.nonzero()[0], (~t.activated).nonzero()[0]
 
+    def shown(self, t: Tracks, frame_id: int) -> np.ndarray:
+        """The tracks a frame's output shows: the confirmed ones tracked, and the lost ones a
+        live loop coasts over (croptrack.gaps)."""
+        show = (t.state == TRACKED) & t.activated
+        coasted = self.coasting.shown(t, frame_id) if self.coasting is not None else None
+        return show | coasted if coasted is not None else show
+
     def births(self, t: Tracks, det_idx: np.ndarray, dets: np.ndarray) -> np.ndarray:
         """The detections among `det_idx` (left unmatched) that start new tracks."""
         cfg = self.config
@@ -96,6 +109,8 @@ class TrackLifecycle:
     def matched(self, t: Tracks, rows: np.ndarray, frame_id: int) -> None:
         """Matched tracks are tracked; a new one is confirmed at its `min_hits`-th match (the
         rule `hold_back` chose)."""
+        if self.coasting is not None:
+            self.coasting.matched(t, rows, frame_id)
         was = t.activated[rows]
         revived = (t.state[rows] == LOST) & was
         length = t.length[rows] = np.where(revived, 0, t.length[rows] + 1)

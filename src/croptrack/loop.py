@@ -19,7 +19,7 @@ from typing import Protocol, cast, runtime_checkable
 import numpy as np
 
 from croptrack.appearance import Embedder
-from croptrack.backfill import Backfill, HeldImages
+from croptrack.backfill import Backfill, GapFill, HeldImages
 from croptrack.detectors import Detector
 from croptrack.inputs import checked_dets
 from croptrack.io.mot import frame_index, tlwh_to_xyxy
@@ -42,11 +42,12 @@ class FrameTracker(Protocol):
     y2, id, score, cls, det_index (ids from 1; det_index -1 where the tracker does not say).
     `reset` forgets every track, so one instance can run video after video.
 
-    Two optional parts, each a protocol the loop checks with `isinstance`: `HoldsBack` (the
+    Three optional parts, each a protocol the loop checks with `isinstance`: `HoldsBack` (the
     tracker confirms tracks late and offers their earlier rows: the loop then holds results
-    back, `croptrack.backfill`) and `EmbedsAhead` (the tracker embeds its boxes itself: with
-    `read_ahead` the loop runs that embedder a frame early, on a thread). CropTrack has both;
-    a tracker with neither gets each frame's result at once and no read-ahead embedding.
+    back, `croptrack.backfill`), `FillsGaps` (the held tracks are drawn across short gaps)
+    and `EmbedsAhead` (the tracker embeds its boxes itself: with `read_ahead` the loop runs
+    that embedder a frame early, on a thread). CropTrack has all three; a tracker with none
+    gets each frame's result at once and no read-ahead embedding.
     """
 
     def update(
@@ -88,6 +89,14 @@ class EmbedsAhead(Protocol):
 
     @property
     def frame_embedder(self) -> Embedder | None: ...
+
+
+@runtime_checkable
+class FillsGaps(Protocol):
+    """A `HoldsBack` tracker whose held tracks may be drawn across their short gaps:
+    `gap_fill()` gives a new run's `croptrack.backfill.GapFill`, or None (no filling)."""
+
+    def gap_fill(self) -> GapFill | None: ...
 
 
 @dataclass(frozen=True)
@@ -221,11 +230,13 @@ def _results(
 
 
 def _backfill(tracker: FrameTracker, on: bool) -> Backfill[np.ndarray | bytes | None] | None:
-    """The backfill of a `HoldsBack` tracker told to hold back (`on`) with a window, or None: a
-    tracker that does not hold back, one told not to (it confirms as a live loop needs), or one
-    whose window is 0 (CropTrack with backfill off, or min_hits 1)."""
+    """The backfill of a `HoldsBack` tracker told to hold back (`on`) with a window (and its
+    gap fill, a `FillsGaps` tracker's), or None: a tracker that does not hold back, one told not
+    to (it confirms as a live loop needs), or one whose window is 0 (CropTrack with backfill
+    and gaps off, or min_hits 1 without gaps)."""
     window = tracker.hold_back(on) if isinstance(tracker, HoldsBack) else 0
-    return Backfill(window) if window else None
+    fill = tracker.gap_fill() if window and isinstance(tracker, FillsGaps) else None
+    return Backfill(window, fill) if window else None
 
 
 def _embedder_ahead(tracker: FrameTracker) -> Embedder | None:

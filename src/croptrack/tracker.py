@@ -19,6 +19,7 @@ from croptrack.association import grow, iou_distance, within_gate
 from croptrack.cmc import as_homography
 from croptrack.cmc.compensation import CameraCompensation
 from croptrack.config import TrackerConfig
+from croptrack.gaps import GapFill
 from croptrack.inputs import NO_ROWS, InputCheck
 from croptrack.lifecycle import TrackLifecycle
 from croptrack.motion import build_motion_model
@@ -83,8 +84,17 @@ class CropTrack:
     @property
     def backfill_window(self) -> int:
         """Frames a run that writes files holds each frame back, to show the tracks confirmed
-        meanwhile from their first match (`tentative` rows; croptrack.backfill); 0: none."""
-        return self.config.confirm_window if self.config.lifecycle.backfill else 0
+        meanwhile from their first match (`tentative` rows; croptrack.backfill) and to draw
+        them across their short gaps (`gap_fill`); 0: none."""
+        window = self.config.confirm_window if self.config.lifecycle.backfill else 0
+        gaps = self.config.gaps
+        return max(window, gaps.max_frames) if gaps is not None else window
+
+    def gap_fill(self) -> GapFill | None:
+        """A new run's filler of its tracks' short gaps (croptrack.loop's FillsGaps), for a
+        loop that holds results back; None with `gaps` off."""
+        gaps = self.config.gaps
+        return GapFill(gaps.max_frames, gaps.min_miss_rate) if gaps is not None else None
 
     def hold_back(self, on: bool) -> int:
         """Told by the loop that runs it (croptrack.loop's HoldsBack) whether it holds results
@@ -98,6 +108,8 @@ class CropTrack:
         """The last frame's rows, as `update` returns them, of the tracks matched but not yet
         confirmed: what a run that writes files shows once they are (croptrack.backfill)."""
         t = self.tracks
+        if not self.config.lifecycle.backfill:  # held back for the gaps alone: shown as ever
+            return self._rows(np.empty(0, np.intp))
         waiting = (t.state == TRACKED) & ~t.activated & (t.last_frame == self.frame_id)
         return self._rows(waiting.nonzero()[0])
 
@@ -282,7 +294,7 @@ class CropTrack:
         """The confirmed tracks' rows (the unconfirmed ones: `tentative`); `boxes` are the
         tracks' Kalman boxes."""
         t = self.tracks
-        show = (t.state == TRACKED) & t.activated
+        show = self.life.shown(t, self.frame_id)
         if self.config.motion.output_box == "detection":  # one coasting unmatched has none
             show &= t.last_frame == self.frame_id
         return self._rows(show.nonzero()[0], boxes)

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from croptrack.loop import NO_TRACKS, FrameTracker, HoldsBack
+from croptrack.backfill import GapFill
+from croptrack.loop import NO_TRACKS, FillsGaps, FrameTracker, HoldsBack
 
 LIVE = "@live"  # `default@live`: a preset as a live loop runs it (no results held back)
 
@@ -57,3 +58,6 @@ class TimedTracker:
     @property
     def tentative(self) -> np.ndarray:
         return self.tracker.tentative if self._holds else NO_TRACKS  # type: ignore[attr-defined]
+
+    def gap_fill(self) -> GapFill | None:  # the wrapped tracker's (FillsGaps), None: none
+        return self.tracker.gap_fill() if isinstance(self.tracker, FillsGaps) else None

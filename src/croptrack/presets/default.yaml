@@ -29,6 +29,9 @@ lifecycle:
   new_track_thresh: {type: uniform, range: [0.4, 0.9]}
   track_buffer: {type: randint, range: [10, 90]}
   min_hits: {type: randint, range: [1, 5]}
+gaps:
+  max_frames: {type: randint, range: [1, 6]}
+  min_miss_rate: {type: uniform, range: [0.02, 0.2]}
 motion:
   camera: {type: choice, options: ["none", detections, auto]}
   output_box: {type: choice, options: [detection, kalman]}
