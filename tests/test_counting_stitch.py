@@ -76,6 +76,26 @@ def test_evidence_not_length_alone_decides_what_counts() -> None:
     assert np.unique(count_objects(_scene(jumpy), frame_rate=30)[:, 1]).tolist() == [10, 11, 12]
 
 
+def test_rows_drawn_across_a_miss_weigh_nothing_and_follow_their_tracks_object() -> None:
+    # fruit 1 hidden 31-70 and found again as id 2 (one object); id 3, two weak frames (false).
+    # Each has rows drawn across a miss: 1 at frames 10-11, 2 at 80, 3 at 41.
+    one, two = _track(1, range(1, 31), 200.0), _track(2, range(71, 101), 200.0)
+    three = _track(3, range(40, 43), 400.0, score=0.3)
+    rows = _scene(one, two, three)
+    drawn = np.isin(rows[:, 1], [1, 2, 3]) & np.isin(rows[:, 0], [10, 11, 80, 41])
+    out = count_objects(rows, frame_rate=30, drawn=drawn)
+    assert sorted(np.unique(out[:, 1])) == [1, 10, 11, 12]
+    assert len(out) == len(rows) - 3  # id 3's three rows gone, its drawn one too
+    assert out[(out[:, 0] == 80) & (out[:, 1] == 1)].shape == (1, 10)  # 2's drawn row, now 1's
+    # drawn rows are not evidence: 20 drawn frames do not make a 2-frame track of middling
+    # scores (0.45: under strong_score 0.55, over min_score 0.3) long
+    longer = _track(3, range(40, 62), 400.0, score=0.45)
+    rows = _scene(longer)
+    drawn = (rows[:, 1] == 3) & (rows[:, 0] > 41)
+    assert np.unique(count_objects(rows, frame_rate=30, drawn=drawn)[:, 1]).tolist() == [10, 11, 12]
+    assert np.unique(count_objects(rows, frame_rate=30)[:, 1]).tolist() == [3, 10, 11, 12]
+
+
 def test_empty_rows_and_bad_thresholds() -> None:
     assert count_objects(np.empty((0, 10)), frame_rate=30).shape == (0, 10)
     with pytest.raises(ConfigError, match="counting.size_ratio must be a number > 1, got 1"):

@@ -144,3 +144,15 @@ def test_the_paper_presets_have_no_gaps_and_the_default_fills_three_frames_coast
     # the files hold back long enough to fill, whatever the confirmation window
     tracker = CropTrack(TrackerConfig(frame_rate=5, **{"lifecycle.backfill": False}))
     assert tracker.hold_back(True) == 3 and tracker.hold_back(False) == 0
+
+
+def test_the_result_sink_says_which_rows_no_detection_is_behind(tmp_path):
+    from croptrack.sinks import MotSink
+
+    sink = MotSink(tmp_path / "a.txt")
+    sink.add(1, None, np.concatenate([row(1, det=0), row(2, det=-1)]))
+    sink.add(2, None, row(1, det=-1))
+    assert sink.drawn.tolist() == [False, True, True]
+    blind = MotSink(tmp_path / "b.txt")  # a tracker that never says which detection
+    blind.add(1, None, row(1, det=-1))
+    assert blind.drawn is None

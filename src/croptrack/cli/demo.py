@@ -215,7 +215,7 @@ def demo_command(
         counted[preset] = _counted_by_frame(mot.rows, frames, min_track_length)
         if preset == VIDEO_PRESET:  # and the count to trust: its counting stage's
             objects = count_objects(
-                mot.rows, frame_rate=src.fps, detections=src.det, last_frame=frames
+                mot.rows, frame_rate=src.fps, detections=src.det, last_frame=frames, drawn=mot.drawn
             )
             write_results(out / preset / f"{seq.name}{COUNTED}", objects)
             scores = evaluate_arrays(gt, objects, seq.name, num_frames=frames)[seq.name]

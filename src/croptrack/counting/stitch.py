@@ -512,6 +512,7 @@ def count_objects(
     detections: np.ndarray | None = None,
     config: CountingConfig | None = None,
     last_frame: int | None = None,
+    drawn: np.ndarray | None = None,
 ) -> np.ndarray:
     """The rows of the objects a count should hold, one id each (MOT rows in, MOT rows out).
 
@@ -523,7 +524,8 @@ def count_objects(
     from two frames on (from one in the video's `last_frame`, at least the last frame of
     `rows` and `detections`: an object that came into view there had no second); those that
     joined a track link it but leave it its own (filtered) boxes. Rows are sorted by frame,
-    then id.
+    then id. `drawn` marks rows no detection is behind (a track drawn across a detector's
+    miss, croptrack.gaps): they weigh nothing here and follow their track's id.
     """
     config = config if config is not None else CountingConfig()
     if not (np.isfinite(frame_rate) and frame_rate > 0):
@@ -535,6 +537,11 @@ def count_objects(
     if twice is not None:
         frame, track = rows[twice[0], :2]
         raise ValueError(f"rows: id {track:g} appears twice in frame {frame:g}")
+    drawn = np.zeros(len(rows), bool) if drawn is None else np.asarray(drawn, dtype=bool)
+    extra, rows = rows[drawn], rows[~drawn]
+    if len(rows) == 0:  # nothing the tracker matched: nothing to count
+        return rows.reshape(0, rows.shape[1])
+    ids = rows[:, 1].copy()  # the tracker's, of the rows kept in order below
     dets = None if detections is None or len(detections) == 0 else np.asarray(detections)
     video_end = max(float(rows[:, 0].max()), float(last_frame or 0))  # never before a row
     if dets is not None:
@@ -557,5 +564,15 @@ def count_objects(
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
     # tracker's, filtered); an object only detections saw keeps theirs
     kept = counts[label] & (tracked | (np.bincount(label, weights=tracked) == 0)[label])
+    if len(extra):  # each drawn row under its track's object, if that counts
+        n = len(ids)
+        objects = dict(zip(ids[kept[:n]].tolist(), rows[:n][kept[:n], 1].tolist(), strict=True))
+        follow = np.array([i in objects for i in extra[:, 1].tolist()], dtype=bool)
+        extra = extra[follow]
+        extra[:, 1] = [objects[i] for i in extra[:, 1].tolist()]
+        rows, kept = (
+            np.vstack([rows, extra[:, : rows.shape[1]]]),
+            np.r_[kept, np.ones(len(extra), bool)],
+        )
     rows = rows[kept]
     return rows[np.lexsort((rows[:, 1], rows[:, 0]))]

@@ -46,9 +46,6 @@ from croptrack.files import atomic_write_bytes
 from croptrack.io.mot import (
     SeqInfo,
     blank_frame_size,
-    read_det,
-    read_results,
-    read_seqinfo,
     write_results,
 )
 from croptrack.io.source import DEFAULT_FPS, find_sequences, has_images, open_source
@@ -210,9 +207,11 @@ def run_sequence(
     cache: Path,
     results: Path,
     overrides: Mapping[str, Any] | None = None,
+    staged: Sequence[str] = (),
 ) -> SequenceRun:
     """Run every tracker on one sequence with the same detections, cached features and (when
-    the sequence has images) frames; write `results/<tracker>/<seq>.txt`, return the timings.
+    the sequence has images) frames; write `results/<tracker>/<seq>.txt` (and for those in
+    `staged`, the counting stage's `results/<tracker>.counted/<seq>.txt`), return the timings.
 
     The trackers run side by side, one `track_stream` each, in step over one pass of the
     frames: each image is decoded once and then dropped, whatever the sequence's length, and
@@ -244,7 +243,18 @@ def run_sequence(
             for out, r in zip(collected, step, strict=True):
                 out.append(FrameResult(r.frame, r.tracks))  # the tracks only: drop the image
     for name, out in zip(trackers, collected, strict=True):
-        write_results(results / name.replace(":", "-") / f"{seq_dir.name}.txt", results_rows(out))
+        rows = results_rows(out)
+        write_results(results / name.replace(":", "-") / f"{seq_dir.name}.txt", rows)
+        if name in staged:  # what `croptrack track` writes beside them
+            detected = np.concatenate([r.tracks[:, 7] >= 0 for r in out if len(r.tracks)] or [[]])
+            counted = count_objects(
+                rows,
+                frame_rate=ctx.frame_rate,
+                detections=src.det,
+                last_frame=src.seqinfo.seq_length if src.seqinfo is not None else None,
+                drawn=~detected.astype(bool) if detected.any() else None,
+            )
+            write_results(results / f"{name}{STAGE}" / f"{seq_dir.name}.txt", counted)
     seconds = {name: t.seconds for name, t in zip(trackers, timed, strict=True)}
     frames_run = len(collected[0]) if collected else 0
     return SequenceRun(seq_dir.name, frames_run, seconds, feature_seconds, computed, src.images)
@@ -296,20 +306,9 @@ STAGED = ("default",)  # the preset `croptrack track` runs: a compare shows its 
 COUNT_COLUMNS = ("CountErr", "double", "missed")  # the count's columns of every tracker
 
 
-def write_counted(seqs: Sequence[Path], tracks: Path, out: Path) -> None:
-    """`count_objects` of each sequence's `tracks/<seq>.txt` and det.txt as `out/<seq>.txt`, at
-    the sequence's frame rate (seqinfo.ini's, else the default): what `croptrack track` writes."""
-    for seq in seqs:
-        ini = seq / "seqinfo.ini"
-        info = read_seqinfo(ini) if ini.is_file() else None
-        rate = info.frame_rate if info is not None else DEFAULT_FPS
-        end = info.seq_length if info is not None else None  # else the last frame in the files
-        rows, det = read_results(tracks / f"{seq.name}.txt"), read_det(seq / "det" / "det.txt")
-        counted = count_objects(rows, frame_rate=rate, detections=det, last_frame=end)
-        write_results(out / f"{seq.name}.txt", counted)
-
-
-def _run_one(args: tuple[Path, list[str], str, Path, Path, dict[str, Any]]) -> SequenceRun:
+def _run_one(
+    args: tuple[Path, list[str], str, Path, Path, dict[str, Any], list[str]],
+) -> SequenceRun:
     return run_sequence(*args)
 
 
@@ -335,15 +334,14 @@ def run_trackers(
     overrides = dict(overrides or {})
     preset_config("croptrack", overrides)
     results = out / "results"
-    items = [(s, list(trackers), embedder, cache, results, overrides) for s in seqs]
+    staged = [t for t in trackers if t in staged]  # each with the counting stage on its tracks
+    items = [(s, list(trackers), embedder, cache, results, overrides, staged) for s in seqs]
     runs = parallel_map(_run_one, items, jobs, desc)
     frames = sum(r.frames for r in runs) or 1
     gt_root = seqs[0].parent
     names = [s.name for s in seqs]
     ms = {t: 1000 * sum(r.seconds[t] for r in runs) / frames for t in trackers}
-    staged = [t for t in trackers if t in staged]
-    for t in staged:  # and the counting stage on its tracks
-        write_counted(seqs, results / t, results / f"{t}{STAGE}")
+    for t in staged:
         ms[f"{t}{STAGE}"] = ms[t]
     shown = [*trackers, *(f"{t}{STAGE}" for t in staged)]
     scores = {t: evaluate(gt_root, results / t.replace(":", "-"), names) for t in shown}

@@ -45,5 +45,6 @@ class CountedSink:
             frame_rate=self.frame_rate,
             detections=dets,
             last_frame=self._last or None,
+            drawn=self.source.drawn,
         )
         write_results(self.path, self.counted)

@@ -28,15 +28,24 @@ class MotSink:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self._rows: list[np.ndarray] = []
+        self._detected: list[np.ndarray] = []
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:  # noqa: ARG002 (Sink protocol)
         if len(tracks):
             self._rows.append(mot_rows(frame, tracks))
+            self._detected.append(tracks[:, 7] >= 0)
 
     @property
     def rows(self) -> np.ndarray:
         """All rows so far, (N, 10)."""
         return np.concatenate(self._rows) if self._rows else np.empty((0, 10))
+
+    @property
+    def drawn(self) -> np.ndarray | None:
+        """Which rows no detection is behind (det_index -1: drawn across a gap, coasted); None
+        when no row says which detection it came from (a tracker that never tells)."""
+        detected = np.concatenate(self._detected) if self._detected else np.empty(0, bool)
+        return ~detected if detected.any() else None
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
         write_results(self.path, self.rows)
