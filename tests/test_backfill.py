@@ -90,8 +90,10 @@ def test_confirm_window_by_hand(changes, window):
 
 def test_the_tracker_holds_back_only_with_backfill_or_gaps_on():
     assert CropTrack(cfg(min_hits=2, unconfirmed_buffer=2)).backfill_window == 3
-    assert CropTrack(cfg(backfill=False, **{"gaps.max_frames": 0})).backfill_window == 0
-    assert CropTrack(cfg(backfill=False)).backfill_window == 3  # gaps.max_frames: the fill's
+    off = {"gaps.max_frames": 0, "smoothing.lag": 0}
+    assert CropTrack(cfg(backfill=False, **off)).backfill_window == 0
+    assert CropTrack(cfg(backfill=False, **{"gaps.max_frames": 0})).backfill_window == 3  # lag
+    assert CropTrack(cfg(backfill=False, **{"smoothing.lag": 0})).backfill_window == 3  # gaps
     assert not TrackerConfig.preset("croptrack").backfill  # the paper: ByteTrack's rule
 
 
@@ -184,7 +186,8 @@ def test_backfill_writes_every_row_of_every_track_ever_confirmed(changes):
     # The window is long enough: the stream's rows are exactly update()'s rows plus the
     # unconfirmed rows of the ids that update() confirmed at some later frame.
     scene = noisy_scene(np.random.default_rng(3))
-    tracker = CropTrack(cfg(**changes, **{"gaps.max_frames": 0}))  # the gaps' rows: test_gaps
+    off = {"gaps.max_frames": 0, "smoothing.lag": 0}  # their rows and boxes: test_gaps, _smoothing
+    tracker = CropTrack(cfg(**changes, **off))
     tracker.hold_back(True)  # update() by hand, confirming as the held stream below does
     confirmed, tentative = [], []
     for f, d in enumerate(scene, start=1):

@@ -53,6 +53,7 @@ def test_default_is_the_paper_with_the_field_departures():
         "motion_reid.gate": 1.0,  # on, with its section's defaults
         "motion.birth_motion": "neighbours",
         "gaps.max_frames": 3,  # on, with its section's defaults
+        "smoothing.lag": 3,
     }
     assert TrackerConfig.preset("croptrack").replace(**departures) == TrackerConfig()
 

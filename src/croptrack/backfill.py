@@ -12,7 +12,8 @@ track that was ever confirmed, birth frame included; a live loop that cannot wai
 
 The window grows with the frame rate (and `min_hits`): its images are held within a budget in
 bytes (`HeldImages`), its tracks always whole. While frames are held, a track seen again after
-a miss of a few frames can be drawn across it too (`croptrack.gaps.GapFill`).
+a miss of a few frames can be drawn across it too (`croptrack.gaps.GapFill`), and each box
+smoothed with the frames held after it (`croptrack.smoothing.Smoother`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 
 from croptrack.gaps import GapFill
 from croptrack.notices import Notices
+from croptrack.smoothing import NO_STATES, FilterStates, Smoother
 
 T = TypeVar("T")
 
@@ -42,26 +44,40 @@ class Backfill(Generic[T]):
     is kept when its id is among the confirmed ids of the `window` frames after it: a track is
     confirmed within `window` frames of any of its unconfirmed matches, or never. With `fill`
     (at most `window` frames long), the rows it gives for earlier frames are their tentative
-    rows: kept as theirs are.
+    rows: kept as theirs are. With `smoother` (a lag of at most `window`), a frame's rows are
+    given the boxes it smooths from the `states` pushed with it and with the frames after it.
     """
 
-    def __init__(self, window: int, fill: GapFill | None = None) -> None:
+    def __init__(
+        self, window: int, fill: GapFill | None = None, smoother: Smoother | None = None
+    ) -> None:
         if window < 0:
             raise ValueError(f"window must be >= 0, got {window}")
-        if fill is not None and fill.max_frames > window:
-            raise ValueError(f"a gap fill of {fill.max_frames} frames needs a window that long")
-        self.window, self.fill = window, fill
-        self._held: deque[tuple[int, T, np.ndarray, np.ndarray]] = deque()
+        lengths = {
+            "gap fill": fill.max_frames if fill else 0,
+            "lag": smoother.lag if smoother else 0,
+        }
+        for part, frames in lengths.items():
+            if frames > window:
+                raise ValueError(f"a {part} of {frames} frames needs a window that long")
+        self.window, self.fill, self.smoother = window, fill, smoother
+        self._held: deque[tuple[int, T, np.ndarray, np.ndarray, FilterStates]] = deque()
 
     def push(
-        self, frame: int, item: T, tracks: np.ndarray, tentative: np.ndarray
+        self,
+        frame: int,
+        item: T,
+        tracks: np.ndarray,
+        tentative: np.ndarray,
+        states: FilterStates = NO_STATES,
     ) -> Iterator[tuple[int, T, np.ndarray]]:
-        """Hold this frame; give (frame, item, tracks) for each frame now `window` frames old."""
+        """Hold this frame; give (frame, item, tracks) for each frame now `window` frames old.
+        `states`: the Kalman states of the tracks matched this frame (for the smoother)."""
         if self.fill is not None:
             rows = np.concatenate([tracks, tentative]) if len(tentative) else tracks
             if len(rows):
                 self._add(self.fill.fills(frame, rows))
-        self._held.append((frame, item, tracks, tentative))
+        self._held.append((frame, item, tracks, tentative, states))
         while len(self._held) > self.window:
             yield self._release()
 
@@ -73,8 +89,8 @@ class Backfill(Generic[T]):
         for frame, rows in filled:
             k = where.get(frame)
             if k is not None:  # always, with the window at least the fill's length
-                f, item, tracks, tentative = self._held[k]
-                self._held[k] = (f, item, tracks, np.concatenate([tentative, rows]))
+                f, item, tracks, tentative, states = self._held[k]
+                self._held[k] = (f, item, tracks, np.concatenate([tentative, rows]), states)
 
     def flush(self) -> Iterator[tuple[int, T, np.ndarray]]:
         """The frames still held, at the end of the stream (their unconfirmed rows dropped
@@ -83,13 +99,16 @@ class Backfill(Generic[T]):
             yield self._release()
 
     def _release(self) -> tuple[int, T, np.ndarray]:
-        frame, item, tracks, tentative = self._held.popleft()
+        frame, item, tracks, tentative, states = self._held.popleft()
         if len(tentative) and self._held:
             later = np.concatenate([held[2][:, 4] for held in self._held])
             kept = tentative[np.isin(tentative[:, 4], later)]
             if len(kept):
                 tracks = np.concatenate([tracks, kept])
                 tracks = tracks[np.argsort(tracks[:, 4], kind="stable")]
+        if self.smoother is not None and len(tracks) and len(states.ids):
+            tracks = tracks.copy()
+            tracks[:, :4] = self.smoother.boxes(tracks, states, [h[4] for h in self._held])
         return frame, item, tracks
 
 

@@ -275,6 +275,18 @@ class Gaps(Section):
 
 
 @dataclass(frozen=True)
+class Smoothing(Section):
+    """Fixed-lag smoothing (smoothing.Smoother; not in the paper: `smoothing: null`): a run that
+    holds results back writes each box of a track's consecutive matches as the Kalman filter
+    would have placed it knowing up to `lag` frames more (Rauch-Tung-Striebel), so a jittered
+    box is drawn where its neighbours in time put it and a clean one, which the filter trusts,
+    stays. Read with `motion.model: velocity` and `motion.output_box: kalman`."""
+
+    name = "smoothing"
+    lag: Annotated[int, Range(1, 100)] = 3  # frames, not time: the filter's steps
+
+
+@dataclass(frozen=True)
 class Occlusion(Section):
     """Occlusion-aware restoration (FastTracker; occlusion.OcclusionPolicy): an unmatched track
     whose predicted box is covered by a matched track's box stays tracked longer, its velocity
@@ -350,6 +362,7 @@ class TrackerConfig:
     leftover: Leftover | None = None
     lifecycle: Lifecycle = field(default_factory=Lifecycle)
     gaps: Gaps | None = field(default_factory=Gaps)
+    smoothing: Smoothing | None = field(default_factory=Smoothing)
     occlusion: Occlusion | None = None
     motion: Motion = field(default_factory=Motion)
 
@@ -575,6 +588,13 @@ def _section(name: str, current: Any, changes: dict[str, Any]) -> Section | None
     return kind(**values)
 
 
+def _smoothing_unread(config: TrackerConfig) -> str | None:
+    """Why the smoother (a constant-velocity filter's, on its own boxes) cannot run, or None."""
+    if config.motion.model != "velocity" or config.motion.output_box != "kalman":
+        return "never read: smoothing needs motion.model velocity and motion.output_box kalman"
+    return None
+
+
 def _unread_reason(config: TrackerConfig, key: str) -> str | None:
     """Why the chosen parts never read `key`, naming the part that would; None if read."""
     section, _, sub = _FLAT.get(key, key).partition(".")
@@ -594,6 +614,8 @@ def _unread_reason(config: TrackerConfig, key: str) -> str | None:
         return "never read: stages.UnconfirmedPass runs only with first.unconfirmed_first false"
     if key == "lifecycle.live_min_hits" and not config.lifecycle.backfill:
         return "never read: lifecycle.min_hits holds in every loop without lifecycle.backfill"
+    if section == "smoothing" and sub and config.smoothing is not None:
+        return _smoothing_unread(config)
     if key in ("motion.lost_motion", "lost_motion") and config.motion.model == "position":
         return "never read: motion.model position keeps a lost track where it was last seen"
     return None
@@ -838,7 +860,7 @@ def _spec_default(key: str, value: Any) -> Any:
 _SECTIONS: dict[str, type[Section]] = {
     kind.name: kind
     for kind in (Detections, First, Appearance, Second, Low, Unconfirmed, Loose, MotionReid)
-    + (Leftover, Lifecycle, Gaps, Occlusion, Motion)
+    + (Leftover, Lifecycle, Gaps, Smoothing, Occlusion, Motion)
 }
 
 
@@ -877,6 +899,7 @@ _SWITCHES = {
     "occlusion": "cover",
     "motion_reid": "gate",
     "gaps": "max_frames",
+    "smoothing": "lag",
 }
 _OFF = {
     "loose.thresh": 0.0,
@@ -884,6 +907,7 @@ _OFF = {
     "occlusion.cover": 1.0,
     "motion_reid.gate": 0.0,
     "gaps.max_frames": 0,
+    "smoothing.lag": 0,
 }
 _OFF["lifecycle.birth_overlap"] = 1.0  # None in its section, which is never off
 # The flat names of before the sections -> `SECTION.key` (a name the same in both is top-level).

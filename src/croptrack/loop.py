@@ -19,11 +19,13 @@ from typing import Protocol, cast, runtime_checkable
 import numpy as np
 
 from croptrack.appearance import Embedder
-from croptrack.backfill import Backfill, GapFill, HeldImages
+from croptrack.backfill import Backfill, HeldImages
 from croptrack.detectors import Detector
+from croptrack.gaps import GapFill
 from croptrack.inputs import checked_dets
 from croptrack.io.mot import frame_index, tlwh_to_xyxy
 from croptrack.sinks import mot_rows
+from croptrack.smoothing import NO_STATES, FilterStates, Smoother
 from croptrack.threads import ReadAhead
 
 log = logging.getLogger(__name__)
@@ -44,7 +46,7 @@ class FrameTracker(Protocol):
 
     Three optional parts, each a protocol the loop checks with `isinstance`: `HoldsBack` (the
     tracker confirms tracks late and offers their earlier rows: the loop then holds results
-    back, `croptrack.backfill`), `FillsGaps` (the held tracks are drawn across short gaps)
+    back, `croptrack.backfill`), `RefinesHeld` (the held rows are refined: short gaps, smoothing)
     and `EmbedsAhead` (the tracker embeds its boxes itself: with `read_ahead` the loop runs
     that embedder a frame early, on a thread). CropTrack has all three; a tracker with none
     gets each frame's result at once and no read-ahead embedding.
@@ -92,11 +94,18 @@ class EmbedsAhead(Protocol):
 
 
 @runtime_checkable
-class FillsGaps(Protocol):
-    """A `HoldsBack` tracker whose held tracks may be drawn across their short gaps:
-    `gap_fill()` gives a new run's `croptrack.backfill.GapFill`, or None (no filling)."""
+class RefinesHeld(Protocol):
+    """A `HoldsBack` tracker whose held rows are refined before they are written: `gap_fill()`
+    and `smoother()` give a new run's parts (croptrack.gaps.GapFill: short gaps drawn across;
+    croptrack.smoothing.Smoother: boxes smoothed with the frames after them; None: that part
+    is off), and `filter_states` the last update's Kalman states, which the smoother reads."""
 
     def gap_fill(self) -> GapFill | None: ...
+
+    def smoother(self) -> Smoother | None: ...
+
+    @property
+    def filter_states(self) -> FilterStates: ...
 
 
 @dataclass(frozen=True)
@@ -208,11 +217,13 @@ def _tracked(
             yield FrameResult(f, tracker.update(dets, features=feats, frame=image), image)
         return
     holder = cast(HoldsBack, tracker)  # `_backfill` makes one for a HoldsBack tracker only
+    smoothed = cast(RefinesHeld, tracker) if backfill.smoother is not None else None
     held = HeldImages(backfill.window)  # its images, bounded
     try:
         for f, image, dets, feats in steps:
             tracks = tracker.update(dets, features=feats, frame=image)
-            released = backfill.push(f, held.hold(f, image), tracks, holder.tentative)
+            states = smoothed.filter_states if smoothed is not None else NO_STATES
+            released = backfill.push(f, held.hold(f, image), tracks, holder.tentative, states)
             yield from _results(released, held)
     except GeneratorExit:
         raise
@@ -230,13 +241,16 @@ def _results(
 
 
 def _backfill(tracker: FrameTracker, on: bool) -> Backfill[np.ndarray | bytes | None] | None:
-    """The backfill of a `HoldsBack` tracker told to hold back (`on`) with a window (and its
-    gap fill, a `FillsGaps` tracker's), or None: a tracker that does not hold back, one told not
-    to (it confirms as a live loop needs), or one whose window is 0 (CropTrack with backfill
-    and gaps off, or min_hits 1 without gaps)."""
+    """The backfill of a `HoldsBack` tracker told to hold back (`on`) with a window (and a
+    `RefinesHeld` tracker's gap fill and smoother), or None: a tracker that does not hold back,
+    one told not to (it confirms as a live loop needs), or one whose window is 0 (CropTrack
+    with backfill, gaps and smoothing off, or min_hits 1 without them)."""
     window = tracker.hold_back(on) if isinstance(tracker, HoldsBack) else 0
-    fill = tracker.gap_fill() if window and isinstance(tracker, FillsGaps) else None
-    return Backfill(window, fill) if window else None
+    if not window:
+        return None
+    if not isinstance(tracker, RefinesHeld):
+        return Backfill(window)
+    return Backfill(window, tracker.gap_fill(), tracker.smoother())
 
 
 def _embedder_ahead(tracker: FrameTracker) -> Embedder | None:

@@ -25,6 +25,7 @@ from croptrack.lifecycle import TrackLifecycle
 from croptrack.motion import build_motion_model
 from croptrack.notices import Notices
 from croptrack.prototypes import learn, new_banks
+from croptrack.smoothing import NO_STATES, FilterStates, Smoother
 from croptrack.stages import Frame, associate, stages_for
 from croptrack.tracks import Tracks, TrackState
 
@@ -77,6 +78,7 @@ class CropTrack:
         self._iou = np.empty((0, 0))
         self._has_feature = NO_ROWS
         self.last_warp: np.ndarray | None = None
+        self._states = NO_STATES
         self.camera.reset()
         self.motion.reset()
         self.appearance.reset()
@@ -86,15 +88,30 @@ class CropTrack:
         """Frames a run that writes files holds each frame back, to show the tracks confirmed
         meanwhile from their first match (`tentative` rows; croptrack.backfill) and to draw
         them across their short gaps (`gap_fill`); 0: none."""
-        window = self.config.confirm_window if self.config.lifecycle.backfill else 0
-        gaps = self.config.gaps
-        return max(window, gaps.max_frames) if gaps is not None else window
+        cfg = self.config
+        window = cfg.confirm_window if cfg.lifecycle.backfill else 0
+        gaps = cfg.gaps.max_frames if cfg.gaps is not None else 0
+        smoother = self.smoother()
+        return max(window, gaps, smoother.lag if smoother is not None else 0)
 
     def gap_fill(self) -> GapFill | None:
-        """A new run's filler of its tracks' short gaps (croptrack.loop's FillsGaps), for a
+        """A new run's filler of its tracks' short gaps (croptrack.loop's RefinesHeld), for a
         loop that holds results back; None with `gaps` off."""
         gaps = self.config.gaps
         return GapFill(gaps.max_frames, gaps.min_miss_rate) if gaps is not None else None
+
+    def smoother(self) -> Smoother | None:
+        """A run's fixed-lag smoother of the held tracks' boxes (croptrack.smoothing), reading
+        `filter_states`; None with `smoothing` off or a model or written box it does not fit."""
+        cfg = self.config
+        if cfg.smoothing is None or cfg.unread(["smoothing.lag"]):
+            return None
+        return Smoother(cfg.smoothing.lag)
+
+    @property
+    def filter_states(self) -> FilterStates:
+        """The last update's Kalman states, predicted and corrected, of the tracks it matched."""
+        return self._states
 
     def hold_back(self, on: bool) -> int:
         """Told by the loop that runs it (croptrack.loop's HoldsBack) whether it holds results
@@ -249,9 +266,12 @@ class CropTrack:
         cfg = self.config
         t = self.tracks
         if len(tracks) == 0:
+            self._states = NO_STATES
             return
         matched = dets[det_idx]
+        prior = t.mean[tracks], t.cov[tracks]  # copies: the predictions, for the smoother
         self.motion.update(t, tracks, matched, self.frame_id)
+        self._states = FilterStates(t.ids[tracks], *prior, t.mean[tracks], t.cov[tracks])
         self.life.matched(t, tracks, self.frame_id)
         t.box[tracks] = matched[:, :4]
         t.score[tracks] = matched[:, 4]

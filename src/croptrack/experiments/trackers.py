@@ -9,8 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from croptrack.backfill import GapFill
-from croptrack.loop import NO_TRACKS, FillsGaps, FrameTracker, HoldsBack
+from croptrack.gaps import GapFill
+from croptrack.loop import NO_TRACKS, FrameTracker, HoldsBack, RefinesHeld
+from croptrack.smoothing import NO_STATES, FilterStates, Smoother
 
 LIVE = "@live"  # `default@live`: a preset as a live loop runs it (no results held back)
 
@@ -39,6 +40,7 @@ class TimedTracker:
         self.tracker = tracker
         self.seconds = 0.0
         self._holds = isinstance(tracker, HoldsBack)  # asked once: the check reads properties
+        self._refines = isinstance(tracker, RefinesHeld)
 
     def update(
         self, dets: np.ndarray, features: np.ndarray | None = None, frame: np.ndarray | None = None
@@ -59,5 +61,13 @@ class TimedTracker:
     def tentative(self) -> np.ndarray:
         return self.tracker.tentative if self._holds else NO_TRACKS  # type: ignore[attr-defined]
 
-    def gap_fill(self) -> GapFill | None:  # the wrapped tracker's (FillsGaps), None: none
-        return self.tracker.gap_fill() if isinstance(self.tracker, FillsGaps) else None
+    # the wrapped tracker's parts (RefinesHeld), None: none
+    def gap_fill(self) -> GapFill | None:
+        return self.tracker.gap_fill() if self._refines else None
+
+    def smoother(self) -> Smoother | None:
+        return self.tracker.smoother() if self._refines else None
+
+    @property
+    def filter_states(self) -> FilterStates:
+        return self.tracker.filter_states if self._refines else NO_STATES  # type: ignore[attr-defined]

@@ -32,6 +32,8 @@ lifecycle:
 gaps:
   max_frames: {type: randint, range: [1, 6]}
   min_miss_rate: {type: uniform, range: [0.02, 0.2]}
+smoothing:
+  lag: {type: randint, range: [1, 6]}
 motion:
   camera: {type: choice, options: ["none", detections, auto]}
   output_box: {type: choice, options: [detection, kalman]}
