@@ -8,6 +8,7 @@ import pytest
 from croptrack import CropTrack, TrackerConfig
 from croptrack.backfill import Backfill
 from croptrack.gaps import PRIOR_ROWS, GapFill, MissRate
+from croptrack.loop import frame_detections
 from croptrack.pipeline import track_stream
 
 
@@ -156,3 +157,33 @@ def test_the_result_sink_says_which_rows_no_detection_is_behind(tmp_path):
     blind = MotSink(tmp_path / "b.txt")  # a tracker that never says which detection
     blind.add(1, None, row(1, det=-1))
     assert blind.drawn is None
+
+
+def test_track_and_compare_write_the_same_drawn_and_smoothed_tracks_and_count(tmp_path):
+    # a noisy detector (level A: a fifth of the boxes dropped at random) on rendered cotton:
+    # `croptrack track` and `experiment compare`'s runner give the same files, drawn rows and
+    # smoothed boxes included
+    from typer.testing import CliRunner
+
+    from croptrack.cli import app
+    from croptrack.data.perturb import perturb_sequence
+    from croptrack.data.synth import render_sequence
+    from croptrack.experiments.sequences import run_sequence
+    from croptrack.io.mot import read_det, read_results
+
+    seq = render_sequence("cotton", tmp_path / "data", seed=3, n_frames=60, images=False)
+    perturb_sequence(seq, "A", seed=1)
+    out = tmp_path / "track"
+    result = CliRunner().invoke(app, ["track", str(seq), "--no-images", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    run_sequence(seq, ["default"], "none", tmp_path / "c", tmp_path / "res", staged=["default"])
+    name = f"{seq.name}.txt"
+    tracks = read_results(out / name)
+    assert np.array_equal(tracks, read_results(tmp_path / "res" / "default" / name))
+    counted = read_results(out / f"{seq.name}.counted.txt")
+    assert np.array_equal(counted, read_results(tmp_path / "res" / "default.counted" / name))
+    plain = CropTrack(TrackerConfig(**{"gaps.max_frames": 0, "smoothing.lag": 0}))
+    rows = track_stream(
+        plain, ((f, d) for f, d, _ in frame_detections(read_det(seq / "det/det.txt"), 60))
+    )
+    assert len(tracks) > sum(len(r.tracks) for r in rows)  # gaps drawn across
