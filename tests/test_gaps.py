@@ -169,7 +169,7 @@ def test_track_and_compare_write_the_same_drawn_and_smoothed_tracks_and_count(tm
     from croptrack.data.perturb import perturb_sequence
     from croptrack.data.synth import render_sequence
     from croptrack.experiments.sequences import run_sequence
-    from croptrack.io.mot import read_det, read_results
+    from croptrack.io.mot import read_det, read_results, read_seqinfo
 
     seq = render_sequence("cotton", tmp_path / "data", seed=3, n_frames=60, images=False)
     perturb_sequence(seq, "A", seed=1)
@@ -182,7 +182,8 @@ def test_track_and_compare_write_the_same_drawn_and_smoothed_tracks_and_count(tm
     assert np.array_equal(tracks, read_results(tmp_path / "res" / "default" / name))
     counted = read_results(out / f"{seq.name}.counted.txt")
     assert np.array_equal(counted, read_results(tmp_path / "res" / "default.counted" / name))
-    plain = CropTrack(TrackerConfig(**{"gaps.max_frames": 0, "smoothing.lag": 0}))
+    off = {"gaps.max_frames": 0, "smoothing.lag": 0}
+    plain = CropTrack(TrackerConfig(frame_rate=read_seqinfo(seq).frame_rate, **off))
     rows = track_stream(
         plain, ((f, d) for f, d, _ in frame_detections(read_det(seq / "det/det.txt"), 60))
     )

@@ -86,8 +86,9 @@ class CropTrack:
     @property
     def backfill_window(self) -> int:
         """Frames a run that writes files holds each frame back, to show the tracks confirmed
-        meanwhile from their first match (`tentative` rows; croptrack.backfill) and to draw
-        them across their short gaps (`gap_fill`); 0: none."""
+        meanwhile from their first match (`tentative` rows; croptrack.backfill), to draw
+        them across their short gaps (`gap_fill`) and to smooth their boxes (`smoother`);
+        0: none."""
         cfg = self.config
         window = cfg.confirm_window if cfg.lifecycle.backfill else 0
         gaps = cfg.gaps.max_frames if cfg.gaps is not None else 0

@@ -538,6 +538,8 @@ def count_objects(
         frame, track = rows[twice[0], :2]
         raise ValueError(f"rows: id {track:g} appears twice in frame {frame:g}")
     drawn = np.zeros(len(rows), bool) if drawn is None else np.asarray(drawn, dtype=bool)
+    if drawn.shape != (len(rows),):
+        raise ValueError(f"drawn: {drawn.shape} values for {len(rows)} rows")
     extra, rows = rows[drawn], rows[~drawn]
     if len(rows) == 0:  # nothing the tracker matched: nothing to count
         return rows.reshape(0, rows.shape[1])
@@ -565,14 +567,9 @@ def count_objects(
     # tracker's, filtered); an object only detections saw keeps theirs
     kept = counts[label] & (tracked | (np.bincount(label, weights=tracked) == 0)[label])
     if len(extra):  # each drawn row under its track's object, if that counts
-        n = len(ids)
-        objects = dict(zip(ids[kept[:n]].tolist(), rows[:n][kept[:n], 1].tolist(), strict=True))
-        follow = np.array([i in objects for i in extra[:, 1].tolist()], dtype=bool)
-        extra = extra[follow]
-        extra[:, 1] = [objects[i] for i in extra[:, 1].tolist()]
-        rows, kept = (
-            np.vstack([rows, extra[:, : rows.shape[1]]]),
-            np.r_[kept, np.ones(len(extra), bool)],
-        )
-    rows = rows[kept]
+        own = kept[: len(ids)]  # the tracker's rows, in their order
+        extra = extra[np.isin(extra[:, 1], ids[own])]
+        objects = dict(zip(ids[own].tolist(), rows[: len(ids)][own, 1].tolist(), strict=True))
+        _relabel(extra, objects)
+    rows = np.vstack([rows[kept], extra[:, : rows.shape[1]]])
     return rows[np.lexsort((rows[:, 1], rows[:, 0]))]

@@ -58,6 +58,7 @@ from croptrack.loop import (
     track_stream,
 )
 from croptrack.runs import source_features
+from croptrack.sinks.mot import drawn_rows
 from croptrack.tracker import CropTrack
 
 Scores = dict[str, dict[str, float | int]]
@@ -246,13 +247,12 @@ def run_sequence(
         rows = results_rows(out)
         write_results(results / name.replace(":", "-") / f"{seq_dir.name}.txt", rows)
         if name in staged:  # what `croptrack track` writes beside them
-            detected = np.concatenate([r.tracks[:, 7] >= 0 for r in out if len(r.tracks)] or [[]])
             counted = count_objects(
                 rows,
                 frame_rate=ctx.frame_rate,
                 detections=src.det,
                 last_frame=src.seqinfo.seq_length if src.seqinfo is not None else None,
-                drawn=~detected.astype(bool) if detected.any() else None,
+                drawn=drawn_rows(np.concatenate([np.empty(0), *(r.tracks[:, 7] for r in out)])),
             )
             write_results(results / f"{name}{STAGE}" / f"{seq_dir.name}.txt", counted)
     seconds = {name: t.seconds for name, t in zip(trackers, timed, strict=True)}

@@ -22,18 +22,26 @@ def mot_rows(frame: int, tracks: np.ndarray) -> np.ndarray:
     )
 
 
+def drawn_rows(det_index: np.ndarray) -> np.ndarray | None:
+    """Which rows no detection is behind, from their det_index column (-1: drawn across a gap,
+    coasted); None when no row names its detection (a tracker that never tells): the counting
+    stage's `drawn`."""
+    drawn = np.asarray(det_index) < 0
+    return None if drawn.all() else drawn
+
+
 class MotSink:
     """Collects result rows and writes `path` on close, so readers never see half a file."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self._rows: list[np.ndarray] = []
-        self._detected: list[np.ndarray] = []
+        self._det_index: list[np.ndarray] = []
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:  # noqa: ARG002 (Sink protocol)
         if len(tracks):
             self._rows.append(mot_rows(frame, tracks))
-            self._detected.append(tracks[:, 7] >= 0)
+            self._det_index.append(tracks[:, 7])
 
     @property
     def rows(self) -> np.ndarray:
@@ -42,10 +50,8 @@ class MotSink:
 
     @property
     def drawn(self) -> np.ndarray | None:
-        """Which rows no detection is behind (det_index -1: drawn across a gap, coasted); None
-        when no row says which detection it came from (a tracker that never tells)."""
-        detected = np.concatenate(self._detected) if self._detected else np.empty(0, bool)
-        return ~detected if detected.any() else None
+        """Which rows no detection is behind (`drawn_rows`)."""
+        return drawn_rows(np.concatenate(self._det_index) if self._det_index else np.empty(0))
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
         write_results(self.path, self.rows)
