@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from croptrack.cli import app
 from croptrack.eval import METRIC_KEYS
-from croptrack.io import SeqInfo, write_gt, write_results, write_seqinfo
+from croptrack.io import SeqInfo, write_det, write_gt, write_results, write_seqinfo
 
 BOX_A = (10.0, 10.0, 20.0, 20.0)
 BOX_B = (100.0, 10.0, 20.0, 20.0)
@@ -146,3 +146,45 @@ def test_eval_scores_a_counted_file_as_its_own_row(folders: tuple[Path, Path]) -
     assert ["half.counted", "2", "2", "0.00", "1", "1", "0"] in lines
     assert ["COMBINED.counted", "2", "2", "0.00", "1", "1", "0"] in lines
     assert "half.counted" in [row[0] for row in lines if len(row) == 10]  # TrackEval's table too
+
+
+def test_eval_gives_the_objects_no_detection_covers(
+    folders: tuple[Path, Path], tmp_path: Path
+) -> None:
+    gt_dir, res_dir = folders
+
+    # "good": both objects detected, in frame 2 only; "half": object 1 in frames 1-4, object 2
+    # never, then once 8 px off (IoU 12*20 / (800 - 240) = 0.43: it covers nothing)
+    def det(rows: list[tuple[int, tuple[float, ...]]]) -> np.ndarray:
+        return np.array([[t, -1, *box, 0.9, -1, -1, -1] for t, box in rows])
+
+    write_det(gt_dir / "good" / "det" / "det.txt", det([(2, BOX_A), (2, BOX_B)]))
+    shifted = (BOX_B[0] + 8, *BOX_B[1:])
+    write_det(gt_dir / "half" / "det" / "det.txt", det([(t, BOX_A) for t in range(1, 5)]))
+    result = _run("--gt", str(gt_dir), "--results", str(res_dir), "--min-track-length", "1")
+    assert result.exit_code == 0, result.output
+    lines = [line.split() for line in result.output.splitlines()]
+    # half: object 2 never detected (unseen 1) and never tracked (missed 1)
+    assert ["half", "2", "1", "0.50", "0", "1", "0", "1"] in lines
+    assert ["good", "2", "2", "0.00", "0", "0", "0", "0"] in lines
+    assert ["COMBINED", "4", "3", "0.25", "0", "1", "0", "1"] in lines
+    write_det(gt_dir / "half" / "det" / "det.txt", det([(1, BOX_A), (3, shifted)]))
+    write_results(res_dir / "half.counted.txt", np.loadtxt(res_dir / "half.txt", delimiter=","))
+    out_counts = tmp_path / "counts.csv"
+    result = _run(
+        "--gt", str(gt_dir), "--results", str(res_dir), "--counts", str(out_counts),
+        "--min-track-length", "1",
+    )  # fmt: skip
+    lines = [line.split() for line in result.output.splitlines()]
+    assert ["half.counted", "2", "1", "0.50", "0", "1", "0", "1"] in lines
+    assert ["COMBINED.counted", "2", "1", "0.50", "0", "1", "0", "1"] in lines
+    rows = list(csv.DictReader(out_counts.open()))
+    assert [(r["seq"], r["unseen"]) for r in rows] == [
+        ("good", "0"), ("half", "1"), ("half.counted", "1"), ("COMBINED", "1"),
+        ("COMBINED.counted", "1"),
+    ]  # fmt: skip
+    # one sequence without its detections: no floor, no column
+    (gt_dir / "good" / "det" / "det.txt").unlink()
+    result = _run("--gt", str(gt_dir), "--results", str(res_dir), "--min-track-length", "1")
+    assert result.exit_code == 0, result.output
+    assert "unseen" not in result.output

@@ -82,3 +82,19 @@ def test_count_sequences_sums_double_missed_false(tmp_path: Path) -> None:
     }
     counted = count_sequences(tmp_path / "gt", tmp_path / "res", ["b"], 1, suffix=".counted.txt")
     assert counted["b"]["false"] == 0 and counted["b"]["predicted"] == 4  # 1, 2, 3 and 5
+
+
+def test_unseen_objects_are_those_no_detection_covers() -> None:
+    from croptrack.eval import unseen_objects
+
+    gt = _gt()
+    gt[gt[:, 1] == 3, 6] = 0  # C is ignored: no object at all
+    det = np.array(
+        [[t, -1, 2.0, 0.0, 20, 20, 0.9, -1, -1, -1] for t in range(1, 11)]  # A (IoU 0.82)
+        + [[5, -1, 108.0, 0.0, 20, 20, 0.9, -1, -1, -1]]  # B 8 px off: IoU 0.43, no cover
+        + [[5, -1, 200.0, 0.0, 20, 20, 0.9, -1, -1, -1]]  # on C, which is ignored
+    )
+    assert unseen_objects(gt, det) == 1
+    det[-2, 2] = 104.0  # 4 px off: IoU 16*20 / (800 - 320) = 0.67
+    assert unseen_objects(gt, det) == 0
+    assert unseen_objects(gt, det[:0]) == 2

@@ -45,6 +45,9 @@ def _csv_text(
     return buf.getvalue()
 
 
+_COUNTED_ROW = ".counted"  # the row of a sequence's counted file: <seq>.counted
+
+
 def _with_counted(
     tracks: dict[str, dict[str, float | int]], counted: dict[str, dict[str, float | int]]
 ) -> dict[str, dict[str, float | int]]:
@@ -54,7 +57,7 @@ def _with_counted(
     for seq, row in tracks.items():
         out[seq] = row
         if seq in counted:
-            out[f"{seq}.counted"] = counted[seq]
+            out[f"{seq}{_COUNTED_ROW}"] = counted[seq]
     return out
 
 
@@ -115,13 +118,15 @@ def eval_command(
     the objects counted twice, missed and false (each counted id matched to the true object
     it overlaps, IoU > 0.5, in most of its frames). A <seq>.counted.txt beside <seq>.txt (the
     counting stage of `croptrack track`) is scored too, as row <seq>.counted, each of its ids
-    counted.
+    counted. Where every sequence has its det/det.txt, column `unseen` gives the true objects
+    no detection covers (IoU > 0.5) in any frame: no tracker can count them, and `missed`
+    holds them too.
     """
     from rich.console import Console
     from rich.measure import Measurement
 
     # NumPy, TrackEval and SciPy: not at import (fast --help)
-    from croptrack.eval import COMBINED, COUNT_KEYS, count_sequences, evaluate
+    from croptrack.eval import COMBINED, COUNT_KEYS, count_sequences, evaluate, unseen_sequences
     from croptrack.eval.keys import COUNTED
     from croptrack.files import atomic_write_text
 
@@ -134,19 +139,29 @@ def eval_command(
     if counted:  # the counting stage's files: every id of them is one counted object
         scores = _with_counted(scores, evaluate(gt, results, counted, suffix=COUNTED))
         counts = _with_counted(counts, count_sequences(gt, results, counted, 1, suffix=COUNTED))
-    console, table, count_table = Console(), _table(scores), _table(counts, COUNT_KEYS)
+    count_keys, unseen = COUNT_KEYS, unseen_sequences(gt, scored)
+    if unseen is not None:  # the floor under `missed` that the detections set
+        unseen[f"{COMBINED}{_COUNTED_ROW}"] = sum(unseen[s] for s in counted)
+        count_keys = (*COUNT_KEYS, "unseen")
+        counts = {
+            seq: {**row, "unseen": unseen.get(seq, unseen.get(seq.removesuffix(_COUNTED_ROW)))}
+            for seq, row in counts.items()
+        }
+    console, table, count_table = Console(), _table(scores), _table(counts, count_keys)
     # never squeeze numbers into ellipses: let a wide table overflow a narrow terminal
     natural = Measurement.get(console, console.options.update_width(10_000), table).maximum
     if natural > console.width:
         console = Console(width=natural)
     console.print(table)
     console.print(count_table)
+    if unseen is not None:
+        console.print("unseen: true objects no detection of det/det.txt covers; missed holds them")
     if json_out is not None:
         atomic_write_text(json_out, json.dumps(scores, indent=2) + "\n")
     if csv_out is not None:
         atomic_write_text(csv_out, _csv_text(scores))
     if counts_out is not None:
-        atomic_write_text(counts_out, _csv_text(counts, COUNT_KEYS))
+        atomic_write_text(counts_out, _csv_text(counts, count_keys))
 
 
 def register(app: typer.Typer) -> None:

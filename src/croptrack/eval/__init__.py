@@ -14,6 +14,8 @@ from croptrack.eval.counting import (
     count_scores,
     count_sequences,
     unique_objects,
+    unseen_objects,
+    unseen_sequences,
 )
 from croptrack.eval.keys import COMBINED, METRIC_KEYS
 
@@ -32,6 +34,8 @@ __all__ = [
     "evaluate",
     "evaluate_arrays",
     "unique_objects",
+    "unseen_objects",
+    "unseen_sequences",
 ]
 
 

@@ -31,6 +31,8 @@ __all__ = [
     "count_scores",
     "count_sequences",
     "unique_objects",
+    "unseen_objects",
+    "unseen_sequences",
 ]
 
 COUNT_KEYS = ("true", "predicted", "CountErr", "double", "missed", "false")
@@ -72,6 +74,37 @@ def _box_objects(gt: np.ndarray, objects: np.ndarray, results: np.ndarray) -> np
         best = iou.argmax(axis=1)
         hit = iou[np.arange(len(rows)), best] > MATCH_IOU
         out[rows[hit]] = objects[g[best[hit]]]
+    return out
+
+
+def unseen_objects(gt: np.ndarray, detections: np.ndarray) -> int:
+    """True objects (gt ids with a row of conf != 0) that no detection covers (IoU >
+    MATCH_IOU) in any of their frames: the detector never saw them, so no tracker and no
+    counting stage can count them, and `missed` holds them too. It is the floor under
+    `missed` that the detections set (a fruit seen in one frame whose one box was dropped)."""
+    gt, detections = np.asarray(gt), np.asarray(detections)
+    gt = gt[gt[:, 6] != 0] if len(gt) else np.empty((0, 9))
+    _, objects = np.unique(gt[:, 1], return_inverse=True)
+    n_objects = int(objects.max(initial=-1)) + 1
+    if len(detections) == 0:
+        return n_objects
+    found = _box_objects(gt, objects.reshape(-1), detections)
+    return n_objects - len(np.unique(found[found >= 0]))
+
+
+def unseen_sequences(gt_dir: str | Path, seqs: list[str]) -> dict[str, int] | None:
+    """`unseen_objects` of each sequence against its `gt_dir/<seq>/det/det.txt`, plus
+    COMBINED (their sum); None unless every sequence has one (no floor from part of them)."""
+    from croptrack.io.mot import read_det
+
+    files = {seq: Path(gt_dir) / seq / "det" / "det.txt" for seq in seqs}
+    if not seqs or not all(f.is_file() for f in files.values()):
+        return None
+    out = {
+        seq: unseen_objects(read_gt(Path(gt_dir) / seq / "gt" / "gt.txt"), read_det(f))
+        for seq, f in files.items()
+    }
+    out[COMBINED] = sum(out.values())
     return out
 
 
