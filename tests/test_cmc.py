@@ -97,6 +97,21 @@ def test_a_shift_far_from_the_last_one_needs_more_votes():
         np.testing.assert_allclose(warp[:2, 2], expected)
 
 
+def test_each_tracks_pair_nearest_the_last_shift_is_a_hypothesis():
+    # 10 tracks in a row 100 px apart, all moved by (20, 0), the last shift (18, 0). Within the
+    # window (4 box sides, 160 px) each track pairs with its own box (20), and its neighbours'
+    # (-80, 120): 28 pairs. A stride of one hypothesis takes the first pair only, track 0 with
+    # the first box, which is track 1's: (120, 0), on which 9 tracks agree; it would give
+    # (9 * 120 + 3 * 18) / 12 = 94.5. Each track's pair nearest (18, 0) is a hypothesis too:
+    # (20, 0) gets all 10, and the estimate is (10 * 20 + 3 * 18) / 13.
+    centres = np.column_stack([np.arange(10) * 100.0 + 100, np.full(10, 300.0)])
+    moved = np.roll(centres + [20, 0], -1, axis=0)  # track 1's box first
+    est = DetectionShift(max_hypotheses=1)
+    est.remember(np.array([18.0, 0.0]))
+    warp = est.estimate(None, _dets(_boxes(moved)), _boxes(centres))
+    np.testing.assert_allclose(warp[:2, 2], [254 / 13, 0])
+
+
 def test_the_last_shift_weighs_as_prior_weight_more_inliers():
     # 10 tracks agree on (30, 0); the last shift (20, 6) counts as 3 more: (300 + 60) / 13 and
     # 18 / 13. With 4 agreeing tracks it pulls harder: (120 + 60) / 7.

@@ -35,8 +35,17 @@ nor the 9 held-out ones (the six rendered sets run from their boxes alone includ
 all gave these same results.
 
 Vectorised over candidate pairs: the hypotheses are the shifts of (track, detection) pairs
-inside the search window (at most `max_hypotheses` of them), each scored against all pairs in
-one (H, K) array. No peer tracker has this; it is what makes a moving camera trackable from
+inside the search window, each scored against all pairs in one (H, K) array. They are each
+track's pair nearest the last shift and a stride over the pairs, `max_hypotheses` in all (the
+stride at least a quarter). The stride alone missed the camera on a drone's boxes: with 15
+tracks and 15 boxes inside a window of 4 box sides, the ~10 true pairs of ~200 fell between the
+strided ones on some frames, and a shift 100-150 px off won on its 5 votes (the true one had 10).
+On rendered grapes seen from a drone, boxes only, HOTA / IDF1 / IDsw went from 70.84 / 78.63 /
+55 to 77.38 / 89.67 / 24 at level A (30 fps), 74.54 / 84.81 / 20 -> 77.32 / 87.92 / 11 at level
+R and 80.92 / 94.24 / 78 -> 81.52 / 94.88 / 67 at 5 fps; aiwei_1 (<= 10 boxes a frame, few
+enough pairs for any stride) was identical and the walkers within 0.01 (2026-12-24).
+
+No peer tracker has this; it is what makes a moving camera trackable from
 boxes alone (NTrack's and AgriSORT's camera models need images).
 """
 
@@ -148,8 +157,18 @@ class DetectionShift:
         if len(starts) < self.min_inliers:
             return None
         kx, ky = sx.take(pairs), sy.take(pairs)  # (K,) candidate shifts
-        step = max(1, len(kx) // self.max_hypotheses)
-        hx, hy = kx[::step], ky[::step]  # (H,) hypotheses
+        rank = first.cumsum() - 1  # each pair's track, 0 .. tracks - 1
+        # (H,) hypotheses: each track's pair nearest the last shift (its likeliest detection
+        # while the camera moves smoothly), which a stride over hundreds of pairs can miss
+        # every one of, and a stride over the pairs for a sudden motion, filling the rest of
+        # max_hypotheses (at least a quarter of them)
+        moved = (kx - px) ** 2 + (ky - py) ** 2
+        nearest = (moved <= np.minimum.reduceat(moved, starts)[rank]).nonzero()[0]
+        nearest = nearest[_starts(ti[nearest])]  # one pair per track
+        strided = max(self.max_hypotheses - len(nearest), self.max_hypotheses // 4, 1)
+        step = max(1, len(kx) // strided)
+        hx = np.concatenate((kx[::step], kx[nearest]))  # np.r_ costs ten times as much
+        hy = np.concatenate((ky[::step], ky[nearest]))
         tol2 = (self.tolerance * size) ** 2
         dx, dy = hx[:, None] - kx[None, :], hy[:, None] - ky[None, :]
         close = dx * dx + dy * dy <= tol2  # (H, K)
@@ -160,7 +179,6 @@ class DetectionShift:
         penalty = self.jump_penalty * dist / (self.radius * size) ** 2
         tie = 1e-3 * dist / (dist.max() + 1.0)  # with no penalty: equal votes go to the nearest
         best = int((votes - penalty - tie).argmax())
-        rank = first.cumsum() - 1  # each pair's track, 0 .. tracks - 1
         shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, rank, tol2)
         if inliers < max(self.min_inliers, self.min_fraction * min(n_t, n_d)):
             return None
