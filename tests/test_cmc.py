@@ -123,9 +123,11 @@ def test_the_last_shift_weighs_as_prior_weight_more_inliers():
     est.remember(np.array([20.0, 6.0]))
     warp = est.estimate(None, _dets(_boxes(centres[:4] + [30, 0])), _boxes(centres[:4]))
     np.testing.assert_allclose(warp[:2, 2], [180 / 7, 18 / 7])
-    est.reset()  # a camera at rest until the boxes say otherwise: 300 / 13
+    est.reset()  # no last motion to weigh: the boxes' own (30, 0); then 34 against it: 430 / 13
     warp = est.estimate(None, _dets(_boxes(centres + [30, 0])), _boxes(centres))
-    np.testing.assert_allclose(warp[:2, 2], [300 / 13, 0])
+    np.testing.assert_allclose(warp[:2, 2], [30, 0])
+    warp = est.estimate(None, _dets(_boxes(centres + [34, 0])), _boxes(centres))
+    np.testing.assert_allclose(warp[:2, 2], [(340 + 90) / 13, 0])
 
 
 def test_the_prior_weighs_the_same_at_every_frame_rate():

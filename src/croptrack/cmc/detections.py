@@ -22,7 +22,14 @@ with thirty. On aiwei_1, motion only, HOTA / IDsw at 30 fps went from 76.71 / 14
 (level B), 83.55 / 13 to 83.66 / 10 (C), 93.78 / 9 to 93.81 / 6 (D). Scaled down with the frame
 rate (1 at 10 fps, 0.5 at 5) it gained rendered grapes at 5 fps under an earlier default (65.87
 to 66.79 HOTA) but lost aiwei_1 level A at 15 fps (58.43 to 57.12): the vote needs its anchor
-most among a noisy detector's boxes.
+most among a noisy detector's boxes. After a reset there is no last motion, and the first
+estimate is the boxes' own: taken as a camera at rest, zero pulled it 3 inliers' worth short
+(a drone moving 14 px a frame was estimated at 10), the tracks' velocities took up the rest for
+good (the vote sees only what they leave), and HOTA / IDF1 / IDsw went, without that pull, from
+81.67 / 94.05 / 9 to 82.16 / 94.78 / 7 on aiwei_1 10 fps level B, 90.51 / 95.62 / 9 to 90.71 /
+96.06 / 8 at 30 fps level C, 81.52 / 94.88 / 67 to 81.70 / 95.01 / 58 on rendered grapes from a
+drone at 5 fps, boxes only, and 77.32 / 87.92 / 11 to 77.59 / 88.42 / 10 at its level R; within
+0.02 on the other aiwei_1 sets and the walkers (2026-12-24).
 
 The vote itself prefers shifts near the last one: a hypothesis loses `jump_penalty` (3) votes
 times its squared distance from the last shift over the squared search radius, so a shift at
@@ -105,10 +112,12 @@ class DetectionShift:
     def reset(self) -> None:
         self.prior = np.zeros(2)  # the last accepted shift: where this frame's search starts
         self._since = 0  # frames since it was accepted
+        self._known = False  # whether there is one (the search starts at zero regardless)
 
     def remember(self, shift: np.ndarray) -> None:
         """Take `shift` (from another source, e.g. the frames) as the camera's last motion."""
         self.prior, self._since = np.asarray(shift, dtype=np.float64), 0
+        self._known = True
 
     def estimate(
         self,
@@ -124,7 +133,7 @@ class DetectionShift:
                 return None
             shift = self.prior
         else:
-            self.prior, self._since = shift, 0
+            self.prior, self._since, self._known = shift, 0, True
         sx, sy = shift.tolist()  # a literal: np.eye and a slice write cost more than the rest
         return np.array([[1.0, 0.0, sx], [0.0, 1.0, sy], [0.0, 0.0, 1.0]])
 
@@ -182,10 +191,10 @@ class DetectionShift:
         shift, inliers = self._refine(hx[best], hy[best], kx, ky, ti, starts, rank, tol2)
         if inliers < max(self.min_inliers, self.min_fraction * min(n_t, n_d)):
             return None
-        # The camera's last motion (zero after a reset) counts as `prior_weight` more inliers:
+        # The camera's last motion counts as `prior_weight` more inliers:
         # the motion changes smoothly, and a frame with 3 noisy boxes should move it less than
         # one with 30.
-        w = self.prior_weight
+        w = self.prior_weight if self._known else 0.0  # after a reset: no last motion yet
         return (inliers * shift + w * self.prior) / (inliers + w)
 
     @staticmethod
