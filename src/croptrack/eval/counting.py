@@ -20,7 +20,7 @@ import numpy as np
 
 from croptrack.errors import InputError
 from croptrack.eval.keys import COMBINED
-from croptrack.io.mot import frame_index, read_gt, read_results, tlwh_to_xyxy
+from croptrack.io.mot import frame_index, read_det, read_gt, read_results, tlwh_to_xyxy
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH  # frames; `track`, `demo`, `eval`
 
 __all__ = [
@@ -95,8 +95,6 @@ def unseen_objects(gt: np.ndarray, detections: np.ndarray) -> int:
 def unseen_sequences(gt_dir: str | Path, seqs: list[str]) -> dict[str, int] | None:
     """`unseen_objects` of each sequence against its `gt_dir/<seq>/det/det.txt`, plus
     COMBINED (their sum); None unless every sequence has one (no floor from part of them)."""
-    from croptrack.io.mot import read_det
-
     files = {seq: Path(gt_dir) / seq / "det" / "det.txt" for seq in seqs}
     if not seqs or not all(f.is_file() for f in files.values()):
         return None
