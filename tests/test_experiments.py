@@ -8,6 +8,7 @@ import csv
 import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +19,7 @@ from typer.testing import CliRunner
 
 import croptrack.experiments
 from croptrack import TrackerConfig
+from croptrack.association import iou_distance
 from croptrack.cli import app
 from croptrack.data.synth import render_split
 from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate, evaluate_arrays
@@ -33,7 +35,7 @@ from croptrack.experiments.sequences import (
     run_trackers,
 )
 from croptrack.experiments.trackers import SequenceContext
-from croptrack.io.mot import read_det, read_gt, read_results, write_results
+from croptrack.io.mot import read_det, read_gt, read_results, tlwh_to_xyxy, write_det, write_results
 from croptrack.io.source import open_source
 from croptrack.loop import FrameResult, frame_detections, results_rows
 from croptrack.pipeline import NO_TRACKS, track_sequence
@@ -98,6 +100,31 @@ def test_compare_table_comes_from_trackeval_and_features_are_cached(
     _invoke(*args, "--trackers", "croptrack", "--overwrite")  # the earlier run replaced
     assert json.loads((out / "summary.json").read_text())["features_computed"] == 0
     assert [p.stat().st_mtime_ns for p in cached] == mtimes
+
+
+def test_compare_notes_the_objects_no_detection_covers(data: Path, tmp_path: Path) -> None:
+    # every true object of the rendered set has a box (no note); then every box on one object
+    # of cotton-00 (IoU > 0.5 with it in its frame) is removed: 1 of the 31 + 28 unseen
+    root = tmp_path / "data"
+    shutil.copytree(data, root)
+    seq = root / "cotton-00"
+    gt, det = read_gt(seq / "gt" / "gt.txt"), read_det(seq / "det" / "det.txt")
+    target = gt[gt[:, 1] == gt[0, 1]]
+    on = np.zeros(len(det), bool)
+    for row in target:
+        here = det[:, 0] == row[0]
+        iou = 1.0 - iou_distance(tlwh_to_xyxy(det[here, 2:6]), tlwh_to_xyxy(row[None, 2:6]))
+        on[np.flatnonzero(here)[iou[:, 0] > 0.5]] = True
+    _invoke("compare", data, "-o", tmp_path / "a", "--trackers", "bytetrack", "--embedder", "none")
+    assert not any(
+        "no detection" in n for n in json.loads((tmp_path / "a/summary.json").read_text())["notes"]
+    )
+    write_det(seq / "det" / "det.txt", det[~on])
+    out = tmp_path / "b"
+    _invoke("compare", root, "-o", out, "--trackers", "bytetrack", "--embedder", "none")
+    note = "1 of the 59 true objects (1.7 %) have no detection (IoU > 0.5) in any frame"
+    assert any(n.startswith(note) for n in json.loads((out / "summary.json").read_text())["notes"])
+    assert note in (out / "table.md").read_text()
 
 
 def test_ablation_and_association(data: Path, tmp_path: Path) -> None:

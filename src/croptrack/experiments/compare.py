@@ -5,10 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from croptrack.config import PRESETS
 from croptrack.experiments.adapters import EXTERNAL, external_needs_features, installed
 from croptrack.experiments.report import Summary
 from croptrack.experiments.sequences import ExperimentOptions, run_summary
+from croptrack.io.source import find_sequences
 from croptrack.names import DEFAULT_EMBEDDER
 
 
@@ -43,6 +46,26 @@ def compare(
             "the appearance presets and trackers run on motion alone."
         )
     chosen = trackers or default_trackers(options.embedder)
+    notes += counting_floor(dataset)
     return run_summary(
         "compare", chosen, dataset, out, options, paper=paper, plot="bubble.png", notes=notes
     )
+
+
+def counting_floor(dataset: Path) -> list[str]:
+    """A note when some true objects of `dataset` have no detection in any frame (the floor
+    under every tracker's `missed`, `croptrack.eval.unseen_objects`); none otherwise."""
+    from croptrack.eval.counting import unseen_objects
+    from croptrack.io.mot import read_det, read_gt
+
+    true = unseen = 0
+    for seq in find_sequences(dataset):
+        gt = read_gt(seq / "gt" / "gt.txt")
+        true += len(np.unique(gt[gt[:, 6] != 0, 1])) if len(gt) else 0
+        unseen += unseen_objects(gt, read_det(seq / "det" / "det.txt"))
+    if not unseen:
+        return []
+    return [
+        f"{unseen} of the {true} true objects ({100 * unseen / true:.1f} %) have no detection "
+        "(IoU > 0.5) in any frame: no tracker can count them, and `missed` holds them."
+    ]
