@@ -79,6 +79,7 @@ class CropTrack:
         self._has_feature = NO_ROWS
         self.last_warp: np.ndarray | None = None
         self._states = NO_STATES
+        self._smoothed = False  # whether a loop's smoother reads the states (`hold_back`)
         self.camera.reset()
         self.motion.reset()
         self.appearance.reset()
@@ -111,7 +112,8 @@ class CropTrack:
 
     @property
     def filter_states(self) -> FilterStates:
-        """The last update's Kalman states, predicted and corrected, of the tracks it matched."""
+        """The last update's Kalman states, predicted and corrected, of the tracks it matched;
+        kept only while a loop that holds results back smooths them (`hold_back`)."""
         return self._states
 
     def hold_back(self, on: bool) -> int:
@@ -119,6 +121,7 @@ class CropTrack:
         back: then tracks are confirmed at `lifecycle.min_hits` and shown from their birth
         (`backfill_window` frames late); else, as `update` alone, at `live_min_hits`."""
         self.life.hold_back(on)
+        self._smoothed = on and self.smoother() is not None  # else no states are kept
         return self.backfill_window if on else 0
 
     @property
@@ -270,9 +273,11 @@ class CropTrack:
             self._states = NO_STATES
             return
         matched = dets[det_idx]
-        prior = t.mean[tracks], t.cov[tracks]  # copies: the predictions, for the smoother
+        # copies of the predictions, for the smoother
+        prior = (t.mean[tracks], t.cov[tracks]) if self._smoothed else None
         self.motion.update(t, tracks, matched, self.frame_id)
-        self._states = FilterStates(t.ids[tracks], *prior, t.mean[tracks], t.cov[tracks])
+        if prior is not None:
+            self._states = FilterStates(t.ids[tracks], *prior, t.mean[tracks], t.cov[tracks])
         self.life.matched(t, tracks, self.frame_id)
         t.box[tracks] = matched[:, :4]
         t.score[tracks] = matched[:, 4]
