@@ -260,3 +260,59 @@ def test_with_a_noisy_detector_a_track_that_scores_as_its_false_boxes_is_not_cou
     assert 2 in ids and 1 not in ids and {10, 11, 12, 20, 28} <= ids
     few = np.array(lone[:9])  # 9: below the 10 needed to learn how false boxes score
     assert {1, 2} <= set(np.unique(count_objects(rows, frame_rate=30, detections=few)[:, 1]))
+
+
+def test_few_lone_boxes_that_score_low_still_make_the_detector_noisy() -> None:
+    # 40 objects tracked 100 frames at score 0.9 and 10 lone detections: 0.25 per tracked
+    # object, few enough for a clean detector (clean_singles 0.3). Scoring 0.4, all of them
+    # below the objects' 5 % quantile (0.9), they are false boxes (low_singles 0.25), so the
+    # detector is noisy: an 8-frame track at 0.4 scores as they do and does not count, and no
+    # lone box counts as an object seen once. Scoring 0.9, as the objects do, they are
+    # objects glimpsed once: the detector is clean, the 8-frame track counts by its length and
+    # each lone box, alone in its place, is an object.
+    objects = [_track(k, range(1, 101), 100.0 + 150 * (k % 10)) for k in range(20, 60)]
+    rows = _scene(*objects, _track(1, range(30, 38), 130.0, score=0.4))
+    for k in range(20, 60):
+        rows[rows[:, 1] == k, 3] = 400.0 + 100 * ((k - 20) // 10)  # four rows of ten
+    rows[rows[:, 1] == 1, 3] = 900.0  # the 8-frame track below them
+
+    def lone(score: float) -> np.ndarray:
+        out = np.array([_track(-1, range(f, f + 1), 0.0, score=score)[0] for f in range(5, 95, 9)])
+        out[:, 2] = 40.0 * np.arange(len(out))  # each alone, away from every track and the others
+        out[:, 3] = 1500.0
+        return out
+
+    assert len(lone(0.4)) == 10
+    low = set(np.unique(count_objects(rows, frame_rate=30, detections=lone(0.4))[:, 1]))
+    assert 1 not in low and {10, 11, 12, 20, 59} <= low and len(low) == 43
+    high = set(np.unique(count_objects(rows, frame_rate=30, detections=lone(0.9))[:, 1]))
+    assert 1 in high and len(high) == 44 + 10
+    # a validated field; at 1.0 no share of low-scoring lone boxes makes a detector noisy
+    relaxed = CountingConfig(low_singles=1.0)
+    assert 1 in set(count_objects(rows, frame_rate=30, detections=lone(0.4), config=relaxed)[:, 1])
+    with pytest.raises(ConfigError, match="low_singles"):
+        CountingConfig(low_singles=1.5)
+
+
+def test_a_track_with_two_scores_where_only_false_boxes_score_is_one_of_them() -> None:
+    # 12 objects tracked 100 frames, scores spread over 0.6-0.95, and 12 lone detections at
+    # 0.25-0.525 (a noisy detector's false boxes: 12 for 12 objects). A 6-frame track with
+    # four scores at 0.75 and two at 0.3: where no object scores, only false boxes. Its two
+    # low scores weigh more than its four high ones, which the dozen false boxes cannot say
+    # are not theirs (Jeffreys' prior): not counted. With all six at 0.75 it counts.
+    objects = [_track(k, range(1, 101), 100.0 + 150 * k) for k in range(20, 29)]
+    rows = _scene(*objects, _track(1, range(30, 36), 130.0))
+    rows[:, 6] = 0.6 + 0.35 * (np.arange(len(rows)) % 8) / 7  # 0.6 to 0.95
+    track = rows[:, 1] == 1
+    rows[track, 3] = 600.0
+    lone = np.array([_track(-1, range(f, f + 1), 40.0 * f, score=0.25 + 0.025 * (f % 12))[0]
+                     for f in range(3, 99, 8)])  # fmt: skip
+    lone[:, 3] = 900.0
+    assert len(lone) == 12
+
+    def counted(scores: list) -> bool:
+        rows[track, 6] = scores
+        return 1 in set(count_objects(rows, frame_rate=30, detections=lone)[:, 1])
+
+    assert not counted([0.3, 0.75, 0.75, 0.3, 0.75, 0.75])
+    assert counted([0.75] * 6)

@@ -41,6 +41,7 @@ _LINKS_PER_END = 8  # the nearest candidates of a track end that the neighbours'
 _SURE_FRAMES = 15  # tracker rows from which a track is surely an object (its scores: objects')
 _SCORE_BINS = 20  # of the detector scores' histograms (`_scored_as_false`)
 _SCORE_SAMPLES = 10  # sure tracks and one-frame detections needed to learn the histograms
+_LOW_QUANTILE = 0.05  # of the sure tracks' scores, below which a one-frame detection scores low
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,9 @@ class CountingConfig:
     clean_singles: float = 0.3
     """Detections seen in one frame that no track holds, per tracked object, up to which the
     detector is taken to be clean: then such a detection, alone in its place, is an object."""
+    low_singles: float = 0.25
+    """Share of those detections scoring below the 5 % quantile of the sure tracks' scores above
+    which the detector is taken to be noisy, however few they are (its false boxes score low)."""
     alone: float = 6.0
     """Box sides (camera-compensated) from every tracked object's rows within `max_gap`, for
     a one-frame detection to be alone in its place."""
@@ -99,6 +103,7 @@ _RANGES = {
     "strong_score": (0.0, True, 1.0),
     "new_score": (0.0, True, 1.0),
     "clean_singles": (0.0, True, np.inf),
+    "low_singles": (0.0, True, 1.0),
     "alone": (0.0, True, np.inf),
     "max_jitter": (0.0, True, np.inf),
     "max_per_frame": (1, True, np.inf),
@@ -423,22 +428,59 @@ def _evidence(
     steady = jitter <= config.max_jitter
     strong = steady & np.where(own, score >= config.strong_score, score >= config.new_score)
     once = ~own & (frames == 1)
-    clean = once.sum() <= config.clean_singles * own.sum()  # the detector, by its lone boxes
+    sure = own & (held >= _SURE_FRAMES)
+    clean = _clean(rows[:, 6], label, own, sure, once, config)  # the detector, by its lone boxes
     cut = rows[np.r_[label[1:] != label[:-1], True], 0] >= last_frame  # its last row, last
     if clean:
         cut |= _alone(rows, label, own, once, place, config.alone, window)
     counts = long | strong & (own | (frames >= 2) | cut)
     if not clean:  # a track that scores as this detector's false boxes do is one of them
-        sure = own & (held >= _SURE_FRAMES)
         counts &= sure | ~_scored_as_false(rows[:, 6], label, sure, once)
     return counts
 
 
+def _clean(
+    scores: np.ndarray,
+    label: np.ndarray,
+    own: np.ndarray,
+    sure: np.ndarray,
+    once: np.ndarray,
+    config: CountingConfig,
+) -> bool:
+    """Whether the detector is clean, judged by its lone boxes (`once`: one-frame detections
+    no track holds): few of them per tracked object (`clean_singles`), and not scoring low
+    (more than `low_singles` of them below the `_LOW_QUANTILE` of the `sure` tracks' scores).
+
+    A clean detector's lone boxes are objects glimpsed once or a tracked object's boxes
+    mislocalised, and they score as its objects do; a noisy one's are mostly false, and score
+    lower. The count alone does not tell them apart: on aiwei_1 at 10 fps, levels B-D (no false
+    box), 0.17-0.22 lone boxes per tracked object, on rendered grapes at level R (11 % false
+    boxes) 0.24 and 0.31. Their scores do (measured on the 30 field and walker sets, 2026-12-24):
+    below the sure tracks' 5 % quantile lie 0.00-0.10 of the lone boxes of every set without
+    false boxes, 0.42-0.69 of those of every set with them (levels A and R)."""
+    if once.sum() > config.clean_singles * own.sum():
+        return False
+    if sure.sum() < _SCORE_SAMPLES or once.sum() < _SCORE_SAMPLES:
+        return True  # too few to judge their scores by
+    floor = np.quantile(scores[sure[label]], _LOW_QUANTILE)
+    return float(np.mean(scores[once[label]] < floor)) <= config.low_singles
+
+
 def _score_density(bins: np.ndarray) -> np.ndarray:
-    """The share of `bins` in each score bin, mixed with a tenth of uniform: a bin empty in
-    both histograms says nothing either way, however many samples each has."""
-    hist = np.bincount(bins, minlength=_SCORE_BINS) / len(bins)
-    return 0.9 * hist + 0.1 / _SCORE_BINS
+    """The density of each score bin in `bins`: the counts spread a quarter to either neighbour
+    (scores are continuous: objects seen at 0.9 are as likely at 0.85), then Jeffreys' prior
+    (half a sample in every bin), so that how sure a share is grows with the samples behind it.
+
+    A video's one-frame detections are a few dozen (rendered grapes at level R: 13 and 17)
+    against thousands of tracked rows; a fixed tenth of uniform (before 2026-12-24) let the
+    bins a dozen false boxes happened to miss say "object" as loudly as the objects' own
+    bins do. Measured over the four level R sets: false objects counted 66 -> 57 (rendered
+    grapes 16 -> 10, aiwei_1 30 fps 28 -> 25), missed 1 more, double 2 fewer, over the 30
+    field and walker sets. Without the spread: 51 false and 2 more missed, but a track one bin
+    off the objects' scores read as false (objects all at 0.9, a fruit at 0.85)."""
+    counts = np.bincount(bins, minlength=_SCORE_BINS).astype(np.float64)
+    spread = np.convolve(np.pad(counts, 1, mode="edge"), [0.25, 0.5, 0.25], mode="valid")
+    return (spread + 0.5) / (spread.sum() + 0.5 * _SCORE_BINS)
 
 
 def _scored_as_false(
