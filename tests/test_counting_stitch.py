@@ -316,3 +316,29 @@ def test_a_track_with_two_scores_where_only_false_boxes_score_is_one_of_them() -
 
     assert not counted([0.3, 0.75, 0.75, 0.3, 0.75, 0.75])
     assert counted([0.75] * 6)
+
+
+def test_many_lone_boxes_that_score_as_the_objects_do_leave_the_detector_clean() -> None:
+    # 40 objects and 20 lone detections, 0.5 per tracked object (more than clean_singles 0.3):
+    # objects in view for one frame (a dense herd under a fast drone). Scoring 0.9, as the
+    # objects do, they are not false boxes: the detector is clean, an 8-frame track at 0.4
+    # counts by its length and each lone box, alone in its place, is an object. Scoring 0.4
+    # (below the objects' 5 % quantile), they are false: the track scores as they do and does
+    # not count, nor does any of them.
+    objects = [_track(k, range(1, 101), 100.0 + 150 * (k % 10)) for k in range(20, 60)]
+    rows = _scene(*objects, _track(1, range(30, 38), 130.0, score=0.4))
+    for k in range(20, 60):
+        rows[rows[:, 1] == k, 3] = 400.0 + 100 * ((k - 20) // 10)
+    rows[rows[:, 1] == 1, 3] = 900.0
+
+    def lone(score: float) -> np.ndarray:
+        out = np.array([_track(-1, range(f, f + 1), 0.0, score=score)[0] for f in range(3, 100, 5)])
+        out[:, 2] = 100.0 * np.arange(len(out))  # 50 px apart in the scene: not one object
+        out[:, 3] = 1500.0
+        return out
+
+    assert len(lone(0.9)) == 20
+    high = set(np.unique(count_objects(rows, frame_rate=30, detections=lone(0.9))[:, 1]))
+    assert 1 in high and len(high) == 44 + 20
+    low = set(np.unique(count_objects(rows, frame_rate=30, detections=lone(0.4))[:, 1]))
+    assert 1 not in low and len(low) == 43

@@ -66,10 +66,11 @@ class CountingConfig:
     """Mean score from which detections no track holds count as an object (two frames on)."""
     clean_singles: float = 0.3
     """Detections seen in one frame that no track holds, per tracked object, up to which the
-    detector is taken to be clean: then such a detection, alone in its place, is an object."""
+    detector is taken to be clean where they are too few (under 10) to judge by their scores:
+    then such a detection, alone in its place, is an object."""
     low_singles: float = 0.25
     """Share of those detections scoring below the 5 % quantile of the sure tracks' scores above
-    which the detector is taken to be noisy, however few they are (its false boxes score low)."""
+    which the detector is taken to be noisy (its false boxes score low), however many or few."""
     alone: float = 6.0
     """Box sides (camera-compensated) from every tracked object's rows within `max_gap`, for
     a one-frame detection to be alone in its place."""
@@ -448,20 +449,21 @@ def _clean(
     config: CountingConfig,
 ) -> bool:
     """Whether the detector is clean, judged by its lone boxes (`once`: one-frame detections
-    no track holds): few of them per tracked object (`clean_singles`), and not scoring low
-    (more than `low_singles` of them below the `_LOW_QUANTILE` of the `sure` tracks' scores).
+    no track holds): by how they score where there are enough of them and of `sure` tracks to
+    tell (at most `low_singles` of them below the `_LOW_QUANTILE` of the sure tracks' scores),
+    else by how many there are per tracked object (at most `clean_singles`).
 
     A clean detector's lone boxes are objects glimpsed once or a tracked object's boxes
     mislocalised, and they score as its objects do; a noisy one's are mostly false, and score
-    lower. The count alone does not tell them apart: on aiwei_1 at 10 fps, levels B-D (no false
-    box), 0.17-0.22 lone boxes per tracked object, on rendered grapes at level R (11 % false
-    boxes) 0.24 and 0.31. Their scores do (measured on the 30 field and walker sets, 2026-12-24):
-    below the sure tracks' 5 % quantile lie 0.00-0.10 of the lone boxes of every set without
-    false boxes, 0.42-0.69 of those of every set with them (levels A and R)."""
-    if once.sum() > config.clean_singles * own.sum():
-        return False
+    lower. How many there are does not tell them apart: on aiwei_1 at 10 fps, levels B-D (no
+    false box), 0.17-0.22 lone boxes per tracked object, on rendered grapes at level R (11 %
+    false boxes) 0.24 and 0.31; a dense herd under a fast drone at 7.5 fps (no false box,
+    animals in view for a few frames) 0.4. Their scores do (measured on the 30 field and walker
+    sets, 2026-12-24): below the sure tracks' 5 % quantile lie 0.00-0.10 of the lone boxes of
+    every set without false boxes, 0.42-0.69 of those of every set with them (levels A and R).
+    """
     if sure.sum() < _SCORE_SAMPLES or once.sum() < _SCORE_SAMPLES:
-        return True  # too few to judge their scores by
+        return bool(once.sum() <= config.clean_singles * own.sum())  # too few to judge scores
     floor = np.quantile(scores[sure[label]], _LOW_QUANTILE)
     return float(np.mean(scores[once[label]] < floor)) <= config.low_singles
 
