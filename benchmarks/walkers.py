@@ -7,13 +7,16 @@ hidden check includes such sequences). This script makes boxes-only sequences of
 14 alive at a time, entering and leaving; the camera is still (`static`) or pans at 2-6 px a
 frame (`pan`) or at 10-30 px a frame (`fast`: a drone over a herd). Each at 30 fps and at 10 fps
 (every 3rd frame), detections by the noise protocol at levels A and B (`croptrack perturb`): 12
-sets of 2 sequences of 900 frames at 30 fps.
+sets of 2 sequences of 900 frames at 30 fps. `--herd` makes and runs two sets of a herd seen from
+a drone instead (60 animals in view, small boxes, the fast pan; at 30 fps and every 4th frame,
+level B): many objects in view for a few frames only, which the counting stage must not take for
+a noisy detector's false boxes (docs/counting.md).
 
 It then runs our presets on every set and prints HOTA / IDF1 / IDsw (TrackEval). The peers on
 the same sets: `croptrack experiment compare DIR/SET -o OUT --trackers roboflow:bytetrack,...
 --embedder none`.
 
-    .venv/bin/python benchmarks/walkers.py [--out DIR] [--presets default,croptrack,bytetrack]
+    .venv/bin/python benchmarks/walkers.py [--out DIR] [--presets default,bytetrack] [--herd]
 
 Figures (each default against the one before, and the best peer) are in docs/results.md's
 preamble and the README's table of the default's departures. The presets on 2026-12-17, HOTA /
@@ -36,17 +39,18 @@ from croptrack.eval.metrics import evaluate_arrays
 from croptrack.io.mot import SeqInfo, load_sequence, write_seqinfo
 from croptrack.pipeline import track_sequence
 
-WIDTH, HEIGHT, FRAMES, ALIVE = 1920, 1080, 900, 14
+WIDTH, HEIGHT, FRAMES, ALIVE, HERD = 1920, 1080, 900, 14, 60
 CAMERAS = {"static": 0.0, "pan": 4.0, "fast": 20.0}  # mean pan, px a frame at 30 fps
 
 
-def walkers(seed: int, pan: float) -> np.ndarray:
-    """Ground truth (N, 9) frame,id,x,y,w,h,1,1,1 of walkers seen by a (panning) camera."""
+def walkers(seed: int, pan: float, alive: int = ALIVE) -> np.ndarray:
+    """Ground truth (N, 9) frame,id,x,y,w,h,1,1,1 of walkers seen by a (panning) camera,
+    `alive` of them at a time."""
     rng = np.random.default_rng(seed)
     rows, objects, next_id, camera = [], [], 0, 0.0
     for f in range(1, FRAMES + 1):
         camera += pan * (1 + 0.5 * np.sin(f / 60))
-        while len(objects) < ALIVE:
+        while len(objects) < alive:
             next_id += 1
             h = rng.uniform(90, 180)
             w = h * rng.uniform(0.35, 0.5)
@@ -77,28 +81,53 @@ def walkers(seed: int, pan: float) -> np.ndarray:
     return np.array(rows)
 
 
+def herd(seed: int) -> np.ndarray:
+    """Ground truth of a herd seen from a drone: 60 animals in view at a time, boxes 0.4 of a
+    walker's (14-72 px), the camera panning 10-30 px a frame."""
+    gt = walkers(seed, CAMERAS["fast"], alive=HERD)
+    centres = gt[:, 2:4] + gt[:, 4:6] / 2
+    gt[:, 4:6] *= 0.4
+    gt[:, 2:4] = centres - gt[:, 4:6] / 2
+    return gt
+
+
+def write_set(folder: Path, truths: list[np.ndarray], step: int, level: str, seed: int) -> Path:
+    """`folder` with one sequence per truth, every `step`-th frame (renumbered), detections by
+    the noise protocol at `level` (perturb seed `seed` + the sequence's index)."""
+    prefix = "herd" if folder.name.startswith("herd") else "walk"
+    for s, gt in enumerate(truths):
+        if step > 1:
+            gt = gt[(gt[:, 0] - 1) % step == 0]
+            gt[:, 0] = (gt[:, 0] - 1) // step + 1
+        seq = folder / f"{prefix}-{s:02d}"
+        (seq / "gt").mkdir(parents=True, exist_ok=True)
+        # %g (6 significant digits): the sets the README's figures were measured on;
+        # io.mot.write_gt keeps every digit, which moves the perturbed boxes.
+        np.savetxt(seq / "gt" / "gt.txt", gt, delimiter=",", fmt="%g")
+        info = SeqInfo(f"{prefix}-{s:02d}", 30 / step, int(gt[:, 0].max()), WIDTH, HEIGHT)
+        write_seqinfo(seq, info)
+        perturb_sequence(seq, level, seed=seed + s)
+    return folder
+
+
+def make_herd_sets(root: Path) -> list[Path]:
+    """The herd's two sets under `root`: herd1-B (30 fps) and herd4-B (every 4th frame, 7.5
+    fps, as a drone's 60 fps video taken every 4th frame), level B, 2 sequences each."""
+    return [
+        write_set(root / f"herd{step}-B", [herd(400 + s) for s in range(2)], step, "B", 11)
+        for step in (1, 4)
+    ]
+
+
 def make_sets(root: Path) -> list[Path]:
     """The 12 sets under `root` (static1-B ... fast3-A: camera, frame step, noise level)."""
-    sets = []
-    for camera, pan in CAMERAS.items():
-        for step in (1, 3):
-            for level in "BA":
-                folder = root / f"{camera}{step}-{level}"
-                for s in range(2):
-                    gt = walkers(100 + s, pan)
-                    if step > 1:
-                        gt = gt[(gt[:, 0] - 1) % step == 0]
-                        gt[:, 0] = (gt[:, 0] - 1) // step + 1
-                    seq = folder / f"walk-{s:02d}"
-                    (seq / "gt").mkdir(parents=True, exist_ok=True)
-                    # %g (6 significant digits): the sets the README's figures were measured on;
-                    # io.mot.write_gt keeps every digit, which moves the perturbed boxes.
-                    np.savetxt(seq / "gt" / "gt.txt", gt, delimiter=",", fmt="%g")
-                    info = SeqInfo(f"walk-{s:02d}", 30 / step, int(gt[:, 0].max()), WIDTH, HEIGHT)
-                    write_seqinfo(seq, info)
-                    perturb_sequence(seq, level, seed=s)
-                sets.append(folder)
-    return sets
+    return [
+        write_set(root / f"{camera}{step}-{level}", [walkers(100 + s, pan) for s in range(2)],
+                  step, level, 0)
+        for camera, pan in CAMERAS.items()
+        for step in (1, 3)
+        for level in "BA"
+    ]  # fmt: skip
 
 
 def score(folder: Path, config: TrackerConfig) -> str:
@@ -117,12 +146,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, help="keep the sets here (else a temporary folder)")
     parser.add_argument("--presets", default="default,croptrack,bytetrack")
+    parser.add_argument("--herd", action="store_true", help="the herd's 2 sets instead")
     args = parser.parse_args()
     presets = args.presets.split(",")
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
-        print(f"making {2 * 2 * len(CAMERAS)} walker sets in {root} ...", flush=True)
-        sets = make_sets(root)
+        kind = "herd" if args.herd else "walker"
+        print(f"making {2 if args.herd else 2 * 2 * len(CAMERAS)} {kind} sets in {root} ...")
+        sets = make_herd_sets(root) if args.herd else make_sets(root)
         print(f"{'set':12s}" + "".join(f"{p:>26s}" for p in presets))
         print(f"{'':12s}" + "".join(f"{'HOTA / IDF1 / IDsw':>26s}" for _ in presets))
         for folder in sets:
