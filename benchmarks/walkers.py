@@ -152,7 +152,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
         kind = "herd" if args.herd else "walker"
-        print(f"making {2 if args.herd else 2 * 2 * len(CAMERAS)} {kind} sets in {root} ...")
+        count = 2 if args.herd else 2 * 2 * len(CAMERAS)
+        print(f"making {count} {kind} sets in {root} ...", flush=True)
         sets = make_herd_sets(root) if args.herd else make_sets(root)
         print(f"{'set':12s}" + "".join(f"{p:>26s}" for p in presets))
         print(f"{'':12s}" + "".join(f"{'HOTA / IDF1 / IDsw':>26s}" for _ in presets))

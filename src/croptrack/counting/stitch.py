@@ -69,8 +69,9 @@ class CountingConfig:
     detector is taken to be clean where they are too few (under 10) to judge by their scores:
     then such a detection, alone in its place, is an object."""
     low_singles: float = 0.25
-    """Share of those detections scoring below the 5 % quantile of the sure tracks' scores above
-    which the detector is taken to be noisy (its false boxes score low), however many or few."""
+    """Share of those detections (where there are 10 or more) scoring below the 5 % quantile of
+    the sure tracks' scores above which the detector is taken to be noisy (its false boxes
+    score low), however many there are per tracked object."""
     alone: float = 6.0
     """Box sides (camera-compensated) from every tracked object's rows within `max_gap`, for
     a one-frame detection to be alone in its place."""
@@ -408,7 +409,7 @@ def _evidence(
     seconds apart chain up as easily as a hidden object's); an id with only those counts by
     the second rule alone, with new_score, from two frames on, or from one in `last_frame`
     (the video's end cut short what would have been its second) or, with a clean detector
-    (`clean_singles`), where `_alone`. With a noisy one, a track not surely an object counts
+    (`_clean`), where `_alone`. With a noisy one, a track not surely an object counts
     only if its scores are not `_scored_as_false`."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
     rows = rows[order]
@@ -524,7 +525,7 @@ def _alone(
     Measured on aiwei_1 (real strawberry tracks): with a clean detector (level D), 5 of its 9
     one-frame detections at 30 fps are fruit annotated in one frame, the other 4 lie on fruit
     that are tracked, in frames their track is not in (up to 10 box sides from its nearest
-    row); at level A, 863 of 877 are false, and the rule is off (`clean_singles`)."""
+    row); at level A, 863 of 877 are false, and the rule is off (`_clean`)."""
     alone = np.zeros(len(own), dtype=bool)
     mine = own[label]
     single = np.flatnonzero(once[label])
