@@ -91,10 +91,12 @@ def herd(seed: int) -> np.ndarray:
     return gt
 
 
-def write_set(folder: Path, truths: list[np.ndarray], step: int, level: str, seed: int) -> Path:
-    """`folder` with one sequence per truth, every `step`-th frame (renumbered), detections by
-    the noise protocol at `level` (perturb seed `seed` + the sequence's index)."""
-    prefix = "herd" if folder.name.startswith("herd") else "walk"
+def write_set(
+    folder: Path, truths: list[np.ndarray], step: int, level: str, seed: int, prefix: str = "walk"
+) -> Path:
+    """`folder` with one sequence per truth (`prefix`-00, ...), every `step`-th frame
+    (renumbered), detections by the noise protocol at `level` (perturb seed `seed` + the
+    sequence's index)."""
     for s, gt in enumerate(truths):
         if step > 1:
             gt = gt[(gt[:, 0] - 1) % step == 0]
@@ -114,7 +116,7 @@ def make_herd_sets(root: Path) -> list[Path]:
     """The herd's two sets under `root`: herd1-B (30 fps) and herd4-B (every 4th frame, 7.5
     fps, as a drone's 60 fps video taken every 4th frame), level B, 2 sequences each."""
     return [
-        write_set(root / f"herd{step}-B", [herd(400 + s) for s in range(2)], step, "B", 11)
+        write_set(root / f"herd{step}-B", [herd(400 + s) for s in range(2)], step, "B", 11, "herd")
         for step in (1, 4)
     ]
 

@@ -122,6 +122,8 @@ class CropTrack:
         (`backfill_window` frames late); else, as `update` alone, at `live_min_hits`."""
         self.life.hold_back(on)
         self._smoothed = on and self.smoother() is not None  # else no states are kept
+        if not self._smoothed:
+            self._states = NO_STATES  # none left from a run that held results back
         return self.backfill_window if on else 0
 
     @property

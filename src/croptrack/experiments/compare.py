@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from croptrack.config import PRESETS
+from croptrack.eval.keys import COMBINED
 from croptrack.experiments.adapters import EXTERNAL, external_needs_features, installed
 from croptrack.experiments.report import Summary
 from croptrack.experiments.sequences import ExperimentOptions, run_summary
@@ -54,18 +55,18 @@ def compare(
 
 def counting_floor(dataset: Path) -> list[str]:
     """A note when some true objects of `dataset` have no detection in any frame (the floor
-    under every tracker's `missed`, `croptrack.eval.unseen_objects`); none otherwise."""
-    from croptrack.eval.counting import unseen_objects
-    from croptrack.io.mot import read_det, read_gt
+    under every tracker's `missed`, `croptrack.eval.unseen_sequences`); none otherwise."""
+    from croptrack.eval.counting import unseen_sequences
+    from croptrack.io.mot import read_gt
 
-    true = unseen = 0
-    for seq in find_sequences(dataset):
-        gt = read_gt(seq / "gt" / "gt.txt")
-        true += len(np.unique(gt[gt[:, 6] != 0, 1])) if len(gt) else 0
-        unseen += unseen_objects(gt, read_det(seq / "det" / "det.txt"))
-    if not unseen:
+    seqs = find_sequences(dataset)
+    unseen = unseen_sequences(dataset, [seq.name for seq in seqs])
+    if not unseen or not unseen[COMBINED]:
         return []
+    gts = (read_gt(seq / "gt" / "gt.txt") for seq in seqs)
+    true = sum(len(np.unique(gt[gt[:, 6] != 0, 1])) for gt in gts if len(gt))
     return [
-        f"{unseen} of the {true} true objects ({100 * unseen / true:.1f} %) have no detection "
-        "(IoU > 0.5) in any frame: no tracker can count them, and `missed` holds them."
+        f"{unseen[COMBINED]} of the {true} true objects ({100 * unseen[COMBINED] / true:.1f} %) "
+        "have no detection (IoU > 0.5) in any frame: no tracker can count them, and `missed` "
+        "holds them."
     ]
