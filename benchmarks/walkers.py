@@ -10,7 +10,10 @@ frame (`pan`) or at 10-30 px a frame (`fast`: a drone over a herd). Each at 30 f
 sets of 2 sequences of 900 frames at 30 fps. `--herd` makes and runs two sets of a herd seen from
 a drone instead (60 animals in view, small boxes, the fast pan; at 30 fps and every 4th frame,
 level B): many objects in view for a few frames only, which the counting stage must not take for
-a noisy detector's false boxes (docs/counting.md).
+a noisy detector's false boxes (docs/counting.md). `--hiding` makes six sets of walkers that hide
+each other (30 alive; the one whose box ends lower in the image is nearer and covers the other):
+a walker less than half visible gets no box, as a detector misses a person behind another, and
+stays in the truth (its visibility in column 9), as MOTChallenge keeps occluded people.
 
 It then runs our presets on every set and prints HOTA / IDF1 / IDsw (TrackEval). The peers on
 the same sets: `croptrack experiment compare DIR/SET -o OUT --trackers roboflow:bytetrack,...
@@ -35,8 +38,9 @@ import numpy as np
 
 from croptrack import TrackerConfig
 from croptrack.data import perturb_sequence
+from croptrack.data.perturb import perturb
 from croptrack.eval.metrics import evaluate_arrays
-from croptrack.io.mot import SeqInfo, load_sequence, write_seqinfo
+from croptrack.io.mot import SeqInfo, load_sequence, write_det, write_seqinfo
 from croptrack.pipeline import track_sequence
 
 WIDTH, HEIGHT, FRAMES, ALIVE, HERD = 1920, 1080, 900, 14, 60
@@ -89,6 +93,64 @@ def herd(seed: int) -> np.ndarray:
     gt[:, 4:6] *= 0.4
     gt[:, 2:4] = centres - gt[:, 4:6] / 2
     return gt
+
+
+def visibility(gt: np.ndarray) -> np.ndarray:
+    """(N,) share of each truth box that no nearer box (one whose bottom edge is lower in the
+    image) covers, on a 24 x 48 grid of points over the box."""
+    vis = np.ones(len(gt))
+    u, v = np.meshgrid(np.linspace(0, 1, 24), np.linspace(0, 1, 48))
+    for f in np.unique(gt[:, 0]):
+        rows = np.nonzero(gt[:, 0] == f)[0]
+        boxes = gt[rows, 2:6]
+        bottom = boxes[:, 1] + boxes[:, 3]
+        for k, row in enumerate(rows):
+            x, y, w, h = boxes[k]
+            px, py = x + u * w, y + v * h
+            covered = np.zeros(px.shape, bool)
+            for ox, oy, ow, oh in boxes[bottom > bottom[k]]:
+                covered |= (px >= ox) & (px <= ox + ow) & (py >= oy) & (py <= oy + oh)
+            vis[row] = 1 - covered.mean()
+    return vis
+
+
+def write_hiding_set(folder: Path, seeds: list[int], pan: float, step: int, level: str) -> Path:
+    """`folder` with one sequence of 30 walkers that hide each other per seed: the truth keeps
+    every walker (visibility in column 9), the detections (noise protocol at `level`, perturb
+    seed = walkers' seed + 7) have none for a walker less than half visible."""
+    for s, seed in enumerate(seeds):
+        gt = walkers(seed, pan, alive=30)
+        gt[:, 8] = visibility(gt)
+        if step > 1:
+            gt = gt[(gt[:, 0] - 1) % step == 0]
+            gt[:, 0] = (gt[:, 0] - 1) // step + 1
+        seq = folder / f"walk-{s:02d}"
+        (seq / "gt").mkdir(parents=True, exist_ok=True)
+        np.savetxt(seq / "gt" / "gt.txt", gt, delimiter=",", fmt="%g")
+        write_seqinfo(seq, SeqInfo(f"walk-{s:02d}", 30 / step, int(gt[:, 0].max()), WIDTH, HEIGHT))
+        seen = gt.copy()
+        seen[seen[:, 8] < 0.5, 6] = 0  # not used by the noise protocol: no box
+        write_det(
+            seq / "det" / "det.txt", perturb(seen, level, width=WIDTH, height=HEIGHT, seed=seed + 7)
+        )
+    return folder
+
+
+def make_hiding_sets(root: Path) -> list[Path]:
+    """The six sets of walkers that hide each other (seeds 600-601): a still camera and the
+    slow pan at 30 and 10 fps, level B, and two at level A."""
+    sets = {
+        "static1-B": (0.0, 1, "B"),
+        "static3-B": (0.0, 3, "B"),
+        "pan1-B": (4.0, 1, "B"),
+        "pan3-B": (4.0, 3, "B"),
+        "static1-A": (0.0, 1, "A"),
+        "pan3-A": (4.0, 3, "A"),
+    }
+    return [
+        write_hiding_set(root / f"hiding-{name}", [600, 601], pan, step, level)
+        for name, (pan, step, level) in sets.items()
+    ]
 
 
 def write_set(
@@ -148,15 +210,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, help="keep the sets here (else a temporary folder)")
     parser.add_argument("--presets", default="default,croptrack,bytetrack")
-    parser.add_argument("--herd", action="store_true", help="the herd's 2 sets instead")
+    kind = parser.add_mutually_exclusive_group()
+    kind.add_argument("--herd", action="store_true", help="the herd's 2 sets instead")
+    kind.add_argument("--hiding", action="store_true", help="6 sets of walkers hiding each other")
     args = parser.parse_args()
     presets = args.presets.split(",")
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
-        kind = "herd" if args.herd else "walker"
-        count = 2 if args.herd else 2 * 2 * len(CAMERAS)
-        print(f"making {count} {kind} sets in {root} ...", flush=True)
-        sets = make_herd_sets(root) if args.herd else make_sets(root)
+        make = make_herd_sets if args.herd else make_hiding_sets if args.hiding else make_sets
+        print(f"making the sets in {root} ...", flush=True)
+        sets = make(root)
         print(f"{'set':12s}" + "".join(f"{p:>26s}" for p in presets))
         print(f"{'':12s}" + "".join(f"{'HOTA / IDF1 / IDsw':>26s}" for _ in presets))
         for folder in sets:

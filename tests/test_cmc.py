@@ -28,9 +28,21 @@ def test_recovers_a_common_shift_within_noise():
     noise = np.random.default_rng(1).normal(0, 2.0, (20, 4))
     est = DetectionShift(prior_weight=0.0)  # the vote and refinement alone
     warp = est.estimate(None, _dets(_boxes(centres + [30, -12]) + noise), tracks)
-    # The mean of 20 inliers with 2 px box noise (centre noise 1.4 px): within 1.5 px.
+    # The median of 20 inliers with 2 px box noise (centre noise 1.4 px): within 1.5 px.
     assert warp[:2, :2].tolist() == [[1, 0], [0, 1]]
     assert np.linalg.norm(warp[:2, 2] - [30, -12]) < 1.5
+
+
+def test_inliers_a_fraction_of_a_box_off_do_not_move_the_shift():
+    # 6 boxes moved exactly by (30, -12), 2 more by a further 10 px (a quarter of a 40 px box,
+    # inside the 0.3-box tolerance: a jittered box, an object walking on its own). The mean
+    # of the 8 inliers would be 2.5 px off; their median is the camera's shift.
+    centres = _scattered(8)
+    moved = centres + [30, -12]
+    moved[:2, 0] += 10
+    est = DetectionShift(prior_weight=0.0)  # the vote and refinement alone
+    warp = est.estimate(None, _dets(_boxes(moved)), _boxes(centres))
+    np.testing.assert_allclose(warp[:2, 2], [30, -12], atol=1e-9)
 
 
 @pytest.mark.parametrize("n_dets", [0, 1, 2])

@@ -3,7 +3,7 @@
 A user with a det.txt and no images still has the camera's motion in it: crops stand still, so
 between two frames most boxes move by the same vector. This estimator finds the translation
 that carries the most predicted tracks onto a detection (each track counted once), searched
-around the previous frame's shift, and refines it by the mean of its inliers. When fewer than
+around the previous frame's shift, and refines it by the median of its inliers. When fewer than
 `min_inliers` tracks, or less than `min_fraction` of the matchable ones, agree (0, 1 or 2 boxes,
 all-new boxes, a frame of outliers) it has no estimate: for up to `hold` frames the camera is
 taken to keep its last motion (a robot or drone does not stop dead), after that it returns None
@@ -208,15 +208,21 @@ class DetectionShift:
         rank: np.ndarray,
         tol2: float,
     ) -> tuple[np.ndarray, int]:
-        """Mean of each inlier track's best pair shift (least squares on the inliers), with the
-        number of inlier tracks. One pass (see the module docstring for its error)."""
+        """Median of each inlier track's best pair shift, with the number of inlier tracks.
+
+        The median, not the mean: most inliers land within a pixel or two of the camera's
+        shift and a few a third of a box off (a jittered box, an object turning on its own),
+        and each of those moves a mean by its error over the number of inliers, every frame.
+        """
         resid = (kx - x) ** 2 + (ky - y) ** 2
         best = np.minimum.reduceat(resid, starts)
         keep = (resid <= np.minimum(best[rank], tol2)).nonzero()[0]
         keep = keep[_starts(ti[keep])]  # one pair per track
         if len(keep) == 0:
             return np.array([x, y]), 0
-        return np.array([kx[keep].sum(), ky[keep].sum()]) / len(keep), len(keep)
+        ordered = np.sort(np.stack((kx[keep], ky[keep])), axis=1)  # np.median costs 3x as much
+        n = len(keep)
+        return (ordered[:, (n - 1) // 2] + ordered[:, n // 2]) / 2.0, n
 
 
 def _starts(sorted_ids: np.ndarray) -> np.ndarray:
