@@ -154,6 +154,23 @@ def test_false_boxes_seconds_apart_chain_up_but_add_no_length() -> None:
     assert np.unique(out[:, 1]).tolist() == [10, 11, 12]
 
 
+def test_detections_bridge_a_gap_no_longer_than_an_object_may_hide() -> None:
+    # fruit 1 tracked in frames 1-20, id 2 at its place from frame 140: lone detections there
+    # every 30 frames link each step within max_gap (2 s, 60 frames), but the tracker saw the
+    # object nowhere for 119 frames: another object. With one detection between frames 20
+    # and 75 (54 frames unseen by the tracker) the two are one.
+    rows = _scene(_track(1, range(1, 21), 200.0))
+    rows = np.vstack([rows, np.array(_track(10, range(101, 171), 100.0))])  # the path goes on
+    far = np.vstack([rows, np.array(_track(2, range(140, 171), 200.0))])
+    steps = [r for t in (50, 80, 110) for r in _track(-1, range(t, t + 1), 200.0)]
+    out = count_objects(far, frame_rate=30, detections=np.array(steps))
+    assert np.unique(out[np.isin(out[:, 0], range(140, 171)), 1]).tolist() == [2, 10]
+    near = np.vstack([rows, np.array(_track(2, range(75, 101), 200.0))])
+    step = np.array(_track(-1, range(48, 49), 200.0))
+    out = count_objects(near, frame_rate=30, detections=step)
+    assert 2 not in out[:, 1] and (out[:, 1] == 1).sum() == 20 + 26
+
+
 def test_a_detection_that_joins_a_track_links_it_but_leaves_it_its_own_boxes() -> None:
     # fruit 1 frames 1-30 and, as id 2, frames 46-100; detections only in frames 36-40 (the
     # tracker coasted) bridge the gap. One object; its rows are the tracks' rows, no others.

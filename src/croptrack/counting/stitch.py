@@ -544,6 +544,37 @@ def _alone(
     return alone
 
 
+def _bridged(
+    rows: np.ndarray, tracked: np.ndarray, merged: dict[float, float], window: int
+) -> dict[float, float]:
+    """`merged` with each chain cut before a tracked tracklet that starts more than `window`
+    frames after the chain's last tracked row: detections the tracker left may carry a link no
+    longer than an object may hide. One link at a time is within the gates, but a noisy
+    detector's false boxes, a few frames apart anywhere in the image, chain up into bridges of
+    seconds from a walker who left to a newcomer near where they left."""
+    if not merged:
+        return merged
+    ids, label = np.unique(rows[:, 1], return_inverse=True)
+    first = np.full(len(ids), np.inf)
+    np.minimum.at(first, label, rows[:, 0])
+    last = np.zeros(len(ids))
+    np.maximum.at(last, label, rows[:, 0])
+    own = np.bincount(label, weights=tracked, minlength=len(ids)) > 0
+    heads = np.array([merged.get(i, i) for i in ids.tolist()])
+    out: dict[float, float] = {}
+    head, seen, chain = None, -np.inf, None
+    for k in np.lexsort((first, heads)).tolist():
+        if heads[k] != chain:  # a new chain: its first tracklet leads it
+            chain, head, seen = heads[k], heads[k], -np.inf
+        if own[k]:
+            if seen > -np.inf and first[k] - seen > window:
+                head = ids[k]  # too long unseen by the tracker: another object from here
+            seen = max(seen, last[k])
+        if ids[k] != head:
+            out[float(ids[k])] = float(head)
+    return out
+
+
 def _relabel(rows: np.ndarray, merged: dict[float, float]) -> None:
     """Each id of `rows` that `merged` maps, replaced in place by its chain's id."""
     ids, label = np.unique(rows[:, 1], return_inverse=True)
@@ -604,8 +635,9 @@ def count_objects(
         _relabel(left, link_tracklets(left, frame_rate=frame_rate, config=runs, path=path))
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
-    _relabel(rows, link_tracklets(rows, frame_rate=frame_rate, config=config, path=path))
     window = _gap_frames(config, frame_rate)
+    merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path)
+    _relabel(rows, _bridged(rows, tracked, merged, window))
     counts = _evidence(rows, tracked, path, config, video_end, window)  # per id, sorted
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
