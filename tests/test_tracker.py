@@ -446,6 +446,24 @@ def test_a_lost_track_gives_way_to_one_seen_in_the_last_frame(stage, b, box, mar
     assert out[out[:, 7] == 0, 4].tolist() == [taker]
 
 
+@pytest.mark.parametrize(("missed", "frames", "taker"), [(30, 30, 2), (2, 30, 1), (30, 0, 1)])
+def test_a_lost_tracks_margin_grows_with_the_frames_it_coasted(missed, frames, taker):
+    # Tracks 1 (x 0-10) and 2 (x 8.5-18.5) stand still for five frames; track 1 is then missed
+    # `missed` times. One box, x 3.5-13.5: IoU 6.5/13.5 = 0.481 with track 1's prediction, 5/15
+    # = 0.333 with track 2's (IoU distances 0.519 and 0.667, 0.148 apart). The lost track gives
+    # way by 0.1 (first.lost_margin), plus 0.1 every `frames` frames it has been lost: 0.2 after
+    # 30 (track 2 takes the box), 0.107 after 2 and 0.1 with the margin fixed (track 1 does).
+    config = TrackerConfig(camera_motion="none").replace(**{"first.lost_margin_frames": frames})
+    tracker = CropTrack(config)
+    one, two = [0.0, 0.0, 10.0, 10.0, 0.9, 0], [8.5, 0.0, 18.5, 10.0, 0.9, 0]
+    for _ in range(5):
+        tracker.update(np.array([one, two]))
+    for _ in range(missed):
+        tracker.update(np.array([two]))
+    out = tracker.update(np.array([[3.5, 0.0, 13.5, 10.0, 0.9, 0]]))
+    assert out[out[:, 7] == 0, 4].tolist() == [taker]
+
+
 def test_a_weak_own_box_competes_with_a_neighbours_confident_one():
     # Two tracks standing still at x 0-10 and 14-24. Then A's own box comes in at score 0.5 and
     # B's box at 0.9, badly placed towards A (x 5-15): IoU 1/3 with A's track, 1/19 with B's.

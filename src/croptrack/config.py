@@ -121,6 +121,9 @@ class First(Section):
     # one (each keeps its own gate): where both overlap one box, the lost track's coasted
     # prediction takes it only if it overlaps clearly better (paper: no such rule, so 0).
     lost_margin: Unit = 0.1
+    # The margin grows by itself every this many frames the track has been lost (its coasted
+    # prediction drifts further from its object each frame); 0 keeps it fixed.
+    lost_margin_frames: Annotated[int, Range(0, 100_000)] = 30
 
 
 @dataclass(frozen=True)
@@ -183,6 +186,7 @@ class Loose(Section):
     name = "loose"
     thresh: Annotated[float, Range(1e-9, 1.0)] = 0.9
     lost_margin: Unit = 0.1  # as first.lost_margin: a lost track gives way to one seen last frame
+    lost_margin_frames: Annotated[int, Range(0, 100_000)] = 30  # as first.lost_margin_frames
 
 
 @dataclass(frozen=True)

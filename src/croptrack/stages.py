@@ -116,7 +116,8 @@ class FirstAssociation(Stage):
         if cfg.first.association == "iou":
             if cfg.first.fuse_score:
                 motion = fuse_score(motion, frame.dets[det_idx, 4])
-            motion = give_way(motion, frame, tracks, margin, cfg.first.iou_thresh)
+            grow = cfg.first.lost_margin_frames
+            motion = give_way(motion, frame, tracks, margin, cfg.first.iou_thresh, grow)
             return lift(linear_assignment(motion, cfg.first.iou_thresh), tracks, det_idx)
         # One-to-many candidates: every pair under the IoU gate (and eq. 5's spatial gate);
         # their cost is fused with the re-ranked appearance distance.
@@ -127,7 +128,7 @@ class FirstAssociation(Stage):
         appearance = frame.costs.appearance_cost(tracks, det_idx, frame.feats, candidates)
         cost = fuse_costs(appearance, motion, cfg.appearance.weight)
         valid = candidates & np.isfinite(cost)
-        cost = give_way(cost, frame, tracks, margin)
+        cost = give_way(cost, frame, tracks, margin, double_after=cfg.first.lost_margin_frames)
         if cfg.first.association == "greedy":
             matches = greedy_match(cost, valid)
         else:
@@ -178,6 +179,7 @@ class IoUStage(Stage):
     thresh: float
     with_score = False
     lost_margin = 0.0
+    lost_margin_frames = 0
 
     def candidates(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -189,7 +191,7 @@ class IoUStage(Stage):
         cost = frame.costs.motion_cost(tracks, det_idx)
         if self.with_score:
             cost = fuse_score(cost, frame.dets[det_idx, 4])
-        cost = give_way(cost, frame, tracks, self.lost_margin, self.thresh)
+        cost = give_way(cost, frame, tracks, self.lost_margin, self.thresh, self.lost_margin_frames)
         return lift(linear_assignment(cost, self.thresh), tracks, det_idx)
 
 
@@ -216,6 +218,7 @@ class LoosePass(IoUStage):
     def __init__(self, config: TrackerConfig) -> None:
         self.thresh = config.loose.thresh
         self.lost_margin = config.loose.lost_margin
+        self.lost_margin_frames = config.loose.lost_margin_frames
 
     @staticmethod
     def wanted(config: TrackerConfig) -> bool:
@@ -372,12 +375,21 @@ def give_way(
     tracks: np.ndarray,
     margin: float,
     thresh: float | None = None,
+    double_after: int = 0,
 ) -> np.ndarray:
     """`cost` (`tracks`, dets) with the rows of the tracks not lost (matched in the last frame,
     or new) `margin` cheaper: a lost track's prediction, coasted while its object was hidden,
-    takes a box that a seen track also overlaps only where it overlaps clearly better. Pairs at
-    `thresh` or above (a stage's gate; None: none) are gated out first, so that each track
-    keeps its own gate. `cost` itself where the margin is 0 or no track is lost.
+    takes a box that a seen track also overlaps only where it overlaps clearly better. The
+    margin grows by itself every `double_after` frames a track has been lost (0: fixed): the
+    longer it coasted, the further its prediction from its object. Pairs at `thresh` or above
+    (a stage's gate; None: none) are gated out first, so that each track keeps its own gate;
+    every row is then made cheaper, never dearer. `cost` itself where the margin is 0 or no
+    track is lost.
+
+    Measured (`lost_margin_frames` 30 against a fixed margin, 2026-12-24): a walker's track
+    lost 36 frames where its walker vanished took a passing walker's box from that walker's own
+    track (still camera, level B: IDsw 1 -> 0); grapes/drone 10 fps 88.15 / 13 -> 88.48 / 8
+    HOTA / IDsw; aiwei_1 identical (docs/configuration.md).
 
     Measured (`first.lost_margin`): a walker's track lost for 45 frames where its walker left
     the view, moved there by the camera estimate, took a passing walker's box from that
@@ -393,7 +405,10 @@ def give_way(
         return cost
     if thresh is not None:
         cost = np.where(cost < thresh, cost, np.inf)
-    return cost - margin * seen[:, None]
+    if not double_after:
+        return cost - margin * seen[:, None]
+    extra = np.where(seen, 0.0, margin * frame.tracks.misses[tracks] / double_after)
+    return cost - margin * seen[:, None] - (extra.max() - extra)[:, None]
 
 
 def cap_candidates(pairs: np.ndarray, motion: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ first:
   iou_thresh: {type: uniform, range: [0.5, 0.95]}
   unconfirmed_margin: {type: uniform, range: [0.0, 0.3]}
   lost_margin: {type: uniform, range: [0.0, 0.3]}
+  lost_margin_frames: {type: randint, range: [0, 90]}
 appearance:
   weight: {type: uniform, range: [0.25, 0.95]}
   gate: {type: uniform, range: [0.1, 1.0]}
@@ -19,6 +20,7 @@ low:
 loose:
   thresh: {type: uniform, range: [0.0, 0.95]}
   lost_margin: {type: uniform, range: [0.0, 0.3]}
+  lost_margin_frames: {type: randint, range: [0, 90]}
 motion_reid:
   gate: {type: uniform, range: [0.3, 2.0]}
   growth: {type: uniform, range: [0.0, 0.1]}
