@@ -220,11 +220,12 @@ def main() -> None:
         make = make_herd_sets if args.herd else make_hiding_sets if args.hiding else make_sets
         print(f"making the sets in {root} ...", flush=True)
         sets = make(root)
-        print(f"{'set':12s}" + "".join(f"{p:>26s}" for p in presets))
-        print(f"{'':12s}" + "".join(f"{'HOTA / IDF1 / IDsw':>26s}" for _ in presets))
+        w = max(len(f.name) for f in sets) + 2
+        print(f"{'set':{w}s}" + "".join(f"{p:>26s}" for p in presets))
+        print(f"{'':{w}s}" + "".join(f"{'HOTA / IDF1 / IDsw':>26s}" for _ in presets))
         for folder in sets:
             cells = [score(folder, TrackerConfig.preset(p)) for p in presets]
-            print(f"{folder.name:12s}" + "".join(f"{c:>26s}" for c in cells), flush=True)
+            print(f"{folder.name:{w}s}" + "".join(f"{c:>26s}" for c in cells), flush=True)
 
 
 if __name__ == "__main__":
