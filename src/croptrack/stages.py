@@ -117,7 +117,9 @@ class FirstAssociation(Stage):
             if cfg.first.fuse_score:
                 motion = fuse_score(motion, frame.dets[det_idx, 4])
             grow = cfg.first.lost_margin_frames
-            motion = give_way(motion, frame, tracks, margin, cfg.first.iou_thresh, grow)
+            motion = give_way(
+                motion, frame, tracks, margin, cfg.first.iou_thresh, double_after=grow
+            )
             return lift(linear_assignment(motion, cfg.first.iou_thresh), tracks, det_idx)
         # One-to-many candidates: every pair under the IoU gate (and eq. 5's spatial gate);
         # their cost is fused with the re-ranked appearance distance.
@@ -191,7 +193,9 @@ class IoUStage(Stage):
         cost = frame.costs.motion_cost(tracks, det_idx)
         if self.with_score:
             cost = fuse_score(cost, frame.dets[det_idx, 4])
-        cost = give_way(cost, frame, tracks, self.lost_margin, self.thresh, self.lost_margin_frames)
+        cost = give_way(
+            cost, frame, tracks, self.lost_margin, self.thresh, double_after=self.lost_margin_frames
+        )
         return lift(linear_assignment(cost, self.thresh), tracks, det_idx)
 
 
@@ -386,17 +390,17 @@ def give_way(
     every row is then made cheaper, never dearer. `cost` itself where the margin is 0 or no
     track is lost.
 
-    Measured (`lost_margin_frames` 30 against a fixed margin, 2026-12-24): a walker's track
-    lost 36 frames where its walker vanished took a passing walker's box from that walker's own
-    track (still camera, level B: IDsw 1 -> 0); grapes/drone 10 fps 88.15 / 13 -> 88.48 / 8
-    HOTA / IDsw; aiwei_1 identical (docs/configuration.md).
-
     Measured (`first.lost_margin`): a walker's track lost for 45 frames where its walker left
     the view, moved there by the camera estimate, took a passing walker's box from that
     walker's own track (static camera, level B: IDsw 1 -> 0); grapes/drone 30 fps HOTA / IDsw
     86.34 / 4 -> 86.69 / 2; the strawberry and cotton sets within 0.03 HOTA. In the loose pass
     too (`loose.lost_margin`): aiwei_1 10 fps level R 65.99 / 21 -> 66.16 / 19, level B 78.52 /
     13 -> 78.57 / 12; no other set changed.
+
+    Measured (`lost_margin_frames` 30 against a fixed margin, 2026-12-24): a walker's track
+    lost 36 frames where its walker vanished took a passing walker's box from that walker's own
+    track (still camera, level B: IDsw 1 -> 0); grapes/drone 10 fps 88.15 / 13 -> 88.48 / 8
+    HOTA / IDsw; aiwei_1 identical (docs/configuration.md).
     """
     if not margin:
         return cost
