@@ -561,18 +561,21 @@ def _bridged(
     np.maximum.at(last, label, rows[:, 0])
     own = np.bincount(label, weights=tracked, minlength=len(ids)) > 0
     heads = np.array([merged.get(i, i) for i in ids.tolist()])
-    out: dict[float, float] = {}
-    head, seen, chain = None, -np.inf, None
-    for k in np.lexsort((first, heads)).tolist():
-        if heads[k] != chain:  # a new chain: its first tracklet leads it
-            chain, head, seen = heads[k], heads[k], -np.inf
-        if own[k]:
-            if seen > -np.inf and first[k] - seen > window:
-                head = ids[k]  # too long unseen by the tracker: another object from here
-            seen = max(seen, last[k])
-        if ids[k] != head:
-            out[float(ids[k])] = float(head)
-    return out
+    order = np.lexsort((first, heads))  # each chain's tracklets in time order
+    heads, first, last, own = heads[order], first[order], last[order], own[order]
+    chain = np.r_[True, heads[1:] != heads[:-1]]
+    # the chain's last tracked frame before each tracklet: a running maximum within the chain
+    # (offset per chain, so that one chain's frames never reach into the next's)
+    offset = np.cumsum(chain) * (2.0 * (last.max() + window + 2))
+    seen = np.maximum.accumulate(np.where(own, last, -1e9) + offset) - offset
+    before = np.r_[-1e9, seen[:-1]]
+    before[chain] = -1e9
+    # (a chain's tracklets before its first tracked one see the chains before it: below 0)
+    cut = own & (before >= 0) & (first - before > window)  # too long unseen: another object
+    segment = np.cumsum(chain | cut) - 1
+    lead = ids[order][np.flatnonzero(chain | cut)][segment]
+    moved = ids[order] != lead
+    return dict(zip(ids[order][moved].tolist(), lead[moved].tolist(), strict=True))
 
 
 def _relabel(rows: np.ndarray, merged: dict[float, float]) -> None:
