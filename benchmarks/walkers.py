@@ -121,13 +121,7 @@ def write_hiding_set(folder: Path, seeds: list[int], pan: float, step: int, leve
     for s, seed in enumerate(seeds):
         gt = walkers(seed, pan, alive=30)
         gt[:, 8] = visibility(gt)
-        if step > 1:
-            gt = gt[(gt[:, 0] - 1) % step == 0]
-            gt[:, 0] = (gt[:, 0] - 1) // step + 1
-        seq = folder / f"walk-{s:02d}"
-        (seq / "gt").mkdir(parents=True, exist_ok=True)
-        np.savetxt(seq / "gt" / "gt.txt", gt, delimiter=",", fmt="%g")
-        write_seqinfo(seq, SeqInfo(f"walk-{s:02d}", 30 / step, int(gt[:, 0].max()), WIDTH, HEIGHT))
+        seq, gt = write_truth(folder / f"walk-{s:02d}", gt, step)
         seen = gt.copy()
         seen[seen[:, 8] < 0.5, 6] = 0  # not used by the noise protocol: no box
         write_det(
@@ -160,18 +154,23 @@ def write_set(
     (renumbered), detections by the noise protocol at `level` (perturb seed `seed` + the
     sequence's index)."""
     for s, gt in enumerate(truths):
-        if step > 1:
-            gt = gt[(gt[:, 0] - 1) % step == 0]
-            gt[:, 0] = (gt[:, 0] - 1) // step + 1
-        seq = folder / f"{prefix}-{s:02d}"
-        (seq / "gt").mkdir(parents=True, exist_ok=True)
-        # %g (6 significant digits): the sets the README's figures were measured on;
-        # io.mot.write_gt keeps every digit, which moves the perturbed boxes.
-        np.savetxt(seq / "gt" / "gt.txt", gt, delimiter=",", fmt="%g")
-        info = SeqInfo(f"{prefix}-{s:02d}", 30 / step, int(gt[:, 0].max()), WIDTH, HEIGHT)
-        write_seqinfo(seq, info)
+        seq, _ = write_truth(folder / f"{prefix}-{s:02d}", gt, step)
         perturb_sequence(seq, level, seed=seed + s)
     return folder
+
+
+def write_truth(seq: Path, gt: np.ndarray, step: int) -> tuple[Path, np.ndarray]:
+    """`seq` with gt/gt.txt and seqinfo.ini of every `step`-th frame of `gt` (renumbered); the
+    sequence's folder and the truth written."""
+    if step > 1:
+        gt = gt[(gt[:, 0] - 1) % step == 0]
+        gt[:, 0] = (gt[:, 0] - 1) // step + 1
+    (seq / "gt").mkdir(parents=True, exist_ok=True)
+    # %g (6 significant digits): the sets the README's figures were measured on;
+    # io.mot.write_gt keeps every digit, which moves the perturbed boxes.
+    np.savetxt(seq / "gt" / "gt.txt", gt, delimiter=",", fmt="%g")
+    write_seqinfo(seq, SeqInfo(seq.name, 30 / step, int(gt[:, 0].max()), WIDTH, HEIGHT))
+    return seq, gt
 
 
 def make_herd_sets(root: Path) -> list[Path]:
