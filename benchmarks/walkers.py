@@ -102,15 +102,18 @@ def visibility(gt: np.ndarray) -> np.ndarray:
     u, v = np.meshgrid(np.linspace(0, 1, 24), np.linspace(0, 1, 48))
     for f in np.unique(gt[:, 0]):
         rows = np.nonzero(gt[:, 0] == f)[0]
-        boxes = gt[rows, 2:6]
-        bottom = boxes[:, 1] + boxes[:, 3]
-        for k, row in enumerate(rows):
-            x, y, w, h = boxes[k]
-            px, py = x + u * w, y + v * h
-            covered = np.zeros(px.shape, bool)
-            for ox, oy, ow, oh in boxes[bottom > bottom[k]]:
-                covered |= (px >= ox) & (px <= ox + ow) & (py >= oy) & (py <= oy + oh)
-            vis[row] = 1 - covered.mean()
+        x, y, w, h = (gt[rows, c] for c in range(2, 6))
+        px = x[:, None, None] + u * w[:, None, None]  # (K, 48, 24) points of each box
+        py = y[:, None, None] + v * h[:, None, None]
+        nearer = (y + h)[None, :] > (y + h)[:, None]  # (K, K): box m ends lower than box k
+        inside = (  # (K, K, 48, 24): box k's points inside box m
+            (px[:, None] >= x[None, :, None, None])
+            & (px[:, None] <= (x + w)[None, :, None, None])
+            & (py[:, None] >= y[None, :, None, None])
+            & (py[:, None] <= (y + h)[None, :, None, None])
+        )
+        covered = (inside & nearer[:, :, None, None]).any(axis=1)
+        vis[rows] = 1 - covered.mean(axis=(1, 2))
     return vis
 
 
