@@ -104,6 +104,10 @@ def test_empty_rows_and_bad_thresholds() -> None:
         CountingConfig(min_score=1.5)
     with pytest.raises(ConfigError, match="counting.min_frames must be whole, got 2.5"):
         CountingConfig(min_frames=2.5)
+    with pytest.raises(ConfigError, match="counting.relink_after must be a number >= 0, got -1"):
+        CountingConfig(relink_after=-1)
+    with pytest.raises(ConfigError, match="counting.relink_after must be whole, got 1.5"):
+        CountingConfig(relink_after=1.5)
     with pytest.raises(ConfigError, match="frame_rate must be > 0"):
         count_objects(np.empty((0, 10)), frame_rate=0)
 
@@ -359,3 +363,59 @@ def test_many_lone_boxes_that_score_as_the_objects_do_leave_the_detector_clean()
     assert 1 in high and len(high) == 44 + 20
     low = set(np.unique(count_objects(rows, frame_rate=30, detections=lone(0.4))[:, 1]))
     assert 1 not in low and len(low) == 43
+
+
+def _swapped() -> np.ndarray:
+    """Fruit F1 (x 200) and F2 (x 400) hidden by a leaf; the tracker's id 1 (F1 in frames
+    1-30) took F2 when it found a fruit again in frame 41, F2's own id 2 (frames 1-35) ended,
+    and F1 came back under a new id 3. Hand-checked: 1 -> its frames 41-100 is 200 px (5 box
+    sides) off where F1 would be, 2 -> them and 1 -> 3 are exact."""
+    f1_first, f2_first = _track(1, range(1, 31), 200.0), _track(2, range(1, 36), 400.0)
+    taken = _track(1, range(41, 101), 400.0)  # id 1 on F2
+    f1_again = _track(3, range(41, 101), 200.0)
+    return _scene(f1_first, f2_first, taken, f1_again)
+
+
+def test_a_fruit_the_tracker_swapped_after_a_leaf_hid_two_is_given_back() -> None:
+    rows = _swapped()
+    out = count_objects(rows, frame_rate=30)
+    assert sorted(np.unique(out[:, 1])) == [1, 2, 10, 11, 12]  # two fruit, each once
+    late = out[out[:, 0] == 60]
+    x = late[:, 2] + late[:, 4] / 2 - PAN * 59  # each id's place in the scene at frame 60
+    assert dict(zip(late[:, 1].tolist(), x.tolist(), strict=True))[1] == pytest.approx(200.0)
+    assert dict(zip(late[:, 1].tolist(), x.tolist(), strict=True))[2] == pytest.approx(400.0)
+    # with the tracker's links standing (relink_after 0): F2 counted twice (ids 1 and 2)
+    before = count_objects(rows, frame_rate=30, config=CountingConfig(relink_after=0))
+    assert sorted(np.unique(before[:, 1])) == [1, 2, 3, 10, 11, 12]
+    assert (before[(before[:, 0] == 60) & (before[:, 1] == 1), 2] > 300).all()  # 1 on F2
+    # a loss shorter than relink_after frames is not weighed: the swap stands
+    kept = count_objects(rows, frame_rate=30, config=CountingConfig(relink_after=11))
+    assert (kept[(kept[:, 0] == 60) & (kept[:, 1] == 1), 2] > 300).all()
+
+
+def test_the_trackers_link_across_a_loss_stands_when_nothing_fits_better() -> None:
+    # id 1 lost for 10 frames and found 1.5 box sides off (outside every gate): still one id
+    rows = _scene(_track(1, range(1, 31), 200.0), _track(1, range(41, 101), 260.0))
+    out = count_objects(rows, frame_rate=30)
+    assert sorted(np.unique(out[:, 1])) == [1, 10, 11, 12]
+    assert len(out) == len(rows)
+
+
+def test_a_part_the_relinking_draws_past_is_its_tracks_again() -> None:
+    from croptrack.counting.stitch import _rejoin, _tracklets
+
+    # id 1's parts: frames 1-30, 40 (one row), 50-100 (ids 1, 20, 21 after the cuts); the
+    # relinking drew 1 -> 21 over the one-row part 20, and id 2 (frames 35-45) lies elsewhere
+    rows = np.array(
+        [*_track(1, range(1, 31), 200.0), *_track(20, [40], 200.0)]
+        + [*_track(21, range(50, 101), 200.0), *_track(2, range(35, 46), 400.0)],
+        dtype=np.float64,
+    )
+    t = _tracklets(rows, camera_path(rows))
+    index = {float(i): k for k, i in enumerate(t.ids)}
+    la, lb = np.array([index[1.0]]), np.array([index[21.0]])
+    ka, kb = np.array([index[1.0], index[20.0]]), np.array([index[20.0], index[21.0]])
+    assert _rejoin(t, la, lb, ka, kb) == {20.0: 1.0, 21.0: 1.0}
+    # where the chain it would rejoin holds another object in its frames, it stays alone
+    la, lb = np.array([index[1.0], index[2.0]]), np.array([index[2.0], index[21.0]])
+    assert _rejoin(t, la, lb, ka, kb) == {2.0: 1.0, 21.0: 1.0}

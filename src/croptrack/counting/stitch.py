@@ -42,6 +42,9 @@ _SURE_FRAMES = 15  # tracker rows from which a track is surely an object (its sc
 _SCORE_BINS = 20  # of the detector scores' histograms (`_scored_as_false`)
 _SCORE_SAMPLES = 10  # sure tracks and one-frame detections needed to learn the histograms
 _LOW_QUANTILE = 0.05  # of the sure tracks' scores, below which a one-frame detection scores low
+_LINK_WORTH = 3.0  # what a link is worth when the tracker's own links are weighed: the most a
+# link that passes the gates can cost (1 for position, 1 for size, 1 for the time hidden)
+_KEPT_COST = 1.5  # the most the tracker's own link across a loss costs: half of what it is worth
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,10 @@ class CountingConfig:
     a one-frame detection to be alone in its place."""
     max_jitter: float = 1.0
     """Box sides per frame a short track's camera-compensated velocity may change."""
+    relink_after: int = 3
+    """Frames a track went without a box, from which the tracker's link across them (the
+    object it found again) is weighed against the other links there (0: never): a track
+    re-found after a loss may have taken a neighbour, and the stage sees both sides."""
     max_per_frame: int = Detections.max_per_frame
     """Detections a frame the stage reads, the highest-scoring (the tracker's bound)."""
 
@@ -89,7 +96,7 @@ class CountingConfig:
                 top = f" and <= {high:g}" if np.isfinite(high) else ""
                 bound = f"{'>=' if inclusive else '>'} {low:g}{top}"
                 raise ConfigError(f"counting.{f.name} must be a number {bound}, got {value!r}")
-        for name in ("min_frames", "max_per_frame"):
+        for name in ("min_frames", "max_per_frame", "relink_after"):
             if not isinstance(getattr(self, name), int):
                 raise ConfigError(f"counting.{name} must be whole, got {getattr(self, name)!r}")
 
@@ -108,6 +115,7 @@ _RANGES = {
     "low_singles": (0.0, True, 1.0),
     "alone": (0.0, True, np.inf),
     "max_jitter": (0.0, True, np.inf),
+    "relink_after": (0, True, np.inf),
     "max_per_frame": (1, True, np.inf),
 }
 
@@ -282,12 +290,12 @@ def _layout_error(p: _Positions, t: _Tracklets, a: int, b: int) -> float | None:
     return float(np.median(np.hypot(*(after[chosen] - before[chosen]).T)))
 
 
-def _gated(
-    t: _Tracklets, path: np.ndarray, config: CountingConfig, max_gap: int
+def _measure(
+    t: _Tracklets, path: np.ndarray, config: CountingConfig, a: np.ndarray, b: np.ndarray
 ) -> tuple[np.ndarray, ...]:
-    """(a, b, gap, gate, size, position) of the candidate links that pass the size gate and the
-    camera path's position gate (with the slack the layout may take back)."""
-    a, b = _candidates(t, path, config, max_gap)
+    """(gap, gate, size, position) of the links a -> b: frames hidden, the position gate in
+    pixels, and the size and position errors (camera path and motion on either side) in
+    units of their gates."""
     gap = (t.first[b] - t.last[a]).astype(np.float64)
     side = np.sqrt(t.end_size[a] * t.start_size[b])
     size = np.abs(np.log(t.start_size[b] / t.end_size[a])) / np.log(config.size_ratio)
@@ -295,6 +303,16 @@ def _gated(
     expected = t.end[a] + path[t.first[b]] - path[t.last[a]] + own * gap[:, None]
     gate = side * (config.position_gate + config.position_growth * gap)
     position = np.hypot(*(t.start[b] - expected).T) / gate
+    return gap, gate, size, position
+
+
+def _gated(
+    t: _Tracklets, path: np.ndarray, config: CountingConfig, max_gap: int
+) -> tuple[np.ndarray, ...]:
+    """(a, b, gap, gate, size, position) of the candidate links that pass the size gate and the
+    camera path's position gate (with the slack the layout may take back)."""
+    a, b = _candidates(t, path, config, max_gap)
+    gap, gate, size, position = _measure(t, path, config, a, b)
     keep = (size <= 1) & (position <= _CAMERA_SLACK)
     return tuple(x[keep] for x in (a, b, gap, gate, size, position))
 
@@ -341,10 +359,18 @@ def link_tracklets(
     path = camera_path(rows) if path is None else path
     t = _tracklets(rows, path)
     a, b, cost = _link_costs(rows, t, path, config, _gap_frames(config, frame_rate))
+    return _chains(t, *_assign(a, b, cost, len(t.ids)))
+
+
+def _assign(
+    a: np.ndarray, b: np.ndarray, cost: np.ndarray, n: int, worth: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The links (ends a -> starts b, of n tracklets) an assignment keeps, one per end and
+    per start, solved per group of tracklets that candidate links join (small, independent):
+    the most links at the least cost, or with `worth`, the links worth most (each worth
+    `worth` less its cost), which gives up two links for one that is clearly better."""
     if len(a) == 0:
-        return {}
-    n = len(t.ids)
-    # one assignment per group of tracklets joined by candidate links (small, independent)
+        return a, b
     _, group = connected_components(coo_array((cost, (a, b + n)), shape=(2 * n, 2 * n)))
     chosen_a, chosen_b = [], []
     ga = group[a]
@@ -354,17 +380,108 @@ def link_tracklets(
         starts, b_local = np.unique(b[mine], return_inverse=True)
         matrix = np.full((len(ends), len(starts)), np.inf)
         matrix[a_local, b_local] = cost[mine]
-        big = np.where(np.isfinite(matrix), matrix, 1e9)
-        r, c = linear_sum_assignment(big)
-        ok = np.isfinite(matrix[r, c])
+        if worth is None:
+            r, c = linear_sum_assignment(np.where(np.isfinite(matrix), matrix, 1e9))
+            ok = np.isfinite(matrix[r, c])
+        else:  # no link is worth nothing: a pair without one is as good as unmatched
+            gain = np.where(np.isfinite(matrix), matrix - worth, 0.0)
+            r, c = linear_sum_assignment(gain)
+            ok = gain[r, c] < 0
         chosen_a.append(ends[r[ok]])
         chosen_b.append(starts[c[ok]])
-    la, lb = np.concatenate(chosen_a), np.concatenate(chosen_b)
+    return np.concatenate(chosen_a), np.concatenate(chosen_b)
+
+
+def _chains(t: _Tracklets, la: np.ndarray, lb: np.ndarray) -> dict[float, float]:
+    """Old id -> the id of the first tracklet of its chain, for every id the links (la ->
+    lb, tracklet indices) make continue another."""
+    if len(la) == 0:
+        return {}
+    n = len(t.ids)
     _, chain = connected_components(coo_array((np.ones(len(la)), (la, lb)), shape=(n, n)))
     first = np.full(chain.max() + 1, np.iinfo(np.int64).max)
     np.minimum.at(first, chain, t.first)
     head = {c: i for i, c in enumerate(chain) if t.first[i] == first[c]}
     return {float(t.ids[i]): float(t.ids[head[c]]) for i, c in enumerate(chain) if head[c] != i}
+
+
+def _split_at_losses(rows: np.ndarray, after: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, kept): `rows` (a copy) with each track cut where it has no row for `after`
+    frames or more (the tracker lost its object and found it again), a part after a cut under
+    a new id above the rows' ids; and the (K, 2) ids (part, next part) of the tracker's links
+    across those losses."""
+    rows = rows.copy()
+    if after <= 0 or len(rows) == 0:
+        return rows, np.empty((0, 2))
+    order = np.lexsort((rows[:, 0], rows[:, 1]))
+    ids, frames = rows[order, 1], rows[order, 0]
+    cut = np.r_[False, (ids[1:] == ids[:-1]) & (np.diff(frames) > after)]
+    if not cut.any():
+        return rows, np.empty((0, 2))
+    parts = np.cumsum(cut)  # cuts so far, over every id: a later part's number
+    first = np.r_[True, ids[1:] != ids[:-1]]
+    later = parts > np.maximum.accumulate(np.where(first, parts, 0))  # after a cut of its id
+    new = np.where(later, ids.max() + parts, ids)
+    at = np.flatnonzero(cut)
+    rows[order, 1] = new
+    return rows, np.column_stack([new[at - 1], new[at]])
+
+
+def _relink_losses(
+    rows: np.ndarray,
+    kept: np.ndarray,
+    *,
+    frame_rate: float,
+    config: CountingConfig,
+    path: np.ndarray,
+) -> dict[float, float]:
+    """Old id -> chain id, as `link_tracklets`, for the parts `_split_at_losses` made: each of
+    the tracker's links across a loss (`kept`, at its cost, at most _KEPT_COST, whatever the
+    gates say) weighed against the links that pass the gates from its part's end or into its
+    next part's start, by worth (`_assign`). One fruit that took its neighbour after a leaf
+    hid both comes back to its own track where the two swaps fit better than the tracker's
+    link. A part a link over it leaves alone is its track's again (`_rejoin`)."""
+    t = _tracklets(rows, path)
+    max_gap = _gap_frames(config, frame_rate)
+    ka, kb = (np.searchsorted(t.ids, kept[:, k]) for k in range(2))
+    a, b, cost = _link_costs(rows, t, path, config, max_gap)
+    touch = np.isin(a, ka) | np.isin(b, kb)
+    gap, _, size, position = _measure(t, path, config, ka, kb)
+    own = np.minimum(position**2 + size**2 + gap / max_gap, _KEPT_COST)
+    a, b, cost = np.r_[a[touch], ka], np.r_[b[touch], kb], np.r_[cost[touch], own]
+    first = np.lexsort((cost, b, a))  # each pair once, at its lower cost
+    first = first[np.r_[True, (np.diff(a[first]) != 0) | (np.diff(b[first]) != 0)]]
+    la, lb = _assign(a[first], b[first], cost[first], len(t.ids), worth=_LINK_WORTH)
+    return _rejoin(t, la, lb, ka, kb)
+
+
+def _rejoin(
+    t: _Tracklets, la: np.ndarray, lb: np.ndarray, ka: np.ndarray, kb: np.ndarray
+) -> dict[float, float]:
+    """Old id -> chain id for the links (la -> lb), with each part of a kept link (ka -> kb)
+    that they leave alone (no link in or out) back in the chain of its tracker neighbour
+    (the part before it, else the part after it) where that chain has nothing in the part's
+    frames: a track the relinking drew past one of its parts (a link over it) still owns it."""
+    n = len(t.ids)
+    _, chain = connected_components(
+        coo_array((np.ones(len(la)), (la, lb)), shape=(n, n)) if len(la) else coo_array((n, n))
+    )
+    alone = np.bincount(chain, minlength=n)[chain] == 1
+    for part, neighbour in np.r_[np.c_[kb, ka], np.c_[ka, kb]].tolist():
+        if not alone[part]:
+            continue
+        members = chain == chain[neighbour]
+        if np.any((t.first[members] <= t.last[part]) & (t.last[members] >= t.first[part])):
+            continue  # that chain holds another object in this part's frames
+        chain[part] = chain[neighbour]
+        alone[part] = alone[neighbour] = False
+    first = np.full(n, np.iinfo(np.int64).max)
+    np.minimum.at(first, chain, t.first)
+    heads = np.flatnonzero(t.first == first[chain])
+    head = np.empty(n, np.intp)
+    head[chain[heads]] = heads  # each chain's earliest (its tracklets never share a frame)
+    moved = head[chain] != np.arange(n)
+    return dict(zip(t.ids[moved].tolist(), t.ids[head[chain[moved]]].tolist(), strict=True))
 
 
 def _strongest(detections: np.ndarray, k: int) -> np.ndarray:
@@ -619,6 +736,7 @@ def count_objects(
     drawn = np.zeros(len(rows), bool) if drawn is None else np.asarray(drawn, dtype=bool)
     if drawn.shape != (len(rows),):
         raise ValueError(f"drawn: {drawn.shape} values for {len(rows)} rows")
+    rows, kept = _split_at_losses(rows, config.relink_after)
     extra, rows = rows[drawn], rows[~drawn]
     if len(rows) == 0:  # nothing the tracker matched: nothing to count
         return rows.reshape(0, rows.shape[1])
@@ -629,6 +747,9 @@ def count_objects(
         video_end = max(video_end, float(dets[:, 0].max()))
     tracked = np.ones(len(rows), dtype=bool)
     path = camera_path(rows)
+    if len(kept):
+        kept = kept[np.isin(kept, rows[:, 1]).all(axis=1)]  # parts of drawn rows alone: none
+        _relabel(rows, _relink_losses(rows, kept, frame_rate=frame_rate, config=config, path=path))
     if dets is not None:
         left = _unexplained(rows, _strongest(dets, config.max_per_frame))
         end = int(left[:, 0].max(initial=0)) + 2  # the camera holds still past the tracks
