@@ -318,14 +318,22 @@ def _gated(
 
 
 def _link_costs(
-    rows: np.ndarray, t: _Tracklets, path: np.ndarray, config: CountingConfig, max_gap: int
+    rows: np.ndarray,
+    t: _Tracklets,
+    path: np.ndarray,
+    config: CountingConfig,
+    max_gap: int,
+    touching: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, cost) of the links that pass every gate: size, then position (camera path and
-    motion on either side), then the neighbours' layout where there are neighbours."""
+    motion on either side), then the neighbours' layout where there are neighbours; with
+    `touching` (ends, starts), only the links out of those ends or into those starts."""
     a, b, gap, gate, size, position = _gated(t, path, config, max_gap)
     nearest = np.lexsort((position, a))  # per end, its candidates nearest first
     rank = np.arange(len(a)) - np.searchsorted(a[nearest], a[nearest])
     keep = np.sort(nearest[rank < _LINKS_PER_END])
+    if touching is not None:
+        keep = keep[np.isin(a[keep], touching[0]) | np.isin(b[keep], touching[1])]
     a, b, gap, gate, size, position = (x[keep] for x in (a, b, gap, gate, size, position))
     positions = _Positions(rows)
     for i in range(len(a)):
@@ -444,11 +452,10 @@ def _relink_losses(
     t = _tracklets(rows, path)
     max_gap = _gap_frames(config, frame_rate)
     ka, kb = (np.searchsorted(t.ids, kept[:, k]) for k in range(2))
-    a, b, cost = _link_costs(rows, t, path, config, max_gap)
-    touch = np.isin(a, ka) | np.isin(b, kb)
+    a, b, cost = _link_costs(rows, t, path, config, max_gap, touching=(ka, kb))
     gap, _, size, position = _measure(t, path, config, ka, kb)
     own = np.minimum(position**2 + size**2 + gap / max_gap, _KEPT_COST)
-    a, b, cost = np.r_[a[touch], ka], np.r_[b[touch], kb], np.r_[cost[touch], own]
+    a, b, cost = np.r_[a, ka], np.r_[b, kb], np.r_[cost, own]
     first = np.lexsort((cost, b, a))  # each pair once, at its lower cost
     first = first[np.r_[True, (np.diff(a[first]) != 0) | (np.diff(b[first]) != 0)]]
     la, lb = _assign(a[first], b[first], cost[first], len(t.ids), worth=_LINK_WORTH)
