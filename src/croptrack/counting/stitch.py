@@ -10,8 +10,10 @@ dropped. Camera-compensated position alone does not tell a fruit from its neighb
 link is judged by the offsets to tracks seen both before and after the gap (neighbours at the
 same depth move alike), the box size, the time hidden and the motion on either side. The
 camera's path comes from the tracks themselves (the median step of the ids seen in consecutive
-frames), so the stage needs no frames. A short track counts on its evidence (a strong mean
-score and a steady motion against the camera), not on its length alone.
+frames), so the stage needs no frames. Where the tracker lost an object and found it again,
+its link across the loss is weighed against the others there (a fruit re-found after a leaf
+hid it may be its neighbour). A short track counts on its evidence (a strong mean score and a
+steady motion against the camera), not on its length alone.
 """
 
 from __future__ import annotations
@@ -719,9 +721,11 @@ def count_objects(
 ) -> np.ndarray:
     """The rows of the objects a count should hold, one id each (MOT rows in, MOT rows out).
 
-    Tracklets of one object are merged (`link_tracklets`; the merged track keeps its first
-    tracklet's id) and tracks whose evidence says false are dropped (`CountingConfig`): every
-    id of the result counts as one object. `detections` (det.txt rows), where given, add the
+    The tracker's links across its losses are weighed first (`relink_after`: a track cut
+    there whose parts the links that fit best join), then tracklets of one object are merged
+    (`link_tracklets`; the merged track keeps its first tracklet's id) and tracks whose
+    evidence says false are dropped (`CountingConfig`): every id of the result counts as one
+    object. `detections` (det.txt rows), where given, add the
     objects the tracker never confirmed: the detections no track covers join the association
     as one-row tracklets, and those that end up in no track count by the short tracks' rule,
     from two frames on (from one in the video's `last_frame`, at least the last frame of
