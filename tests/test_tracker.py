@@ -524,3 +524,22 @@ def test_process_noise_adapts_to_the_video():
     assert tracker.motion.noise.scale == 1.0
     fixed = TrackerConfig(noise_adaptation=0.0)
     assert _noise_scale_after(fixed, accelerating).motion.noise.scale == 1.0
+
+
+@pytest.mark.parametrize(("hits", "taker"), [(1, 2), (0, 1)])
+def test_a_box_taken_in_passing_does_not_keep_a_gone_objects_track_alive(hits, taker):
+    # Track 1 (x 0-10) is matched in frames 1-5, then its object is gone; frame 45 has one box
+    # there (taken in passing: track 1, lost 40 frames, is found again), then nothing until
+    # frame 80, where a box stands there again. The track buffer is 60 frames: 75 frames after
+    # frame 5 track 1 is gone (revival_hits 1: its loss counts from frame 5 until a second
+    # match), so frame 80's box starts track 2; ByteTrack's rule (0) counts from frame 45
+    # (35 frames), and track 1 takes it.
+    config = TrackerConfig(camera_motion="none").replace(**{"lifecycle.revival_hits": hits})
+    tracker = CropTrack(config)
+    box = np.array([[0.0, 0.0, 10.0, 10.0, 0.9, 0]])
+    for frame in range(1, 81):
+        out = tracker.update(box if frame <= 5 or frame in (45, 80) else np.empty((0, 6)))
+        if frame == 45:
+            assert out[out[:, 7] == 0, 4].tolist() == [1]  # found again, either way
+    assert tracker.tracks.ids[tracker.tracks.last_frame == 80].tolist() == [taker]
+    assert out[:, 4].tolist() == ([] if taker == 2 else [1])  # a new track is not shown yet

@@ -247,6 +247,12 @@ class Lifecycle(Section):
     live_short_births: Unit = 0.4
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost
+    # A lost track found again counts its time lost from its match before the loss until this
+    # many more matches (0: from the new match, ByteTrack's). A track whose object is gone
+    # (a walker who vanished) otherwise lives on by taking a box in passing every second or
+    # so, each one restarting its `track_buffer`, and takes it from the track it belongs to
+    # (docs/configuration.md).
+    revival_hits: Annotated[int, Range(0, 1000)] = 1
     # No new track overlapping an alive one more than this (IoU, or DIoU under the metric); None
     # (or 1, which no overlap exceeds): no such rule.
     birth_overlap: Annotated[float | None, Range(0.0, 1.0)] = None

@@ -3,7 +3,9 @@
 new -> tracked (confirmed at its `min_hits`-th match) <-> lost -> removed. A new track missed
 before it is confirmed is removed, or waits as lost `unconfirmed_wait` frames; a confirmed one
 stays tracked `lifecycle.miss_grace` frames unmatched, then is lost, and is removed
-`max_time_lost` frames after its last match. Births: the boxes left unmatched above
+`max_time_lost` frames after its last match (a lost track found again counts its loss from the
+match before until `lifecycle.revival_hits` more matches: one box taken in passing does not
+keep a track whose object is gone alive). Births: the boxes left unmatched above
 `new_track_thresh` that no alive track overlaps more than `lifecycle.birth_overlap` (PineSORT).
 Occlusion restoration (FastTracker, croptrack.occlusion) is an optional part that keeps
 occluded tracks longer.
@@ -35,6 +37,7 @@ class TrackLifecycle:
         self.coasting = Coasting.from_config(config)
         self.grace = config.frames(config.lifecycle.miss_grace)
         self.max_lost, self.unconfirmed_wait = config.max_time_lost, config.unconfirmed_wait
+        self.revival_hits = config.lifecycle.revival_hits
         self._overlap = (
             diou_distance if config.lifecycle.birth_overlap_metric == "diou" else iou_distance
         )
@@ -114,6 +117,11 @@ class TrackLifecycle:
         was = t.activated[rows]
         revived = (t.state[rows] == LOST) & was
         length = t.length[rows] = np.where(revived, 0, t.length[rows] + 1)
+        if self.revival_hits:  # a revival's loss counts from the match before it until then
+            held = t.lost_from[rows]
+            first_loss = np.where(held > 0, held, t.last_frame[rows])
+            late = np.where(length >= self.revival_hits, 0, held)
+            t.lost_from[rows] = np.where(revived, first_loss, late)
         t.state[rows] = TRACKED
         # matches so far: the birth and `length` more (a revived track was confirmed long ago)
         t.activated[rows] |= length >= self.min_hits - 1
@@ -143,7 +151,7 @@ class TrackLifecycle:
             t.state[unmatched & unconfirmed & (t.state == TRACKED)] = LOST
         else:
             t.state[unmatched & unconfirmed] = REMOVED
-        waited = frame_id - t.last_frame
+        waited = frame_id - np.where(t.lost_from > 0, t.lost_from, t.last_frame)  # `matched`
         lost = t.state == LOST
         expired = lost & (waited > self.max_lost)
         if cfg.unconfirmed.buffer:

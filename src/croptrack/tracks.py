@@ -36,6 +36,7 @@ class Tracks:
     det_index: np.ndarray  # (T,) input row matched in the current frame, -1 if none
     start_frame: np.ndarray  # (T,) frame of birth
     last_frame: np.ndarray  # (T,) frame of the last match
+    lost_from: np.ndarray  # (T,) frame a revived track's loss counts from until it holds, 0: none
     length: np.ndarray  # (T,) frames matched since (re)activation
     banks: np.ndarray  # (T, P, D) float32 EMA prototypes (D = 0 until features arrive)
     n_features: np.ndarray  # (T,) bank updates so far
@@ -60,6 +61,7 @@ class Tracks:
             det_index=np.empty(0, np.int64),
             start_frame=np.empty(0, np.int64),
             last_frame=np.empty(0, np.int64),
+            lost_from=np.empty(0, np.int64),
             length=np.empty(0, np.int64),
             banks=np.empty((0, n_prototypes, dim), np.float32),
             n_features=np.empty(0, np.int64),
@@ -100,6 +102,7 @@ class Tracks:
             det_index=det_idx.astype(np.int64),
             start_frame=np.full(n, frame_id, np.int64),
             last_frame=np.full(n, frame_id, np.int64),
+            lost_from=np.zeros(n, np.int64),
             length=np.zeros(n, np.int64),
             banks=np.zeros((n, n_prototypes, dim), np.float32),
             n_features=np.zeros(n, np.int64),

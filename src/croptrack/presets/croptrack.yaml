@@ -39,6 +39,7 @@ smoothing: null  # and each box as the filter had it then
 lifecycle:
   track_buffer: {default: 30, type: randint, range: [10, 90]}
   min_hits: {default: 2}
+  revival_hits: {default: 0}
   backfill: {default: false}
   new_track_thresh: {default: 0.6, type: uniform, range: [0.3, 0.9]}
 motion:

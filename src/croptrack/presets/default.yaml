@@ -31,6 +31,7 @@ lifecycle:
   new_track_thresh: {type: uniform, range: [0.4, 0.9]}
   track_buffer: {type: randint, range: [10, 90]}
   min_hits: {type: randint, range: [1, 5]}
+  revival_hits: {type: randint, range: [0, 3]}
 gaps:
   max_frames: {type: randint, range: [1, 6]}
   min_miss_rate: {type: uniform, range: [0.02, 0.2]}
