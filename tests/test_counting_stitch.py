@@ -419,3 +419,60 @@ def test_a_part_the_relinking_draws_past_is_its_tracks_again() -> None:
     # where the chain it would rejoin holds another object in its frames, it stays alone
     la, lb = np.array([index[1.0], index[2.0]]), np.array([index[2.0], index[21.0]])
     assert _rejoin(t, la, lb, ka, kb) == {2.0: 1.0, 21.0: 1.0}
+
+
+def test_with_frames_a_noisy_detectors_false_track_is_told_by_how_it_looks():
+    # As above: 12 objects at score 0.9 and 40 lone detections at 0.4 (a noisy detector). Two
+    # 8-frame tracks at 0.85, which their scores say are objects: a fruit that looks as the
+    # objects do (look A) and a leaf that looks as the lone boxes do (look B). Without looks
+    # both count; with them the leaf does not (its 8 rows' likeness 0, where the lone boxes
+    # lie, against the objects' 1), the fruit does.
+    objects = [_track(k, range(1, 101), 100.0 + 150 * k) for k in range(20, 29)]
+    leaf = _track(1, range(30, 38), 130.0, score=0.85)
+    fruit = _track(2, range(60, 68), 700.0, score=0.85)
+    rows = _scene(*objects, leaf, fruit)
+    rows[np.isin(rows[:, 1], [1, 2]), 3] = 600.0  # below the row of objects
+    lone = np.array(
+        [_track(-1, range(f, f + 1), 40.0 * (f % 20), score=0.4)[0] for f in range(1, 81, 2)]
+    )
+    lone[:, 3] = 900.0 + 3 * lone[:, 0]  # each alone, away from every track and each other
+    detections = np.vstack([rows, lone])  # every track box is a detection too
+    looks = np.zeros((len(detections), 4))
+    looks[:, 0] = 1.0  # look A ...
+    b = np.r_[rows[:, 1] == 1, np.ones(len(lone), bool)]  # ... but the leaf and the lone boxes: B
+    looks[b] = [0.0, 1.0, 0.0, 0.0]
+    plain = set(np.unique(count_objects(rows, frame_rate=30, detections=detections)[:, 1]))
+    assert {1, 2} <= plain
+    seen = count_objects(rows, frame_rate=30, detections=detections, looks=looks)
+    assert 1 not in seen[:, 1] and 2 in seen[:, 1] and {10, 11, 12, 20, 28} <= set(seen[:, 1])
+    # no frame seen (NaN looks): as without them
+    blank = np.full_like(looks, np.nan)
+    assert (
+        set(count_objects(rows, frame_rate=30, detections=detections, looks=blank)[:, 1]) == plain
+    )
+    with pytest.raises(ValueError, match="looks: \\(3, 4\\) for"):
+        count_objects(rows, frame_rate=30, detections=detections, looks=looks[:3])
+
+
+def test_detection_looks_are_colour_histograms_of_the_frames_seen():
+    from croptrack.counting.looks import DetectionLooks
+
+    # frame 1: a red box at x 0-10 and a green one at x 20-30; frame 2 is never seen
+    det = np.array(
+        [[1, -1, 0, 0, 10, 10, 0.9, -1, -1, -1], [1, -1, 20, 0, 10, 10, 0.9, -1, -1, -1]]
+        + [[2, -1, 0, 0, 10, 10, 0.9, -1, -1, -1]],
+        dtype=np.float64,
+    )
+    image = np.zeros((10, 30, 3), np.uint8)
+    image[:, :10] = (0, 0, 255)  # BGR red
+    image[:, 20:] = (0, 255, 0)  # green
+    looks = DetectionLooks(det)
+    looks.add(1, image)
+    looks.add(3, image)  # no detection there: nothing to do
+    v = looks.values
+    assert v.shape == (3, 36) and np.isnan(v[2]).all() and not np.isnan(v[:2]).any()
+    red, green = v[0] / np.linalg.norm(v[0]), v[1] / np.linalg.norm(v[1])
+    # each: one hue x saturation bin and one value bin, 1/sqrt(2) each after normalising;
+    # red and green share the value bin only (both bright): cosine 1/2
+    assert red @ green == pytest.approx(0.5, abs=1e-3)
+    assert red @ red == pytest.approx(1.0)

@@ -177,6 +177,7 @@ def demo_command(
     from croptrack.appearance import get_embedder
     from croptrack.config import TrackerConfig
     from croptrack.counting import count_objects
+    from croptrack.counting.looks import DetectionLooks
     from croptrack.data.synth import render_sequence
     from croptrack.eval import count_scores, evaluate_arrays
     from croptrack.eval.keys import COUNTED
@@ -202,8 +203,11 @@ def demo_command(
         src = open_source(seq, images=use is not None or preset == VIDEO_PRESET)
         mot = MotSink(out / preset / f"{seq.name}.txt")
         sinks: list[Sink] = [mot]
+        looks = DetectionLooks(src.det) if preset == VIDEO_PRESET and src.det is not None else None
         if preset == VIDEO_PRESET:
             sinks.append(VideoSink(video, fps=src.fps, min_track_length=min_track_length))
+        if looks is not None:  # how each detection looks, for the counting stage
+            sinks.append(looks)
         tracker = CropTrack(config.replace(frame_rate=src.fps), embedder=use)
         update_seconds = _timed(tracker)
         stats = track_source(src, tracker, sinks, progress=True)
@@ -215,7 +219,12 @@ def demo_command(
         counted[preset] = _counted_by_frame(mot.rows, frames, min_track_length)
         if preset == VIDEO_PRESET:  # and the count to trust: its counting stage's
             objects = count_objects(
-                mot.rows, frame_rate=src.fps, detections=src.det, last_frame=frames, drawn=mot.drawn
+                mot.rows,
+                frame_rate=src.fps,
+                detections=src.det,
+                last_frame=frames,
+                drawn=mot.drawn,
+                looks=looks.values if looks is not None else None,
             )
             write_results(out / preset / f"{seq.name}{COUNTED}", objects)
             scores = evaluate_arrays(gt, objects, seq.name, num_frames=frames)[seq.name]

@@ -494,28 +494,35 @@ def _rejoin(
 
 
 def _strongest(detections: np.ndarray, k: int) -> np.ndarray:
-    """The `k` highest-scoring detections of each frame (all of a frame with fewer)."""
+    """The rows of the `k` highest-scoring detections of each frame (all of a frame with
+    fewer), by frame."""
     order = np.lexsort((-detections[:, 6], detections[:, 0]))
     frames = detections[order, 0]
     first = np.searchsorted(frames, frames)  # each row's frame starts here
-    return detections[order[np.arange(len(order)) - first < k]]
+    return order[np.arange(len(order)) - first < k]
+
+
+def _overlaps(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of `a` (MOT rows): the row of `b` in its frame it overlaps most (-1: none
+    there), and that IoU."""
+    from croptrack.association import iou_distance
+    from croptrack.io.mot import frame_index, tlwh_to_xyxy
+
+    best, iou = np.full(len(a), -1, np.intp), np.zeros(len(a))
+    others = frame_index(b[:, 0])
+    for frame, i in frame_index(a[:, 0]).items():
+        j = others.get(frame)
+        if j is not None:
+            overlap = 1.0 - iou_distance(tlwh_to_xyxy(a[i, 2:6]), tlwh_to_xyxy(b[j, 2:6]))
+            best[i], iou[i] = j[overlap.argmax(axis=1)], overlap.max(axis=1)
+    return best, iou
 
 
 def _unexplained(rows: np.ndarray, detections: np.ndarray) -> np.ndarray:
     """The detections no track box covers (IoU < _EXPLAINED in their frame) as one-row
     tracklets of new ids above `rows`' (10 MOT columns): objects the tracker never confirmed."""
-    from croptrack.association import iou_distance
-    from croptrack.io.mot import frame_index, tlwh_to_xyxy
-
-    detections = np.asarray(detections, dtype=np.float64).reshape(-1, detections.shape[-1])
-    free = np.ones(len(detections), dtype=bool)
-    tracks = frame_index(rows[:, 0])
-    for frame, d in frame_index(detections[:, 0]).items():
-        t = tracks.get(frame)
-        if t is not None:
-            iou = 1.0 - iou_distance(tlwh_to_xyxy(detections[d, 2:6]), tlwh_to_xyxy(rows[t, 2:6]))
-            free[d] = iou.max(axis=1) < _EXPLAINED
-    out = np.full((int(free.sum()), 10), -1.0)
+    free = np.flatnonzero(_overlaps(detections, rows)[1] < _EXPLAINED)
+    out = np.full((len(free), 10), -1.0)
     out[:, [0, *range(2, 7)]] = detections[free][:, [0, 2, 3, 4, 5, 6]]
     out[:, 1] = rows[:, 1].max(initial=0) + 1 + np.arange(len(out))
     return out
@@ -528,6 +535,7 @@ def _evidence(
     config: CountingConfig,
     last_frame: float,
     window: int,
+    looks: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per id of `rows` (sorted), whether it counts: `tracked` rows (the tracker's) in at least
     min_frames frames with a score above the floor, or else a strong mean score and a steady
@@ -536,7 +544,8 @@ def _evidence(
     the second rule alone, with new_score, from two frames on, or from one in `last_frame`
     (the video's end cut short what would have been its second) or, with a clean detector
     (`_clean`), where `_alone`. With a noisy one, a track not surely an object counts
-    only if its scores are not `_scored_as_false`."""
+    only if its scores (and, with `looks`, each row's appearance where there are frames) are
+    not `_scored_as_false`."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
     rows = rows[order]
     ids, label, frames = np.unique(rows[:, 1], return_inverse=True, return_counts=True)
@@ -563,8 +572,22 @@ def _evidence(
         cut |= _alone(rows, label, own, once, place, config.alone, window)
     counts = long | strong & (own | (frames >= 2) | cut)
     if not clean:  # a track that scores as this detector's false boxes do is one of them
-        counts &= sure | ~_scored_as_false(rows[:, 6], label, sure, once)
+        likeness = None if looks is None else _likeness(looks[order], sure[label])
+        counts &= sure | ~_scored_as_false(rows[:, 6], label, sure, once, likeness)
     return counts
+
+
+def _likeness(looks: np.ndarray, sure_rows: np.ndarray) -> np.ndarray | None:
+    """Per row, the cosine similarity (clipped to 0-1) of its appearance `looks` (NaN: none)
+    to the mean appearance of the `sure_rows` (objects); None without such rows."""
+    seen = ~np.isnan(looks).any(axis=1)
+    unit = np.where(seen[:, None], looks, 0.0)
+    unit = unit / np.maximum(np.linalg.norm(unit, axis=1, keepdims=True), 1e-12)
+    if not (seen & sure_rows).any():
+        return None
+    mean = unit[seen & sure_rows].mean(axis=0)
+    like = np.clip(unit @ (mean / max(float(np.linalg.norm(mean)), 1e-12)), 0.0, 1.0)
+    return np.where(seen, like, np.nan)
 
 
 def _clean(
@@ -613,7 +636,11 @@ def _score_density(bins: np.ndarray) -> np.ndarray:
 
 
 def _scored_as_false(
-    scores: np.ndarray, label: np.ndarray, sure: np.ndarray, once: np.ndarray
+    scores: np.ndarray,
+    label: np.ndarray,
+    sure: np.ndarray,
+    once: np.ndarray,
+    likeness: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per id, whether its rows' detector scores are likelier under the scores of the
     video's one-frame detections (`once`: a noisy detector's false boxes, mostly) than under
@@ -625,14 +652,31 @@ def _scored_as_false(
     the camera as the crops do) are tracked like objects and pass every rule of length and
     motion; they score lower than objects (level R: 0.25-0.95 against 0.55-0.95), and a track
     of them has several such scores. Measured: false objects counted on aiwei_1 level R 61 ->
-    24 (seeds 1-3: 35-41 -> 8-16), rendered cotton 10 fps level R 62 -> 19."""
+    24 (seeds 1-3: 35-41 -> 8-16), rendered cotton 10 fps level R 62 -> 19.
+
+    With `likeness` (per row, how much its box looks like the sure tracks' mean, from the
+    frames: `looks.DetectionLooks`; NaN: no frame), the same naive Bayes weighs it as a second
+    feature of each row, learnt the same way. Measured on the level R sets with frames
+    (false objects, 2026-12-24): rendered cotton 18 -> 4, grapes 9 -> 7; held out, grapes at
+    seed 8 18 -> 14 (double 7 -> 9), a denser cotton 31 -> 21 (double 10 -> 9, missed 4 -> 3),
+    grapes at 10 fps 16 -> 16 (double 3 -> 4, missed 6 -> 8)."""
     if sure.sum() < _SCORE_SAMPLES or once.sum() < _SCORE_SAMPLES:
         return np.zeros(len(sure), dtype=bool)
-    bins = np.minimum((np.clip(scores, 0.0, 1.0) * _SCORE_BINS).astype(np.int64), _SCORE_BINS - 1)
-    objects = _score_density(bins[sure[label]])
-    false = _score_density(bins[once[label]])
-    ratio = np.log(objects) - np.log(false)
-    return np.bincount(label, weights=ratio[bins], minlength=len(sure)) < 0
+    evidence = _log_ratio(scores, sure[label], once[label])
+    if likeness is not None:  # where there are frames: how much each box looks like the objects
+        seen = ~np.isnan(likeness)
+        objects, false = sure[label] & seen, once[label] & seen
+        if min(objects.sum(), false.sum()) >= _SCORE_SAMPLES:
+            evidence[seen] += _log_ratio(likeness[seen], objects[seen], false[seen])
+    return np.bincount(label, weights=evidence, minlength=len(sure)) < 0
+
+
+def _log_ratio(values: np.ndarray, objects: np.ndarray, false: np.ndarray) -> np.ndarray:
+    """Per value (0-1), log P(its bin | the `objects` rows' values) - log P(its bin | the
+    `false` rows'), each density learnt from this video (`_score_density`)."""
+    bins = np.minimum((np.clip(values, 0.0, 1.0) * _SCORE_BINS).astype(np.int64), _SCORE_BINS - 1)
+    ratio = np.log(_score_density(bins[objects])) - np.log(_score_density(bins[false]))
+    return ratio[bins]
 
 
 def _alone(
@@ -704,6 +748,20 @@ def _bridged(
     return dict(zip(ids[order][moved].tolist(), lead[moved].tolist(), strict=True))
 
 
+def _track_looks(
+    rows: np.ndarray, dets: np.ndarray | None, looks: np.ndarray | None
+) -> np.ndarray | None:
+    """Per row of `rows`, the appearance (`looks`, one per detection of `dets`) of the
+    detection it overlaps most in its frame (IoU >= 0.5; NaN: none)."""
+    if looks is None or dets is None:
+        return None
+    looks = np.asarray(looks, dtype=np.float64)
+    if looks.ndim != 2 or len(looks) != len(dets):
+        raise ValueError(f"looks: {looks.shape} for {len(dets)} detections")
+    own, iou = _overlaps(rows, dets)
+    return np.where((iou >= 0.5)[:, None], looks[np.maximum(own, 0)], np.nan)
+
+
 def _relabel(rows: np.ndarray, merged: dict[float, float]) -> None:
     """Each id of `rows` that `merged` maps, replaced in place by its chain's id."""
     ids, label = np.unique(rows[:, 1], return_inverse=True)
@@ -718,6 +776,7 @@ def count_objects(
     config: CountingConfig | None = None,
     last_frame: int | None = None,
     drawn: np.ndarray | None = None,
+    looks: np.ndarray | None = None,
 ) -> np.ndarray:
     """The rows of the objects a count should hold, one id each (MOT rows in, MOT rows out).
 
@@ -732,7 +791,10 @@ def count_objects(
     `rows` and `detections`: an object that came into view there had no second); those that
     joined a track link it but leave it its own (filtered) boxes. Rows are sorted by frame,
     then id. `drawn` marks rows no detection is behind (a track drawn across a detector's
-    miss, croptrack.gaps): they weigh nothing here and follow their track's id.
+    miss, croptrack.gaps): they weigh nothing here and follow their track's id. `looks`, one
+    row per detection (an appearance feature from its frame; NaN where there is none), let a
+    noisy detector's false boxes be told from its objects by how they look as well
+    (`_scored_as_false`).
     """
     config = config if config is not None else CountingConfig()
     if not (np.isfinite(frame_rate) and frame_rate > 0):
@@ -762,7 +824,8 @@ def count_objects(
         kept = kept[np.isin(kept, rows[:, 1]).all(axis=1)]  # parts of drawn rows alone: none
         _relabel(rows, _relink_losses(rows, kept, frame_rate=frame_rate, config=config, path=path))
     if dets is not None:
-        left = _unexplained(rows, _strongest(dets, config.max_per_frame))
+        strong = _strongest(dets, config.max_per_frame)
+        left = _unexplained(rows, dets[strong])
         end = int(left[:, 0].max(initial=0)) + 2  # the camera holds still past the tracks
         path = np.vstack([path, np.repeat(path[-1:], max(end - len(path), 0), axis=0)])
         # runs of them first (a detection missed now and then), then with the tracks
@@ -773,7 +836,8 @@ def count_objects(
     window = _gap_frames(config, frame_rate)
     merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path)
     _relabel(rows, _bridged(rows, tracked, merged, window))
-    counts = _evidence(rows, tracked, path, config, video_end, window)  # per id, sorted
+    looks = _track_looks(rows, dets, looks)  # each row's, by the detection it overlaps most
+    counts = _evidence(rows, tracked, path, config, video_end, window, looks)  # per id, sorted
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
     # tracker's, filtered); an object only detections saw keeps theirs

@@ -30,6 +30,7 @@ from tqdm.auto import tqdm
 from croptrack.appearance import get_embedder
 from croptrack.appearance.cache import cache_features, features_cache_file
 from croptrack.config import PRESETS, TrackerConfig
+from croptrack.counting.looks import DetectionLooks
 from croptrack.counting.stitch import count_objects
 from croptrack.errors import InputError
 from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate
@@ -240,7 +241,10 @@ def run_sequence(
             images = copies[i] if copies is not None else None
             held = not name.endswith(LIVE)
             streams.append(track_stream(tracker, dets, images, feat_stream, hold_back=held))
+        looks = DetectionLooks(src.det) if staged and src.images else None
         for step in zip(*streams, strict=True):
+            if looks is not None:  # how each detection looks, for the counting stage
+                looks.add(step[0].frame, step[0].image)
             for out, r in zip(collected, step, strict=True):
                 out.append(FrameResult(r.frame, r.tracks))  # the tracks only: drop the image
     for name, out in zip(trackers, collected, strict=True):
@@ -253,6 +257,7 @@ def run_sequence(
                 detections=src.det,
                 last_frame=src.seqinfo.seq_length if src.seqinfo is not None else None,
                 drawn=drawn_rows(np.concatenate([np.empty(0), *(r.tracks[:, 7] for r in out)])),
+                looks=looks.values if looks is not None else None,
             )
             write_results(results / f"{name}{STAGE}" / f"{seq_dir.name}.txt", counted)
     seconds = {name: t.seconds for name, t in zip(trackers, timed, strict=True)}

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from croptrack.counting.looks import DetectionLooks
 from croptrack.counting.stitch import count_objects
 from croptrack.io.mot import write_results
 from croptrack.sinks.mot import MotSink
@@ -19,7 +20,8 @@ class CountedSink:
     """Writes `count_objects` of the run's result rows (those its MotSink, `source`, collected)
     on close, also after a stop: the objects of the frames tracked so far. `detections` (the
     run's det.txt rows, None with a detector) let the stage count objects the tracker never
-    confirmed."""
+    confirmed, and, where the run has frames, tell a noisy detector's false boxes by how they
+    look (`DetectionLooks`)."""
 
     def __init__(
         self,
@@ -30,21 +32,27 @@ class CountedSink:
     ) -> None:
         self.path, self.frame_rate, self.source = Path(path), frame_rate, source
         self.detections = detections
+        self.looks = DetectionLooks(detections) if detections is not None else None
         self._last = 0
         self.counted: np.ndarray | None = None  # the stage's rows, once closed
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:  # noqa: ARG002 (Sink protocol)
         self._last = frame
+        if self.looks is not None:
+            self.looks.add(frame, image)
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
-        dets = self.detections
+        dets, looks = self.detections, None
         if dets is not None:  # those of the frames tracked (all but after a stop)
-            dets = dets[dets[:, 0] <= self._last]
+            seen = dets[:, 0] <= self._last
+            dets = dets[seen]
+            looks = self.looks.values[seen] if self.looks is not None else None
         self.counted = count_objects(
             self.source.rows,
             frame_rate=self.frame_rate,
             detections=dets,
             last_frame=self._last or None,
             drawn=self.source.drawn,
+            looks=looks,
         )
         write_results(self.path, self.counted)
