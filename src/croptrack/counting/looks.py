@@ -6,7 +6,7 @@ each short counted track that is false has cosine 0.60-0.86 to the mean of the l
 that of each short true one 0.80-0.98 (grapes from a drone: 0.65-0.96 against 0.89-0.99;
 2026-12-24). The stage weighs that beside the scores (`stitch._scored_as_false`) where frames
 exist. The histograms are the `hsv` embedder's (no model) of one stripe on a 32 x 32 crop, 36
-numbers a detection kept as float16: about 20 microseconds a box.
+numbers a detection kept as float16: about 1 ms a 1920 x 1080 frame of 22 boxes.
 """
 
 from __future__ import annotations
