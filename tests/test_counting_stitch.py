@@ -8,6 +8,7 @@ import pytest
 
 from croptrack.counting.stitch import CountingConfig, camera_path, count_objects, link_tracklets
 from croptrack.errors import ConfigError
+from croptrack.io.mot import find_duplicate_ids
 
 PAN = 10.0  # px per frame: the camera pans, the scene moves right in the image
 
@@ -476,3 +477,21 @@ def test_detection_looks_are_colour_histograms_of_the_frames_seen():
     # red and green share the value bin only (both bright): cosine 1/2
     assert red @ green == pytest.approx(0.5, abs=1e-3)
     assert red @ red == pytest.approx(1.0)
+
+
+def test_a_coasted_end_under_the_next_tracklets_start_gives_way_to_it():
+    # track 1 matched in frames 1-28 and coasted (drawn) in 29-30, track 2 matched from frame
+    # 30 where 1 was: one object (a gap of 2 frames), whose frame 30 is track 2's matched box
+    one = _track(1, range(1, 31), 200.0)
+    two = _track(2, range(30, 61), 200.0, score=0.8)
+    rows = _scene(one, two)
+    drawn = (rows[:, 1] == 1) & (rows[:, 0] >= 29)
+    out = count_objects(rows, frame_rate=30, drawn=drawn)
+    assert find_duplicate_ids(out[:, 0], out[:, 1]) is None
+    mine = out[(out[:, 0] == 30) & ~np.isin(out[:, 1], [10, 11, 12])]
+    assert len(mine) == 1 and mine[0, 6] == pytest.approx(0.8)  # track 2's own row
+    assert len(np.unique(out[:, 1])) == 4  # the three neighbours and the object
+    # a track whose part after a loss is all drawn: no relinking to do, nothing lost
+    lost = _scene(_track(1, range(1, 31), 200.0), _track(1, range(40, 43), 200.0))
+    out = count_objects(lost, frame_rate=30, drawn=(lost[:, 1] == 1) & (lost[:, 0] >= 40))
+    assert sorted(np.unique(out[:, 1])) == [1, 10, 11, 12] and len(out) == len(lost)

@@ -464,6 +464,27 @@ def _relink_losses(
     return _rejoin(t, la, lb, ka, kb)
 
 
+def _drawn_parts(kept: np.ndarray, matched: np.ndarray) -> dict[float, float]:
+    """Part id -> the id of the part next to it (before, else after) in its track, for each
+    part of `kept` (the tracker's links across its losses) that no `matched` row holds: rows
+    drawn across a miss only, which follow the track they were drawn for."""
+    alone = set(kept.ravel().tolist()) - set(np.unique(matched).tolist())
+    neighbour: dict[float, float] = {}
+    for a, b in kept.tolist():
+        if b in alone:
+            neighbour.setdefault(b, a)
+        if a in alone and a not in neighbour:
+            neighbour[a] = b
+    out = {}
+    for part in neighbour:
+        seen, to = {part}, neighbour[part]
+        while to in neighbour and to not in seen:  # past other such parts, to a matched one
+            seen.add(to)
+            to = neighbour[to]
+        out[part] = to
+    return out
+
+
 def _rejoin(
     t: _Tracklets, la: np.ndarray, lb: np.ndarray, ka: np.ndarray, kb: np.ndarray
 ) -> dict[float, float]:
@@ -820,8 +841,9 @@ def count_objects(
         video_end = max(video_end, float(dets[:, 0].max()))
     tracked = np.ones(len(rows), dtype=bool)
     path = camera_path(rows)
+    _relabel(extra, _drawn_parts(kept, rows[:, 1]))  # a part of drawn rows alone: its track's
+    kept = kept[np.isin(kept, rows[:, 1]).all(axis=1)]
     if len(kept):
-        kept = kept[np.isin(kept, rows[:, 1]).all(axis=1)]  # parts of drawn rows alone: none
         _relabel(rows, _relink_losses(rows, kept, frame_rate=frame_rate, config=config, path=path))
     if dets is not None:
         strong = _strongest(dets, config.max_per_frame)
@@ -847,5 +869,15 @@ def count_objects(
         extra = extra[np.isin(extra[:, 1], ids[own])]
         objects = dict(zip(ids[own].tolist(), rows[: len(ids)][own, 1].tolist(), strict=True))
         _relabel(extra, objects)
-    rows = np.vstack([rows[kept], extra[:, : rows.shape[1]]])
+    rows, extra = rows[kept], extra[:, : rows.shape[1]]
+    # a drawn row where its object's chain has a matched row (a coasted end of one tracklet
+    # under the start of the next), or another drawn one, gives way: one row an id a frame
+    extra = extra[~np.isin(_frame_id_keys(extra), _frame_id_keys(rows))]
+    extra = extra[np.sort(np.unique(_frame_id_keys(extra), return_index=True)[1])]
+    rows = np.vstack([rows, extra])
     return rows[np.lexsort((rows[:, 1], rows[:, 0]))]
+
+
+def _frame_id_keys(rows: np.ndarray) -> np.ndarray:
+    """One complex number per row, frame + 1j * id: a key for `np.isin`."""
+    return rows[:, 0] + 1j * rows[:, 1]
