@@ -42,4 +42,4 @@ class DetectionLooks:
 
     @property
     def values(self) -> np.ndarray:
-        return self._values.astype(np.float64)
+        return self._values.astype(np.float32)

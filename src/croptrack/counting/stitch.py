@@ -602,8 +602,8 @@ def _likeness(looks: np.ndarray, sure_rows: np.ndarray) -> np.ndarray | None:
     """Per row, the cosine similarity (clipped to 0-1) of its appearance `looks` (NaN: none)
     to the mean appearance of the `sure_rows` (objects); None without such rows."""
     seen = ~np.isnan(looks).any(axis=1)
-    unit = np.where(seen[:, None], looks, 0.0)
-    unit = unit / np.maximum(np.linalg.norm(unit, axis=1, keepdims=True), 1e-12)
+    unit = np.where(seen[:, None], looks, np.float32(0.0))  # float32: 144 bytes a row
+    unit /= np.maximum(np.linalg.norm(unit, axis=1, keepdims=True), np.float32(1e-12))
     if not (seen & sure_rows).any():
         return None
     mean = unit[seen & sure_rows].mean(axis=0)
@@ -776,7 +776,7 @@ def _track_looks(
     detection it overlaps most in its frame (IoU >= 0.5; NaN: none)."""
     if looks is None or dets is None:
         return None
-    looks = np.asarray(looks, dtype=np.float64)
+    looks = np.asarray(looks, dtype=np.float32)
     if looks.ndim != 2 or len(looks) != len(dets):
         raise ValueError(f"looks: {looks.shape} for {len(dets)} detections")
     own, iou = _overlaps(rows, dets)
