@@ -405,14 +405,24 @@ def _assign(
 def _chains(t: _Tracklets, la: np.ndarray, lb: np.ndarray) -> dict[float, float]:
     """Old id -> the id of the first tracklet of its chain, for every id the links (la ->
     lb, tracklet indices) make continue another."""
-    if len(la) == 0:
-        return {}
-    n = len(t.ids)
-    _, chain = connected_components(coo_array((np.ones(len(la)), (la, lb)), shape=(n, n)))
-    first = np.full(chain.max() + 1, np.iinfo(np.int64).max)
+    return _heads(t, _linked(len(t.ids), la, lb)) if len(la) else {}
+
+
+def _linked(n: int, la: np.ndarray, lb: np.ndarray) -> np.ndarray:
+    """The chain of each of n tracklets that the links la -> lb (indices) join."""
+    return connected_components(coo_array((np.ones(len(la)), (la, lb)), shape=(n, n)))[1]
+
+
+def _heads(t: _Tracklets, chain: np.ndarray) -> dict[float, float]:
+    """Old id -> the id of its `chain`'s first tracklet, for every id that is not first (the
+    tracklets of a chain never share a frame, so each chain has one first)."""
+    first = np.full(len(chain), np.iinfo(np.int64).max)
     np.minimum.at(first, chain, t.first)
-    head = {c: i for i, c in enumerate(chain) if t.first[i] == first[c]}
-    return {float(t.ids[i]): float(t.ids[head[c]]) for i, c in enumerate(chain) if head[c] != i}
+    heads = np.flatnonzero(t.first == first[chain])
+    head = np.empty(len(chain), np.intp)
+    head[chain[heads]] = heads
+    moved = head[chain] != np.arange(len(chain))
+    return dict(zip(t.ids[moved].tolist(), t.ids[head[chain[moved]]].tolist(), strict=True))
 
 
 def _split_at_losses(rows: np.ndarray, after: int) -> tuple[np.ndarray, np.ndarray]:
@@ -492,11 +502,8 @@ def _rejoin(
     that they leave alone (no link in or out) back in the chain of its tracker neighbour
     (the part before it, else the part after it) where that chain has nothing in the part's
     frames: a track the relinking drew past one of its parts (a link over it) still owns it."""
-    n = len(t.ids)
-    _, chain = connected_components(
-        coo_array((np.ones(len(la)), (la, lb)), shape=(n, n)) if len(la) else coo_array((n, n))
-    )
-    alone = np.bincount(chain, minlength=n)[chain] == 1
+    chain = _linked(len(t.ids), la, lb)
+    alone = np.bincount(chain, minlength=len(chain))[chain] == 1
     for part, neighbour in np.r_[np.c_[kb, ka], np.c_[ka, kb]].tolist():
         if not alone[part]:
             continue
@@ -505,13 +512,7 @@ def _rejoin(
             continue  # that chain holds another object in this part's frames
         chain[part] = chain[neighbour]
         alone[part] = alone[neighbour] = False
-    first = np.full(n, np.iinfo(np.int64).max)
-    np.minimum.at(first, chain, t.first)
-    heads = np.flatnonzero(t.first == first[chain])
-    head = np.empty(n, np.intp)
-    head[chain[heads]] = heads  # each chain's earliest (its tracklets never share a frame)
-    moved = head[chain] != np.arange(n)
-    return dict(zip(t.ids[moved].tolist(), t.ids[head[chain[moved]]].tolist(), strict=True))
+    return _heads(t, chain)
 
 
 def _strongest(detections: np.ndarray, k: int) -> np.ndarray:
