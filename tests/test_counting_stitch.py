@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from croptrack.counting.stitch import CountingConfig, camera_path, count_objects, link_tracklets
+from croptrack.counting import CountingConfig, count_objects, link_tracklets
+from croptrack.counting.tracklets import camera_path
 from croptrack.errors import ConfigError
 from croptrack.io.mot import find_duplicate_ids
 
@@ -403,7 +404,8 @@ def test_the_trackers_link_across_a_loss_stands_when_nothing_fits_better() -> No
 
 
 def test_a_part_the_relinking_draws_past_is_its_tracks_again() -> None:
-    from croptrack.counting.stitch import _rejoin, _tracklets
+    from croptrack.counting.linking import rejoin
+    from croptrack.counting.tracklets import tracklets
 
     # id 1's parts: frames 1-30, 40 (one row), 50-100 (ids 1, 20, 21 after the cuts); the
     # relinking drew 1 -> 21 over the one-row part 20, and id 2 (frames 35-45) lies elsewhere
@@ -412,14 +414,14 @@ def test_a_part_the_relinking_draws_past_is_its_tracks_again() -> None:
         + [*_track(21, range(50, 101), 200.0), *_track(2, range(35, 46), 400.0)],
         dtype=np.float64,
     )
-    t = _tracklets(rows, camera_path(rows))
+    t = tracklets(rows, camera_path(rows))
     index = {float(i): k for k, i in enumerate(t.ids)}
     la, lb = np.array([index[1.0]]), np.array([index[21.0]])
     ka, kb = np.array([index[1.0], index[20.0]]), np.array([index[20.0], index[21.0]])
-    assert _rejoin(t, la, lb, ka, kb) == {20.0: 1.0, 21.0: 1.0}
+    assert rejoin(t, la, lb, ka, kb) == {20.0: 1.0, 21.0: 1.0}
     # where the chain it would rejoin holds another object in its frames, it stays alone
     la, lb = np.array([index[1.0], index[2.0]]), np.array([index[2.0], index[21.0]])
-    assert _rejoin(t, la, lb, ka, kb) == {2.0: 1.0, 21.0: 1.0}
+    assert rejoin(t, la, lb, ka, kb) == {2.0: 1.0, 21.0: 1.0}
 
 
 def test_with_frames_a_noisy_detectors_false_track_is_told_by_how_it_looks():

@@ -4,7 +4,7 @@ A noisy detector's persistent false boxes (a leaf, a shadow) are tracked like ob
 like them, but they do not look like them: on rendered cotton at level R the mean histogram of
 each short counted track that is false has cosine 0.60-0.86 to the mean of the long tracks,
 that of each short true one 0.80-0.98 (grapes from a drone: 0.65-0.96 against 0.89-0.99;
-2026-12-24). The stage weighs that beside the scores (`stitch._scored_as_false`) where frames
+2026-12-24). The stage weighs that beside the scores (`evidence._scored_as_false`) where frames
 exist. The histograms are the `hsv` embedder's (no model) of one stripe on a 32 x 32 crop, 36
 numbers a detection kept as float16: about 1 ms a 1920 x 1080 frame of 22 boxes.
 """

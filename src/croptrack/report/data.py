@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from croptrack.counting import tables
-from croptrack.counting.stitch import median_steps
+from croptrack.counting.tracklets import median_steps
 from croptrack.errors import InputError
 from croptrack.io.mot import read_results, read_text
 

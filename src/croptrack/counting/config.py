@@ -1,0 +1,87 @@
+"""The counting stage's thresholds: plain data, each validated once (sizes in box sides, the
+square root of a box's area)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from croptrack.config import Detections
+from croptrack.errors import ConfigError
+from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
+
+__all__ = ["CountingConfig"]
+
+
+@dataclass(frozen=True)
+class CountingConfig:
+    """Thresholds of the counting stage (sizes in box sides: the square root of a box's area)."""
+
+    max_gap: float = 2.0
+    """Seconds a tracklet may be hidden and still be continued by a later one."""
+    position_gate: float = 0.6
+    """Box sides between where a hidden object is expected and where a tracklet starts."""
+    position_growth: float = 0.015
+    """Box sides the position gate widens per hidden frame (parallax, own motion)."""
+    size_ratio: float = 1.5
+    """Largest ratio of the box sides at either side of a gap."""
+    min_frames: int = DEFAULT_MIN_TRACK_LENGTH
+    """Frames from which a track counts on its length (with a mean score >= min_score)."""
+    min_score: float = 0.3
+    """Mean detector score below which a track never counts."""
+    strong_score: float = 0.55
+    """Mean score from which a track shorter than min_frames counts (if its motion is steady)."""
+    new_score: float = 0.7
+    """Mean score from which detections no track holds count as an object (two frames on)."""
+    clean_singles: float = 0.3
+    """Detections seen in one frame that no track holds, per tracked object, up to which the
+    detector is taken to be clean where they are too few (under 10) to judge by their scores:
+    then such a detection, alone in its place, is an object."""
+    low_singles: float = 0.25
+    """Share of those detections (where there are 10 or more) scoring below the 5 % quantile of
+    the sure tracks' scores above which the detector is taken to be noisy (its false boxes
+    score low), however many there are per tracked object."""
+    alone: float = 6.0
+    """Box sides (camera-compensated) from every tracked object's rows within `max_gap`, for
+    a one-frame detection to be alone in its place."""
+    max_jitter: float = 1.0
+    """Box sides per frame a short track's camera-compensated velocity may change."""
+    relink_after: int = 3
+    """Frames a track went without a box, from which the tracker's link across them (the
+    object it found again) is weighed against the other links there (0: never): a track
+    re-found after a loss may have taken a neighbour, and the stage sees both sides."""
+    max_per_frame: int = Detections.max_per_frame
+    """Detections a frame the stage reads, the highest-scoring (the tracker's bound)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value, (low, inclusive, high) = getattr(self, f.name), _RANGES[f.name]
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            above = number and (value >= low if inclusive else value > low)
+            if not (above and value <= high and np.isfinite(value)):
+                top = f" and <= {high:g}" if np.isfinite(high) else ""
+                bound = f"{'>=' if inclusive else '>'} {low:g}{top}"
+                raise ConfigError(f"counting.{f.name} must be a number {bound}, got {value!r}")
+        for name in ("min_frames", "max_per_frame", "relink_after"):
+            if not isinstance(getattr(self, name), int):
+                raise ConfigError(f"counting.{name} must be whole, got {getattr(self, name)!r}")
+
+
+# Each field's (lowest, whether the lowest is allowed, highest): the values that mean something.
+_RANGES = {
+    "max_gap": (0.0, False, np.inf),
+    "position_gate": (0.0, False, np.inf),
+    "position_growth": (0.0, True, np.inf),
+    "size_ratio": (1.0, False, np.inf),
+    "min_frames": (1, True, np.inf),
+    "min_score": (0.0, True, 1.0),
+    "strong_score": (0.0, True, 1.0),
+    "new_score": (0.0, True, 1.0),
+    "clean_singles": (0.0, True, np.inf),
+    "low_singles": (0.0, True, 1.0),
+    "alone": (0.0, True, np.inf),
+    "max_jitter": (0.0, True, np.inf),
+    "relink_after": (0, True, np.inf),
+    "max_per_frame": (1, True, np.inf),
+}
