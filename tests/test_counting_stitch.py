@@ -110,6 +110,10 @@ def test_empty_rows_and_bad_thresholds() -> None:
         CountingConfig(relink_after=-1)
     with pytest.raises(ConfigError, match="counting.relink_after must be whole, got 1.5"):
         CountingConfig(relink_after=1.5)
+    with pytest.raises(ConfigError, match="counting.look_veto must be a number > 0, got 0"):
+        CountingConfig(look_veto=0)
+    with pytest.raises(ConfigError, match="counting.look_weight must be a number >= 0"):
+        CountingConfig(look_weight=-1.0)
     with pytest.raises(ConfigError, match="frame_rate must be > 0"):
         count_objects(np.empty((0, 10)), frame_rate=0)
 
@@ -497,3 +501,70 @@ def test_a_coasted_end_under_the_next_tracklets_start_gives_way_to_it():
     lost = _scene(_track(1, range(1, 31), 200.0), _track(1, range(40, 43), 200.0))
     out = count_objects(lost, frame_rate=30, drawn=(lost[:, 1] == 1) & (lost[:, 0] >= 40))
     assert sorted(np.unique(out[:, 1])) == [1, 10, 11, 12] and len(out) == len(lost)
+
+
+def _looks(ids: np.ndarray, colour: dict[float, int], seed: int = 0) -> np.ndarray:
+    """One look per row: a one-hot colour (36 histogram bins) per object, a little noise."""
+    looks = np.random.default_rng(seed).uniform(0.0, 0.05, (len(ids), 36))
+    looks[np.arange(len(ids)), [colour[i] for i in ids.tolist()]] += 1.0
+    return looks
+
+
+def test_with_frames_the_looks_decide_which_of_two_starts_continues_a_hidden_fruit():
+    # fruit 1 (colour 0) at x 200 in frames 1-30, hidden 31-70; at frame 71 two tracks start
+    # where it is expected: 2 exactly there but coloured 1, 3 a fifth of a box side off (8 px)
+    # and coloured 0. Ten neighbours, each its own colour, seen throughout: the video's
+    # samples of one object's looks and of neighbours'.
+    neighbours = [r for k in range(10) for r in _track(10 + k, range(1, 101), 100.0 + 200 * k)]
+    one = _track(1, range(1, 31), 200.0)
+    rows = np.array(
+        neighbours + one + _track(2, range(71, 101), 200.0) + _track(3, range(71, 101), 208.0),
+        dtype=np.float64,
+    )
+    colour = {1.0: 0, 2.0: 1, 3.0: 0} | {10.0 + k: 2 + k for k in range(10)}
+    looks = _looks(rows[:, 1], colour)
+    plain = count_objects(rows, frame_rate=30, detections=rows)
+    assert set(np.unique(plain[plain[:, 0] >= 71, 1])) >= {1, 3}  # 2 continues 1, by position
+    seen = count_objects(rows, frame_rate=30, detections=rows, looks=looks)
+    later = seen[seen[:, 0] >= 71]
+    ones = later[later[:, 1] == 1]
+    assert len(ones) == 30 and np.allclose(ones[:, 2], 208.0 + PAN * (ones[:, 0] - 1) - 20)
+    assert 2 in later[:, 1] and 3 not in seen[:, 1]  # 3 is fruit 1; 2 another object
+    assert len(np.unique(seen[:, 1])) == len(np.unique(plain[:, 1])) == 12  # as many objects
+    # the looks weigh nothing where the stage is told so
+    off = count_objects(
+        rows, frame_rate=30, detections=rows, looks=looks, config=CountingConfig(look_weight=0)
+    )
+    assert np.array_equal(off, plain)
+
+
+def test_with_frames_a_start_that_looks_unlike_a_hidden_fruit_stays_apart_where_the_video_is_sure():
+    # fruit 1 (colour 0) at x 200, frames 1-30; at frame 71, track 2 starts just where it is
+    # expected, with its size, but coloured 1. 200 other objects, each seen 10 frames in its
+    # own place (a grid 4 box sides apart, away from the fruit) and coloured 2-35, teach the
+    # video's looks: one object's halves alike, neighbours not.
+    others = []
+    for k in range(200):
+        first = 1 + (7 * k) % 90
+        for r in _track(100 + k, range(first, first + 10), 100.0 + 160 * (k % 20)):
+            r[3] += 160 * (1 + k // 20)  # rows of the grid below the fruit's
+            others.append(r)
+    rows = np.array(
+        others
+        + _scene().tolist()
+        + _track(1, range(1, 31), 200.0)
+        + _track(2, range(71, 101), 200.0),
+        dtype=np.float64,
+    )
+    colour = {1.0: 0, 2.0: 1, 10.0: 2, 11.0: 3, 12.0: 4} | {
+        100.0 + k: 2 + k % 34 for k in range(200)
+    }
+    looks = _looks(rows[:, 1], colour)
+    assert 2 not in count_objects(rows, frame_rate=30, detections=rows)[:, 1]  # by position: 1
+    seen = count_objects(rows, frame_rate=30, detections=rows, looks=looks)
+    assert {1, 2} <= set(seen[:, 1])  # two objects
+    # with a weaker veto than the evidence the link stands (its cost only rises)
+    lax = CountingConfig(look_veto=10.0)
+    assert (
+        2 not in count_objects(rows, frame_rate=30, detections=rows, looks=looks, config=lax)[:, 1]
+    )

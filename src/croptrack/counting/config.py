@@ -51,6 +51,11 @@ class CountingConfig:
     """Frames a track went without a box, from which the tracker's link across them (the
     object it found again) is weighed against the other links there (0: never): a track
     re-found after a loss may have taken a neighbour, and the stage sees both sides."""
+    look_weight: float = 1.0
+    """Where there are frames: how much a link's cost falls per nat by which its end's and
+    start's looks are likelier one object's than two neighbours' (`looks.link_evidence`)."""
+    look_veto: float = 3.0
+    """Nats by which those looks are likelier two objects' from which a link is refused."""
     max_per_frame: int = Detections.max_per_frame
     """Detections a frame the stage reads, the highest-scoring (the tracker's bound)."""
 
@@ -83,5 +88,7 @@ _RANGES = {
     "alone": (0.0, True, np.inf),
     "max_jitter": (0.0, True, np.inf),
     "relink_after": (0, True, np.inf),
+    "look_weight": (0.0, True, np.inf),
+    "look_veto": (0.0, False, np.inf),
     "max_per_frame": (1, True, np.inf),
 }

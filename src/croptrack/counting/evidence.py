@@ -15,7 +15,7 @@ from scipy import ndimage, spatial
 from croptrack.counting.config import CountingConfig
 from croptrack.counting.tracklets import box_centres, box_sides
 
-__all__ = ["counts_by_evidence", "strongest", "track_looks", "unexplained"]
+__all__ = ["counts_by_evidence", "log_ratio", "strongest", "track_looks", "unexplained"]
 
 _EXPLAINED = 0.3  # IoU with a track box from which a detection is that track's
 _SURE_FRAMES = 15  # tracker rows from which a track is surely an object (its scores: objects')
@@ -193,16 +193,16 @@ def _scored_as_false(
     grapes at 10 fps 16 -> 16 (double 3 -> 4, missed 6 -> 8)."""
     if sure.sum() < _SCORE_SAMPLES or once.sum() < _SCORE_SAMPLES:
         return np.zeros(len(sure), dtype=bool)
-    evidence = _log_ratio(scores, sure[label], once[label])
+    evidence = log_ratio(scores, sure[label], once[label])
     if likeness is not None:  # where there are frames: how much each box looks like the objects
         seen = ~np.isnan(likeness)
         objects, false = sure[label] & seen, once[label] & seen
         if min(objects.sum(), false.sum()) >= _SCORE_SAMPLES:
-            evidence[seen] += _log_ratio(likeness[seen], objects[seen], false[seen])
+            evidence[seen] += log_ratio(likeness[seen], objects[seen], false[seen])
     return np.bincount(label, weights=evidence, minlength=len(sure)) < 0
 
 
-def _log_ratio(values: np.ndarray, objects: np.ndarray, false: np.ndarray) -> np.ndarray:
+def log_ratio(values: np.ndarray, objects: np.ndarray, false: np.ndarray) -> np.ndarray:
     """Per value (0-1), log P(its bin | the `objects` rows' values) - log P(its bin | the
     `false` rows'), each density learnt from this video (`_score_density`)."""
     bins = np.minimum((np.clip(values, 0.0, 1.0) * _SCORE_BINS).astype(np.int64), _SCORE_BINS - 1)

@@ -15,6 +15,7 @@ from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
 from croptrack.counting.config import CountingConfig
+from croptrack.counting.looks import link_evidence
 from croptrack.counting.tracklets import Positions, Tracklets, camera_path, layout_error, tracklets
 
 __all__ = [
@@ -105,10 +106,12 @@ def _link_costs(
     config: CountingConfig,
     max_gap: int,
     touching: tuple[np.ndarray, np.ndarray] | None = None,
+    looks: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, cost) of the links that pass every gate: size, then position (camera path and
-    motion on either side), then the neighbours' layout where there are neighbours; with
-    `touching` (ends, starts), only the links out of those ends or into those starts."""
+    motion on either side), then the neighbours' layout where there are neighbours, then,
+    with `looks` (per row; NaN: none), how the looks either side compare (`link_evidence`);
+    with `touching` (ends, starts), only the links out of those ends or into those starts."""
     a, b, gap, gate, size, position = _gated(t, path, config, max_gap)
     nearest = np.lexsort((position, a))  # per end, its candidates nearest first
     rank = np.arange(len(a)) - np.searchsorted(a[nearest], a[nearest])
@@ -123,6 +126,10 @@ def _link_costs(
             position[i] = layout / gate[i]
     keep = position <= 1
     cost = position**2 + size**2 + gap / max_gap
+    evidence = None if looks is None else link_evidence(rows, t, looks, a, b)
+    if evidence is not None:  # a link whose looks say two objects costs more, or is refused
+        keep &= evidence > -config.look_veto
+        cost = cost - config.look_weight * evidence
     return a[keep], b[keep], cost[keep]
 
 
@@ -137,17 +144,20 @@ def link_tracklets(
     frame_rate: float,
     config: CountingConfig | None = None,
     path: np.ndarray | None = None,
+    looks: np.ndarray | None = None,
 ) -> dict[float, float]:
     """Old id -> the id of the first tracklet of its chain, for every id that continues another:
     the min-cost chain cover of the links that pass the gates (ends -> later starts). `path`
-    (as from `camera_path`, to the rows' last frame) defaults to the rows' own."""
+    (as from `camera_path`, to the rows' last frame) defaults to the rows' own; `looks` (one
+    per row, NaN where there is none: each row's appearance from its frame) weigh the links
+    by how each side looks."""
     config = config if config is not None else CountingConfig()
     rows = np.asarray(rows, dtype=np.float64)
     if len(rows) == 0:
         return {}
     path = camera_path(rows) if path is None else path
     t = tracklets(rows, path)
-    a, b, cost = _link_costs(rows, t, path, config, gap_frames(config, frame_rate))
+    a, b, cost = _link_costs(rows, t, path, config, gap_frames(config, frame_rate), looks=looks)
     return _chains(t, *_assign(a, b, cost, len(t.ids)))
 
 

@@ -107,12 +107,10 @@ def count_objects(
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
     window = gap_frames(config, frame_rate)
-    merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path)
-    _relabel(rows, bridged(rows, tracked, merged, window))
     looks = track_looks(rows, dets, looks)  # each row's, by the detection it overlaps most
-    counts = counts_by_evidence(
-        rows, tracked, path, config, video_end, window, looks
-    )  # per id, sorted
+    merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path, looks=looks)
+    _relabel(rows, bridged(rows, tracked, merged, window))
+    counts = counts_by_evidence(rows, tracked, path, config, video_end, window, looks)  # per id
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
     # tracker's, filtered); an object only detections saw keeps theirs
