@@ -49,14 +49,15 @@ def _overlaps(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return best, iou
 
 
-def unexplained(rows: np.ndarray, detections: np.ndarray) -> np.ndarray:
-    """The detections no track box covers (IoU < _EXPLAINED in their frame) as one-row
-    tracklets of new ids above `rows`' (10 MOT columns): objects the tracker never confirmed."""
+def unexplained(rows: np.ndarray, detections: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(tracklets, index): the detections no track box covers (IoU < _EXPLAINED in their
+    frame) as one-row tracklets of new ids above `rows`' (10 MOT columns), objects the tracker
+    never confirmed, and their rows in `detections`."""
     free = np.flatnonzero(_overlaps(detections, rows)[1] < _EXPLAINED)
     out = np.full((len(free), 10), -1.0)
     out[:, [0, *range(2, 7)]] = detections[free][:, [0, 2, 3, 4, 5, 6]]
     out[:, 1] = rows[:, 1].max(initial=0) + 1 + np.arange(len(out))
-    return out
+    return out, free
 
 
 def counts_by_evidence(

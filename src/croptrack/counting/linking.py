@@ -106,12 +106,10 @@ def _link_costs(
     config: CountingConfig,
     max_gap: int,
     touching: tuple[np.ndarray, np.ndarray] | None = None,
-    looks: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, cost) of the links that pass every gate: size, then position (camera path and
-    motion on either side), then the neighbours' layout where there are neighbours, then,
-    with `looks` (per row; NaN: none), how the looks either side compare (`link_evidence`);
-    with `touching` (ends, starts), only the links out of those ends or into those starts."""
+    motion on either side), then the neighbours' layout where there are neighbours; with
+    `touching` (ends, starts), only the links out of those ends or into those starts."""
     a, b, gap, gate, size, position = _gated(t, path, config, max_gap)
     nearest = np.lexsort((position, a))  # per end, its candidates nearest first
     rank = np.arange(len(a)) - np.searchsorted(a[nearest], a[nearest])
@@ -126,11 +124,26 @@ def _link_costs(
             position[i] = layout / gate[i]
     keep = position <= 1
     cost = position**2 + size**2 + gap / max_gap
-    evidence = None if looks is None else link_evidence(rows, t, looks, a, b)
-    if evidence is not None:  # a link whose looks say two objects costs more, or is refused
-        keep &= evidence > -config.look_veto
-        cost = cost - config.look_weight * evidence
     return a[keep], b[keep], cost[keep]
+
+
+def _weigh_by_looks(
+    rows: np.ndarray,
+    t: Tracklets,
+    config: CountingConfig,
+    links: tuple[np.ndarray, np.ndarray, np.ndarray],
+    looks: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The links (a, b, cost) with each cost lowered by `look_weight` times the nats by which
+    the looks either side say one object (`link_evidence`; raised where they say two), and
+    those they say two by `look_veto` or more refused; as they are without `looks` (per row,
+    NaN: none) or where the video has too few to learn from."""
+    a, b, cost = links
+    evidence = None if looks is None else link_evidence(rows, t, looks, a, b)
+    if evidence is None:
+        return a, b, cost
+    keep = evidence > -config.look_veto
+    return a[keep], b[keep], (cost - config.look_weight * evidence)[keep]
 
 
 def gap_frames(config: CountingConfig, frame_rate: float) -> int:
@@ -157,7 +170,8 @@ def link_tracklets(
         return {}
     path = camera_path(rows) if path is None else path
     t = tracklets(rows, path)
-    a, b, cost = _link_costs(rows, t, path, config, gap_frames(config, frame_rate), looks=looks)
+    links = _link_costs(rows, t, path, config, gap_frames(config, frame_rate))
+    a, b, cost = _weigh_by_looks(rows, t, config, links, looks)
     return _chains(t, *_assign(a, b, cost, len(t.ids)))
 
 

@@ -94,11 +94,14 @@ def count_objects(
     path = camera_path(rows)
     _relabel(extra, drawn_parts(kept, rows[:, 1]))  # a part of drawn rows alone: its track's
     kept = kept[np.isin(kept, rows[:, 1]).all(axis=1)]
-    if len(kept):
+    row_looks = track_looks(rows, dets, looks)  # each row's, by the detection it overlaps most
+    if len(kept):  # (by their geometry alone: the looks there lost, see docs/counting.md)
         _relabel(rows, relink_losses(rows, kept, frame_rate=frame_rate, config=config, path=path))
     if dets is not None:
         strong = strongest(dets, config.max_per_frame)
-        left = unexplained(rows, dets[strong])
+        left, index = unexplained(rows, dets[strong])
+        if row_looks is not None:  # a detection no track covers: its own look
+            row_looks = np.vstack([row_looks, np.asarray(looks, np.float32)[strong[index]]])
         end = int(left[:, 0].max(initial=0)) + 2  # the camera holds still past the tracks
         path = np.vstack([path, np.repeat(path[-1:], max(end - len(path), 0), axis=0)])
         # runs of them first (a detection missed now and then), then with the tracks
@@ -107,22 +110,26 @@ def count_objects(
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
     window = gap_frames(config, frame_rate)
-    looks = track_looks(rows, dets, looks)  # each row's, by the detection it overlaps most
-    merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path, looks=looks)
+    merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path, looks=row_looks)
     _relabel(rows, bridged(rows, tracked, merged, window))
-    counts = counts_by_evidence(rows, tracked, path, config, video_end, window, looks)  # per id
+    counts = counts_by_evidence(rows, tracked, path, config, video_end, window, row_looks)
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, but the track's own rows are its boxes (the
     # tracker's, filtered); an object only detections saw keeps theirs
     kept = counts[label] & (tracked | (np.bincount(label, weights=tracked) == 0)[label])
-    if len(extra):  # each drawn row under its track's object, if that counts
-        own = kept[: len(ids)]  # the tracker's rows, in their order
-        extra = extra[np.isin(extra[:, 1], ids[own])]
-        objects = dict(zip(ids[own].tolist(), rows[: len(ids)][own, 1].tolist(), strict=True))
-        _relabel(extra, objects)
-    rows, extra = rows[kept], extra[:, : rows.shape[1]]
-    # a drawn row where its object's chain has a matched row (a coasted end of one tracklet
-    # under the start of the next), or another drawn one, gives way: one row an id a frame
+    own = kept[: len(ids)]  # the tracker's rows, in their order: its id -> its object's
+    objects = dict(zip(ids[own].tolist(), rows[: len(ids)][own, 1].tolist(), strict=True))
+    return _with_drawn(rows[kept], extra, objects)
+
+
+def _with_drawn(rows: np.ndarray, extra: np.ndarray, objects: dict[float, float]) -> np.ndarray:
+    """`rows` with each drawn row of `extra` whose track counts (`objects`: each counted track's
+    tracker id -> its object's id) under its object's id, sorted by frame, then id. A drawn row
+    where its object has a matched row (a coasted end of one tracklet under the start of the
+    next), or another drawn one, gives way: one row an id a frame."""
+    extra = extra[np.isin(extra[:, 1], list(objects))]
+    _relabel(extra, objects)
+    extra = extra[:, : rows.shape[1]]
     extra = extra[~np.isin(_frame_id_keys(extra), _frame_id_keys(rows))]
     extra = extra[np.sort(np.unique(_frame_id_keys(extra), return_index=True)[1])]
     rows = np.vstack([rows, extra])
