@@ -5,7 +5,7 @@ A tracker decides frame by frame; a count has the whole video. The stage weighs 
 links across its losses, joins the tracklets that are one object (`linking`: hidden by a
 leaf, missed by the detector, and found again under a new id) and drops the tracks whose
 evidence says false (`evidence`); `tracklets` holds what each tracklet's ends and the camera's
-path say.
+path say, and `looks`, where there are frames, how each detection looks.
 """
 
 from __future__ import annotations
@@ -64,9 +64,9 @@ def count_objects(
     joined a track link it but leave it its own (filtered) boxes. Rows are sorted by frame,
     then id. `drawn` marks rows no detection is behind (a track drawn across a detector's
     miss, croptrack.gaps): they weigh nothing here and follow their track's id. `looks`, one
-    row per detection (an appearance feature from its frame; NaN where there is none), let a
-    noisy detector's false boxes be told from its objects by how they look as well
-    (`evidence._scored_as_false`).
+    row per detection (an appearance feature from its frame; NaN where there is none), weigh
+    each link by how its two ends look (`looks.link_evidence`) and let a noisy detector's false
+    boxes be told from its objects by how they look as well (`evidence._scored_as_false`).
     """
     config = config if config is not None else CountingConfig()
     if not (np.isfinite(frame_rate) and frame_rate > 0):
