@@ -12,8 +12,10 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage, spatial
 
+from croptrack.association import iou_distance
 from croptrack.counting.config import CountingConfig
 from croptrack.counting.tracklets import box_centres, box_sides
+from croptrack.io.mot import frame_index, tlwh_to_xyxy
 
 __all__ = ["counts_by_evidence", "log_ratio", "strongest", "track_looks", "unexplained"]
 
@@ -36,9 +38,6 @@ def strongest(detections: np.ndarray, k: int) -> np.ndarray:
 def _overlaps(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per row of `a` (MOT rows): the row of `b` in its frame it overlaps most (-1: none
     there), and that IoU."""
-    from croptrack.association import iou_distance
-    from croptrack.io.mot import frame_index, tlwh_to_xyxy
-
     best, iou = np.full(len(a), -1, np.intp), np.zeros(len(a))
     others = frame_index(b[:, 0])
     for frame, i in frame_index(a[:, 0]).items():

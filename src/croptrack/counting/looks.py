@@ -10,8 +10,8 @@ exist. The histograms are the `hsv` embedder's (no model) of one stripe on a 32 
 numbers a detection kept as float16: about 1 ms a 1920 x 1080 frame of 22 boxes.
 
 A link across a gap is weighed by its looks too (`link_evidence`): how much likelier the
-cosine of the looks at its two ends is under one object's (a tracklet's first half of looks
-against its second half) than under two neighbours' (a tracklet's last looks against its
+cosine of the looks at its two ends is under one object's (a tracklet's first looks against
+its last, over its whole life) than under two neighbours' (a tracklet's last looks against its
 nearest neighbours' first), each learnt from the video itself, as the scores are. Look-alike
 crops learn a weak weight by themselves (rendered cotton and grapes: most links within 2 nats,
 2026-12-24); where the objects differ, the looks decide between links that fit alike and refuse
@@ -69,8 +69,9 @@ def _end_looks(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(head, tail, own): per tracklet of `t`, the unit mean look of its first and last
     _END_LOOKS rows that have a look (NaN: none), and, for each tracklet with two looks or
-    more, the cosine of its first half's looks to its second half's (at most _END_LOOKS each):
-    one object's own change of look."""
+    more, the cosine of its first looks to its last (at most _END_LOOKS each, fewer where it
+    has fewer than twice that, never the same rows): one object's own change of look from its
+    start to its end."""
     seen = ~np.isnan(looks).any(axis=1)
     rows, unit = rows[seen], _unit(looks[seen].astype(np.float64))
     head = np.full((len(t.ids), looks.shape[1]), np.nan)
