@@ -97,6 +97,47 @@ def test_set_on_track_overrides_the_config(seq: Path, tmp_path: Path) -> None:
     assert (tracker["detections"]["high_thresh"], tracker["second"]["gate"]) == (0.4, "none")
 
 
+def test_set_counting_reaches_the_counting_stage(seq: Path, tmp_path: Path) -> None:
+    # the rendered detector scores below 1 (at most 0.9999): with every score rule at 1, no
+    # track and no detection counts as an object, while the tracks stay as they are
+    ones = [f"--set=counting.{k}=1" for k in ("min_score", "strong_score", "new_score")]
+    result = _cli("track", seq, "--out", tmp_path / "ones", "--no-video", *ones, *FAST)
+    assert result.exit_code == 0, result.output
+    assert _cli("track", seq, "--out", tmp_path / "plain", "--no-video", *FAST).exit_code == 0
+    counting = _summary(tmp_path / "ones")["counting"]
+    assert (counting["min_score"], counting["strong_score"], counting["max_gap"]) == (1, 1, 2.0)
+    assert _summary(tmp_path / "plain")["counting"]["min_score"] == 0.3  # the defaults
+    tracks = [read_results(d / f"{seq.name}.txt") for d in (tmp_path / "ones", tmp_path / "plain")]
+    assert len(tracks[0]) > 0 and np.array_equal(*tracks)
+    assert len(read_results(tmp_path / "plain" / f"{seq.name}.counted.txt")) > 0
+    assert len(read_results(tmp_path / "ones" / f"{seq.name}.counted.txt")) == 0
+
+
+@pytest.mark.parametrize(
+    ("item", "parts"),
+    [
+        ("counting.nope=1", ("--set 'counting.nope=1'", "unknown counting parameter")),
+        (
+            "counting.max_gap=0",
+            ("--set 'counting.max_gap=0'", "counting.max_gap must be a number > 0"),
+        ),
+        ("counting.max_gap", ("--set 'counting.max_gap'", "expected KEY=VALUE")),
+    ],
+)
+def test_set_counting_is_validated_on_track_and_batch(
+    seq: Path, tmp_path: Path, item: str, parts: tuple[str, ...]
+) -> None:
+    for command in ("track", "batch"):
+        out = tmp_path / command
+        result = _cli(command, seq if command == "track" else seq.parent, "--out", out,
+                      "--set", item, "--no-progress")  # fmt: skip
+        _one_line_error(result, *parts)
+        assert not (out / "summary.json").exists()
+    result = _cli("track", seq, "--out", tmp_path / "off", "--no-counting",
+                  "--set", "counting.max_gap=3", "--no-progress")  # fmt: skip
+    _one_line_error(result, "--set counting.max_gap=3", "never read with --no-counting")
+
+
 @pytest.mark.parametrize(
     ("item", "parts"),
     [

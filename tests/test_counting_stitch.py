@@ -568,3 +568,17 @@ def test_with_frames_a_start_that_looks_unlike_a_hidden_fruit_stays_apart_where_
     assert (
         2 not in count_objects(rows, frame_rate=30, detections=rows, looks=looks, config=lax)[:, 1]
     )
+
+
+def test_counting_thresholds_from_set_items() -> None:
+    from croptrack.counting.config import counting_config
+
+    config = counting_config(["counting.max_gap=3", " counting.look_veto = 2.5 "])
+    assert (config.max_gap, config.look_veto, config.size_ratio) == (3, 2.5, 1.5)
+    assert counting_config([]) == CountingConfig()
+    with pytest.raises(ConfigError, match="counting.max_gap is set twice"):
+        counting_config(["counting.max_gap=3", "counting.max_gap=4"])
+    with pytest.raises(ConfigError, match="unknown counting parameter 'max_gap'"):
+        counting_config(["max_gap=3"])  # a tracker key, or a typo: never a counting one
+    with pytest.raises(ConfigError, match="not a YAML value"):
+        counting_config(["counting.alone=!!python/object/apply:os.system [ls]"])

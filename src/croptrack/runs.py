@@ -15,7 +15,7 @@ import logging
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import closing, nullcontext
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -27,6 +27,7 @@ from croptrack.appearance.precomputed import det_features
 from croptrack.cmc import get_camera_motion
 from croptrack.config import TrackerConfig
 from croptrack.config_files import parse_yaml, read_config_text
+from croptrack.counting.config import CountingConfig
 from croptrack.counting.tables import resolve_class_names
 from croptrack.counting.zones import ZoneSpec
 from croptrack.detectors import ClassFilter, Detector, keep_classes, load_detector
@@ -249,7 +250,9 @@ class TrackOptions:
     timeout: float = STREAM_TIMEOUT  # --timeout: seconds a stream may take to open, each frame
     class_names: dict[int, str] | None = None  # --class-names (else the detector's, classes.json)
     zones: tuple[ZoneSpec, ...] = ()  # --line, --zone: zones.csv
-    counting: bool = True  # --no-counting: no counting stage (NAME.counted.txt)
+    # the counting stage's thresholds (NAME.counted.txt; --set counting.KEY=VALUE), None with
+    # --no-counting
+    counting: CountingConfig | None = CountingConfig()
 
     def __post_init__(self) -> None:
         check_video_width(self.video_width)  # before a batch starts, not at its first video
@@ -384,6 +387,7 @@ def track_to_folder(
         "frame_rate_from": src.fps_from,
         **({"classes": list(detect.classes)} if isinstance(detect, ClassFilter) else {}),
         "tracker": cfg.to_dict(),
+        **({"counting": asdict(options.counting)} if options.counting is not None else {}),
     }
     sinks = output_sinks(
         out,

@@ -43,8 +43,9 @@ def repeatable(flag: str, metavar: str, help: str) -> Any:  # noqa: A002 (typer'
 Sets = repeatable(
     "--set",
     "KEY=VALUE",
-    "Tracker parameter over --config (repeatable), e.g. --set detections.high_thresh=0.4; "
-    "unknown keys and bad values are refused.",
+    "Tracker parameter over --config (repeatable), e.g. --set detections.high_thresh=0.4, or "
+    "the counting stage's (track, batch), e.g. --set counting.max_gap=3; unknown keys and bad "
+    "values are refused.",
 )
 
 # Options that `track` and `batch` (and `demo`, for the last) declare alike.
@@ -132,14 +133,18 @@ def track_options(
     --no-counting turned round; `fields` are the flags named as TrackOptions fields (embedder,
     detector, ...), those a command lacks keep their defaults."""
     from croptrack.config import TrackerConfig  # not at import: fast --help
+    from croptrack.counting.config import COUNTING, counting_config
     from croptrack.runs import TrackOptions
 
+    counted = [s for s in sets or [] if s.strip().startswith(COUNTING)]
+    if counted and no_counting:
+        raise ConfigError(f"--set {counted[0]}: never read with --no-counting")
     return TrackOptions(
-        config=with_sets(TrackerConfig.load(config), sets),
+        config=with_sets(TrackerConfig.load(config), [s for s in sets or [] if s not in counted]),
         config_name=config,
         images=not no_images,
         video=not no_video,
-        counting=not no_counting,
+        counting=None if no_counting else counting_config(counted),
         **fields,
     )
 

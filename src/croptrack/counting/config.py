@@ -3,15 +3,21 @@ square root of a box's area)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
+import yaml
 
 from croptrack.config import Detections
+from croptrack.config_files import compose, show, yaml_problem
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
 
-__all__ = ["CountingConfig"]
+__all__ = ["COUNTING", "CountingConfig", "counting_config"]
+
+COUNTING = "counting."  # the prefix of a `--set` key that is the counting stage's
 
 
 @dataclass(frozen=True)
@@ -92,3 +98,29 @@ _RANGES = {
     "look_veto": (0.0, False, np.inf),
     "max_per_frame": (1, True, np.inf),
 }
+
+
+def counting_config(items: Iterable[str]) -> CountingConfig:
+    """The counting stage's thresholds with `--set counting.KEY=VALUE` items over the defaults,
+    each value read as YAML (plain data only), all validated at once; a one-line ConfigError
+    naming the item."""
+    names = {f.name for f in fields(CountingConfig)}
+    values: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = (part.strip() for part in item.partition("="))
+        name = key.removeprefix(COUNTING)
+        if not sep or not key:
+            raise ConfigError(f"--set {show(item)}: expected KEY=VALUE")
+        if not key.startswith(COUNTING) or name not in names:
+            raise ConfigError(f"--set {show(item)}: unknown counting parameter {key!r}")
+        if name in values:  # last-wins would silently drop the first
+            raise ConfigError(f"--set {show(item)}: {key} is set twice")
+        try:
+            values[name] = compose(text)[0]
+            CountingConfig(**{name: values[name]})  # each item's own error names it
+        except yaml.YAMLError as exc:
+            problem = yaml_problem(exc, text)[1]
+            raise ConfigError(f"--set {show(item)}: not a YAML value ({problem})") from None
+        except ConfigError as exc:
+            raise ConfigError(f"--set {show(item)}: {exc}") from None
+    return CountingConfig(**values)

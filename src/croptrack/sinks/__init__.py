@@ -13,6 +13,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from croptrack.counting.config import CountingConfig
 from croptrack.counting.tables import count_outputs
 from croptrack.counting.zones import ZoneSpec
 from croptrack.eval.keys import COUNTED
@@ -38,6 +39,8 @@ __all__ = [
 ]
 
 SUMMARY = "summary.json"
+
+DEFAULT_COUNTING = CountingConfig()  # the counting stage's thresholds where a caller names none
 
 
 class Sink(Protocol):
@@ -68,7 +71,7 @@ def output_sinks(
     blank: tuple[int, int] | None = None,
     zones: Sequence[ZoneSpec] = (),
     detections: np.ndarray | None = None,
-    counting: bool = True,
+    counting: CountingConfig | None = DEFAULT_COUNTING,
 ) -> list[Sink]:
     """The outputs of `croptrack track` in `out`: <name>.txt, <name>.mp4, counts.csv, summary.json.
 
@@ -78,8 +81,9 @@ def output_sinks(
     `overwrite`, else removed now, so that the summary never lists an earlier run's video as
     this one's. The summary comes last so that it is written after (and lists) the other files.
     `blank` (width, height): the run has no images; the video draws on black of that size.
-    `zones` (lines, polygons) add zones.csv; counts.png is the running count; `counting` adds
-    the counting stage (<name>.counted.txt, counts.csv's `counted`), which also weighs the
+    `zones` (lines, polygons) add zones.csv; counts.png is the running count; `counting` (its
+    thresholds; None: off) adds the counting stage (<name>.counted.txt, counts.csv's
+    `counted`), which also weighs the
     `detections` (det.txt rows) the tracks left unexplained. `class_names`
     label the counts and the video's; `video_width` > 0 shrinks wider frames for the video;
     `show` adds a live window (ShowSink: call `display_problem` first).
@@ -87,19 +91,20 @@ def output_sinks(
     out = Path(out)
     check_name(name)
     counted = f"{name}{COUNTED}"  # the counting stage's merged ids (croptrack.counting.stitch)
-    outputs = [f"{name}.txt", *([f"{name}.mp4"] if video else []), *([counted] if counting else [])]
+    stage_on = counting is not None
+    outputs = [f"{name}.txt", *([f"{name}.mp4"] if video else []), *([counted] if stage_on else [])]
     outputs += count_outputs(bool(zones))
     outputs.append(SUMMARY)
     recorded = read_record(out / SUMMARY)
     claimed = [*outputs, REPORT]  # report.html: written after the run (croptrack.report)
-    claimed += [counted] if not counting else []  # an earlier run's, which this one would not be
+    claimed += [counted] if not stage_on else []  # an earlier run's, which this one would not be
     claimed += [n for n in count_outputs(zones=True) if n not in outputs]  # an earlier zones.csv
     earlier = claim(
         out, claimed, inputs=inputs, recorded=recorded, record=SUMMARY, overwrite=overwrite
     )
     remove(out, earlier)
     mot = MotSink(out / outputs[0])
-    stage = CountedSink(out / counted, fps, mot, detections) if counting else None
+    stage = CountedSink(out / counted, fps, mot, detections, counting) if stage_on else None
     sinks: list[Sink] = [mot, *([stage] if stage else [])]
     if video:
         sinks.append(

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from croptrack.counting.config import CountingConfig
 from croptrack.counting.looks import DetectionLooks
 from croptrack.counting.stitch import count_objects
 from croptrack.io.mot import write_results
@@ -20,8 +21,9 @@ class CountedSink:
     """Writes `count_objects` of the run's result rows (those its MotSink, `source`, collected)
     on close, also after a stop: the objects of the frames tracked so far. `detections` (the
     run's det.txt rows, None with a detector) let the stage count objects the tracker never
-    confirmed, and, where the run has frames, tell a noisy detector's false boxes by how they
-    look (`DetectionLooks`)."""
+    confirmed, and, where the run has frames, weigh links and tell a noisy detector's false
+    boxes by how they look (`DetectionLooks`); `config` holds its thresholds (the defaults:
+    None)."""
 
     def __init__(
         self,
@@ -29,8 +31,10 @@ class CountedSink:
         frame_rate: float,
         source: MotSink,
         detections: np.ndarray | None = None,
+        config: CountingConfig | None = None,
     ) -> None:
         self.path, self.frame_rate, self.source = Path(path), frame_rate, source
+        self.config = config
         self.detections = detections
         self.looks = DetectionLooks(detections) if detections is not None else None
         self._last = 0
@@ -54,5 +58,6 @@ class CountedSink:
             last_frame=self._last or None,
             drawn=self.source.drawn,
             looks=looks,
+            config=self.config,
         )
         write_results(self.path, self.counted)
