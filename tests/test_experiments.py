@@ -127,6 +127,26 @@ def test_compare_notes_the_objects_no_detection_covers(data: Path, tmp_path: Pat
     assert note in (out / "table.md").read_text()
 
 
+def test_compare_passes_counting_thresholds_to_the_counting_stage(
+    data: Path, tmp_path: Path
+) -> None:
+    # every score rule at 1 (the rendered detector scores below 1): the counted row counts
+    # nothing (CountErr 1, every object missed) while the tracks' row stays the default's
+    ones = [f"--set=counting.{k}=1" for k in ("min_score", "strong_score", "new_score")]
+    common = ("--trackers", "default", "--embedder", "none")
+    _invoke("compare", data, "-o", tmp_path / "ones", *common, *ones)
+    _invoke("compare", data, "-o", tmp_path / "plain", *common)
+    ones, plain = (_table(tmp_path / d) for d in ("ones", "plain"))
+    assert ones[0]["HOTA"] == plain[0]["HOTA"]  # the tracks: the same
+    assert float(ones[1]["CountErr"]) == 1.0 and float(plain[1]["CountErr"]) < 0.5
+    assert int(ones[1]["missed"]) > 0 and int(ones[1]["double"]) == 0
+    result = runner.invoke(
+        app, ["experiment", "compare", str(data), "-o", str(tmp_path / "bad"), *common,
+              "--set", "counting.max_gap=0"],
+    )  # fmt: skip
+    assert result.exit_code == 2 and "counting.max_gap must be a number > 0" in result.output
+
+
 def test_ablation_and_association(data: Path, tmp_path: Path) -> None:
     cache = tmp_path / "cache"
     _invoke("ablation", data, "-o", tmp_path / "abl", "--embedder", "hsv", "--cache", cache)

@@ -64,7 +64,8 @@ Sets = repeatable(
     "--set",
     "KEY=VALUE",
     "KEY=VALUE tracker parameter for every CropTrack preset of the run (repeatable), "
-    "e.g. --set second.gate=none for the paper's ungated second association.",
+    "e.g. --set second.gate=none for the paper's ungated second association, or the "
+    "counting stage's (compare), e.g. --set counting.max_gap=3.",
 )
 
 
@@ -97,16 +98,19 @@ class RunFlags:
         (`croptrack.outputs`) for `names` and RUN_FILES: OUT outside the dataset, only an
         earlier experiment's results replaced (with --overwrite), all checked before any work."""
         from croptrack.config import parse_overrides  # YAML and NumPy: not at import (fast --help)
+        from croptrack.counting.config import COUNTING, counting_config
         from croptrack.experiments.sequences import ExperimentOptions
         from croptrack.outputs import RECORD, claim, read_record, remove, write_record
 
+        counted = [s for s in self.sets or [] if s.strip().startswith(COUNTING)]
         options = ExperimentOptions(
             embedder=self.embedder,
             cache=_cache(self.cache),
             jobs=self.jobs,
             title=self.title,
             command=_command(),
-            overrides=parse_overrides(self.sets or []),
+            overrides=parse_overrides([s for s in self.sets or [] if s not in counted]),
+            counting=counting_config(counted) if counted else None,
         )
         out, names = self.out, [*names, *RUN_FILES]
         recorded = read_record(out / RECORD)

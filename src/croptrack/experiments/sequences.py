@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from contextlib import nullcontext
@@ -30,6 +31,7 @@ from tqdm.auto import tqdm
 from croptrack.appearance import get_embedder
 from croptrack.appearance.cache import cache_features, features_cache_file
 from croptrack.config import PRESETS, TrackerConfig
+from croptrack.counting.config import CountingConfig
 from croptrack.counting.looks import DetectionLooks
 from croptrack.counting.stitch import count_objects
 from croptrack.errors import InputError
@@ -61,6 +63,8 @@ from croptrack.loop import (
 from croptrack.runs import source_features
 from croptrack.sinks.mot import drawn_rows
 from croptrack.tracker import CropTrack
+
+log = logging.getLogger(__name__)
 
 Scores = dict[str, dict[str, float | int]]
 T = TypeVar("T")
@@ -210,10 +214,12 @@ def run_sequence(
     results: Path,
     overrides: Mapping[str, Any] | None = None,
     staged: Sequence[str] = (),
+    counting: CountingConfig | None = None,
 ) -> SequenceRun:
     """Run every tracker on one sequence with the same detections, cached features and (when
     the sequence has images) frames; write `results/<tracker>/<seq>.txt` (and for those in
-    `staged`, the counting stage's `results/<tracker>.counted/<seq>.txt`), return the timings.
+    `staged`, the counting stage's `results/<tracker>.counted/<seq>.txt`, with the thresholds
+    `counting`, None: its defaults), return the timings.
 
     The trackers run side by side, one `track_stream` each, in step over one pass of the
     frames: each image is decoded once and then dropped, whatever the sequence's length, and
@@ -258,6 +264,7 @@ def run_sequence(
                 last_frame=src.seqinfo.seq_length if src.seqinfo is not None else None,
                 drawn=drawn_rows(np.concatenate([np.empty(0), *(r.tracks[:, 7] for r in out)])),
                 looks=looks.values if looks is not None else None,
+                config=counting,
             )
             write_results(results / f"{name}{STAGE}" / f"{seq_dir.name}.txt", counted)
     seconds = {name: t.seconds for name, t in zip(trackers, timed, strict=True)}
@@ -312,7 +319,7 @@ COUNT_COLUMNS = ("CountErr", "double", "missed")  # the count's columns of every
 
 
 def _run_one(
-    args: tuple[Path, list[str], str, Path, Path, dict[str, Any], list[str]],
+    args: tuple[Path, list[str], str, Path, Path, dict[str, Any], list[str], CountingConfig | None],
 ) -> SequenceRun:
     return run_sequence(*args)
 
@@ -328,19 +335,25 @@ def run_trackers(
     desc: str = "sequences",
     overrides: Mapping[str, Any] | None = None,
     staged: Sequence[str] = (),
+    counting: CountingConfig | None = None,
 ) -> ExperimentRun:
     """Every tracker on every sequence, scored by TrackEval (`evaluate`) on the written files.
 
     `overrides` (tracker parameters) apply to every CropTrack preset; they are validated here,
     before any work starts. The trackers in `staged` get a second row, `<tracker>.counted`: the
-    counting stage (`croptrack.counting.stitch`) on their tracks.
+    counting stage (`croptrack.counting.stitch`) on their tracks, with the thresholds
+    `counting` (None: its defaults).
     """
     trackers = check_trackers(trackers)
     overrides = dict(overrides or {})
     preset_config("croptrack", overrides)
     results = out / "results"
     staged = [t for t in trackers if t in staged]  # each with the counting stage on its tracks
-    items = [(s, list(trackers), embedder, cache, results, overrides, staged) for s in seqs]
+    if counting is not None and not staged:
+        log.warning("--set counting.*: never read (the counting stage runs on compare's default)")
+    items = [
+        (s, list(trackers), embedder, cache, results, overrides, staged, counting) for s in seqs
+    ]
     runs = parallel_map(_run_one, items, jobs, desc)
     frames = sum(r.frames for r in runs) or 1
     gt_root = seqs[0].parent
@@ -383,6 +396,7 @@ class ExperimentOptions:
     title: str | None = None
     command: str = ""
     overrides: Mapping[str, Any] | None = None
+    counting: CountingConfig | None = None  # the counting stage's thresholds (None: defaults)
 
 
 def run_summary(
@@ -407,6 +421,7 @@ def run_summary(
         jobs=options.jobs,
         overrides=options.overrides,
         staged=STAGED if kind == "compare" else (),
+        counting=options.counting,
     )
     summary = Summary(
         kind=kind,
