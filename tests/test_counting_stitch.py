@@ -100,20 +100,35 @@ def test_rows_drawn_across_a_miss_weigh_nothing_and_follow_their_tracks_object()
 
 def test_empty_rows_and_bad_thresholds() -> None:
     assert count_objects(np.empty((0, 10)), frame_rate=30).shape == (0, 10)
-    with pytest.raises(ConfigError, match="counting.size_ratio must be a number > 1, got 1"):
+    with pytest.raises(
+        ConfigError, match="counting.size_ratio must be a number > 1 and <= 100, got 1"
+    ):
         CountingConfig(size_ratio=1)
     with pytest.raises(ConfigError, match="counting.min_score must be a number >= 0 and <= 1"):
         CountingConfig(min_score=1.5)
     with pytest.raises(ConfigError, match="counting.min_frames must be whole, got 2.5"):
         CountingConfig(min_frames=2.5)
-    with pytest.raises(ConfigError, match="counting.relink_after must be a number >= 0, got -1"):
+    with pytest.raises(
+        ConfigError, match="counting.relink_after must be a number >= 0 and <= 100000, got -1"
+    ):
         CountingConfig(relink_after=-1)
     with pytest.raises(ConfigError, match="counting.relink_after must be whole, got 1.5"):
         CountingConfig(relink_after=1.5)
-    with pytest.raises(ConfigError, match="counting.look_veto must be a number > 0, got 0"):
+    with pytest.raises(
+        ConfigError, match="counting.look_veto must be a number > 0 and <= 1000, got 0"
+    ):
         CountingConfig(look_veto=0)
     with pytest.raises(ConfigError, match="counting.look_weight must be a number >= 0"):
         CountingConfig(look_weight=-1.0)
+    # a number far past a field's bound (or not finite) is refused, not overflowed later
+    with pytest.raises(ConfigError, match="counting.relink_after must be a number >= 0 and <= "):
+        CountingConfig(relink_after=10**30)
+    with pytest.raises(ConfigError, match="counting.min_frames .* got <int too long to show>"):
+        CountingConfig(min_frames=10**5000)
+    with pytest.raises(ConfigError, match="counting.max_gap must be a number > 0 and <= 3600"):
+        CountingConfig(max_gap=float("inf"))
+    with pytest.raises(ConfigError, match="counting.alone must be a number .* got nan"):
+        CountingConfig(alone=float("nan"))
     with pytest.raises(ConfigError, match="frame_rate must be > 0"):
         count_objects(np.empty((0, 10)), frame_rate=0)
 

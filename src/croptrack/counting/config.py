@@ -7,7 +7,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from typing import Any
 
-import numpy as np
 import yaml
 
 from croptrack.config import Detections
@@ -70,33 +69,34 @@ class CountingConfig:
             value, (low, inclusive, high) = getattr(self, f.name), _RANGES[f.name]
             number = isinstance(value, int | float) and not isinstance(value, bool)
             above = number and (value >= low if inclusive else value > low)
-            if not (above and value <= high and np.isfinite(value)):
-                top = f" and <= {high:g}" if np.isfinite(high) else ""
-                bound = f"{'>=' if inclusive else '>'} {low:g}{top}"
-                raise ConfigError(f"counting.{f.name} must be a number {bound}, got {value!r}")
+            if not (above and value <= high):  # NaN fails both; a huge int, the second
+                bound = f"{'>=' if inclusive else '>'} {low:g} and <= {high:g}"
+                raise ConfigError(f"counting.{f.name} must be a number {bound}, got {show(value)}")
         for name in ("min_frames", "max_per_frame", "relink_after"):
             if not isinstance(getattr(self, name), int):
-                raise ConfigError(f"counting.{name} must be whole, got {getattr(self, name)!r}")
+                raise ConfigError(f"counting.{name} must be whole, got {show(getattr(self, name))}")
 
 
 # Each field's (lowest, whether the lowest is allowed, highest): the values that mean something.
+# Every highest is finite (an hour hidden, 100 box sides, as long as the tracker's own bounds), so
+# that no number a user writes reaches the arrays as an overflow.
 _RANGES = {
-    "max_gap": (0.0, False, np.inf),
-    "position_gate": (0.0, False, np.inf),
-    "position_growth": (0.0, True, np.inf),
-    "size_ratio": (1.0, False, np.inf),
-    "min_frames": (1, True, np.inf),
+    "max_gap": (0.0, False, 3600.0),
+    "position_gate": (0.0, False, 100.0),
+    "position_growth": (0.0, True, 10.0),
+    "size_ratio": (1.0, False, 100.0),
+    "min_frames": (1, True, 100_000),
     "min_score": (0.0, True, 1.0),
     "strong_score": (0.0, True, 1.0),
     "new_score": (0.0, True, 1.0),
-    "clean_singles": (0.0, True, np.inf),
+    "clean_singles": (0.0, True, 1000.0),
     "low_singles": (0.0, True, 1.0),
-    "alone": (0.0, True, np.inf),
-    "max_jitter": (0.0, True, np.inf),
-    "relink_after": (0, True, np.inf),
-    "look_weight": (0.0, True, np.inf),
-    "look_veto": (0.0, False, np.inf),
-    "max_per_frame": (1, True, np.inf),
+    "alone": (0.0, True, 1000.0),
+    "max_jitter": (0.0, True, 1000.0),
+    "relink_after": (0, True, 100_000),
+    "look_weight": (0.0, True, 100.0),
+    "look_veto": (0.0, False, 1000.0),
+    "max_per_frame": (1, True, 10_000),
 }
 
 
