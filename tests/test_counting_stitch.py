@@ -597,3 +597,21 @@ def test_counting_thresholds_from_set_items() -> None:
         counting_config(["max_gap=3"])  # a tracker key, or a typo: never a counting one
     with pytest.raises(ConfigError, match="not a YAML value"):
         counting_config(["counting.alone=!!python/object/apply:os.system [ls]"])
+
+
+def test_a_lone_box_is_alone_beyond_its_reach_in_space_or_time() -> None:
+    from croptrack.counting.evidence import _alone
+
+    # a lone 40 px box at (0, 0) in frame 100; one tracked row 240 px away (6 box sides,
+    # `alone`'s reach, included) in frame 100 + dt: within the 60-frame window it is not alone
+    def alone(dx: float, dt: int) -> bool:
+        rows = np.zeros((2, 10))
+        rows[:, 4:6] = 40
+        rows[:, 0] = [100, 100 + dt]
+        rows[1, 2] = dx
+        place = rows[:, 2:4] + 20
+        own, once = np.array([False, True]), np.array([True, False])
+        return bool(_alone(rows, np.array([0, 1]), own, once, place, 6.0, 60)[0])
+
+    assert not alone(240.0, 60) and not alone(240.0, -60) and not alone(0.0, 0)
+    assert alone(240.1, 0) and alone(0.0, 61) and alone(0.0, -61)

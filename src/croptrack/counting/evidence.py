@@ -10,7 +10,7 @@ false boxes than under its objects.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage, spatial
+from scipy import ndimage
 
 from croptrack.association import iou_distance
 from croptrack.counting.config import CountingConfig
@@ -24,6 +24,7 @@ _SURE_FRAMES = 15  # tracker rows from which a track is surely an object (its sc
 _SCORE_BINS = 20  # of the detector scores' histograms (`_scored_as_false`)
 _SCORE_SAMPLES = 10  # sure tracks and one-frame detections needed to learn the histograms
 _LOW_QUANTILE = 0.05  # of the sure tracks' scores, below which a one-frame detection scores low
+_BLOCK = 64  # lone boxes whose distances to the tracked rows near them in time are taken at once
 
 
 def strongest(detections: np.ndarray, k: int) -> np.ndarray:
@@ -235,13 +236,24 @@ def _alone(
     alone[label[single]] = True
     if not mine.any():
         return alone
-    near = spatial.cKDTree(place[mine]).query_ball_point(
-        place[single], sides * box_sides(rows[single])
-    )
-    seen = rows[mine, 0]
-    for row, hits in zip(single, near, strict=True):
-        if hits and (np.abs(seen[hits] - rows[row, 0]) <= window).any():
-            alone[label[row]] = False
+    by_frame = np.argsort(rows[mine, 0], kind="stable")
+    seen, where = rows[mine, 0][by_frame], place[mine][by_frame]
+    reach = sides * box_sides(rows[single])
+    # per block of lone boxes of one frame, the tracked rows within `window` frames of it
+    # (memory: the block times those rows, whatever `sides` is)
+    frames = rows[single, 0]
+    order = np.argsort(frames, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(frames[order]) != 0])
+    for block in np.split(order, starts[1:]):
+        f = frames[block[0]]
+        lo = int(np.searchsorted(seen, f - window, side="left"))
+        hi = int(np.searchsorted(seen, f + window, side="right"))
+        if lo == hi:
+            continue
+        for part in np.array_split(block, -(-len(block) // _BLOCK)):
+            far = np.linalg.norm(place[single[part]][:, None] - where[None, lo:hi], axis=2)
+            near = (far <= reach[part][:, None]).any(axis=1)
+            alone[label[single[part][near]]] = False
     return alone
 
 
