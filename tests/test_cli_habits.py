@@ -113,51 +113,48 @@ def test_set_counting_reaches_the_counting_stage(seq: Path, tmp_path: Path) -> N
     assert len(read_results(tmp_path / "ones" / f"{seq.name}.counted.txt")) == 0
 
 
-@pytest.mark.parametrize(
-    ("item", "parts"),
-    [
-        ("counting.nope=1", ("--set 'counting.nope=1'", "unknown counting parameter")),
-        (
-            "counting.max_gap=0",
-            ("--set 'counting.max_gap=0'", "counting.max_gap must be a number > 0"),
-        ),
-        ("counting.max_gap", ("--set 'counting.max_gap'", "expected KEY=VALUE")),
-    ],
-)
-def test_set_counting_is_validated_on_track_and_batch(
-    seq: Path, tmp_path: Path, item: str, parts: tuple[str, ...]
-) -> None:
-    for command in ("track", "batch"):
-        out = tmp_path / command
-        result = _cli(command, seq if command == "track" else seq.parent, "--out", out,
-                      "--set", item, "--no-progress")  # fmt: skip
-        _one_line_error(result, *parts)
-        assert not (out / "summary.json").exists()
-    result = _cli("track", seq, "--out", tmp_path / "off", "--no-counting",
-                  "--set", "counting.max_gap=3", "--no-progress")  # fmt: skip
-    _one_line_error(result, "--set counting.max_gap=3", "never read with --no-counting")
+TRACK_AND_BATCH, EVERY = ("track", "batch"), ("track", "batch", "tune")  # tune: no counting
 
 
 @pytest.mark.parametrize(
-    ("item", "parts"),
+    ("item", "parts", "commands"),
     [
-        ("nope=1", ("--set 'nope=1'", "unknown tracker parameter 'nope'")),
+        ("nope=1", ("--set 'nope=1'", "unknown tracker parameter 'nope'"), EVERY),
         (
             "track_high_thresh=abc",
             ("--set 'track_high_thresh=abc'", "detections.high_thresh must be"),
+            EVERY,
         ),
-        ("frame_rate=10", ("--set frame_rate", "--fps")),
+        ("frame_rate=10", ("--set frame_rate", "--fps"), EVERY),
+        (
+            "counting.nope=1",
+            ("--set 'counting.nope=1'", "unknown counting parameter"),
+            TRACK_AND_BATCH,
+        ),
+        (
+            "counting.max_gap=0",
+            ("--set 'counting.max_gap=0'", "counting.max_gap must be a number > 0"),
+            TRACK_AND_BATCH,
+        ),
+        ("counting.max_gap", ("--set 'counting.max_gap'", "expected KEY=VALUE"), TRACK_AND_BATCH),
     ],
 )
 def test_set_is_validated_on_track_batch_and_tune(
-    seq: Path, tmp_path: Path, item: str, parts: tuple[str, ...]
+    seq: Path, tmp_path: Path, item: str, parts: tuple[str, ...], commands: tuple[str, ...]
 ) -> None:
-    for command in ("track", "batch", "tune"):
+    for command in commands:
         out = tmp_path / command
         result = _cli(command, seq if command == "track" else seq.parent, "--out", out,
                       "--set", item, "--no-progress")  # fmt: skip
         _one_line_error(result, *parts)
         assert not (out / "summary.json").exists() and not (out / "trials.jsonl").exists()
+
+
+def test_set_counting_is_refused_with_no_counting(seq: Path, tmp_path: Path) -> None:
+    result = _cli("track", seq, "--out", tmp_path / "off", "--no-counting",
+                  "--set", "counting.max_gap=3", "--no-progress")  # fmt: skip
+    _one_line_error(result, "--set counting.max_gap=3", "never read with --no-counting")
+    assert not (tmp_path / "off" / "summary.json").exists()
 
 
 def _fake_cluster(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -12,6 +12,7 @@ defaults and the search space. A preset may `inherit` another and override some 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import numbers
@@ -25,7 +26,14 @@ from typing import Annotated, Any, ClassVar, Literal, Union, get_args, get_origi
 import yaml
 
 from croptrack.cmc import camera_motion_names
-from croptrack.config_files import compose, decode, parse_yaml, read_config_text, show, yaml_problem
+from croptrack.config_files import (
+    decode,
+    parse_yaml,
+    read_config_text,
+    set_item,
+    set_value,
+    show,
+)
 from croptrack.errors import ConfigError
 from croptrack.files import atomic_write_text
 from croptrack.kalman import NSAMode
@@ -640,9 +648,7 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
     """
     out: dict[str, Any] = {}
     for item in items:
-        key, sep, text = (part.strip() for part in item.partition("="))
-        if not sep or not key:
-            raise ConfigError(f"--set {show(item)}: expected KEY=VALUE")
+        key, text = set_item(item)
         if key in _FLAT or key == "track_flow":
             log.warning("--set %s: now named %s", key, _FLAT.get(key, "motion.model (flow)"))
             key = _FLAT.get(key, key)
@@ -651,14 +657,7 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
         if key in out:  # last-wins would silently drop the first
             raise ConfigError(f"--set {show(item)}: {key} is set twice")
         literal = get_origin(_TYPES[key]) is Literal or _TYPES[key] is str
-        try:
-            value = text if literal else compose(text)[0]
-            value = _check_value(key, value)
-        except yaml.YAMLError as exc:
-            problem = yaml_problem(exc, text)[1]
-            raise ConfigError(f"--set {show(item)}: not a YAML value ({problem})") from None
-        except ConfigError as exc:
-            raise ConfigError(f"--set {show(item)}: {exc}") from None
+        value = set_value(item, text, functools.partial(_check_value, key), literal=literal)
         out[key] = list(value) if isinstance(value, tuple) else value  # plain data, as YAML gives
     config = TrackerConfig().replace(**out)  # validate once, before any work
     for problem in config.unread(out):

@@ -5,6 +5,7 @@ at file:line. Shared by user files and preset files (croptrack.config)."""
 from __future__ import annotations
 
 import reprlib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -173,3 +174,24 @@ _NODE_KINDS: dict[str, type[yaml.Node]] = {
 # A configuration is a few hundred bytes and values, three levels deep; refuse to parse a dump
 # (PyYAML reads about a megabyte, or 20,000 values, a second).
 MAX_CONFIG_BYTES, _MAX_CONFIG_NODES, _MAX_CONFIG_DEPTH = 1 << 16, 1_000, 20  # presets: <= 273
+
+
+def set_item(item: str) -> tuple[str, str]:
+    """(KEY, VALUE) of a `--set KEY=VALUE` item, each stripped; a ConfigError naming it if it is
+    not of that form."""
+    key, sep, text = (part.strip() for part in item.partition("="))
+    if not sep or not key:
+        raise ConfigError(f"--set {show(item)}: expected KEY=VALUE")
+    return key, text
+
+
+def set_value(item: str, text: str, check: Callable[[Any], Any], *, literal: bool = False) -> Any:
+    """`check` of a `--set` item's VALUE `text` read as YAML (plain data only; as it is where
+    `literal`), every problem a ConfigError naming the item."""
+    try:
+        return check(text if literal else compose(text)[0])
+    except yaml.YAMLError as exc:
+        problem = yaml_problem(exc, text)[1]
+        raise ConfigError(f"--set {show(item)}: not a YAML value ({problem})") from None
+    except ConfigError as exc:
+        raise ConfigError(f"--set {show(item)}: {exc}") from None

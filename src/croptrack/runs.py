@@ -27,7 +27,7 @@ from croptrack.appearance.precomputed import det_features
 from croptrack.cmc import get_camera_motion
 from croptrack.config import TrackerConfig
 from croptrack.config_files import parse_yaml, read_config_text
-from croptrack.counting.config import CountingConfig
+from croptrack.counting.config import DEFAULT_COUNTING, CountingConfig
 from croptrack.counting.tables import resolve_class_names
 from croptrack.counting.zones import ZoneSpec
 from croptrack.detectors import ClassFilter, Detector, keep_classes, load_detector
@@ -252,7 +252,7 @@ class TrackOptions:
     zones: tuple[ZoneSpec, ...] = ()  # --line, --zone: zones.csv
     # the counting stage's thresholds (NAME.counted.txt; --set counting.KEY=VALUE), None with
     # --no-counting
-    counting: CountingConfig | None = CountingConfig()
+    counting: CountingConfig | None = DEFAULT_COUNTING
 
     def __post_init__(self) -> None:
         check_video_width(self.video_width)  # before a batch starts, not at its first video

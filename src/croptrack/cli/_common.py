@@ -133,14 +133,14 @@ def track_options(
     --no-counting turned round; `fields` are the flags named as TrackOptions fields (embedder,
     detector, ...), those a command lacks keep their defaults."""
     from croptrack.config import TrackerConfig  # not at import: fast --help
-    from croptrack.counting.config import COUNTING, counting_config
+    from croptrack.counting.config import counting_config, split_sets
     from croptrack.runs import TrackOptions
 
-    counted = [s for s in sets or [] if s.strip().startswith(COUNTING)]
+    tracker, counted = split_sets(sets)
     if counted and no_counting:
         raise ConfigError(f"--set {counted[0]}: never read with --no-counting")
     return TrackOptions(
-        config=with_sets(TrackerConfig.load(config), [s for s in sets or [] if s not in counted]),
+        config=with_sets(TrackerConfig.load(config), tracker),
         config_name=config,
         images=not no_images,
         video=not no_video,

@@ -98,18 +98,18 @@ class RunFlags:
         (`croptrack.outputs`) for `names` and RUN_FILES: OUT outside the dataset, only an
         earlier experiment's results replaced (with --overwrite), all checked before any work."""
         from croptrack.config import parse_overrides  # YAML and NumPy: not at import (fast --help)
-        from croptrack.counting.config import COUNTING, counting_config
+        from croptrack.counting.config import counting_config, split_sets
         from croptrack.experiments.sequences import ExperimentOptions
         from croptrack.outputs import RECORD, claim, read_record, remove, write_record
 
-        counted = [s for s in self.sets or [] if s.strip().startswith(COUNTING)]
+        tracker, counted = split_sets(self.sets)
         options = ExperimentOptions(
             embedder=self.embedder,
             cache=_cache(self.cache),
             jobs=self.jobs,
             title=self.title,
             command=_command(),
-            overrides=parse_overrides([s for s in self.sets or [] if s not in counted]),
+            overrides=parse_overrides(tracker),
             counting=counting_config(counted) if counted else None,
         )
         out, names = self.out, [*names, *RUN_FILES]

@@ -5,16 +5,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, fields
+from functools import partial
 from typing import Any
 
-import yaml
-
 from croptrack.config import Detections
-from croptrack.config_files import compose, show, yaml_problem
+from croptrack.config_files import set_item, set_value, show
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
 
-__all__ = ["COUNTING", "CountingConfig", "counting_config"]
+__all__ = ["COUNTING", "DEFAULT_COUNTING", "CountingConfig", "counting_config", "split_sets"]
 
 COUNTING = "counting."  # the prefix of a `--set` key that is the counting stage's
 
@@ -100,27 +99,35 @@ _RANGES = {
 }
 
 
+DEFAULT_COUNTING = CountingConfig()  # the stage's thresholds where nobody names any
+
+
+def split_sets(items: Iterable[str] | None) -> tuple[list[str], list[str]]:
+    """(the tracker's, the counting stage's) of `--set` items: those whose KEY starts with
+    `counting.` are the stage's."""
+    items = list(items or [])
+    counting = [s for s in items if s.strip().startswith(COUNTING)]
+    return [s for s in items if s not in counting], counting
+
+
 def counting_config(items: Iterable[str]) -> CountingConfig:
     """The counting stage's thresholds with `--set counting.KEY=VALUE` items over the defaults,
-    each value read as YAML (plain data only), all validated at once; a one-line ConfigError
-    naming the item."""
+    each value read as YAML (plain data only) and checked alone, so that a one-line ConfigError
+    names its item."""
     names = {f.name for f in fields(CountingConfig)}
     values: dict[str, Any] = {}
     for item in items:
-        key, sep, text = (part.strip() for part in item.partition("="))
+        key, text = set_item(item)
         name = key.removeprefix(COUNTING)
-        if not sep or not key:
-            raise ConfigError(f"--set {show(item)}: expected KEY=VALUE")
         if not key.startswith(COUNTING) or name not in names:
             raise ConfigError(f"--set {show(item)}: unknown counting parameter {key!r}")
         if name in values:  # last-wins would silently drop the first
             raise ConfigError(f"--set {show(item)}: {key} is set twice")
-        try:
-            values[name] = compose(text)[0]
-            CountingConfig(**{name: values[name]})  # each item's own error names it
-        except yaml.YAMLError as exc:
-            problem = yaml_problem(exc, text)[1]
-            raise ConfigError(f"--set {show(item)}: not a YAML value ({problem})") from None
-        except ConfigError as exc:
-            raise ConfigError(f"--set {show(item)}: {exc}") from None
+        values[name] = set_value(item, text, partial(_checked, name))
     return CountingConfig(**values)
+
+
+def _checked(name: str, value: Any) -> Any:
+    """`value` if it is one `CountingConfig` can hold as `name`."""
+    CountingConfig(**{name: value})
+    return value

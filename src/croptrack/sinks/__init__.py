@@ -13,7 +13,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from croptrack.counting.config import CountingConfig
+from croptrack.counting.config import DEFAULT_COUNTING, CountingConfig
 from croptrack.counting.tables import count_outputs
 from croptrack.counting.zones import ZoneSpec
 from croptrack.eval.keys import COUNTED
@@ -39,8 +39,6 @@ __all__ = [
 ]
 
 SUMMARY = "summary.json"
-
-DEFAULT_COUNTING = CountingConfig()  # the counting stage's thresholds where a caller names none
 
 
 class Sink(Protocol):
@@ -83,10 +81,9 @@ def output_sinks(
     `blank` (width, height): the run has no images; the video draws on black of that size.
     `zones` (lines, polygons) add zones.csv; counts.png is the running count; `counting` (its
     thresholds; None: off) adds the counting stage (<name>.counted.txt, counts.csv's
-    `counted`), which also weighs the
-    `detections` (det.txt rows) the tracks left unexplained. `class_names`
-    label the counts and the video's; `video_width` > 0 shrinks wider frames for the video;
-    `show` adds a live window (ShowSink: call `display_problem` first).
+    `counted`), which also weighs the `detections` (det.txt rows) the tracks left unexplained.
+    `class_names` label the counts and the video's; `video_width` > 0 shrinks wider frames for
+    the video; `show` adds a live window (ShowSink: call `display_problem` first).
     """
     out = Path(out)
     check_name(name)
