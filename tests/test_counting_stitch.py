@@ -615,3 +615,39 @@ def test_a_lone_box_is_alone_beyond_its_reach_in_space_or_time() -> None:
 
     assert not alone(240.0, 60) and not alone(240.0, -60) and not alone(0.0, 0)
     assert alone(240.1, 0) and alone(0.0, 61) and alone(0.0, -61)
+
+
+def _as_detections(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """det.txt rows (frame, -1, x, y, w, h, score, -1, -1, -1) of track rows, by frame, and the
+    id of the track each came from."""
+    dets = rows[np.argsort(rows[:, 0], kind="stable")].copy()
+    ids = dets[:, 1].copy()
+    dets[:, 1] = -1
+    return dets, ids
+
+
+def test_a_detection_the_tracker_matched_is_its_tracks_whatever_the_written_box() -> None:
+    """A fruit leaving the view: its last 5 boxes shrink to a quarter of the area (clipped at
+    the edge) while the written (smoothed) box keeps its size, an IoU of 0.25 under the 0.3 by
+    which a box counts as its track's; the tracker's det_index says the boxes were its."""
+    rows = _scene(_track(1, range(1, 101), 200.0))
+    dets, ids = _as_detections(rows)
+    shrinking = (ids == 1) & (dets[:, 0] > 95)
+    dets[shrinking, 4:6] = 20.0  # the top left quarter of the written box
+    # each row's detection among its frame's: the neighbours 10-12 first, then the fruit
+    det_index = np.where(rows[:, 1] == 1, 3, rows[:, 1] - 10)
+    assert shrinking.sum() == 5
+    apart = count_objects(rows, frame_rate=30, detections=dets)
+    assert len(np.unique(apart[:, 1])) == 5  # the 5 shrunk boxes: an object of their own
+    joined = count_objects(rows, frame_rate=30, detections=dets, det_index=det_index)
+    assert sorted(np.unique(joined[:, 1])) == [1, 10, 11, 12]
+    assert len(joined) == len(rows)
+
+
+def test_a_det_index_that_names_no_detection_of_its_frame_is_an_error() -> None:
+    rows = _scene()
+    dets, _ = _as_detections(rows)
+    with pytest.raises(ValueError, match="names detection 3 of frame 1, which has 3"):
+        count_objects(rows, frame_rate=30, detections=dets, det_index=np.full(len(rows), 3))
+    with pytest.raises(ValueError, match="det_index"):
+        count_objects(rows, frame_rate=30, detections=dets, det_index=np.zeros(3))

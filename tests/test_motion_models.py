@@ -114,8 +114,8 @@ def test_an_unknown_motion_model_is_a_one_line_error():
 class Drift(ConstantVelocity):
     """A plug-in model: every box drifts 5 px right a frame, whatever its own velocity."""
 
-    def moving(self, tracks: Tracks) -> np.ndarray:
-        mean = super().moving(tracks)
+    def moving(self, tracks: Tracks, state: np.ndarray | None = None) -> np.ndarray:
+        mean = super().moving(tracks, state)
         mean[:, 4] = 5.0
         return mean
 

@@ -34,6 +34,8 @@ def test_mot_sink_writes_rows_on_close(tmp_path: Path) -> None:
     rows = read_results(sink.path)
     assert rows[:, :2].tolist() == [[1, 1], [3, 1], [3, 2]]
     np.testing.assert_allclose(rows[0, 2:7], [10, 20, 20, 40, 0.9])
+    # each row's detection among its frame's, for the counting stage (and which are drawn)
+    assert sink.det_index.tolist() == [0, 0, 1] and not sink.drawn.any()
 
 
 def test_counts_sink_filters_short_tracks_and_uses_majority_class(tmp_path: Path) -> None:

@@ -369,11 +369,11 @@ def test_a_kalman_state_that_is_no_box_is_written_as_the_last_detection(caplog):
     tracker = CropTrack(TrackerConfig(min_hits=1, camera_motion="none"))
     box = [10.0, 20.0, 50.0, 100.0]
     tracker.update(np.array([[*box, 0.9]]))
-    tracker.tracks.mean[0, 2] = -0.5  # a negative aspect ratio: x2 < x1
-    boxes = kalman.xyah_to_xyxy(tracker.tracks.mean)  # as update gives them to the output
+    written, _ = tracker.motion.written(tracker.tracks)  # the state whose box is written
+    written[0, 2] = -0.5  # a negative aspect ratio: x2 < x1
     with caplog.at_level(logging.WARNING, logger="croptrack.tracker"):
-        out = tracker._output(boxes)
-        tracker._output(boxes)
+        out = tracker._output()
+        tracker._output()
     np.testing.assert_array_equal(out[0, :4], box)
     assert sum("came out empty" in r.message for r in caplog.records) == 1
 

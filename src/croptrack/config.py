@@ -345,6 +345,10 @@ class Motion(Section):
     noise_adaptation: Unit = 0.1
     noise_scale_min: Annotated[float, Range(0.01, 1.0)] = 0.5
     noise_scale_max: Annotated[float, Range(1.0, 100.0)] = 1.0
+    # The written box's own filter (output_box kalman, the noise adapted): its scale may fall
+    # to this instead. A filter that follows a turning object keeps the identities; one that
+    # trusts each jittered box less places it better (docs/configuration.md). Paper: one filter.
+    output_noise_min: Annotated[float, Range(0.01, 1.0)] = 0.25
     lost_motion: LostMotion = "own"  # a lost track moves by: own velocity, none, its neighbours'
     # A new track's velocity: zero (ByteTrack; the paper), or its measured neighbours' median
     # (where the camera's motion is in the tracks' velocities, a new fruit moves as they do).
@@ -634,8 +638,25 @@ def _unread_reason(config: TrackerConfig, key: str) -> str | None:
         return "never read: lifecycle.min_hits holds in every loop without lifecycle.backfill"
     if section == "smoothing" and sub and config.smoothing is not None:
         return _smoothing_unread(config)
-    if key in ("motion.lost_motion", "lost_motion") and config.motion.model == "position":
+    if section == "motion":
+        return _motion_unread(config, _FLAT.get(key, key))
+    return None
+
+
+def _motion_unread(config: TrackerConfig, key: str) -> str | None:
+    """Why the motion model never reads `key` (a `motion.` one), or None."""
+    motion = config.motion
+    if key == "motion.lost_motion" and motion.model == "position":
         return "never read: motion.model position keeps a lost track where it was last seen"
+    if key != "motion.output_noise_min":
+        return None
+    if motion.output_box != "kalman" or motion.model not in ("velocity", "position"):
+        return (
+            "never read: the written box has a filter of its own only with motion.output_box "
+            "kalman and motion.model velocity or position"
+        )
+    if motion.noise_adaptation == 0:
+        return "never read: without motion.noise_adaptation both filters keep ByteTrack's noise"
     return None
 
 

@@ -207,12 +207,12 @@ class CropTrack:
         if self._births_from_low:
             left = np.concatenate([left, state.free_low()])
         self._start_tracks(self.life.births(t, left, dets), dets, feats)
-        boxes = kalman.xyah_to_xyxy(self.tracks.mean)  # the duplicates' test's and the output's
+        boxes = kalman.xyah_to_xyxy(self.tracks.mean)
         self.life.remove_duplicates(self.tracks, self.frame_id, boxes)
         alive = self.tracks.state != REMOVED
         if not alive.all():
-            self.tracks, boxes = self.tracks.take(alive), boxes[alive]
-        return self._output(boxes)
+            self.tracks = self.tracks.take(alive)
+        return self._output()
 
     def _checked(
         self,
@@ -275,11 +275,12 @@ class CropTrack:
             self._states = NO_STATES
             return
         matched = dets[det_idx]
-        # copies of the predictions, for the smoother
-        prior = (t.mean[tracks], t.cov[tracks]) if self._smoothed else None
+        # copies of the written box's predictions, for the smoother
+        prior = [x[tracks] for x in self.motion.written(t)] if self._smoothed else None
         self.motion.update(t, tracks, matched, self.frame_id)
         if prior is not None:
-            self._states = FilterStates(t.ids[tracks], *prior, t.mean[tracks], t.cov[tracks])
+            mean, cov = self.motion.written(t)
+            self._states = FilterStates(t.ids[tracks], *prior, mean[tracks], cov[tracks])
         self.life.matched(t, tracks, self.frame_id)
         t.box[tracks] = matched[:, :4]
         t.score[tracks] = matched[:, 4]
@@ -318,22 +319,21 @@ class CropTrack:
             new.n_features[has] = 1
         self.tracks = self.tracks.extend(new)
 
-    def _output(self, boxes: np.ndarray) -> np.ndarray:
-        """The confirmed tracks' rows (the unconfirmed ones: `tentative`); `boxes` are the
-        tracks' Kalman boxes."""
+    def _output(self) -> np.ndarray:
+        """The confirmed tracks' rows (the unconfirmed ones: `tentative`)."""
         t = self.tracks
         show = self.life.shown(t, self.frame_id)
         if self.config.motion.output_box == "detection":  # one coasting unmatched has none
             show &= t.last_frame == self.frame_id
-        return self._rows(show.nonzero()[0], boxes)
+        return self._rows(show.nonzero()[0])
 
-    def _rows(self, show: np.ndarray, boxes: np.ndarray | None = None) -> np.ndarray:
-        """The tracks `show` as output rows; `boxes`: all tracks' Kalman boxes (None: computed
-        for these)."""
+    def _rows(self, show: np.ndarray) -> np.ndarray:
+        """The tracks `show` as output rows: the written state's boxes (`MotionModel.written`)
+        or the matched detections'."""
         t = self.tracks
         out = np.empty((len(show), 8))
         if self.config.motion.output_box == "kalman":
-            out[:, :4] = kalman.xyah_to_xyxy(t.mean[show]) if boxes is None else boxes[show]
+            out[:, :4] = kalman.xyah_to_xyxy(self.motion.written(t)[0][show])
             box = out[:, :4]
             # The filter keeps sizes positive (kalman.multi_predict); a box that rounding
             # still left empty (a tiny box far from the origin) is the last detection's box.

@@ -45,6 +45,10 @@ class Tracks:
     last_occluded: np.ndarray  # (T,) last frame the track was occluded, 0 if never
     velocities: np.ndarray  # (T, K, 4) velocities after the last K updates, oldest first
     innovation: np.ndarray  # (T, 2) normalised centre innovation of the last match (nan: none)
+    # The written box's filter, where the motion model keeps one of its own (`MotionModel.written`)
+    out_mean: np.ndarray  # (T, 8) as `mean`
+    out_cov: np.ndarray  # (T, 3, 4) as `cov`
+    out_innovation: np.ndarray  # (T, 2) as `innovation`
 
     @classmethod
     def empty(cls, n_prototypes: int, dim: int = 0, history: int = 0) -> Tracks:
@@ -70,6 +74,9 @@ class Tracks:
             last_occluded=np.empty(0, np.int64),
             velocities=np.empty((0, history, 4)),
             innovation=np.empty((0, 2)),
+            out_mean=np.empty((0, 8)),
+            out_cov=np.empty((0, 3, 4)),
+            out_innovation=np.empty((0, 2)),
         )
 
     @classmethod
@@ -111,6 +118,9 @@ class Tracks:
             last_occluded=np.zeros(n, np.int64),
             velocities=np.zeros((n, history, 4)),
             innovation=np.full((n, 2), np.nan),
+            out_mean=mean.copy(),
+            out_cov=cov.copy(),
+            out_innovation=np.full((n, 2), np.nan),
         )
 
     def __len__(self) -> int:

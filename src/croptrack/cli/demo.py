@@ -225,6 +225,7 @@ def demo_command(
                 last_frame=frames,
                 drawn=mot.drawn,
                 looks=looks.values if looks is not None else None,
+                det_index=mot.det_index,
             )
             write_results(out / preset / f"{seq.name}{COUNTED}", objects)
             scores = evaluate_arrays(gt, objects, seq.name, num_frames=frames)[seq.name]

@@ -53,7 +53,7 @@ class CameraCompensation:
             predicted = xyah_to_xyxy(t.mean[t.state == TRACKED])
             warp = self._possible(self.estimator.estimate(frame, boxes, predicted), frame_id)
         if warp is not None and len(t):
-            t.mean, t.cov = motion.warp(t.mean, t.cov, warp)
+            motion.warp(t, warp)
         return warp
 
     def _possible(self, warp: np.ndarray | None, frame_id: int) -> np.ndarray | None:

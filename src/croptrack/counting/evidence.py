@@ -49,11 +49,17 @@ def _overlaps(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return best, iou
 
 
-def unexplained(rows: np.ndarray, detections: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def unexplained(
+    rows: np.ndarray, detections: np.ndarray, matched: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(tracklets, index): the detections no track box covers (IoU < _EXPLAINED in their
-    frame) as one-row tracklets of new ids above `rows`' (10 MOT columns), objects the tracker
-    never confirmed, and their rows in `detections`."""
-    free = np.flatnonzero(_overlaps(detections, rows)[1] < _EXPLAINED)
+    frame) and no track matched (`matched`, bool per detection: the tracker's own matches,
+    whatever its written box overlaps) as one-row tracklets of new ids above `rows`' (10 MOT
+    columns), objects the tracker never confirmed, and their rows in `detections`."""
+    free = _overlaps(detections, rows)[1] < _EXPLAINED
+    if matched is not None:
+        free &= ~matched
+    free = np.flatnonzero(free)
     out = np.full((len(free), 10), -1.0)
     out[:, [0, *range(2, 7)]] = detections[free][:, [0, 2, 3, 4, 5, 6]]
     out[:, 1] = rows[:, 1].max(initial=0) + 1 + np.arange(len(out))

@@ -49,6 +49,7 @@ def count_objects(
     last_frame: int | None = None,
     drawn: np.ndarray | None = None,
     looks: np.ndarray | None = None,
+    det_index: np.ndarray | None = None,
 ) -> np.ndarray:
     """The rows of the objects a count should hold, one id each (MOT rows in, MOT rows out).
 
@@ -67,6 +68,9 @@ def count_objects(
     row per detection (an appearance feature from its frame; NaN where there is none), weigh
     each link by how its two ends look (`looks.link_evidence`) and let a noisy detector's false
     boxes be told from its objects by how they look as well (`evidence._scored_as_false`).
+    `det_index`, one per row, is the row's detection among its frame's `detections` (in their
+    order; -1: none), as the tracker's update names it: a detection the tracker matched is its
+    track's, whatever the written box (filtered, smoothed) overlaps.
     """
     config = config if config is not None else CountingConfig()
     if not (np.isfinite(frame_rate) and frame_rate > 0):
@@ -81,12 +85,13 @@ def count_objects(
     drawn = np.zeros(len(rows), bool) if drawn is None else np.asarray(drawn, dtype=bool)
     if drawn.shape != (len(rows),):
         raise ValueError(f"drawn: {drawn.shape} values for {len(rows)} rows")
+    dets = None if detections is None or len(detections) == 0 else np.asarray(detections)
+    matched = None if dets is None or det_index is None else _matched(rows, dets, det_index)
     rows, kept = split_at_losses(rows, config.relink_after)
     extra, rows = rows[drawn], rows[~drawn]
     if len(rows) == 0:  # nothing the tracker matched: nothing to count
         return rows.reshape(0, rows.shape[1])
     ids = rows[:, 1].copy()  # the tracker's, of the rows kept in order below
-    dets = None if detections is None or len(detections) == 0 else np.asarray(detections)
     video_end = max(float(rows[:, 0].max()), float(last_frame or 0))  # never before a row
     if dets is not None:
         video_end = max(video_end, float(dets[:, 0].max()))
@@ -99,7 +104,7 @@ def count_objects(
         _relabel(rows, relink_losses(rows, kept, frame_rate=frame_rate, config=config, path=path))
     if dets is not None:
         strong = strongest(dets, config.max_per_frame)
-        left, index = unexplained(rows, dets[strong])
+        left, index = unexplained(rows, dets[strong], None if matched is None else matched[strong])
         if row_looks is not None:  # a detection no track covers: its own look
             row_looks = np.vstack([row_looks, np.asarray(looks, np.float32)[strong[index]]])
         end = int(left[:, 0].max(initial=0)) + 2  # the camera holds still past the tracks
@@ -120,6 +125,29 @@ def count_objects(
     own = kept[: len(ids)]  # the tracker's rows, in their order: its id -> its object's
     objects = dict(zip(ids[own].tolist(), rows[: len(ids)][own, 1].tolist(), strict=True))
     return _with_drawn(rows[kept], extra, objects)
+
+
+def _matched(rows: np.ndarray, detections: np.ndarray, det_index: np.ndarray) -> np.ndarray:
+    """Per detection, whether a row names it (`det_index`: among its frame's detections)."""
+    det_index = np.asarray(det_index, dtype=np.float64)
+    if det_index.shape != (len(rows),) or not np.array_equal(det_index, np.round(det_index)):
+        raise ValueError(f"det_index: {det_index.shape} whole values wanted for {len(rows)} rows")
+    order = np.argsort(detections[:, 0], kind="stable")  # each frame's rows in their order
+    frames = detections[order, 0]
+    named = np.flatnonzero(det_index >= 0)
+    start = np.searchsorted(frames, rows[named, 0], side="left")
+    end = np.searchsorted(frames, rows[named, 0], side="right")
+    at = start + det_index[named].astype(np.int64)
+    beyond = np.flatnonzero(at >= end)
+    if len(beyond):
+        k = beyond[0]
+        raise ValueError(
+            f"det_index: row {named[k]} names detection {det_index[named[k]]:g} of frame "
+            f"{rows[named[k], 0]:g}, which has {end[k] - start[k]}"
+        )
+    matched = np.zeros(len(detections), bool)
+    matched[order[at]] = True
+    return matched
 
 
 def _with_drawn(rows: np.ndarray, extra: np.ndarray, objects: dict[float, float]) -> np.ndarray:

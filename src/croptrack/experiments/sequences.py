@@ -257,14 +257,16 @@ def run_sequence(
         rows = results_rows(out)
         write_results(results / name.replace(":", "-") / f"{seq_dir.name}.txt", rows)
         if name in staged:  # what `croptrack track` writes beside them
+            det_index = np.concatenate([np.empty(0), *(r.tracks[:, 7] for r in out)])
             counted = count_objects(
                 rows,
                 frame_rate=ctx.frame_rate,
                 detections=src.det,
                 last_frame=src.seqinfo.seq_length if src.seqinfo is not None else None,
-                drawn=drawn_rows(np.concatenate([np.empty(0), *(r.tracks[:, 7] for r in out)])),
+                drawn=drawn_rows(det_index),
                 looks=looks.values if looks is not None else None,
                 config=counting,
+                det_index=det_index,
             )
             write_results(results / f"{name}{STAGE}" / f"{seq_dir.name}.txt", counted)
     seconds = {name: t.seconds for name, t in zip(trackers, timed, strict=True)}

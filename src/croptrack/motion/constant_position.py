@@ -24,8 +24,11 @@ class ConstantPosition(ConstantVelocity):
         cov[:, kalman.VEL_VAR] = 0.0
         return mean, cov
 
-    def moving(self, tracks: Tracks) -> np.ndarray:
-        return tracks.mean.copy()  # no velocity to choose: `step` zeroes it
+    def moving(self, tracks: Tracks, state: np.ndarray | None = None) -> np.ndarray:
+        return (tracks.mean if state is None else state).copy()  # `step` zeroes the velocity
 
-    def step(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return kalman.position_predict(mean, cov, self.aspect_std, self.noise.scale)
+    def step(
+        self, mean: np.ndarray, cov: np.ndarray, noise: kalman.NoiseScale | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        scale = (self.noise if noise is None else noise).scale
+        return kalman.position_predict(mean, cov, self.aspect_std, scale)

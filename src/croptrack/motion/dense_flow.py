@@ -27,7 +27,7 @@ class DenseFlowMotion:
         from croptrack.cmc.flow import DenseFlow
 
         self.flow = DenseFlow()
-        self.inner = ConstantVelocity(config)
+        self.inner = ConstantVelocity(config, own_output=False)  # `mean` moves by the flow
         self.notices = Notices()  # said as the tracker says its other notes, once a run
 
     def reset(self) -> None:
@@ -60,10 +60,11 @@ class DenseFlowMotion:
     def update(self, tracks: Tracks, rows: np.ndarray, dets: np.ndarray, frame_id: int) -> None:
         self.inner.update(tracks, rows, dets, frame_id)
 
-    def warp(
-        self, mean: np.ndarray, cov: np.ndarray, homography: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        return self.inner.warp(mean, cov, homography)
+    def warp(self, tracks: Tracks, homography: np.ndarray) -> None:
+        self.inner.warp(tracks, homography)
+
+    def written(self, tracks: Tracks) -> tuple[np.ndarray, np.ndarray]:
+        return self.inner.written(tracks)
 
     def gate(self, tracks: Tracks, rows: np.ndarray, boxes: np.ndarray) -> np.ndarray:
         return self.inner.gate(tracks, rows, boxes)

@@ -58,6 +58,7 @@ class CountedSink:
             last_frame=self._last or None,
             drawn=self.source.drawn,
             looks=looks,
+            det_index=self.source.det_index,
             config=self.config,
         )
         write_results(self.path, self.counted)

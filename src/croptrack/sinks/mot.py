@@ -49,9 +49,14 @@ class MotSink:
         return np.concatenate(self._rows) if self._rows else np.empty((0, 10))
 
     @property
+    def det_index(self) -> np.ndarray:
+        """Each row's detection among its frame's (the tracker's det_index; -1: none)."""
+        return np.concatenate(self._det_index) if self._det_index else np.empty(0)
+
+    @property
     def drawn(self) -> np.ndarray | None:
         """Which rows no detection is behind (`drawn_rows`)."""
-        return drawn_rows(np.concatenate(self._det_index) if self._det_index else np.empty(0))
+        return drawn_rows(self.det_index)
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
         write_results(self.path, self.rows)
