@@ -46,3 +46,4 @@ motion:
   noise_adaptation: {type: uniform, range: [0.0, 0.3]}
   noise_scale_min: {type: uniform, range: [0.25, 1.0]}
   noise_scale_max: {type: uniform, range: [1.0, 4.0]}
+  output_noise_min: {type: uniform, range: [0.1, 1.0]}
