@@ -207,7 +207,7 @@ class CropTrack:
         if self._births_from_low:
             left = np.concatenate([left, state.free_low()])
         self._start_tracks(self.life.births(t, left, dets), dets, feats)
-        boxes = kalman.xyah_to_xyxy(self.tracks.mean)
+        boxes = kalman.xyah_to_xyxy(self.tracks.mean)  # the association's, as the stages saw
         self.life.remove_duplicates(self.tracks, self.frame_id, boxes)
         alive = self.tracks.state != REMOVED
         if not alive.all():

@@ -88,44 +88,23 @@ class ConstantVelocity:
     def update(self, tracks: Tracks, rows: np.ndarray, dets: np.ndarray, frame_id: int) -> None:
         measurement = kalman.xyxy_to_xyah(dets[:, :4])
         consecutive = tracks.last_frame[rows] == frame_id - 1  # (a new track's row: nan)
+        filters = [(tracks.mean, tracks.cov, tracks.innovation, self.noise)]
         if self.out_noise is not None:
-            tracks.out_mean[rows], tracks.out_cov[rows] = self._correct(
-                (tracks.out_mean, tracks.out_cov, tracks.out_innovation, self.out_noise),
-                rows,
-                consecutive,
-                measurement,
-                dets[:, 4],
+            filters.append((tracks.out_mean, tracks.out_cov, tracks.out_innovation, self.out_noise))
+        for means, covs, innovations, noise in filters:
+            mean, cov = means[rows], covs[rows]
+            plain = None  # R without NSA, computed once for both uses
+            if noise.rate:  # the process noise follows consecutive innovations' correlation
+                plain = kalman.measurement_noise(mean)
+                innovation = kalman.normalised_innovation(mean, cov, measurement, plain)
+                noise.observe(innovations[rows[consecutive]], innovation[consecutive])
+                innovations[rows] = innovation
+            means[rows], covs[rows] = kalman.multi_update(
+                mean, cov, measurement, dets[:, 4], self.nsa, plain
             )
-        tracks.mean[rows], tracks.cov[rows] = self._correct(
-            (tracks.mean, tracks.cov, tracks.innovation, self.noise),
-            rows,
-            consecutive,
-            measurement,
-            dets[:, 4],
-        )
         if self.out_noise is not None:  # found again: the written box starts where the other is
             again = rows[~consecutive]
             tracks.out_mean[again], tracks.out_cov[again] = tracks.mean[again], tracks.cov[again]
-
-    def _correct(
-        self,
-        filter_: tuple[np.ndarray, np.ndarray, np.ndarray, kalman.NoiseScale],
-        rows: np.ndarray,
-        consecutive: np.ndarray,
-        measurement: np.ndarray,
-        scores: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The corrected (mean, cov) of `rows` in one filter (its means, covariances,
-        innovations and noise scale), whose noise follows its consecutive innovations."""
-        means, covs, innovations, noise = filter_
-        mean, cov = means[rows], covs[rows]
-        plain = None  # R without NSA, computed once for both uses
-        if noise.rate:  # the process noise follows consecutive innovations' correlation
-            plain = kalman.measurement_noise(mean)
-            innovation = kalman.normalised_innovation(mean, cov, measurement, plain)
-            noise.observe(innovations[rows[consecutive]], innovation[consecutive])
-            innovations[rows] = innovation
-        return kalman.multi_update(mean, cov, measurement, scores, self.nsa, plain)
 
     def warp(self, tracks: Tracks, homography: np.ndarray) -> None:
         tracks.mean, tracks.cov = kalman.warp(tracks.mean, tracks.cov, homography)
