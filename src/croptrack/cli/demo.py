@@ -223,7 +223,6 @@ def demo_command(
                 frame_rate=src.fps,
                 detections=src.det,
                 last_frame=frames,
-                drawn=mot.drawn,
                 looks=looks.values if looks is not None else None,
                 det_index=mot.det_index,
             )

@@ -28,7 +28,7 @@ from croptrack.counting.tracklets import camera_path
 from croptrack.errors import ConfigError
 from croptrack.io.mot import find_duplicate_ids
 
-__all__ = ["count_objects"]
+__all__ = ["count_objects", "drawn_rows"]
 
 _RUN_GAP = 2  # frames between two detections the tracks left that may still be one run
 _RUN_GATE = 1.0  # box sides such a run may stray from the camera's path (parallax at 10 fps)
@@ -69,8 +69,9 @@ def count_objects(
     each link by how its two ends look (`looks.link_evidence`) and let a noisy detector's false
     boxes be told from its objects by how they look as well (`evidence._scored_as_false`).
     `det_index`, one per row, is the row's detection among its frame's `detections` (in their
-    order; -1: none), as the tracker's update names it: a detection the tracker matched is its
-    track's, whatever the written box (filtered, smoothed) overlaps.
+    order; -1: none, a drawn row), as the tracker's update names it: a detection the tracker
+    matched is its track's, whatever the written box (filtered, smoothed) overlaps; it also
+    gives `drawn` where that is not given (`drawn_rows`).
     """
     config = config if config is not None else CountingConfig()
     if not (np.isfinite(frame_rate) and frame_rate > 0):
@@ -82,11 +83,8 @@ def count_objects(
     if twice is not None:
         frame, track = rows[twice[0], :2]
         raise ValueError(f"rows: id {track:g} appears twice in frame {frame:g}")
-    drawn = np.zeros(len(rows), bool) if drawn is None else np.asarray(drawn, dtype=bool)
-    if drawn.shape != (len(rows),):
-        raise ValueError(f"drawn: {drawn.shape} values for {len(rows)} rows")
     dets = None if detections is None or len(detections) == 0 else np.asarray(detections)
-    matched = None if dets is None or det_index is None else _matched(rows, dets, det_index)
+    drawn, matched = _tracker_marks(rows, dets, drawn, det_index)
     rows, kept = split_at_losses(rows, config.relink_after)
     extra, rows = rows[drawn], rows[~drawn]
     if len(rows) == 0:  # nothing the tracker matched: nothing to count
@@ -127,11 +125,41 @@ def count_objects(
     return _with_drawn(rows[kept], extra, objects)
 
 
+def _tracker_marks(
+    rows: np.ndarray,
+    detections: np.ndarray | None,
+    drawn: np.ndarray | None,
+    det_index: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """(drawn, matched): per row whether it is drawn (given, else from `det_index`), and per
+    detection whether the tracker matched it (None: not known)."""
+    if det_index is not None:
+        det_index = np.asarray(det_index, dtype=np.float64)
+        if det_index.shape != (len(rows),) or not np.array_equal(det_index, np.round(det_index)):
+            raise ValueError(
+                f"det_index: {det_index.shape} whole values wanted for {len(rows)} rows"
+            )
+        if drawn_rows(det_index) is None:  # a tracker that never tells
+            det_index = None
+    if drawn is None and det_index is not None:
+        drawn = drawn_rows(det_index)
+    drawn = np.zeros(len(rows), bool) if drawn is None else np.asarray(drawn, dtype=bool)
+    if drawn.shape != (len(rows),):
+        raise ValueError(f"drawn: {drawn.shape} values for {len(rows)} rows")
+    known = detections is not None and det_index is not None
+    return drawn, _matched(rows, detections, det_index) if known else None
+
+
+def drawn_rows(det_index: np.ndarray) -> np.ndarray | None:
+    """Which rows no detection is behind, from their det_index column (-1: drawn across a gap,
+    coasted); None when no row names its detection (a tracker that never tells)."""
+    drawn = np.asarray(det_index) < 0
+    return None if drawn.all() else drawn
+
+
 def _matched(rows: np.ndarray, detections: np.ndarray, det_index: np.ndarray) -> np.ndarray:
-    """Per detection, whether a row names it (`det_index`: among its frame's detections)."""
-    det_index = np.asarray(det_index, dtype=np.float64)
-    if det_index.shape != (len(rows),) or not np.array_equal(det_index, np.round(det_index)):
-        raise ValueError(f"det_index: {det_index.shape} whole values wanted for {len(rows)} rows")
+    """Per detection, whether a row names it (`det_index`, checked: among its frame's
+    detections)."""
     order = np.argsort(detections[:, 0], kind="stable")  # each frame's rows in their order
     frames = detections[order, 0]
     named = np.flatnonzero(det_index >= 0)

@@ -61,7 +61,6 @@ from croptrack.loop import (
     track_stream,
 )
 from croptrack.runs import source_features
-from croptrack.sinks.mot import drawn_rows
 from croptrack.tracker import CropTrack
 
 log = logging.getLogger(__name__)
@@ -263,7 +262,6 @@ def run_sequence(
                 frame_rate=ctx.frame_rate,
                 detections=src.det,
                 last_frame=src.seqinfo.seq_length if src.seqinfo is not None else None,
-                drawn=drawn_rows(det_index),
                 looks=looks.values if looks is not None else None,
                 config=counting,
                 det_index=det_index,

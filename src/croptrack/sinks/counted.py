@@ -56,7 +56,6 @@ class CountedSink:
             frame_rate=self.frame_rate,
             detections=dets,
             last_frame=self._last or None,
-            drawn=self.source.drawn,
             looks=looks,
             det_index=self.source.det_index,
             config=self.config,

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from croptrack.counting.stitch import drawn_rows
 from croptrack.io.mot import write_results, xyxy_to_tlwh
 
 
@@ -20,14 +21,6 @@ def mot_rows(frame: int, tracks: np.ndarray) -> np.ndarray:
             -np.ones((len(tracks), 3)),
         ]
     )
-
-
-def drawn_rows(det_index: np.ndarray) -> np.ndarray | None:
-    """Which rows no detection is behind, from their det_index column (-1: drawn across a gap,
-    coasted); None when no row names its detection (a tracker that never tells): the counting
-    stage's `drawn`."""
-    drawn = np.asarray(det_index) < 0
-    return None if drawn.all() else drawn
 
 
 class MotSink:
