@@ -7,10 +7,11 @@ hidden check includes such sequences). This script makes boxes-only sequences of
 14 alive at a time, entering and leaving; the camera is still (`static`) or pans at 2-6 px a
 frame (`pan`) or at 10-30 px a frame (`fast`: a drone over a herd). Each at 30 fps and at 10 fps
 (every 3rd frame), detections by the noise protocol at levels A and B (`croptrack perturb`): 12
-sets of 2 sequences of 900 frames at 30 fps. `--herd` makes and runs two sets of a herd seen from
-a drone instead (60 animals in view, small boxes, the fast pan; at 30 fps and every 4th frame,
-level B): many objects in view for a few frames only, which the counting stage must not take for
-a noisy detector's false boxes (docs/counting.md). `--hiding` makes six sets of walkers that hide
+sets of 2 sequences of 900 frames at 30 fps. `--herd` makes and runs four sets of a herd seen from
+a drone instead (60 animals in view, small boxes, the fast pan, level B; at 30 fps and every 4th
+frame, and other animals at 60 fps and every 4th frame of that, as a drone's 60 fps video): many
+objects in view for a few frames only, which the counting stage must not take for a noisy
+detector's false boxes (docs/counting.md). `--hiding` makes six sets of walkers that hide
 each other (30 alive; the one whose box ends lower in the image is nearer and covers the other):
 a walker less than half visible gets no box, as a detector misses a person behind another, and
 stays in the truth (its visibility in column 9), as MOTChallenge keeps occluded people.
@@ -151,20 +152,28 @@ def make_hiding_sets(root: Path) -> list[Path]:
 
 
 def write_set(
-    folder: Path, truths: list[np.ndarray], step: int, level: str, seed: int, prefix: str = "walk"
+    folder: Path,
+    truths: list[np.ndarray],
+    step: int,
+    level: str,
+    seed: int,
+    prefix: str = "walk",
+    rate: float = 30.0,
 ) -> Path:
-    """`folder` with one sequence per truth (`prefix`-00, ...), every `step`-th frame
-    (renumbered), detections by the noise protocol at `level` (perturb seed `seed` + the
-    sequence's index)."""
+    """`folder` with one sequence per truth (`prefix`-00, ...; each at `rate` fps), every
+    `step`-th frame (renumbered), detections by the noise protocol at `level` (perturb seed
+    `seed` + the sequence's index)."""
     for s, gt in enumerate(truths):
-        seq, _ = write_truth(folder / f"{prefix}-{s:02d}", gt, step)
+        seq, _ = write_truth(folder / f"{prefix}-{s:02d}", gt, step, rate)
         perturb_sequence(seq, level, seed=seed + s)
     return folder
 
 
-def write_truth(seq: Path, gt: np.ndarray, step: int) -> tuple[Path, np.ndarray]:
-    """`seq` with gt/gt.txt and seqinfo.ini of every `step`-th frame of `gt` (renumbered); the
-    sequence's folder and the truth written."""
+def write_truth(
+    seq: Path, gt: np.ndarray, step: int, rate: float = 30.0
+) -> tuple[Path, np.ndarray]:
+    """`seq` with gt/gt.txt and seqinfo.ini of every `step`-th frame of `gt` (renumbered; `gt`
+    at `rate` fps); the sequence's folder and the truth written."""
     if step > 1:
         gt = gt[(gt[:, 0] - 1) % step == 0]
         gt[:, 0] = (gt[:, 0] - 1) // step + 1
@@ -172,17 +181,38 @@ def write_truth(seq: Path, gt: np.ndarray, step: int) -> tuple[Path, np.ndarray]
     # %g (6 significant digits): the sets the README's figures were measured on;
     # io.mot.write_gt keeps every digit, which moves the perturbed boxes.
     np.savetxt(seq / "gt" / "gt.txt", gt, delimiter=",", fmt="%g")
-    write_seqinfo(seq, SeqInfo(seq.name, 30 / step, int(gt[:, 0].max()), WIDTH, HEIGHT))
+    write_seqinfo(seq, SeqInfo(seq.name, rate / step, int(gt[:, 0].max()), WIDTH, HEIGHT))
     return seq, gt
 
 
+def double_rate(gt: np.ndarray) -> np.ndarray:
+    """The truth a camera at twice the simulator's rate sees: frame f renumbered 2f - 1, and
+    between two consecutive frames of an object its box halfway (the simulator moves every
+    object and the camera in straight steps)."""
+    gt = gt[np.lexsort((gt[:, 0], gt[:, 1]))]
+    after = (gt[1:, 1] == gt[:-1, 1]) & (gt[1:, 0] == gt[:-1, 0] + 1)
+    halfway = gt[:-1][after].copy()
+    halfway[:, 2:6] = (gt[:-1][after, 2:6] + gt[1:][after, 2:6]) / 2
+    halfway[:, 0] = 2 * gt[:-1][after, 0]
+    doubled = gt.copy()
+    doubled[:, 0] = 2 * gt[:, 0] - 1
+    rows = np.vstack([doubled, halfway])
+    return rows[np.lexsort((rows[:, 1], rows[:, 0]))]
+
+
 def make_herd_sets(root: Path) -> list[Path]:
-    """The herd's two sets under `root`: herd1-B (30 fps) and herd4-B (every 4th frame, 7.5
-    fps, as a drone's 60 fps video taken every 4th frame), level B, 2 sequences each."""
-    return [
+    """The herd's four sets under `root`, level B, 2 sequences each: herd1-B (30 fps) and
+    herd4-B (every 4th frame, 7.5 fps); herd60-B, other animals (seeds 500-501) at 60 fps, and
+    herd60x4-B, every 4th frame of it (15 fps): a drone's 60 fps video and a run that reads every
+    4th frame of it."""
+    sets = [
         write_set(root / f"herd{step}-B", [herd(400 + s) for s in range(2)], step, "B", 11, "herd")
         for step in (1, 4)
     ]
+    at_60 = [double_rate(herd(500 + s)) for s in range(2)]
+    for step, name in ((1, "herd60-B"), (4, "herd60x4-B")):
+        sets.append(write_set(root / name, at_60, step, "B", 21, "herd", rate=60.0))
+    return sets
 
 
 def make_sets(root: Path) -> list[Path]:
@@ -213,7 +243,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="keep the sets here (else a temporary folder)")
     parser.add_argument("--presets", default="default,croptrack,bytetrack")
     kind = parser.add_mutually_exclusive_group()
-    kind.add_argument("--herd", action="store_true", help="the herd's 2 sets instead")
+    kind.add_argument("--herd", action="store_true", help="the herd's 4 sets instead")
     kind.add_argument("--hiding", action="store_true", help="6 sets of walkers hiding each other")
     args = parser.parse_args()
     presets = args.presets.split(",")
