@@ -148,15 +148,16 @@ def test_the_paper_presets_have_no_gaps_and_the_default_fills_three_frames_coast
 
 
 def test_the_result_sink_says_which_rows_no_detection_is_behind(tmp_path):
+    from croptrack.counting.stitch import drawn_rows
     from croptrack.sinks import MotSink
 
     sink = MotSink(tmp_path / "a.txt")
     sink.add(1, None, np.concatenate([row(1, det=0), row(2, det=-1)]))
     sink.add(2, None, row(1, det=-1))
-    assert sink.drawn.tolist() == [False, True, True]
+    assert drawn_rows(sink.det_index).tolist() == [False, True, True]
     blind = MotSink(tmp_path / "b.txt")  # a tracker that never says which detection
     blind.add(1, None, row(1, det=-1))
-    assert blind.drawn is None
+    assert drawn_rows(blind.det_index) is None
 
 
 def test_track_and_compare_write_the_same_drawn_and_smoothed_tracks_and_count(tmp_path):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from croptrack.counting import ZoneSpec
+from croptrack.counting.stitch import drawn_rows
 from croptrack.errors import ConfigError, InputError
 from croptrack.io import read_results
 from croptrack.pipeline import FrameResult, TrackOptions, run_sinks
@@ -35,7 +36,7 @@ def test_mot_sink_writes_rows_on_close(tmp_path: Path) -> None:
     assert rows[:, :2].tolist() == [[1, 1], [3, 1], [3, 2]]
     np.testing.assert_allclose(rows[0, 2:7], [10, 20, 20, 40, 0.9])
     # each row's detection among its frame's, for the counting stage (and which are drawn)
-    assert sink.det_index.tolist() == [0, 0, 1] and not sink.drawn.any()
+    assert sink.det_index.tolist() == [0, 0, 1] and not drawn_rows(sink.det_index).any()
 
 
 def test_counts_sink_filters_short_tracks_and_uses_majority_class(tmp_path: Path) -> None:

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from croptrack.counting.stitch import drawn_rows
 from croptrack.io.mot import write_results, xyxy_to_tlwh
 
 
@@ -45,11 +44,6 @@ class MotSink:
     def det_index(self) -> np.ndarray:
         """Each row's detection among its frame's (the tracker's det_index; -1: none)."""
         return np.concatenate(self._det_index) if self._det_index else np.empty(0)
-
-    @property
-    def drawn(self) -> np.ndarray | None:
-        """Which rows no detection is behind (`drawn_rows`)."""
-        return drawn_rows(self.det_index)
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
         write_results(self.path, self.rows)
