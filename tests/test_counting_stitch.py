@@ -58,6 +58,29 @@ def test_a_gap_longer_than_max_gap_is_not_bridged() -> None:
     assert link_tracklets(rows, frame_rate=10, config=CountingConfig(max_gap=4.0)) == {}
 
 
+def test_two_measured_tracklets_that_pass_each_gate_but_not_all_at_once_stay_apart() -> None:
+    # id 1: side 40, frames 1-30; id 2 starts 21 frames later (21 / 60 of max_gap), 1.4 times its
+    # size (log 1.4 / log 1.5 = 0.830 of the size gate) and dx px right of it, against a
+    # position gate of sqrt(40 * 56) * (0.6 + 0.015 * 21) = 43.31 px
+    def rows(dx: float, last: int) -> np.ndarray:
+        return _scene(_track(1, range(1, 31), 200.0), _track(2, range(51, last), 200.0 + dx, 56.0))
+
+    # dx 35: 0.808^2 + 0.830^2 + 0.35 = 1.692, under measured_cost 1.7: one object
+    assert link_tracklets(rows(35.0, 81), frame_rate=30) == {2.0: 1.0}
+    # dx 38: 0.877^2 + 0.830^2 + 0.35 = 1.809, within each gate (0.877, 0.830) but over 1.7
+    assert link_tracklets(rows(38.0, 81), frame_rate=30) == {}
+    assert link_tracklets(
+        rows(38.0, 81), frame_rate=30, config=CountingConfig(measured_cost=1.81)
+    ) == {2.0: 1.0}
+    # the bound is for tracklets measured on 3 rows or more: id 2 seen in 2 frames is linked
+    assert link_tracklets(rows(38.0, 53), frame_rate=30) == {2.0: 1.0}
+    assert link_tracklets(rows(38.0, 54), frame_rate=30) == {}
+    # 3, the most a link within the gates costs: no bound
+    assert link_tracklets(
+        rows(38.0, 81), frame_rate=30, config=CountingConfig(measured_cost=3)
+    ) == {2.0: 1.0}
+
+
 def test_a_fruit_found_again_off_its_layout_is_another_fruit() -> None:
     # id 2 starts 60 px (1.5 box sides) right of where fruit 1 would be: outside the gate
     rows = _scene(_track(1, range(1, 31), 200.0), _track(2, range(71, 101), 260.0))
@@ -120,6 +143,10 @@ def test_empty_rows_and_bad_thresholds() -> None:
         CountingConfig(look_veto=0)
     with pytest.raises(ConfigError, match="counting.look_weight must be a number >= 0"):
         CountingConfig(look_weight=-1.0)
+    with pytest.raises(
+        ConfigError, match="counting.measured_cost must be a number > 0 and <= 3, got 3.5"
+    ):
+        CountingConfig(measured_cost=3.5)
     # a number far past a field's bound (or not finite) is refused, not overflowed later
     with pytest.raises(ConfigError, match="counting.relink_after must be a number >= 0 and <= "):
         CountingConfig(relink_after=10**30)

@@ -30,6 +30,12 @@ class CountingConfig:
     """Box sides the position gate widens per hidden frame (parallax, own motion)."""
     size_ratio: float = 1.5
     """Largest ratio of the box sides at either side of a gap."""
+    measured_cost: float = 1.7
+    """The most a link between two tracklets of 3 rows or more may cost: its position and size
+    errors squared, in units of their gates, and the time hidden over `max_gap` (3, the most a
+    link within the gates costs: no such bound). Their sizes and motion are medians, where the
+    gates are as wide as one box's noise needs: a walker gone and another 1.4 times its size
+    where it was 49 frames later pass each gate, not all of them at once."""
     min_frames: int = DEFAULT_MIN_TRACK_LENGTH
     """Frames from which a track counts on its length (with a mean score >= min_score)."""
     min_score: float = 0.3
@@ -84,6 +90,7 @@ _RANGES = {
     "position_gate": (0.0, False, 100.0),
     "position_growth": (0.0, True, 10.0),
     "size_ratio": (1.0, False, 100.0),
+    "measured_cost": (0.0, False, 3.0),
     "min_frames": (1, True, 100_000),
     "min_score": (0.0, True, 1.0),
     "strong_score": (0.0, True, 1.0),

@@ -108,8 +108,9 @@ def _link_costs(
     touching: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, cost) of the links that pass every gate: size, then position (camera path and
-    motion on either side), then the neighbours' layout where there are neighbours; with
-    `touching` (ends, starts), only the links out of those ends or into those starts."""
+    motion on either side), then the neighbours' layout where there are neighbours, and
+    between two measured tracklets `measured_cost`; with `touching` (ends, starts), only the
+    links out of those ends or into those starts."""
     a, b, gap, gate, size, position = _gated(t, path, config, max_gap)
     nearest = np.lexsort((position, a))  # per end, its candidates nearest first
     rank = np.arange(len(a)) - np.searchsorted(a[nearest], a[nearest])
@@ -122,8 +123,8 @@ def _link_costs(
         layout = layout_error(positions, t, int(a[i]), int(b[i]))
         if layout is not None:
             position[i] = layout / gate[i]
-    keep = position <= 1
     cost = position**2 + size**2 + gap / max_gap
+    keep = (position <= 1) & ~(t.measured[a] & t.measured[b] & (cost > config.measured_cost))
     return a[keep], b[keep], cost[keep]
 
 

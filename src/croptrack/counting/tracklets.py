@@ -27,6 +27,7 @@ __all__ = [
 ]
 
 _END_FRAMES = 5  # rows at each end of a tracklet that give its size and own velocity
+_MEASURED = 3  # rows from which those are medians, robust to one stray box, not one box's
 _NEIGHBOURS = 3  # co-visible tracks, those moving most like the hidden one, that judge a link
 
 
@@ -45,6 +46,7 @@ class Tracklets:
     end_velocity: np.ndarray
     end_span: np.ndarray  # frames from the first row of the end's rows to the last
     end_from: np.ndarray  # (T, 2) centre at that first row
+    measured: np.ndarray  # whether its ends are medians of _MEASURED rows or more
 
 
 def box_centres(rows: np.ndarray) -> np.ndarray:
@@ -122,6 +124,7 @@ def tracklets(rows: np.ndarray, path: np.ndarray) -> Tracklets:
         end_velocity=end_velocity,
         end_span=rows[ends, 0].astype(np.int64) - rows[tail[:, 0], 0].astype(np.int64),
         end_from=box_centres(rows[tail[:, 0]]),
+        measured=lengths >= _MEASURED,
     )
 
 
