@@ -191,9 +191,9 @@ def double_rate(gt: np.ndarray) -> np.ndarray:
     object and the camera in straight steps)."""
     gt = gt[np.lexsort((gt[:, 0], gt[:, 1]))]
     after = (gt[1:, 1] == gt[:-1, 1]) & (gt[1:, 0] == gt[:-1, 0] + 1)
-    halfway = gt[:-1][after].copy()
-    halfway[:, 2:6] = (gt[:-1][after, 2:6] + gt[1:][after, 2:6]) / 2
-    halfway[:, 0] = 2 * gt[:-1][after, 0]
+    halfway, following = gt[:-1][after], gt[1:][after]  # copies (boolean indexing)
+    halfway[:, 2:6] = (halfway[:, 2:6] + following[:, 2:6]) / 2
+    halfway[:, 0] *= 2
     doubled = gt.copy()
     doubled[:, 0] = 2 * gt[:, 0] - 1
     rows = np.vstack([doubled, halfway])

@@ -139,10 +139,11 @@ def _tracker_marks(
             raise ValueError(
                 f"det_index: {det_index.shape} whole values wanted for {len(rows)} rows"
             )
-        if drawn_rows(det_index) is None:  # a tracker that never tells
+        told = drawn_rows(det_index)
+        if told is None:  # a tracker that never tells
             det_index = None
-    if drawn is None and det_index is not None:
-        drawn = drawn_rows(det_index)
+        elif drawn is None:
+            drawn = told
     drawn = np.zeros(len(rows), bool) if drawn is None else np.asarray(drawn, dtype=bool)
     if drawn.shape != (len(rows),):
         raise ValueError(f"drawn: {drawn.shape} values for {len(rows)} rows")
