@@ -678,3 +678,79 @@ def test_a_det_index_that_names_no_detection_of_its_frame_is_an_error() -> None:
         count_objects(rows, frame_rate=30, detections=dets, det_index=np.full(len(rows), 3))
     with pytest.raises(ValueError, match="det_index"):
         count_objects(rows, frame_rate=30, detections=dets, det_index=np.zeros(3))
+
+
+def _walkway(swap: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, detections) in a still frame 1000 px wide: three people of 40 x 80 px standing (ids
+    10-12) and one walking right 20 px a frame (13), tracked in frames 1-60; detections are
+    their boxes. `swap`: x and y exchanged (people crossing a frame 1000 px high top to bottom)."""
+    rows = [
+        [t, 10 + k, x, 200, 40, 80, 0.9, -1, -1, -1]
+        for k, x in enumerate((300, 500, 700))
+        for t in range(1, 61)
+    ]
+    rows += [[t, 13, 100 + 20 * (t - 1), 400, 40, 80, 0.9, -1, -1, -1] for t in range(1, 41)]
+    rows = np.array(rows, dtype=np.float64)
+    rows = rows[:, _SWAP] if swap else rows
+    return rows, rows.copy()
+
+
+_SWAP = [0, 1, 3, 2, 5, 4, 6, 7, 8, 9]  # MOT columns with x and y exchanged
+
+
+def _leaving(rows: np.ndarray, dets: np.ndarray, height: float, swap: bool) -> np.ndarray:
+    """The counted rows besides the tracked four's when one object that no track held is
+    detected in frames 30 and 31 as it leaves at the right edge: 40 x 80 px with its right side
+    at 990, then 10 x `height` px against the edge (the frame cuts it)."""
+    leaving = np.array(
+        [
+            [30, -1, 950, 100, 40, 80, 0.9, -1, -1, -1],
+            [31, -1, 990, 100, 10, height, 0.9, -1, -1, -1],
+        ]
+    )
+    dets = np.vstack([dets, leaving[:, _SWAP] if swap else leaving])
+    out = count_objects(rows, frame_rate=30, detections=dets, last_frame=60)
+    return out[~np.isin(out[:, 1], [10, 11, 12, 13])]
+
+
+def test_a_box_the_frame_cuts_is_measured_whole_along_the_way_objects_cross() -> None:
+    from croptrack.counting.tracklets import FrameEdges
+
+    rows, dets = _walkway()
+    edges = FrameEdges.learn(rows, np.vstack([dets, [31, -1, 990, 100, 10, 80, 0.9, -1, -1, -1]]))
+    assert edges.reach.tolist() == [1000, 480] and edges.aspect == 0.5 and edges.axis == 0
+    boxes = np.array(
+        [
+            [990, 100, 10, 80],  # cut at the right (within 1 % of 1000): 40 wide
+            [0, 100, 12, 80],  # cut at the left: 40 wide, its right side kept at 12
+            [300, 100, 10, 80],  # nowhere near an edge: as it is
+            [990, 0, 10, 30],  # cut at the right and the top: nothing to go by
+            [300, 476, 40, 4],  # cut at the bottom, across the way objects cross
+            [990, 100, 60, 80],  # wider than the aspect gives: never narrowed
+        ]
+    )
+    assert edges.whole(boxes).tolist() == [
+        [990, 100, 40, 80],
+        [-28, 100, 40, 80],
+        [300, 100, 10, 80],
+        [990, 0, 10, 30],
+        [300, 476, 40, 4],
+        [990, 100, 60, 80],
+    ]
+    assert FrameEdges.learn(*_walkway(swap=True)).axis == 1  # people crossing top to bottom
+
+
+@pytest.mark.parametrize("swap", [False, True])
+def test_an_object_leaving_the_frame_is_one_object_though_the_edge_cuts_its_box(
+    swap: bool,
+) -> None:
+    rows, dets = _walkway(swap)
+    # whole, its second box is 40 x 80, 40 px on (the first's centre at 970, the second's at
+    # 1010): one object seen twice. As cut, 10 x 80 is half the first's side (sqrt(800) against
+    # sqrt(3200)), past the 1.5x size gate: two lone boxes of a noisy detector (2 of them to 4
+    # tracks), neither counted
+    out = _leaving(rows, dets, 80.0, swap)
+    assert len(np.unique(out[:, 1])) == 1
+    assert out[:, 4:6].tolist() == ([[80, 40], [80, 10]] if swap else [[40, 80], [10, 80]])
+    # the same cut box 40 px high is another object: whole it is 20 x 40, still half the side
+    assert len(_leaving(rows, dets, 40.0, swap)) == 0

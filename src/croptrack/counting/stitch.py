@@ -24,7 +24,7 @@ from croptrack.counting.linking import (
     relink_losses,
     split_at_losses,
 )
-from croptrack.counting.tracklets import camera_path
+from croptrack.counting.tracklets import FrameEdges, camera_path
 from croptrack.errors import ConfigError
 from croptrack.io.mot import find_duplicate_ids
 
@@ -90,6 +90,9 @@ def count_objects(
     if len(rows) == 0:  # nothing the tracker matched: nothing to count
         return rows.reshape(0, rows.shape[1])
     ids = rows[:, 1].copy()  # the tracker's, of the rows kept in order below
+    edges = FrameEdges.learn(rows, dets)
+    written = rows.copy()  # the boxes as written: what a detection overlaps, what is returned
+    rows[:, 2:6] = edges.whole(rows[:, 2:6])  # those the frame cuts, measured whole
     video_end = max(float(rows[:, 0].max()), float(last_frame or 0))  # never before a row
     if dets is not None:
         video_end = max(video_end, float(dets[:, 0].max()))
@@ -97,12 +100,15 @@ def count_objects(
     path = camera_path(rows)
     _relabel(extra, drawn_parts(kept, rows[:, 1]))  # a part of drawn rows alone: its track's
     kept = kept[np.isin(kept, rows[:, 1]).all(axis=1)]
-    row_looks = track_looks(rows, dets, looks)  # each row's, by the detection it overlaps most
+    row_looks = track_looks(written, dets, looks)  # each row's, by the detection it overlaps most
     if len(kept):  # (by their geometry alone: the looks there lost, see docs/counting.md)
         _relabel(rows, relink_losses(rows, kept, frame_rate=frame_rate, config=config, path=path))
     if dets is not None:
         strong = strongest(dets, config.max_per_frame)
-        left, index = unexplained(rows, dets[strong], None if matched is None else matched[strong])
+        theirs = None if matched is None else matched[strong]
+        left, index = unexplained(written, dets[strong], theirs)
+        written = np.vstack([written[:, :10], left])
+        left[:, 2:6] = edges.whole(left[:, 2:6])
         if row_looks is not None:  # a detection no track covers: its own look
             row_looks = np.vstack([row_looks, np.asarray(looks, np.float32)[strong[index]]])
         end = int(left[:, 0].max(initial=0)) + 2  # the camera holds still past the tracks
@@ -122,6 +128,7 @@ def count_objects(
     kept = counts[label] & (tracked | (np.bincount(label, weights=tracked) == 0)[label])
     own = kept[: len(ids)]  # the tracker's rows, in their order: its id -> its object's
     objects = dict(zip(ids[own].tolist(), rows[: len(ids)][own, 1].tolist(), strict=True))
+    rows[:, 2:6] = written[:, 2:6]
     return _with_drawn(rows[kept], extra, objects)
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 __all__ = [
+    "FrameEdges",
     "Positions",
     "Tracklets",
     "box_centres",
@@ -29,6 +30,7 @@ __all__ = [
 _END_FRAMES = 5  # rows at each end of a tracklet that give its size and own velocity
 _MEASURED = 3  # rows from which those are medians, robust to one stray box, not one box's
 _NEIGHBOURS = 3  # co-visible tracks, those moving most like the hidden one, that judge a link
+_EDGE = 0.01  # of the boxes' reach across the frame: a box this near an edge may be cut there
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,68 @@ class Tracklets:
     end_span: np.ndarray  # frames from the first row of the end's rows to the last
     end_from: np.ndarray  # (T, 2) centre at that first row
     measured: np.ndarray  # whether its ends are medians of _MEASURED rows or more
+
+
+@dataclass(frozen=True)
+class FrameEdges:
+    """Where a video's frame cuts its boxes, learnt from the boxes themselves.
+
+    An object that enters or leaves the view shows a box the frame's edge cuts: a walker
+    leaving at the left is 68 px wide in one frame and 9 px in the next. Measured by that box,
+    its two sightings differ 2.7 times in size and their centres by half a box more than its
+    motion, and the counting stage's gates keep them apart. `whole` widens such a box to the
+    video's aspect (its inner edge kept) along the axis the objects cross the frame by; a box
+    cut at the other two edges stays as it is (a fruit hanging above the frame as the camera
+    passes is cut alike in every frame of its track, and the aspect would only add its error:
+    restoring those too missed 9 more fruit over the 8 strawberry sets, 2026-12-25)."""
+
+    reach: np.ndarray  # (width, height) the boxes reach: a detector clips its boxes to the frame
+    aspect: float  # the median width / height of the boxes no edge cuts
+    axis: int  # 0: the objects cross the frame left to right, 1: top to bottom
+
+    @classmethod
+    def learn(cls, rows: np.ndarray, detections: np.ndarray | None = None) -> FrameEdges:
+        """From a video's track rows (their motion gives the axis) and its detections (their
+        reach, where given: a track's predicted box may run past the frame)."""
+        boxes = rows[:, 2:6] if detections is None or not len(detections) else detections[:, 2:6]
+        reach = np.array([(boxes[:, 0] + boxes[:, 2]).max(), (boxes[:, 1] + boxes[:, 3]).max()])
+        edges = cls(reach=reach, aspect=1.0, axis=0)
+        whole = ~edges._cut(rows[:, 2:6]).any(axis=0)
+        sizes = rows[whole if whole.any() else slice(None), 4:6]
+        aspect = float(np.median(sizes[:, 0] / np.maximum(sizes[:, 1], 1e-12)))
+        rows = rows[np.lexsort((rows[:, 0], rows[:, 1]))]
+        same = rows[1:, 1] == rows[:-1, 1]
+        gaps = np.maximum(np.diff(rows[:, 0]), 1)[:, None]
+        steps = np.abs(np.diff(box_centres(rows), axis=0)) / gaps
+        axis = int(steps[same, 1].mean() > steps[same, 0].mean()) if same.any() else 0
+        return cls(reach=reach, aspect=max(aspect, 1e-6), axis=axis)
+
+    def _cut(self, boxes: np.ndarray) -> np.ndarray:
+        """(4, N): whether each box (tlwh) is near the left, right, top and bottom edge."""
+        near = _EDGE * self.reach
+        low, high = boxes[:, :2], boxes[:, :2] + boxes[:, 2:4]
+        return np.stack(
+            [
+                low[:, 0] <= near[0],
+                high[:, 0] >= self.reach[0] - near[0],
+                low[:, 1] <= near[1],
+                high[:, 1] >= self.reach[1] - near[1],
+            ]
+        )
+
+    def whole(self, boxes: np.ndarray) -> np.ndarray:
+        """`boxes` (tlwh, a copy) with each box that one edge across the axis cuts (and no
+        other) widened to the aspect, its inner edge kept."""
+        boxes = np.array(boxes, dtype=np.float64)
+        cut = self._cut(boxes)
+        k = self.axis
+        low, high = cut[2 * k], cut[2 * k + 1]
+        one = (low ^ high) & ~cut[2 * (1 - k)] & ~cut[2 * (1 - k) + 1]
+        ratio = self.aspect if k == 0 else 1.0 / self.aspect
+        side = np.where(one, np.maximum(boxes[:, 2 + k], boxes[:, 3 - k] * ratio), boxes[:, 2 + k])
+        boxes[:, k] = np.where(one & low, boxes[:, k] + boxes[:, 2 + k] - side, boxes[:, k])
+        boxes[:, 2 + k] = side
+        return boxes
 
 
 def box_centres(rows: np.ndarray) -> np.ndarray:
