@@ -754,3 +754,25 @@ def test_an_object_leaving_the_frame_is_one_object_though_the_edge_cuts_its_box(
     assert out[:, 4:6].tolist() == ([[80, 40], [80, 10]] if swap else [[40, 80], [10, 80]])
     # the same cut box 40 px high is another object: whole it is 20 x 40, still half the side
     assert len(_leaving(rows, dets, 40.0, swap)) == 0
+
+
+def test_from_one_frame_to_the_next_the_camera_path_alone_may_join_a_walker() -> None:
+    # five people standing (ids 10-14) give a still camera; a walker crosses at 30 px a frame,
+    # its track broken between frames 20 and 21 (ids 1, 2). Its offsets to the standing ones
+    # change by 30 px in that frame, 1.22 of the position gate (40 * (0.6 + 0.015) = 24.6 px):
+    # the neighbours' layout refuses the link, the camera's path (with the walker's own motion)
+    # puts the start where it is (0 px off), and from one frame to the next either may pass it
+    standing = [
+        _moving(10 + k, range(1, 41), x, 0.0, 600.0) for k, x in enumerate(range(100, 1100, 200))
+    ]
+    rows = np.array(
+        [r for t in standing for r in t]
+        + _moving(1, range(1, 21), 100.0, 30.0, 300.0)
+        + _moving(2, range(21, 41), 100.0, 30.0, 300.0),
+        dtype=np.float64,
+    )
+    assert link_tracklets(rows, frame_rate=30) == {2.0: 1.0}
+    # 30 px below the walker's line both put the start off (the path 1.22 gates, the layout 1.72,
+    # sqrt(30^2 + 30^2) px): another person
+    rows[rows[:, 1] == 2, 3] += 30.0
+    assert link_tracklets(rows, frame_rate=30) == {}

@@ -108,7 +108,8 @@ def _link_costs(
     touching: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, cost) of the links that pass every gate: size, then position (camera path and
-    motion on either side), then the neighbours' layout where there are neighbours, and
+    motion on either side), then the neighbours' layout where there are neighbours (from one
+    frame to the next, the better of the two), and
     between two measured tracklets `measured_cost`; with `touching` (ends, starts), only the
     links out of those ends or into those starts."""
     a, b, gap, gate, size, position = _gated(t, path, config, max_gap)
@@ -121,8 +122,12 @@ def _link_costs(
     positions = Positions(rows)
     for i in range(len(a)):
         layout = layout_error(positions, t, int(a[i]), int(b[i]))
-        if layout is not None:
-            position[i] = layout / gate[i]
+        if layout is None:
+            continue
+        # from one frame to the next the camera's path is measured (the median step of the
+        # tracks in both), not carried across a gap: there either judge may pass a link
+        layout = layout / gate[i]
+        position[i] = layout if gap[i] > 1 else min(position[i], layout)
     cost = position**2 + size**2 + gap / max_gap
     keep = (position <= 1) & ~(t.measured[a] & t.measured[b] & (cost > config.measured_cost))
     return a[keep], b[keep], cost[keep]
