@@ -109,9 +109,9 @@ def _link_costs(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, cost) of the links that pass every gate: size, then position (camera path and
     motion on either side), then the neighbours' layout where there are neighbours (from one
-    frame to the next, the better of the two), and
-    between two measured tracklets `measured_cost`; with `touching` (ends, starts), only the
-    links out of those ends or into those starts."""
+    frame to the next, the better of the two), and between two measured tracklets
+    `measured_cost`; with `touching` (ends, starts), only the links out of those ends or into
+    those starts."""
     a, b, gap, gate, size, position = _gated(t, path, config, max_gap)
     nearest = np.lexsort((position, a))  # per end, its candidates nearest first
     rank = np.arange(len(a)) - np.searchsorted(a[nearest], a[nearest])
@@ -126,8 +126,8 @@ def _link_costs(
             continue
         # from one frame to the next the camera's path is measured (the median step of the
         # tracks in both), not carried across a gap: there either judge may pass a link
-        layout = layout / gate[i]
-        position[i] = layout if gap[i] > 1 else min(position[i], layout)
+        judged = layout / gate[i]
+        position[i] = judged if gap[i] > 1 else min(position[i], judged)
     cost = position**2 + size**2 + gap / max_gap
     keep = (position <= 1) & ~(t.measured[a] & t.measured[b] & (cost > config.measured_cost))
     return a[keep], b[keep], cost[keep]

@@ -74,8 +74,7 @@ class FrameEdges:
         reach, where given: a track's predicted box may run past the frame)."""
         boxes = rows[:, 2:6] if detections is None or not len(detections) else detections[:, 2:6]
         reach = np.array([(boxes[:, 0] + boxes[:, 2]).max(), (boxes[:, 1] + boxes[:, 3]).max()])
-        edges = cls(reach=reach, aspect=1.0, axis=0)
-        whole = ~edges._cut(rows[:, 2:6]).any(axis=0)
+        whole = ~_near_edges(rows[:, 2:6], reach).any(axis=0)
         sizes = rows[whole if whole.any() else slice(None), 4:6]
         aspect = float(np.median(sizes[:, 0] / np.maximum(sizes[:, 1], 1e-12)))
         rows = rows[np.lexsort((rows[:, 0], rows[:, 1]))]
@@ -85,24 +84,11 @@ class FrameEdges:
         axis = int(steps[same, 1].mean() > steps[same, 0].mean()) if same.any() else 0
         return cls(reach=reach, aspect=max(aspect, 1e-6), axis=axis)
 
-    def _cut(self, boxes: np.ndarray) -> np.ndarray:
-        """(4, N): whether each box (tlwh) is near the left, right, top and bottom edge."""
-        near = _EDGE * self.reach
-        low, high = boxes[:, :2], boxes[:, :2] + boxes[:, 2:4]
-        return np.stack(
-            [
-                low[:, 0] <= near[0],
-                high[:, 0] >= self.reach[0] - near[0],
-                low[:, 1] <= near[1],
-                high[:, 1] >= self.reach[1] - near[1],
-            ]
-        )
-
     def whole(self, boxes: np.ndarray) -> np.ndarray:
         """`boxes` (tlwh, a copy) with each box that one edge across the axis cuts (and no
         other) widened to the aspect, its inner edge kept."""
         boxes = np.array(boxes, dtype=np.float64)
-        cut = self._cut(boxes)
+        cut = _near_edges(boxes, self.reach)
         k = self.axis
         low, high = cut[2 * k], cut[2 * k + 1]
         one = (low ^ high) & ~cut[2 * (1 - k)] & ~cut[2 * (1 - k) + 1]
@@ -111,6 +97,21 @@ class FrameEdges:
         boxes[:, k] = np.where(one & low, boxes[:, k] + boxes[:, 2 + k] - side, boxes[:, k])
         boxes[:, 2 + k] = side
         return boxes
+
+
+def _near_edges(boxes: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """(4, N): whether each box (tlwh) lies within `_EDGE` of the frame's left, right, top and
+    bottom edge (the frame from 0 to `reach`)."""
+    near = _EDGE * reach
+    low, high = boxes[:, :2], boxes[:, :2] + boxes[:, 2:4]
+    return np.stack(
+        [
+            low[:, 0] <= near[0],
+            high[:, 0] >= reach[0] - near[0],
+            low[:, 1] <= near[1],
+            high[:, 1] >= reach[1] - near[1],
+        ]
+    )
 
 
 def box_centres(rows: np.ndarray) -> np.ndarray:
