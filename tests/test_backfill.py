@@ -115,8 +115,9 @@ def test_a_track_born_after_the_first_frame_is_written_from_its_birth():
     tracker = CropTrack(cfg(min_hits=2, unconfirmed_buffer=2))
     held = run(tracker, scene_with_a_birth_and_a_flicker())
     live = run(tracker, scene_with_a_birth_and_a_flicker(), hold_back=False)
-    # ByteTrack's rule (update() as it is): track 2 shown from its second match, frame 4.
-    assert live == {1: [1], 2: [1], 3: [1], 4: [1, 2], 5: [1, 2], 6: [1, 2]}
+    # update() as it is, while births die short seldom: every track from its birth, the false
+    # box's one-frame track (id 3) too.
+    assert live == {1: [1], 2: [1], 3: [1, 2], 4: [1, 2, 3], 5: [1, 2], 6: [1, 2]}
     # Written with backfill: from frame 3; the false box's track (id 3) is never confirmed.
     assert held == {1: [1], 2: [1], 3: [1, 2], 4: [1, 2], 5: [1, 2], 6: [1, 2]}
 
@@ -132,9 +133,11 @@ def test_the_window_covers_the_slowest_confirmation():
     assert held == {1: [1], 2: [1, 2], 3: [1], 4: [1], 5: [1, 2], 6: [1], 7: [1], 8: [1, 2],
                     9: [1, 2]}  # fmt: skip
     live = run(CropTrack(config), scene, hold_back=False)
-    # a live loop (update() alone) shows it from its 2nd match (lifecycle.live_min_hits): frame
-    # 5, and again when matched (8, 9); held, the same id is written from its birth, frame 2
-    assert [f for f, got in live.items() if 2 in got] == [5, 8, 9]
+    # a live loop (update() alone) shows it from its birth (lifecycle.live_min_hits): frame 2,
+    # and again when matched (5, 8, 9), as held; ByteTrack's rule (2) from its 2nd match
+    assert [f for f, got in live.items() if 2 in got] == [2, 5, 8, 9]
+    byte = run(CropTrack(config.replace(**{"lifecycle.live_min_hits": 2})), scene, hold_back=False)
+    assert [f for f, got in byte.items() if 2 in got] == [5, 8, 9]
     strict = run(
         CropTrack(config.replace(**{"lifecycle.live_min_hits": 3})), scene, hold_back=False
     )

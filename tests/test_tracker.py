@@ -7,6 +7,10 @@ import pytest
 
 from croptrack import PRESETS, CropTrack, TrackerConfig
 
+# A live loop confirms at the 2nd match, as ByteTrack does (the default: at the 1st while few
+# births die short), for the tests of what happens to a new track before it is confirmed.
+BYTETRACK_LIVE = {"lifecycle.live_min_hits": 2}
+
 
 def box(x, y, s=50.0):
     return [x, y, x + s, y + s]
@@ -145,19 +149,23 @@ def test_track_buffer_scales_with_frame_rate():
         return tracker.update(np.array([box(10, 10) + [0.9]]))
 
     assert gap_then_return(30, 29)[:, 4].tolist() == [1]  # lost 30 frames: kept
-    assert len(gap_then_return(30, 31)) == 0  # lost 32 frames: removed; new track unconfirmed
-    assert gap_then_return(10, 9)[:, 4].tolist() == [1]
-    assert len(gap_then_return(10, 11)) == 0
+    assert gap_then_return(30, 31)[:, 4].tolist() == [2]  # lost 32: removed; a new id (live:
+    assert gap_then_return(10, 9)[:, 4].tolist() == [1]  # shown from its birth)
+    assert gap_then_return(10, 11)[:, 4].tolist() == [2]
 
 
-def test_a_live_loop_confirms_at_the_second_match_a_held_one_at_the_third():
+def test_a_live_loop_shows_a_track_from_its_birth_a_held_one_confirms_at_the_third():
     one = np.array([box(10, 10) + [0.9]])
     both = np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]])
-    live = CropTrack()  # update() alone: lifecycle.live_min_hits, 2
+    live = CropTrack()  # update() alone: lifecycle.live_min_hits, 1
     live.update(one)
-    assert live.update(both)[:, 4].tolist() == [1]  # the newcomer of frame 2 not output yet,
-    assert live.tentative[:, 4].tolist() == [2]  # only offered
-    assert sorted(live.update(both)[:, 4].tolist()) == [1, 2]  # its second match
+    assert live.update(both)[:, 4].tolist() == [1, 2]  # the newcomer of frame 2 at its birth
+    assert len(live.tentative) == 0
+    byte = CropTrack(TrackerConfig().replace(**BYTETRACK_LIVE))
+    byte.update(one)
+    assert byte.update(both)[:, 4].tolist() == [1]  # not output yet,
+    assert byte.tentative[:, 4].tolist() == [2]  # only offered
+    assert sorted(byte.update(both)[:, 4].tolist()) == [1, 2]  # its second match
     held = CropTrack()
     # held back by a loop that writes files: min_hits 3, each frame (3 - 1) * (2 + 1) = 6 late
     assert held.hold_back(True) == 6
@@ -167,39 +175,63 @@ def test_a_live_loop_confirms_at_the_second_match_a_held_one_at_the_third():
     assert held.update(both)[:, 4].tolist() == [1]  # its second match
     assert sorted(held.update(both)[:, 4].tolist()) == [1, 2]  # its third
     assert len(held.tentative) == 0
-    assert held.hold_back(False) == 0 and held.life.min_hits == 2  # live again
+    assert held.hold_back(False) == 0 and held.life.min_hits == 1  # live again
     held.hold_back(True)
     held.reset()  # a new video, in the user's own loop: live until a loop holds back again
-    assert held.life.min_hits == 2 and held.life.adapts
-    eager = CropTrack(TrackerConfig(min_hits=1))  # live_min_hits never waits longer than this
-    eager.update(one)
-    assert sorted(eager.update(both)[:, 4].tolist()) == [1, 2]  # the newcomer at its birth
+    assert held.life.min_hits == 1 and held.life.adapts
 
 
-def test_a_live_loop_waits_for_min_hits_where_most_births_die_short():
-    # clean: the newcomer of frame 40 is shown from its 2nd match (frame 41)
-    live = CropTrack(TrackerConfig(camera_motion="none"))
-    for f in range(1, 42):
-        out = live.update(
-            np.array([box(10, 10) + [0.9]] + ([box(500, 300) + [0.9]] if f >= 40 else []))
-        )
-    assert out[:, 4].tolist() == [1, 2] and live.life.births_seen.tolist() == [0, 1]
-    # noisy: a one-frame false box in each of frames 1-38; from frame 2 each is a birth that
-    # dies before its second match (the first frame's tracks are confirmed at birth). At frame
-    # 24, 20 births seen and all short (above 0.4 of them): from then on a live loop waits for
-    # the 3rd match, and the newcomer of frame 40 is shown at frame 42, not 41
+def _live_run(rows_of_frame, frames):
+    """A live loop over `frames` frames of object 1 at (10, 10) plus `rows_of_frame(f)`; per
+    frame, the ids shown."""
     live = CropTrack(TrackerConfig(camera_motion="none"))
     shown = []
-    for f in range(1, 43):
-        rows = [box(10, 10) + [0.9]]
-        rows += [box(100 + 60 * f, 700) + [0.9]] if f < 39 else []
-        rows += [box(500, 300) + [0.9]] if f >= 40 else []
+    for f in range(1, frames + 1):
+        rows = [box(10, 10) + [0.9]] + rows_of_frame(f)
         shown.append(sorted(live.update(np.array(rows))[:, 4].tolist()))
-    newcomer = max(shown[-1])
-    assert [newcomer in s for s in shown[-3:]] == [False, False, True]
-    assert live.life.min_hits == 3 and live.life.births_seen.tolist() == [37, 1]
+    return live, shown
+
+
+def _spot(i):
+    """The i-th of a grid of places 200 px apart, away from object 1 and the newcomer."""
+    return box(100 + 200 * (i % 8), 700 + 200 * (i // 8))
+
+
+def test_a_live_loop_confirms_later_where_more_births_die_short():
+    newcomer = box(500, 300) + [0.9]
+    # clean: no birth dies; the newcomer of frame 40 is shown at its birth
+    live, shown = _live_run(lambda f: [newcomer] if f >= 40 else [], 40)
+    assert shown[-1] == [1, 2] and live.life.births_seen.tolist() == [0, 1]
+
+    # a third die: in each 3 frames from frame 2 to 37, two boxes seen twice each and one seen
+    # once, each at its own place (a birth dies when unmatched past the 2 frames a new track
+    # waits at 30 fps): 12 of 37 births died, a share above 0.15 (`live_short_births`) and
+    # not above 0.4, so the newcomer of frame 40 is shown from its 2nd match
+    def a_third(f):
+        k, j = divmod(f - 2, 3)
+        rows = [_spot(3 * k) + [0.9]] if j in (0, 1) else []
+        rows += [_spot(3 * k + 1) + [0.9]] if j in (1, 2) else []
+        rows += [_spot(3 * k + 2) + [0.9]] if j == 2 else []
+        return (rows if 2 <= f <= 37 else []) + ([newcomer] if f >= 40 else [])
+
+    live, shown = _live_run(a_third, 41)
+    assert live.life.min_hits == 2
+    newcomer_id = max(shown[-1])
+    assert [newcomer_id in s for s in shown[-2:]] == [False, True]
+    assert live.life.births_seen.tolist() == [12, 26]
+
+    # noisy: a one-frame false box in each of frames 1-38, each at its own place. By frame 22,
+    # 19 died (frames 1-19) of 20 births (object 1 matched again): above 0.4 of them, so a live
+    # loop waits for the 3rd match, and the newcomer of frame 40 is shown at frame 42
+    def noisy(f):
+        return ([_spot(f) + [0.9]] if f < 39 else []) + ([newcomer] if f >= 40 else [])
+
+    live, shown = _live_run(noisy, 42)
+    newcomer_id = max(shown[-1])
+    assert [newcomer_id in s for s in shown[-3:]] == [False, False, True]
+    assert live.life.min_hits == 3 and live.life.births_seen.tolist() == [38, 2]
     live.reset()  # a new video: its births not seen yet
-    assert live.life.min_hits == 2 and live.life.births_seen.tolist() == [0, 0]
+    assert live.life.min_hits == 1 and live.life.births_seen.tolist() == [0, 0]
 
 
 def test_low_score_detection_keeps_a_track_alive():
@@ -300,7 +332,7 @@ def test_second_association_needs_the_motion_gate():
         tracker.update(np.empty((0, 5)), np.empty((0, 8)))
         return tracker.update(np.array([box(310, 10) + [0.9]]), feat)
 
-    assert len(run("mahalanobis")) == 0  # a new, unconfirmed track
+    assert run("mahalanobis")[:, 4].tolist() == [2]  # a new track
     assert run("none")[:, 4].tolist() == [1]  # appearance alone re-identified it
 
 
@@ -390,7 +422,8 @@ def _after_five_frames(config, last_frame):
 def test_a_poor_high_overlap_waits_for_the_low_score_step():
     both = [NEIGHBOUR + [0.9, 0], OWN_LOW + [0.45, 0]]
     out = _after_five_frames(TrackerConfig(camera_motion="none"), both)
-    assert out[:, 4].tolist() == [1] and out[0, 7] == 1  # its own low-score box
+    assert out[:, 4].tolist() == [1, 2] and out[0, 7] == 1  # its own low-score box (the
+    # neighbour's starts track 2)
     # One gate of IoU > 0.1 on the first association (the previous default) takes the
     # neighbour's box: the swap seen on grapes.
     loose_first = TrackerConfig(camera_motion="none", first_iou_thresh=0.9, loose_thresh=0.0)
@@ -414,7 +447,8 @@ def test_a_new_track_takes_a_box_only_when_it_overlaps_clearly_better(margin, ta
     # starts track 2 (unconfirmed). Frame 6 has one box, x 1.2-11.2: IoU 88/112 = 0.786 with
     # track 1's prediction, 92/108 = 0.852 with track 2's (IoU distances 0.214 and 0.148). With
     # the margin track 2's counts 0.248, so track 1 keeps its object; without, track 2 takes it.
-    tracker = CropTrack(TrackerConfig(camera_motion="none", unconfirmed_margin=margin))
+    config = TrackerConfig(camera_motion="none", unconfirmed_margin=margin)
+    tracker = CropTrack(config.replace(**BYTETRACK_LIVE))
     one, jittered = [0.0, 0.0, 10.0, 10.0, 0.9, 0], [2.0, 0.0, 12.0, 10.0, 0.9, 0]
     for _ in range(4):
         tracker.update(np.array([one]))
@@ -485,7 +519,7 @@ def test_a_weak_own_box_competes_with_a_neighbours_confident_one():
 
 
 def test_a_missed_new_track_waits_two_frames_at_30_fps():
-    tracker = CropTrack()
+    tracker = CropTrack(TrackerConfig().replace(**BYTETRACK_LIVE))
     tracker.update(np.array([box(10, 10) + [0.9]]))
     tracker.update(np.array([box(10, 10) + [0.9], box(500, 500) + [0.9]]))  # newcomer, id 2
     tracker.update(np.empty((0, 5)))
@@ -542,4 +576,4 @@ def test_a_box_taken_in_passing_does_not_keep_a_gone_objects_track_alive(hits, t
         if frame == 45:
             assert out[out[:, 7] == 0, 4].tolist() == [1]  # found again, either way
     assert tracker.tracks.ids[tracker.tracks.last_frame == 80].tolist() == [taker]
-    assert out[:, 4].tolist() == ([] if taker == 2 else [1])  # a new track is not shown yet
+    assert out[:, 4].tolist() == [taker]  # a new track shown at its birth (live)

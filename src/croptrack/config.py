@@ -245,14 +245,13 @@ class Lifecycle(Section):
     min_hits: Annotated[int, Range(1, 1000)] = 3
     backfill: bool = True
     # A live loop cannot wait for the backfill (`CropTrack.update` alone, `track_stream(...,
-    # hold_back=False)`): with `backfill` on it shows an id from this match (or `min_hits`, if
-    # sooner) instead. The third match hides a short track's first frames for good there, and
-    # at 5-10 fps that is much of a track (HOTA on the 14 field sets, live, 3 -> 2: +0.6 to
-    # +10.9; docs/configuration.md).
-    live_min_hits: Annotated[int, Range(1, 1000)] = 2
-    # ... while at most this share of the births seen so far died before that match (a noisy
-    # detector's false boxes); above it (after 20 births), a live loop waits for `min_hits`.
-    live_short_births: Unit = 0.4
+    # hold_back=False)`): with `backfill` on it confirms an id at this match instead (1: shown
+    # from its birth, which at 5-10 fps is much of a short track), and one match later for
+    # each share in `live_short_births` that the births seen so far (past 20) exceed in dying
+    # before their second match (a noisy detector's false boxes), never later than
+    # `min_hits` (docs/configuration.md).
+    live_min_hits: Annotated[int, Range(1, 1000)] = 1
+    live_short_births: Annotated[tuple[float, ...], Range(0.0, 1.0, length=(1, 8))] = (0.15, 0.4)
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost
     # A lost track found again counts its time lost from its match before the loss until this
@@ -453,7 +452,8 @@ class TrackerConfig:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             out[f.name] = dataclasses.asdict(value) if isinstance(value, Section) else value
-        out["appearance"]["alphas"] = list(self.appearance.alphas)
+            if isinstance(out[f.name], dict):  # lists, as YAML and JSON write them
+                out[f.name] = {k: _plain(v) for k, v in out[f.name].items()}
         return out
 
     def to_yaml(self, path: str | Path) -> None:
@@ -634,7 +634,9 @@ def _unread_reason(config: TrackerConfig, key: str) -> str | None:
         return "never read: the first association reads it under first.association greedy/hungarian"
     if section == "unconfirmed" and sub == "thresh" and config.first.unconfirmed_first:
         return "never read: stages.UnconfirmedPass runs only with first.unconfirmed_first false"
-    if key == "lifecycle.live_min_hits" and not config.lifecycle.backfill:
+    if key in ("lifecycle.live_min_hits", "lifecycle.live_short_births") and not (
+        config.lifecycle.backfill
+    ):
         return "never read: lifecycle.min_hits holds in every loop without lifecycle.backfill"
     if section == "smoothing" and sub and config.smoothing is not None:
         return _smoothing_unread(config)
@@ -679,7 +681,7 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
             raise ConfigError(f"--set {show(item)}: {key} is set twice")
         literal = get_origin(_TYPES[key]) is Literal or _TYPES[key] is str
         value = set_value(item, text, functools.partial(_check_value, key), literal=literal)
-        out[key] = list(value) if isinstance(value, tuple) else value  # plain data, as YAML gives
+        out[key] = _plain(value)  # plain data, as YAML gives
     config = TrackerConfig().replace(**out)  # validate once, before any work
     for problem in config.unread(out):
         log.warning("--set %s", problem)
@@ -728,7 +730,7 @@ def preset_spec(name: str) -> dict[str, dict[str, Any]]:
     for key, entry in spec.items():
         if "default" not in entry:
             value = _FIELD_DEFAULTS[key]
-            entry["default"] = list(value) if isinstance(value, tuple) else value
+            entry["default"] = _plain(value)
     return spec
 
 
@@ -805,6 +807,11 @@ def _check_value(name: str, value: Any) -> Any:
         if not lo <= value <= hi:
             raise ConfigError(f"{name} must be in [{lo}, {hi}], got {show(value)}")
     return value
+
+
+def _plain(value: Any) -> Any:
+    """A field's value as plain data: a tuple as a list."""
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _check_items(name: str, kind: Any, value: Any) -> tuple[Any, ...]:

@@ -46,8 +46,8 @@ class TrackLifecycle:
     def hold_back(self, held: bool) -> None:
         """The confirmation rule of the loop that runs the tracker: `lifecycle.min_hits` where
         results are held back for the backfill (or there is no backfill), else (a live loop)
-        `lifecycle.live_min_hits`, never later than `min_hits`, while the video's detector
-        errs little (`live_short_births`)."""
+        `lifecycle.live_min_hits`, later as the video's births die short more often
+        (`live_short_births`), never later than `min_hits`."""
         life = self.config.lifecycle
         self._live = min(life.min_hits, life.live_min_hits)
         self.adapts = not held and life.backfill and self._live < life.min_hits
@@ -63,16 +63,20 @@ class TrackLifecycle:
         if self.coasting is not None:
             self.coasting.reset()
 
-    def _read_births(self, t: Tracks, removed: np.ndarray) -> None:
-        """Count the new tracks `removed` short of the live rule's match (`matched` counts those
-        that reach it); past _BIRTHS_SEEN births, a live loop whose births die short
-        more often than `live_short_births` (false boxes: 7-8 % on aiwei_1 levels B-D at 30
-        fps, 73 % at level A) waits for `min_hits`, as a run that writes files does."""
-        short = removed & (t.length < self._live - 1)
-        self.births_seen[0] += int(np.count_nonzero(short))
+    def _read_births(self, died: np.ndarray) -> None:
+        """Count the births that `died` before their second match (`matched` counts those that
+        reached it); past _BIRTHS_SEEN births, a live loop confirms one match later than
+        `live_min_hits` for each share of `live_short_births` they exceed, never later than
+        `min_hits`. Measured (2026-12-25): 0-8 % on the walkers, rendered crops and aiwei_1 at
+        30 fps without false boxes, 20-24 % on aiwei_1 at 10 fps, 23-40 % at level R, 56-93 %
+        at level A: a false box's track, shown from its birth, takes an id for a frame, and
+        may take a real object's box while it waits as lost."""
+        self.births_seen[0] += int(np.count_nonzero(died))
         died, seen = self.births_seen[0], self.births_seen.sum()
-        noisy = seen >= _BIRTHS_SEEN and died > self.config.lifecycle.live_short_births * seen
-        self.min_hits = self.config.lifecycle.min_hits if noisy else self._live
+        if seen < _BIRTHS_SEEN:
+            return
+        later = sum(died > share * seen for share in self.config.lifecycle.live_short_births)
+        self.min_hits = min(self._live + later, self.config.lifecycle.min_hits)
 
     @property
     def history(self) -> int:
@@ -125,8 +129,10 @@ class TrackLifecycle:
         t.state[rows] = TRACKED
         # matches so far: the birth and `length` more (a revived track was confirmed long ago)
         t.activated[rows] |= length >= self.min_hits - 1
-        if self.adapts:
-            self.births_seen[1] += int(np.count_nonzero((length == self._live - 1) & ~was))
+        if self.adapts:  # a birth's second match, within the wait a new track gets
+            second = t.last_frame[rows] == t.start_frame[rows]
+            second &= frame_id - t.start_frame[rows] <= self.unconfirmed_wait + 1
+            self.births_seen[1] += int(np.count_nonzero(second))
         t.last_frame[rows] = frame_id
         t.misses[rows] = 0
         if self.occlusion is not None:
@@ -158,10 +164,10 @@ class TrackLifecycle:
             expired |= lost & unconfirmed & (waited > self.unconfirmed_wait)
         if self.occlusion is not None:
             expired &= ~self.occlusion.keeps_lost(t, frame_id)
-        if self.adapts:
-            removed = ~t.activated & (t.state == REMOVED) & (t.last_frame == frame_id - 1)
-            removed |= expired & ~t.activated
-            self._read_births(t, removed)
+        if self.adapts:  # births unmatched since, past the wait a new track gets
+            died = t.last_frame == t.start_frame
+            died &= frame_id - t.start_frame == self.unconfirmed_wait + 1
+            self._read_births(died)
         t.state[expired] = REMOVED
 
     def bound(self, t: Tracks, unmatched: np.ndarray, frame_id: int, notices: Notices) -> None:

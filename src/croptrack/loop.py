@@ -174,7 +174,7 @@ def track_stream(
     comes the tracker's window late, with the rows of the tracks confirmed since
     (`croptrack.backfill`); the last frames come when the input ends. False: each frame's
     result as `update` returns it, at once (a live loop; CropTrack confirms at its
-    `lifecycle.live_min_hits` there, `min_hits` where most births die short).
+    `lifecycle.live_min_hits` there, later where more births die short).
     """
     stages: list[ReadAhead] = []
     try:

@@ -119,7 +119,8 @@ class CropTrack:
     def hold_back(self, on: bool) -> int:
         """Told by the loop that runs it (croptrack.loop's HoldsBack) whether it holds results
         back: then tracks are confirmed at `lifecycle.min_hits` and shown from their birth
-        (`backfill_window` frames late); else, as `update` alone, at `live_min_hits`."""
+        (`backfill_window` frames late); else, as `update` alone, at `live_min_hits` (later
+        as more of the video's births die short)."""
         self.life.hold_back(on)
         self._smoothed = on and self.smoother() is not None  # else no states are kept
         if not self._smoothed:
