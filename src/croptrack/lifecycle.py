@@ -67,10 +67,11 @@ class TrackLifecycle:
         """Count the births that `died` before their second match (`matched` counts those that
         reached it); past _BIRTHS_SEEN births, a live loop confirms one match later than
         `live_min_hits` for each share of `live_short_births` they exceed, never later than
-        `min_hits`. Measured (2026-12-25): 0-8 % on the walkers, rendered crops and aiwei_1 at
-        30 fps without false boxes, 20-24 % on aiwei_1 at 10 fps, 23-40 % at level R, 56-93 %
-        at level A: a false box's track, shown from its birth, takes an id for a frame, and
-        may take a real object's box while it waits as lost."""
+        `min_hits`. Measured (2026-12-25, per sequence): 0-7 % on every set without false boxes
+        but aiwei_1 at 10 fps (19-22 %) and the herd (21-42 %: an animal leaving the view
+        leaves a sliver box a frame), 17-54 % at level R, 55-93 % at level A. A birth shown at
+        once that dies is an id for a frame, and a false box's track, confirmed, may take a
+        real object's box while it waits as lost."""
         self.births_seen[0] += int(np.count_nonzero(died))
         died, seen = self.births_seen[0], self.births_seen.sum()
         if seen < _BIRTHS_SEEN:
