@@ -234,6 +234,19 @@ def test_a_live_loop_confirms_later_where_more_births_die_short():
     assert live.life.min_hits == 1 and live.life.births_seen.tolist() == [0, 0]
 
 
+def test_a_live_loop_waits_to_show_a_birth_on_a_track_it_just_missed():
+    # Track 1 stands at x 100-150 for five frames; in frame 6 its box is gone and one at x
+    # 145-195 overlaps its prediction by 5 x 50 px (IoU 250 / 4750 = 0.05, under every gate):
+    # perhaps its own object. It starts track 2, shown from its second match, not at its birth
+    # (an id for a frame, had it been track 1's object); track 3, on no track, at its birth.
+    live = CropTrack(TrackerConfig(camera_motion="none"))
+    for _ in range(5):
+        live.update(np.array([box(100, 100) + [0.9]]))
+    both = np.array([box(145, 100) + [0.9], box(600, 600) + [0.9]])
+    assert live.update(both)[:, 4].tolist() == [3]
+    assert sorted(live.update(both)[:, 4].tolist()) == [2, 3]
+
+
 def test_low_score_detection_keeps_a_track_alive():
     tracker = CropTrack()
     tracker.update(np.array([box(10, 10) + [0.9]]))

@@ -84,9 +84,21 @@ class TrackLifecycle:
         """Velocities kept per track (the occlusion roll-back's; 0 without it)."""
         return self.occlusion.history if self.occlusion is not None else 0
 
-    def confirmed_at_birth(self, frame_id: int) -> bool:
-        """ByteTrack: the first frame's tracks, or every track when one match confirms."""
-        return frame_id == 1 or self.min_hits <= 1
+    def confirmed_at_birth(self, t: Tracks, frame_id: int, boxes: np.ndarray) -> bool | np.ndarray:
+        """ByteTrack: the first frame's tracks, or every track when one match confirms; a live
+        loop's (`adapts`) birth on the box of a track unmatched this frame waits for its second
+        match.
+
+        Such a box may be that track's object, a match the gates refused (an animal leaving a
+        drone's view leaves a sliver of a box a frame, 7 px wide, then 2 px, which its track's
+        prediction overlaps too little): shown at once, it would be an id for a frame."""
+        if frame_id == 1 or self.min_hits > 1:
+            return frame_id == 1
+        unmatched = (t.state != REMOVED) & (t.last_frame < frame_id)
+        if not self.adapts or not unmatched.any() or len(boxes) == 0:
+            return True
+        overlap = 1.0 - iou_distance(boxes[:, :4], xyah_to_xyxy(t.mean[unmatched]))
+        return ~(overlap > 0.0).any(axis=1)
 
     def pools(self, t: Tracks) -> tuple[np.ndarray, np.ndarray]:
         """The tracks of the main association steps, and those left to ByteTrack's unconfirmed

@@ -89,7 +89,7 @@ class Tracks:
         *,
         first_id: int,
         frame_id: int,
-        activated: bool,
+        activated: bool | np.ndarray,
         n_prototypes: int,
         dim: int,
         history: int,
@@ -100,7 +100,7 @@ class Tracks:
         return cls(
             ids=np.arange(first_id, first_id + n, dtype=np.int64),
             state=np.full(n, TrackState.TRACKED, np.int8),
-            activated=np.full(n, activated),
+            activated=np.broadcast_to(np.asarray(activated, bool), (n,)).copy(),
             mean=mean,
             cov=cov,
             box=dets[:, :4].copy(),
