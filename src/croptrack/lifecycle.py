@@ -1,14 +1,14 @@
 """The track life (ByteTrack's, with the paper's and the agricultural trackers' departures).
 
-new -> tracked (confirmed at its `min_hits`-th match) <-> lost -> removed. A new track missed
-before it is confirmed is removed, or waits as lost `unconfirmed_wait` frames; a confirmed one
-stays tracked `lifecycle.miss_grace` frames unmatched, then is lost, and is removed
-`max_time_lost` frames after its last match (a lost track found again counts its loss from the
-match before until `lifecycle.revival_hits` more matches: one box taken in passing does not
-keep a track whose object is gone alive). Births: the boxes left unmatched above
-`new_track_thresh` that no alive track overlaps more than `lifecycle.birth_overlap` (PineSORT).
-Occlusion restoration (FastTracker, croptrack.occlusion) is an optional part that keeps
-occluded tracks longer.
+new -> tracked (confirmed at its `min_hits`-th match; a live loop's at its `live_min_hits`-th,
+later where more births die short) <-> lost -> removed. A new track missed before it is
+confirmed is removed, or waits as lost `unconfirmed_wait` frames; a confirmed one stays
+tracked `lifecycle.miss_grace` frames unmatched, then is lost, and is removed `max_time_lost`
+frames after its last match (a lost track found again counts its loss from the match before
+until `lifecycle.revival_hits` more matches: one box taken in passing does not keep a track
+whose object is gone alive). Births: the boxes left unmatched above `new_track_thresh` that no
+alive track overlaps more than `lifecycle.birth_overlap` (PineSORT). Occlusion restoration
+(FastTracker, croptrack.occlusion) is an optional part that keeps occluded tracks longer.
 """
 
 from __future__ import annotations
