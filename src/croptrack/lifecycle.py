@@ -86,8 +86,8 @@ class TrackLifecycle:
 
     def confirmed_at_birth(self, t: Tracks, frame_id: int, boxes: np.ndarray) -> bool | np.ndarray:
         """ByteTrack: the first frame's tracks, or every track when one match confirms; a live
-        loop's (`adapts`) birth on the box of a track unmatched this frame waits for its second
-        match.
+        loop's (`adapts`) birth on the predicted box of a track unmatched this frame (missed
+        now, or lost before) waits for its second match.
 
         Such a box may be that track's object, a match the gates refused (an animal leaving a
         drone's view leaves a sliver of a box a frame, 7 px wide, then 2 px, which its track's
