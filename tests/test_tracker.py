@@ -205,7 +205,7 @@ def test_a_live_loop_confirms_later_where_more_births_die_short():
 
     # a third die: in each 3 frames from frame 2 to 37, two boxes seen twice each and one seen
     # once, each at its own place (a birth dies when unmatched past the 2 frames a new track
-    # waits at 30 fps): 12 of 37 births died, a share above 0.15 (`live_short_births`) and
+    # waits at 30 fps): 12 of 37 births died, a share above 0.25 (`live_short_births`) and
     # not above 0.4, so the newcomer of frame 40 is shown from its 2nd match
     def a_third(f):
         k, j = divmod(f - 2, 3)
@@ -245,6 +245,23 @@ def test_a_live_loop_waits_to_show_a_birth_on_a_track_it_just_missed():
     both = np.array([box(145, 100) + [0.9], box(600, 600) + [0.9]])
     assert live.update(both)[:, 4].tolist() == [3]
     assert sorted(live.update(both)[:, 4].tolist()) == [2, 3]
+
+
+def test_a_live_loop_waits_to_show_a_birth_the_camera_takes_out_of_view():
+    # Frame 1's boxes reach x 0-1000. In frame 2 the camera moves the view 10 px (its content 10
+    # px left): a box born at the left edge (x 0-50) is leaving the view, one at the right edge
+    # (x 950-1000) coming in, one in the middle neither. The one leaving waits for its second
+    # match; the others are shown at their birth.
+    live = CropTrack(TrackerConfig(camera_motion="none"))
+    live.update(np.array([box(0, 100) + [0.9], box(950, 100) + [0.9]]))
+    left = np.array([[1.0, 0.0, -10.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    frame2 = [[0.0, 100.0, 40.0, 150.0, 0.9], box(940, 100) + [0.9]]
+    frame2 += [box(0, 500) + [0.9], box(950, 500) + [0.9], box(500, 500) + [0.9]]
+    out = live.update(np.array(frame2), warp=left)
+    assert sorted(out[:, 4].tolist()) == [1, 2, 4, 5]  # 3, at the left edge, not yet
+    frame3 = [[0.0, 100.0, 30.0, 150.0, 0.9], box(930, 100) + [0.9]]
+    frame3 += [[0.0, 500.0, 40.0, 550.0, 0.9], box(940, 500) + [0.9], box(490, 500) + [0.9]]
+    assert sorted(live.update(np.array(frame3), warp=left)[:, 4].tolist()) == [1, 2, 3, 4, 5]
 
 
 def test_low_score_detection_keeps_a_track_alive():

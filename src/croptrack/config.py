@@ -251,7 +251,7 @@ class Lifecycle(Section):
     # before their second match (a noisy detector's false boxes), never later than
     # `min_hits` (docs/configuration.md).
     live_min_hits: Annotated[int, Range(1, 1000)] = 1
-    live_short_births: Annotated[tuple[float, ...], Range(0.0, 1.0, length=(1, 8))] = (0.15, 0.4)
+    live_short_births: Annotated[tuple[float, ...], Range(0.0, 1.0, length=(1, 8))] = (0.25, 0.4)
     track_buffer: Annotated[int, Range(1, 100_000)] = 60  # frames at 30 fps (2 s; paper 30)
     miss_grace: Frames = 0  # an unmatched track stays tracked this long before it is lost
     # A lost track found again counts its time lost from its match before the loss until this

@@ -26,6 +26,7 @@ from croptrack.tracks import Tracks, TrackState
 # Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
 TRACKED, LOST, REMOVED = int(TrackState.TRACKED), int(TrackState.LOST), int(TrackState.REMOVED)
 _BIRTHS_SEEN = 20  # births a live loop sees before it judges how often they die short
+_EDGE = 0.01  # a box this share of the frame's side from its edge may be cut by it
 
 
 class TrackLifecycle:
@@ -60,6 +61,7 @@ class TrackLifecycle:
         life = self.config.lifecycle
         self.min_hits = self._live if self.adapts else life.min_hits
         self.births_seen = np.zeros(2, np.int64)  # (died before the live match, reached it)
+        self.reach = np.array([np.inf, np.inf, -np.inf, -np.inf])  # where the boxes reach
         if self.coasting is not None:
             self.coasting.reset()
 
@@ -84,21 +86,38 @@ class TrackLifecycle:
         """Velocities kept per track (the occlusion roll-back's; 0 without it)."""
         return self.occlusion.history if self.occlusion is not None else 0
 
-    def confirmed_at_birth(self, t: Tracks, frame_id: int, boxes: np.ndarray) -> bool | np.ndarray:
-        """ByteTrack: the first frame's tracks, or every track when one match confirms; a live
-        loop's (`adapts`) birth on the predicted box of a track unmatched this frame (missed
-        now, or lost before) waits for its second match.
+    def confirmed_at_birth(
+        self, t: Tracks, frame_id: int, boxes: np.ndarray, warp: np.ndarray | None
+    ) -> bool | np.ndarray:
+        """ByteTrack: the first frame's tracks, or every track when one match confirms. A live
+        loop's (`adapts`) birth waits for its second match where it lies on the predicted box
+        of a track unmatched this frame (missed now, or lost before), or at the edge of where
+        the boxes reach (the frame) with the camera's motion (`warp`) taking it out of view.
 
-        Such a box may be that track's object, a match the gates refused (an animal leaving a
-        drone's view leaves a sliver of a box a frame, 7 px wide, then 2 px, which its track's
-        prediction overlaps too little): shown at once, it would be an id for a frame."""
+        Either box may be a track's object that the gates refused, and shown at once it would
+        be an id for a frame: an animal leaving a drone's view leaves a sliver of a box a
+        frame, 7 px wide, then 2 px (herd at 60 fps, your own loop at the first match: 152 of
+        a sequence's 165 switches, each a one-row birth at the image's edge). An object coming
+        into view is shown at once."""
         if frame_id == 1 or self.min_hits > 1:
             return frame_id == 1
-        unmatched = (t.state != REMOVED) & (t.last_frame < frame_id)
-        if not self.adapts or not unmatched.any() or len(boxes) == 0:
+        if not self.adapts or len(boxes) == 0:
             return True
-        overlap = 1.0 - iou_distance(boxes[:, :4], xyah_to_xyxy(t.mean[unmatched]))
-        return ~(overlap > 0.0).any(axis=1)
+        shown = np.ones(len(boxes), dtype=bool)
+        unmatched = (t.state != REMOVED) & (t.last_frame < frame_id)
+        if unmatched.any():
+            overlap = 1.0 - iou_distance(boxes[:, :4], xyah_to_xyxy(t.mean[unmatched]))
+            shown &= ~(overlap > 0.0).any(axis=1)
+        if warp is not None and np.isfinite(self.reach).all():
+            centre = np.c_[(boxes[:, :2] + boxes[:, 2:4]) / 2, np.ones(len(boxes))]
+            moved = centre @ np.asarray(warp, dtype=np.float64).T
+            step = moved[:, :2] / moved[:, 2:3] - centre[:, :2]
+            lo, hi = self.reach[:2], self.reach[2:]
+            margin = _EDGE * (hi - lo)
+            leaving = (boxes[:, :2] <= lo + margin) & (step < 0)
+            leaving |= (boxes[:, 2:4] >= hi - margin) & (step > 0)
+            shown &= ~leaving.any(axis=1)
+        return shown
 
     def pools(self, t: Tracks) -> tuple[np.ndarray, np.ndarray]:
         """The tracks of the main association steps, and those left to ByteTrack's unconfirmed
@@ -118,6 +137,9 @@ class TrackLifecycle:
     def births(self, t: Tracks, det_idx: np.ndarray, dets: np.ndarray) -> np.ndarray:
         """The detections among `det_idx` (left unmatched) that start new tracks."""
         cfg = self.config
+        if self.adapts and len(dets):  # where the boxes reach: the frame, for a detector
+            self.reach[:2] = np.minimum(self.reach[:2], dets[:, :2].min(axis=0))
+            self.reach[2:] = np.maximum(self.reach[2:], dets[:, 2:4].max(axis=0))
         det_idx = det_idx[dets[det_idx, 4] >= cfg.lifecycle.new_track_thresh]
         alive = t.state != REMOVED
         limit = cfg.lifecycle.birth_overlap

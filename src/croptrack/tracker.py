@@ -308,7 +308,9 @@ class CropTrack:
             *self.motion.initiate(dets[det_idx, :4], self.tracks),
             first_id=self._next_id,
             frame_id=self.frame_id,
-            activated=self.life.confirmed_at_birth(self.tracks, self.frame_id, dets[det_idx]),
+            activated=self.life.confirmed_at_birth(
+                self.tracks, self.frame_id, dets[det_idx], self.last_warp
+            ),
             n_prototypes=len(self._alphas),
             dim=self.tracks.banks.shape[2],
             history=self.life.history,
