@@ -75,6 +75,19 @@ def grow(boxes: np.ndarray, buffer: float) -> np.ndarray:
     return np.concatenate([boxes[:, :2] - pad, boxes[:, 2:4] + pad], axis=1)
 
 
+EDGE = 0.01  # of the frame's side: a box this near an edge may be cut there
+
+
+def near_edges(
+    boxes: np.ndarray, low: np.ndarray, high: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) twice: whether each box (x1, y1, x2, y2) lies within `EDGE` of the frame's low
+    (left, top) and high (right, bottom) edges, the frame from `low` to `high` (x, y): where a
+    detector's boxes reach, as it clips them to the frame."""
+    margin = EDGE * (high - low)
+    return boxes[:, :2] <= low + margin, boxes[:, 2:4] >= high - margin
+
+
 def within_gate(query_centres: np.ndarray, gallery_centres: np.ndarray, delta: float) -> np.ndarray:
     """(Nq, Ng) bool: box centres closer than delta pixels (the condition of paper eq. 5)."""
     gap = query_centres[:, None, :] - gallery_centres[None, :, :]

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from croptrack.association import diou_distance, iou_distance
+from croptrack.association import diou_distance, iou_distance, near_edges
 from croptrack.config import TrackerConfig
 from croptrack.gaps import Coasting
 from croptrack.kalman import xyah_to_xyxy
@@ -26,7 +26,6 @@ from croptrack.tracks import Tracks, TrackState
 # Plain ints: comparing int8 arrays with IntEnum members is slow on the hot path.
 TRACKED, LOST, REMOVED = int(TrackState.TRACKED), int(TrackState.LOST), int(TrackState.REMOVED)
 _BIRTHS_SEEN = 20  # births a live loop sees before it judges how often they die short
-_EDGE = 0.01  # a box this share of the frame's side from its edge may be cut by it
 
 
 class TrackLifecycle:
@@ -112,10 +111,8 @@ class TrackLifecycle:
             centre = np.c_[(boxes[:, :2] + boxes[:, 2:4]) / 2, np.ones(len(boxes))]
             moved = centre @ np.asarray(warp, dtype=np.float64).T
             step = moved[:, :2] / moved[:, 2:3] - centre[:, :2]
-            lo, hi = self.reach[:2], self.reach[2:]
-            margin = _EDGE * (hi - lo)
-            leaving = (boxes[:, :2] <= lo + margin) & (step < 0)
-            leaving |= (boxes[:, 2:4] >= hi - margin) & (step > 0)
+            at_low, at_high = near_edges(boxes, self.reach[:2], self.reach[2:])
+            leaving = (at_low & (step < 0)) | (at_high & (step > 0))
             shown &= ~leaving.any(axis=1)
         return shown
 
@@ -135,7 +132,8 @@ class TrackLifecycle:
         return show | coasted if coasted is not None else show
 
     def births(self, t: Tracks, det_idx: np.ndarray, dets: np.ndarray) -> np.ndarray:
-        """The detections among `det_idx` (left unmatched) that start new tracks."""
+        """The detections among `det_idx` (left unmatched) that start new tracks. A live loop
+        also reads where all of `dets` reach (the frame, for `confirmed_at_birth`)."""
         cfg = self.config
         if self.adapts and len(dets):  # where the boxes reach: the frame, for a detector
             self.reach[:2] = np.minimum(self.reach[:2], dets[:, :2].min(axis=0))

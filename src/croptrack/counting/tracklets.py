@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from croptrack.association import near_edges
+
 __all__ = [
     "FrameEdges",
     "Positions",
@@ -30,7 +32,6 @@ __all__ = [
 _END_FRAMES = 5  # rows at each end of a tracklet that give its size and own velocity
 _MEASURED = 3  # rows from which those are medians, robust to one stray box, not one box's
 _NEIGHBOURS = 3  # co-visible tracks, those moving most like the hidden one, that judge a link
-_EDGE = 0.01  # of the boxes' reach across the frame: a box this near an edge may be cut there
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,7 @@ class FrameEdges:
         reach, where given: a track's predicted box may run past the frame)."""
         boxes = rows[:, 2:6] if detections is None or not len(detections) else detections[:, 2:6]
         reach = np.array([(boxes[:, 0] + boxes[:, 2]).max(), (boxes[:, 1] + boxes[:, 3]).max()])
-        whole = ~_near_edges(rows[:, 2:6], reach).any(axis=0)
+        whole = ~np.hstack(_near_edges(rows[:, 2:6], reach)).any(axis=1)
         sizes = rows[whole if whole.any() else slice(None), 4:6]
         aspect = float(np.median(sizes[:, 0] / np.maximum(sizes[:, 1], 1e-12)))
         rows = rows[np.lexsort((rows[:, 0], rows[:, 1]))]
@@ -88,10 +89,10 @@ class FrameEdges:
         """`boxes` (tlwh, a copy) with each box that one edge across the axis cuts (and no
         other) widened to the aspect, its inner edge kept."""
         boxes = np.array(boxes, dtype=np.float64)
-        cut = _near_edges(boxes, self.reach)
+        at_low, at_high = _near_edges(boxes, self.reach)
         k = self.axis
-        low, high = cut[2 * k], cut[2 * k + 1]
-        one = (low ^ high) & ~cut[2 * (1 - k)] & ~cut[2 * (1 - k) + 1]
+        low, high = at_low[:, k], at_high[:, k]
+        one = (low ^ high) & ~at_low[:, 1 - k] & ~at_high[:, 1 - k]
         ratio = self.aspect if k == 0 else 1.0 / self.aspect
         side = np.where(one, np.maximum(boxes[:, 2 + k], boxes[:, 3 - k] * ratio), boxes[:, 2 + k])
         boxes[:, k] = np.where(one & low, boxes[:, k] + boxes[:, 2 + k] - side, boxes[:, k])
@@ -99,19 +100,10 @@ class FrameEdges:
         return boxes
 
 
-def _near_edges(boxes: np.ndarray, reach: np.ndarray) -> np.ndarray:
-    """(4, N): whether each box (tlwh) lies within `_EDGE` of the frame's left, right, top and
-    bottom edge (the frame from 0 to `reach`)."""
-    near = _EDGE * reach
-    low, high = boxes[:, :2], boxes[:, :2] + boxes[:, 2:4]
-    return np.stack(
-        [
-            low[:, 0] <= near[0],
-            high[:, 0] >= reach[0] - near[0],
-            low[:, 1] <= near[1],
-            high[:, 1] >= reach[1] - near[1],
-        ]
-    )
+def _near_edges(boxes: np.ndarray, reach: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`association.near_edges` of boxes in MOT's tlwh, the frame from 0 to `reach`."""
+    xyxy = np.hstack([boxes[:, :2], boxes[:, :2] + boxes[:, 2:4]])
+    return near_edges(xyxy, np.zeros(2), reach)
 
 
 def box_centres(rows: np.ndarray) -> np.ndarray:
