@@ -304,6 +304,20 @@ class Smoothing(Section):
 
 
 @dataclass(frozen=True)
+class Crossings(Section):
+    """Crossing repair (crossings.CrossingRepair; not in the paper: `crossings: null`): a run
+    that holds results back gives two tracks whose boxes overlapped (IoU above `overlap`) their
+    ids back where each one's motion before (a line through `before` frames at 30 fps of its
+    centres and heights) and size continue in the other's rows after, at a cost under
+    `threshold` of reading them as their own."""
+
+    name = "crossings"
+    threshold: Unit = 0.45
+    overlap: Unit = 0.3
+    before: Annotated[int, Range(3, 3000)] = 12  # frames at 30 fps (at least 3 at any rate)
+
+
+@dataclass(frozen=True)
 class Occlusion(Section):
     """Occlusion-aware restoration (FastTracker; occlusion.OcclusionPolicy): an unmatched track
     whose predicted box is covered by a matched track's box stays tracked longer, its velocity
@@ -384,6 +398,7 @@ class TrackerConfig:
     lifecycle: Lifecycle = field(default_factory=Lifecycle)
     gaps: Gaps | None = field(default_factory=Gaps)
     smoothing: Smoothing | None = field(default_factory=Smoothing)
+    crossings: Crossings | None = field(default_factory=Crossings)
     occlusion: Occlusion | None = None
     motion: Motion = field(default_factory=Motion)
 
@@ -897,7 +912,7 @@ def _spec_default(key: str, value: Any) -> Any:
 _SECTIONS: dict[str, type[Section]] = {
     kind.name: kind
     for kind in (Detections, First, Appearance, Second, Low, Unconfirmed, Loose, MotionReid)
-    + (Leftover, Lifecycle, Gaps, Smoothing, Occlusion, Motion)
+    + (Leftover, Lifecycle, Gaps, Smoothing, Crossings, Occlusion, Motion)
 }
 
 
@@ -937,6 +952,7 @@ _SWITCHES = {
     "motion_reid": "gate",
     "gaps": "max_frames",
     "smoothing": "lag",
+    "crossings": "threshold",
 }
 _OFF = {
     "loose.thresh": 0.0,
@@ -945,6 +961,7 @@ _OFF = {
     "motion_reid.gate": 0.0,
     "gaps.max_frames": 0,
     "smoothing.lag": 0,
+    "crossings.threshold": 0.0,
 }
 _OFF["lifecycle.birth_overlap"] = 1.0  # None in its section, which is never off
 # The flat names of before the sections -> `SECTION.key` (a name the same in both is top-level).

@@ -82,6 +82,16 @@ class GapFill:
             self._last = {i: v for i, v in last.items() if v[0] >= oldest}
         return out
 
+    def exchange(self, i: int, j: int) -> None:
+        """Ids i and j swapped from the rows given so far on (croptrack.crossings)."""
+        a, b = self._last.pop(i, None), self._last.pop(j, None)
+        for k, seen in ((j, a), (i, b)):
+            if seen is not None:
+                frame, row = seen
+                row = row.copy()
+                row[4] = k
+                self._last[k] = (frame, row)
+
 
 class Coasting:
     """A live loop's short gap: a confirmed track missed at most `gaps.live_frames` frames is

@@ -20,6 +20,7 @@ import numpy as np
 
 from croptrack.appearance import Embedder
 from croptrack.backfill import Backfill, HeldImages
+from croptrack.crossings import CrossingRepair
 from croptrack.detectors import Detector
 from croptrack.gaps import GapFill
 from croptrack.inputs import checked_dets
@@ -95,14 +96,17 @@ class EmbedsAhead(Protocol):
 
 @runtime_checkable
 class RefinesHeld(Protocol):
-    """A `HoldsBack` tracker whose held rows are refined before they are written: `gap_fill()`
-    and `smoother()` give a new run's parts (croptrack.gaps.GapFill: short gaps drawn across;
-    croptrack.smoothing.Smoother: boxes smoothed with the frames after them; None: that part
-    is off), and `filter_states` the last update's Kalman states, which the smoother reads."""
+    """A `HoldsBack` tracker whose held rows are refined before they are written: `gap_fill()`,
+    `smoother()` and `crossing_repair()` give a new run's parts (croptrack.gaps.GapFill: short
+    gaps drawn across; croptrack.smoothing.Smoother: boxes smoothed with the frames after them;
+    croptrack.crossings.CrossingRepair: ids two crossing tracks swapped given back; None: that
+    part is off), and `filter_states` the last update's Kalman states, which the smoother reads."""
 
     def gap_fill(self) -> GapFill | None: ...
 
     def smoother(self) -> Smoother | None: ...
+
+    def crossing_repair(self) -> CrossingRepair | None: ...
 
     @property
     def filter_states(self) -> FilterStates: ...
@@ -250,7 +254,7 @@ def _backfill(tracker: FrameTracker, on: bool) -> Backfill[np.ndarray | bytes | 
         return None
     if not isinstance(tracker, RefinesHeld):
         return Backfill(window)
-    return Backfill(window, tracker.gap_fill(), tracker.smoother())
+    return Backfill(window, tracker.gap_fill(), tracker.smoother(), tracker.crossing_repair())
 
 
 def _embedder_ahead(tracker: FrameTracker) -> Embedder | None:

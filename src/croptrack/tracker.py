@@ -19,6 +19,7 @@ from croptrack.association import grow, iou_distance, within_gate
 from croptrack.cmc import as_homography
 from croptrack.cmc.compensation import CameraCompensation
 from croptrack.config import TrackerConfig
+from croptrack.crossings import MIN_ROWS, CrossingRepair, swapped_ids
 from croptrack.gaps import GapFill
 from croptrack.inputs import NO_ROWS, InputCheck
 from croptrack.lifecycle import TrackLifecycle
@@ -109,6 +110,20 @@ class CropTrack:
         if cfg.smoothing is None or cfg.unread(["smoothing.lag"]):
             return None
         return Smoother(cfg.smoothing.lag)
+
+    def crossing_repair(self) -> CrossingRepair | None:
+        """A run's repair of the ids two crossing tracks swapped (croptrack.crossings), telling
+        this tracker of each pair (`exchange_ids`); None with `crossings` off."""
+        cfg = self.config
+        if cfg.crossings is None:
+            return None
+        c = cfg.crossings
+        before = max(MIN_ROWS, cfg.frames(c.before))
+        return CrossingRepair(before, c.threshold, c.overlap, relabel=self.exchange_ids)
+
+    def exchange_ids(self, i: int, j: int) -> None:
+        """Tracks i and j go on under each other's id (a crossing repaired behind the loop)."""
+        self.tracks.ids[:] = swapped_ids(self.tracks.ids, i, j)
 
     @property
     def filter_states(self) -> FilterStates:

@@ -37,6 +37,10 @@ gaps:
   min_miss_rate: {type: uniform, range: [0.02, 0.2]}
 smoothing:
   lag: {type: randint, range: [1, 6]}
+crossings:
+  threshold: {type: uniform, range: [0.2, 0.8]}
+  overlap: {type: uniform, range: [0.1, 0.6]}
+  before: {type: randint, range: [6, 30]}
 motion:
   camera: {type: choice, options: ["none", detections, auto]}
   output_box: {type: choice, options: [detection, kalman]}
