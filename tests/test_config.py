@@ -55,6 +55,7 @@ def test_default_is_the_paper_with_the_field_departures():
         "gaps.max_frames": 3,  # on, with its section's defaults
         "smoothing.lag": 3,
         "crossings.threshold": 0.45,  # on, with its section's defaults
+        "refinds.size": 0.5,  # on, with its section's defaults
         "lifecycle.revival_hits": 1,
     }
     assert TrackerConfig.preset("croptrack").replace(**departures) == TrackerConfig()

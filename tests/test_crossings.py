@@ -6,7 +6,7 @@ import pytest
 
 from croptrack import CropTrack, TrackerConfig
 from croptrack.backfill import Backfill
-from croptrack.crossings import CrossingRepair, _departs, _size, _swap_ratio, _track
+from croptrack.crossings import CrossingRepair, RefindSplit, _departs, _size, _swap_ratio, _track
 from croptrack.gaps import GapFill
 from croptrack.loop import track_stream
 from croptrack.smoothing import NO_STATES
@@ -35,14 +35,16 @@ def rows(f, swapped_from=None):
 
 
 def judged(repair, window, frames, swapped_from=None):
-    """{frame: pairs} the repair exchanges, fed as a backfill of `window` frames feeds it."""
+    """{frame: renamings} the repair makes, fed as a backfill of `window` frames feeds it."""
     out = {}
     for f in frames:
         repair.hold(f, rows(f, swapped_from))
         if f > window:
             first = f - window
-            if pairs := repair.swaps():
-                out[first] = pairs
+            if renamed := repair.judge():
+                out[first] = renamed
+                for mapping in renamed:  # as the backfill tells every repair
+                    repair.relabel(mapping)
             # as the backfill writes it: swapped until the repair gave the ids back
             repair.release(first, rows(first, None if out else swapped_from))
     return out
@@ -88,7 +90,7 @@ def test_a_swap_is_given_back_at_the_frame_it_happened():
     """Held 4 frames: judged when frame 11 is the oldest held (frames 11-15 after it), where
     the swap is clearest (at frame 10 the kept reading still has frame 10 right); once."""
     repair = CrossingRepair(before=5, threshold=0.45, overlap=0.3)
-    assert judged(repair, 4, range(1, 25), swapped_from=11) == {11: [(1, 2)]}
+    assert judged(repair, 4, range(1, 25), swapped_from=11) == {11: [{1: 2, 2: 1}]}
 
 
 def test_walkers_that_keep_their_ids_are_left_alone():
@@ -106,8 +108,8 @@ def test_no_judgement_without_three_rows_each_side():
 
 def test_backfill_gives_the_ids_back_in_every_held_frame_and_tells_the_tracker():
     told = []
-    repair = CrossingRepair(5, 0.45, 0.3, relabel=lambda i, j: told.append((i, j)))
-    backfill = Backfill(4, crossings=repair)
+    repair = CrossingRepair(5, 0.45, 0.3, exchange=lambda i, j: told.append((i, j)))
+    backfill = Backfill(4, repairs=(repair,))
     out = {}
     for f in range(1, 20):
         for frame, _, tracks in backfill.push(f, None, rows(f, swapped_from=11), NONE):
@@ -152,8 +154,8 @@ class ScriptedTracker:
     def smoother(self):
         return None
 
-    def crossing_repair(self):
-        return CrossingRepair(5, 0.45, 0.3, relabel=self.exchange_ids)
+    def id_repairs(self):
+        return (CrossingRepair(5, 0.45, 0.3, exchange=self.exchange_ids),)
 
     def exchange_ids(self, i, j):
         assert (i, j) == (1, 2)
@@ -183,18 +185,20 @@ def test_exchange_ids_swaps_two_live_tracks():
     assert out[out[:, 7].argsort(), 4].tolist() == [2, 1]
 
 
-def test_the_paper_has_no_repair_and_the_default_one():
-    assert TrackerConfig.preset("croptrack").crossings is None
-    assert TrackerConfig.preset("bytetrack").crossings is None
-    c = TrackerConfig().crossings
+def test_the_paper_has_no_repair_and_the_default_both():
+    for name in ("croptrack", "bytetrack"):
+        assert TrackerConfig.preset(name).crossings is None
+        assert TrackerConfig.preset(name).refinds is None
+    c, r = TrackerConfig().crossings, TrackerConfig().refinds
     assert (c.threshold, c.overlap, c.before) == (0.45, 0.3, 12)
-    assert TrackerConfig().replace(**{"crossings.threshold": 0}).crossings is None
-    assert (
-        CropTrack(TrackerConfig().replace(**{"crossings.threshold": 0})).crossing_repair() is None
-    )
-    at_10 = CropTrack(TrackerConfig(frame_rate=10)).crossing_repair()
-    assert at_10.before == 4  # 12 frames at 30 fps
-    assert CropTrack(TrackerConfig(frame_rate=5)).crossing_repair().before == 3  # at least 3
+    assert (r.size, r.scale, r.after) == (0.5, 0.15, 30)
+    off = TrackerConfig().replace(**{"crossings.threshold": 0, "refinds.size": 0})
+    assert off.crossings is None and off.refinds is None
+    assert CropTrack(off).id_repairs() == ()
+    crossing, refind = CropTrack(TrackerConfig(frame_rate=10)).id_repairs()
+    assert crossing.before == 4 and refind.after == 10  # 12 and 30 frames at 30 fps
+    assert refind.forget == 21  # the track buffer, 60 frames at 30 fps, and one
+    assert CropTrack(TrackerConfig(frame_rate=5)).id_repairs()[0].before == 3  # at least 3
 
 
 def test_gap_fill_draws_an_exchanged_id_from_its_new_track():
@@ -203,6 +207,74 @@ def test_gap_fill_draws_an_exchanged_id_from_its_new_track():
     fill = GapFill(max_frames=3, min_rate=0.0)
     first = np.array([[0, 0, 10, 10, 1, 0.9, 0, 0], [200, 0, 210, 10, 2, 0.9, 0, 1]], float)
     fill.fills(1, first)
-    fill.exchange(1, 2)
+    fill.relabel({1: 2, 2: 1})
     (frame, filled), *_ = fill.fills(3, np.array([[220, 0, 230, 10, 1, 0.9, 0, 0]], float))
     assert frame == 2 and filled[0, :4].tolist() == [210, 0, 220, 10] and filled[0, 4] == 1
+
+
+def refind_scene(w, h, lost_until=45):
+    """{frame: rows}: id 1, 40 x 100, frames 1-10; lost until `lost_until`; then id 1 again,
+    w x h, for 8 frames."""
+    out = {}
+    for f in range(1, lost_until + 9):
+        if f <= 10:
+            out[f] = np.array([[100.0, 100, 140, 200, 1, 0.9, 0, 0]])
+        elif f > lost_until:
+            out[f] = np.array([[300.0, 100, 300 + w, 100 + h, 1, 0.9, 0, 0]])
+        else:
+            out[f] = NONE
+    return out
+
+
+def splits(w, h, lost_until=45):
+    """{frame: renamings} of a RefindSplit at 30 fps's defaults over `refind_scene`."""
+    scene, given = refind_scene(w, h, lost_until), iter(range(99, 200))
+    repair = RefindSplit(after=30, size=0.5, scale=0.15, forget=61, new_id=lambda i: next(given))
+    out = {}
+    for f, r in scene.items():
+        repair.hold(f, r)
+        if f > 4:
+            if renamed := repair.judge():
+                out[f - 4] = renamed
+            repair.release(f - 4, scene[f - 4])
+    return out
+
+
+def test_a_track_found_again_at_another_scale_is_another_object():
+    """Lost 35 frames, found again 60 x 140: log(60 / 40) + log(140 / 100) = 0.405 + 0.336 =
+    0.742 >= 0.5, the smaller 0.336 >= 0.15, both larger: a new id from frame 46."""
+    assert splits(60, 140) == {46: [{1: 99}]}
+
+
+def test_a_track_found_again_cut_on_one_side_or_soon_keeps_its_id():
+    assert splits(40, 60) == {}  # only the height changed (a leaf over it): 0 < 0.15
+    assert splits(60, 140, lost_until=35) == {}  # lost 25 frames, under 30
+    assert splits(42, 104) == {}  # its own size
+    assert splits(30, 140) == {}  # one side smaller, one larger
+
+
+def test_split_id_gives_the_live_track_a_new_id():
+    tracker = CropTrack(TrackerConfig(camera_motion="none", appearance_metric="none"))
+    dets = np.array([[0, 0, 40, 40, 0.9, 0], [200, 0, 240, 40, 0.9, 0]], float)
+    for _ in range(3):
+        tracker.update(dets)
+    assert tracker.split_id(1) == 3
+    out = tracker.update(dets)
+    assert sorted(out[:, 4].tolist()) == [2, 3]
+    tracker.update(np.array([[400, 0, 440, 40, 0.9, 0]], float))
+    assert 4 in tracker.tracks.ids  # the next new track's id follows the split's
+
+
+def test_backfill_writes_the_found_again_track_under_its_new_id():
+    scene = refind_scene(60, 140)
+    repair = RefindSplit(after=30, size=0.5, scale=0.15, forget=61, new_id=lambda i: 99)
+    backfill = Backfill(4, repairs=(repair,))
+    out = {}
+    for f, r in scene.items():
+        out.update({frame: t for frame, _, t in backfill.push(f, None, r, NONE)})
+    out.update({frame: t for frame, _, t in backfill.flush()})
+    assert {f: t[:, 4].tolist() for f, t in out.items() if len(t)} == {
+        **{f: [1] for f in range(1, 11)},
+        **{f: [99] for f in range(46, 54)},  # from frame 46 on (no tracker: each frame it
+        # still writes as id 1 is judged found again, and given the new id too)
+    }

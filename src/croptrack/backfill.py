@@ -27,7 +27,7 @@ from typing import Generic, TypeVar
 import cv2
 import numpy as np
 
-from croptrack.crossings import CrossingRepair, swapped_ids
+from croptrack.crossings import HeldHistory, Relabel, relabeled
 from croptrack.gaps import GapFill
 from croptrack.notices import Notices
 from croptrack.smoothing import NO_STATES, FilterStates, Smoother
@@ -48,9 +48,10 @@ class Backfill(Generic[T]):
     (at most `window` frames long), the rows it gives for earlier frames are their tentative
     rows: kept as theirs are. With `smoother` (a lag of at most `window`), a frame's rows are
     given the boxes it smooths from the `states` pushed with it and with the frames after it.
-    With `crossings`, two tracks that crossed with their ids swapped get them back from the
-    oldest held frame on, before it is released (in the held frames' rows and states, in the
-    fill's memory and, through the repair's `relabel`, in the tracker).
+    With `repairs` (croptrack.crossings: two tracks that crossed with their ids swapped, a
+    track found again on another object), the ids they rename are renamed from the oldest held
+    frame on, before it is released: in the held frames' rows and states, in the fill's memory
+    and in every repair (each tells the tracker itself).
     """
 
     def __init__(
@@ -58,7 +59,7 @@ class Backfill(Generic[T]):
         window: int,
         fill: GapFill | None = None,
         smoother: Smoother | None = None,
-        crossings: CrossingRepair | None = None,
+        repairs: tuple[HeldHistory, ...] = (),
     ) -> None:
         if window < 0:
             raise ValueError(f"window must be >= 0, got {window}")
@@ -70,7 +71,7 @@ class Backfill(Generic[T]):
             if frames > window:
                 raise ValueError(f"a {part} of {frames} frames needs a window that long")
         self.window, self.fill, self.smoother = window, fill, smoother
-        self.crossings = crossings
+        self.repairs = repairs
         self._held: deque[tuple[int, T, np.ndarray, np.ndarray, FilterStates]] = deque()
 
     def push(
@@ -88,8 +89,8 @@ class Backfill(Generic[T]):
             if len(rows):
                 self._add(self.fill.fills(frame, rows))
         self._held.append((frame, item, tracks, tentative, states))
-        if self.crossings is not None:
-            self.crossings.hold(frame, tracks)
+        for repair in self.repairs:
+            repair.hold(frame, tracks)
         while len(self._held) > self.window:
             yield self._release()
 
@@ -111,9 +112,9 @@ class Backfill(Generic[T]):
             yield self._release()
 
     def _release(self) -> tuple[int, T, np.ndarray]:
-        if self.crossings is not None:
-            for i, j in self.crossings.swaps():
-                self._exchange(i, j)
+        for repair in self.repairs:
+            for mapping in repair.judge():
+                self._relabel(mapping)
         frame, item, tracks, tentative, states = self._held.popleft()
         if len(tentative) and self._held:
             later = np.concatenate([held[2][:, 4] for held in self._held])
@@ -121,28 +122,33 @@ class Backfill(Generic[T]):
             if len(kept):
                 tracks = np.concatenate([tracks, kept])
                 tracks = tracks[np.argsort(tracks[:, 4], kind="stable")]
-        if self.crossings is not None:
-            self.crossings.release(frame, tracks)
+        for repair in self.repairs:
+            repair.release(frame, tracks)
         if self.smoother is not None and len(tracks) and len(states.ids):
             tracks = tracks.copy()
             tracks[:, :4] = self.smoother.boxes(tracks, states, [h[4] for h in self._held])
         return frame, item, tracks
 
-    def _exchange(self, i: int, j: int) -> None:
-        """Ids i and j swapped in every held frame (rows and filter states) and the fill."""
+    def _relabel(self, mapping: Relabel) -> None:
+        """Ids renamed in every held frame (rows and filter states), the fill and the repairs."""
         for k, (frame, item, tracks, tentative, states) in enumerate(self._held):
-            states = dataclasses.replace(states, ids=swapped_ids(states.ids, i, j))
-            tracks, tentative = _swapped_rows(tracks, i, j), _swapped_rows(tentative, i, j)
+            states = dataclasses.replace(states, ids=relabeled(states.ids, mapping))
+            tracks, tentative = (
+                _relabeled_rows(tracks, mapping),
+                _relabeled_rows(tentative, mapping),
+            )
             self._held[k] = (frame, item, tracks, tentative, states)
         if self.fill is not None:
-            self.fill.exchange(i, j)
+            self.fill.relabel(mapping)
+        for repair in self.repairs:
+            repair.relabel(mapping)
 
 
-def _swapped_rows(rows: np.ndarray, i: int, j: int) -> np.ndarray:
-    if not len(rows) or not np.isin(rows[:, 4], (i, j)).any():
+def _relabeled_rows(rows: np.ndarray, mapping: Relabel) -> np.ndarray:
+    if not len(rows) or not np.isin(rows[:, 4], list(mapping)).any():
         return rows
     rows = rows.copy()
-    rows[:, 4] = swapped_ids(rows[:, 4], i, j)
+    rows[:, 4] = relabeled(rows[:, 4], mapping)
     return rows
 
 

@@ -318,6 +318,19 @@ class Crossings(Section):
 
 
 @dataclass(frozen=True)
+class Refinds(Section):
+    """Re-find check (crossings.RefindSplit; not in the paper: `refinds: null`): a run that
+    holds results back gives a new id from there to a track found again after at least `after`
+    frames at 30 fps lost on a box of another scale: both sides changed the same way, by at
+    least `size` in the sum of their log changes and `scale` in the smaller."""
+
+    name = "refinds"
+    size: Annotated[float, Range(0.0, 10.0)] = 0.5
+    scale: Annotated[float, Range(0.0, 10.0)] = 0.15
+    after: Annotated[int, Range(1, 100_000)] = 30  # frames at 30 fps
+
+
+@dataclass(frozen=True)
 class Occlusion(Section):
     """Occlusion-aware restoration (FastTracker; occlusion.OcclusionPolicy): an unmatched track
     whose predicted box is covered by a matched track's box stays tracked longer, its velocity
@@ -399,6 +412,7 @@ class TrackerConfig:
     gaps: Gaps | None = field(default_factory=Gaps)
     smoothing: Smoothing | None = field(default_factory=Smoothing)
     crossings: Crossings | None = field(default_factory=Crossings)
+    refinds: Refinds | None = field(default_factory=Refinds)
     occlusion: Occlusion | None = None
     motion: Motion = field(default_factory=Motion)
 
@@ -912,7 +926,7 @@ def _spec_default(key: str, value: Any) -> Any:
 _SECTIONS: dict[str, type[Section]] = {
     kind.name: kind
     for kind in (Detections, First, Appearance, Second, Low, Unconfirmed, Loose, MotionReid)
-    + (Leftover, Lifecycle, Gaps, Smoothing, Crossings, Occlusion, Motion)
+    + (Leftover, Lifecycle, Gaps, Smoothing, Crossings, Refinds, Occlusion, Motion)
 }
 
 
@@ -953,6 +967,7 @@ _SWITCHES = {
     "gaps": "max_frames",
     "smoothing": "lag",
     "crossings": "threshold",
+    "refinds": "size",
 }
 _OFF = {
     "loose.thresh": 0.0,
@@ -962,6 +977,7 @@ _OFF = {
     "gaps.max_frames": 0,
     "smoothing.lag": 0,
     "crossings.threshold": 0.0,
+    "refinds.size": 0.0,
 }
 _OFF["lifecycle.birth_overlap"] = 1.0  # None in its section, which is never off
 # The flat names of before the sections -> `SECTION.key` (a name the same in both is top-level).

@@ -1,15 +1,21 @@
-"""Crossing repair: objects that pass each other keep their ids in a run that holds frames back.
+"""Identity repairs in the frames a run holds back: crossings and re-finds.
 
-Where two tracks' boxes overlap, one frame's noisy boxes can hand each track the other's
-object, and a tracker that associates frame by frame (ours, ByteTrack, BoT-SORT) keeps the
-swapped ids from then on: on objects that move on their own at a low frame rate (walkers,
-animals under a drone) many of the switches that remain are such pairs. A run that writes
-files holds each frame back (croptrack.backfill) and so sees the tracks after the crossing.
-If each track's motion before it (a line through its centres and heights) and its size
-(median width and height) continue in the other track after it far better than in its own,
-the two ids are exchanged from that frame on, in the frames held and in the tracker. A crop's
-switch is rarely such a pair (a track takes the neighbour of a hidden fruit): no file of the
-field benchmark's crops changed.
+A run that writes files holds each frame back (croptrack.backfill), so it sees the tracks after
+a frame before writing it, and can mend two errors every tracker that associates frame by frame
+(ours, ByteTrack, BoT-SORT) keeps for good; on objects that move on their own at a low frame
+rate (walkers, animals under a drone) many of the switches that remain are one or the other.
+
+- A crossing (`CrossingRepair`): where two tracks' boxes overlap, one frame's noisy boxes can
+  hand each track the other's object. If each one's motion before (a line through its centres
+  and heights) and its size (median width and height) continue in the other's rows after far
+  better than in its own, the two ids are exchanged from that frame on.
+- A re-find (`RefindSplit`): a track lost where its object left can take another object that
+  appears near its prediction later. Found again on a box of another scale (both sides changed
+  the same way: a leaf or the frame's edge cuts one side), its rows from there get a new id.
+
+Each renames ids in the held frames (the backfill does) and in the tracker (through its
+callback). A crop's switch is rarely either (a track takes the neighbour of a hidden fruit):
+of the field benchmark's 18 sets, 15 have no file changed.
 """
 
 from __future__ import annotations
@@ -23,16 +29,44 @@ from croptrack.association import iou_distance
 
 MIN_ROWS = 3  # a track's rows each side of a crossing to judge it by: a line needs more than 2
 
+Relabel = dict[int, int]  # old id -> new id, from the oldest held frame on
 
-class CrossingRepair:
+
+class HeldHistory:
+    """What an identity repair reads: each held frame's rows of confirmed tracks (`hold`) and
+    each released frame's rows as written (`release`), as (frame, id, cx, cy, w, h) rows."""
+
+    def __init__(self, before: int) -> None:
+        self.before = before
+        self._held: deque[tuple[int, np.ndarray]] = deque()
+        self._released: deque[tuple[int, np.ndarray]] = deque(maxlen=before)
+
+    def hold(self, frame: int, tracks: np.ndarray) -> None:
+        """A frame the backfill holds: its rows of confirmed tracks, (M, 8) as `update` gives."""
+        self._held.append((frame, _boxes(frame, tracks)))
+
+    def release(self, frame: int, rows: np.ndarray) -> None:
+        """The oldest held frame is released with `rows`, as it is written (its tracks confirmed
+        since and its gaps drawn across included)."""
+        self._held.popleft()
+        self._released.append((frame, _boxes(frame, rows)))
+
+    def relabel(self, mapping: Relabel) -> None:
+        """Ids renamed in the held frames (a repair's, this one's or another's)."""
+        for k, (frame, rows) in enumerate(self._held):
+            rows = rows.copy()
+            rows[:, 1] = relabeled(rows[:, 1], mapping)
+            self._held[k] = (frame, rows)
+
+
+class CrossingRepair(HeldHistory):
     """Judges, at the oldest frame a backfill holds, whether two overlapping tracks crossed with
     their ids swapped, from `before` frames of released rows and the frames held after.
 
-    The backfill tells it each frame's rows of confirmed tracks as it holds them (`hold`) and
-    each frame's written rows as it releases them (`release`); `swaps()` gives the id pairs to
-    exchange from the oldest held frame on and tells `relabel` (the tracker's) of each. A pair
-    is exchanged where the cost of the swapped reading is under `threshold` of the kept one's
-    and no lower a frame later (the crossing is where the swap is clearest).
+    `judge()` gives the renamings to apply from the oldest held frame on (each an exchange of
+    two ids) and tells `exchange` (the tracker's) of each. A pair is exchanged where the cost of
+    the swapped reading is under `threshold` of the kept one's and no lower a frame later (the
+    crossing is where the swap is clearest).
     """
 
     def __init__(
@@ -40,37 +74,39 @@ class CrossingRepair:
         before: int,
         threshold: float,
         overlap: float,
-        relabel: Callable[[int, int], None] | None = None,
+        exchange: Callable[[int, int], None] | None = None,
     ) -> None:
         if before < MIN_ROWS:
             raise ValueError(f"before must be >= {MIN_ROWS} frames, got {before}")
-        self.before, self.threshold, self.overlap = before, threshold, overlap
-        self.relabel = relabel
-        # (frame, rows as _boxes gives them, the (K, 2) id pairs whose boxes overlap)
-        self._held: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
-        self._released: deque[tuple[int, np.ndarray]] = deque(maxlen=before)
+        super().__init__(before)
+        self.threshold, self.overlap = threshold, overlap
+        self.exchange = exchange
+        self._pairs: deque[np.ndarray] = deque()  # each held frame's (K, 2) overlapping id pairs
         self._last_pairs = np.empty((0, 2), np.int64)  # those of the frame released last
 
     def hold(self, frame: int, tracks: np.ndarray) -> None:
-        """A frame the backfill holds: its rows of confirmed tracks, (M, 8) as `update` gives."""
+        super().hold(frame, tracks)
         iou = 1.0 - iou_distance(tracks[:, :4], tracks[:, :4])
         a, b = np.nonzero(np.triu(iou > self.overlap, k=1))
         ids = tracks[:, 4].astype(np.int64)
-        pairs = np.c_[np.minimum(ids[a], ids[b]), np.maximum(ids[a], ids[b])]
-        self._held.append((frame, _boxes(frame, tracks), pairs))
+        self._pairs.append(np.c_[np.minimum(ids[a], ids[b]), np.maximum(ids[a], ids[b])])
 
     def release(self, frame: int, rows: np.ndarray) -> None:
-        """The oldest held frame is released with `rows`, as it is written (its tracks confirmed
-        since and its gaps drawn across included): they are the tracks' motion before."""
-        self._last_pairs = self._held.popleft()[2]
-        self._released.append((frame, _boxes(frame, rows)))
+        super().release(frame, rows)
+        self._last_pairs = self._pairs.popleft()
 
-    def swaps(self) -> list[tuple[int, int]]:
-        """The id pairs that crossed with their ids swapped at the oldest held frame."""
+    def relabel(self, mapping: Relabel) -> None:
+        super().relabel(mapping)
+        for k, pairs in enumerate(self._pairs):
+            self._pairs[k] = np.sort(relabeled(pairs, mapping), axis=1)
+
+    def judge(self) -> list[Relabel]:
+        """The id pairs that crossed with their ids swapped at the oldest held frame, each as
+        the renaming that exchanges them."""
         held, released = self._held, self._released
         if len(held) < MIN_ROWS or not released:
             return []
-        pairs = sorted(set(map(tuple, np.concatenate([held[0][2], self._last_pairs]).tolist())))
+        pairs = sorted(set(map(tuple, np.concatenate([self._pairs[0], self._last_pairs]).tolist())))
         if not pairs:
             return []
         first = held[0][0]
@@ -92,22 +128,83 @@ class CrossingRepair:
                     chosen[k] = (q, i, j)
         out = sorted({(i, j) for _, i, j in chosen.values() if chosen[i][1:] == chosen[j][1:]})
         for i, j in out:
-            self._exchange(i, j)
-            if self.relabel is not None:
-                self.relabel(i, j)
+            if self.exchange is not None:
+                self.exchange(i, j)
+        return [{i: j, j: i} for i, j in out]
+
+
+class RefindSplit(HeldHistory):
+    """Judges, at the oldest frame a backfill holds, whether a track found again there after at
+    least `after` frames lost is another object: its box changed scale, both sides the same way,
+    by at least `size` in the sum of the log width and height changes and `scale` in the smaller
+    (its median of the last `MIN_ROWS` rows before the loss against the rows held after). A box
+    that a leaf or the frame's edge cuts changes one side; another object's, both.
+
+    `judge()` gives the renamings (the track's id to a new one, from `new_id`: the tracker's,
+    which renames its track too) to apply from the oldest held frame on. Released frames are
+    kept `forget` frames (a track lost longer is gone): memory grows with the boxes in that
+    time, not with the video.
+    """
+
+    def __init__(
+        self,
+        after: int,
+        size: float,
+        scale: float,
+        forget: int,
+        new_id: Callable[[int], int],
+    ) -> None:
+        super().__init__(before=forget)  # released frames kept: a lost track's last rows
+        self.after, self.size, self.scale, self.forget = after, size, scale, forget
+        self.new_id = new_id
+        self._seen: dict[int, int] = {}  # id -> the last released frame it was in
+
+    def release(self, frame: int, rows: np.ndarray) -> None:
+        super().release(frame, rows)
+        ids = rows[:, 4].astype(np.int64).tolist()
+        self._seen.update(zip(ids, [frame] * len(ids), strict=True))
+        if len(self._seen) > 4 * len(rows) + 64:
+            self._seen = {i: f for i, f in self._seen.items() if f >= frame - self.forget}
+
+    def judge(self) -> list[Relabel]:
+        """The tracks found again at the oldest held frame on another object, each as the
+        renaming that gives its rows from there a new id."""
+        if not self._held:
+            return []
+        first, rows = self._held[0]
+        out = []
+        for i in rows[:, 1].astype(np.int64).tolist():
+            seen = self._seen.get(i)
+            if seen is None or first - seen - 1 < self.after:
+                continue
+            before = self._last_rows(i)
+            if len(before) < MIN_ROWS:
+                continue
+            after = np.concatenate([h[1][h[1][:, 1] == i] for h in list(self._held)[:MIN_ROWS]])
+            change = _size(before) - _size(after)
+            scaled = change[0] * change[1] > 0 and np.abs(change).min() >= self.scale
+            if scaled and np.abs(change).sum() >= self.size:
+                out.append({i: self.new_id(i)})
         return out
 
-    def _exchange(self, i: int, j: int) -> None:
-        for k, (frame, rows, pairs) in enumerate(self._held):
-            rows = rows.copy()
-            rows[:, 1] = swapped_ids(rows[:, 1], i, j)
-            pairs = swapped_ids(pairs, i, j)
-            self._held[k] = (frame, rows, np.sort(pairs, axis=1))
+    def _last_rows(self, i: int) -> np.ndarray:
+        """Track i's last `MIN_ROWS` released rows (fewer if it had fewer)."""
+        found: list[np.ndarray] = []
+        for _, rows in reversed(self._released):
+            mine = rows[rows[:, 1] == i]
+            if len(mine):
+                found.append(mine)
+                if sum(len(f) for f in found) >= MIN_ROWS:
+                    break
+        return np.concatenate(found)[:MIN_ROWS] if found else np.empty((0, 6))
 
 
-def swapped_ids(ids: np.ndarray, i: int, j: int) -> np.ndarray:
-    """`ids` with i and j exchanged."""
-    return np.where(ids == i, j, np.where(ids == j, i, ids)).astype(ids.dtype, copy=False)
+def relabeled(ids: np.ndarray, mapping: Relabel) -> np.ndarray:
+    """`ids` renamed by `mapping` (old -> new), all at once."""
+    out = ids.copy()
+    for old, new in mapping.items():
+        out[ids == old] = new
+    return out
 
 
 def _boxes(frame: int, rows: np.ndarray) -> np.ndarray:

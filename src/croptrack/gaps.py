@@ -82,15 +82,13 @@ class GapFill:
             self._last = {i: v for i, v in last.items() if v[0] >= oldest}
         return out
 
-    def exchange(self, i: int, j: int) -> None:
-        """Ids i and j swapped from the rows given so far on (croptrack.crossings)."""
-        a, b = self._last.pop(i, None), self._last.pop(j, None)
-        for k, seen in ((j, a), (i, b)):
-            if seen is not None:
-                frame, row = seen
-                row = row.copy()
-                row[4] = k
-                self._last[k] = (frame, row)
+    def relabel(self, mapping: dict[int, int]) -> None:
+        """Ids renamed (old -> new) in the rows given so far (croptrack.crossings)."""
+        seen = {old: self._last.pop(old) for old in mapping if old in self._last}
+        for old, (frame, row) in seen.items():
+            row = row.copy()
+            row[4] = mapping[old]
+            self._last[mapping[old]] = (frame, row)
 
 
 class Coasting:

@@ -20,7 +20,7 @@ import numpy as np
 
 from croptrack.appearance import Embedder
 from croptrack.backfill import Backfill, HeldImages
-from croptrack.crossings import CrossingRepair
+from croptrack.crossings import HeldHistory
 from croptrack.detectors import Detector
 from croptrack.gaps import GapFill
 from croptrack.inputs import checked_dets
@@ -97,16 +97,17 @@ class EmbedsAhead(Protocol):
 @runtime_checkable
 class RefinesHeld(Protocol):
     """A `HoldsBack` tracker whose held rows are refined before they are written: `gap_fill()`,
-    `smoother()` and `crossing_repair()` give a new run's parts (croptrack.gaps.GapFill: short
-    gaps drawn across; croptrack.smoothing.Smoother: boxes smoothed with the frames after them;
-    croptrack.crossings.CrossingRepair: ids two crossing tracks swapped given back; None: that
-    part is off), and `filter_states` the last update's Kalman states, which the smoother reads."""
+    `smoother()` and `id_repairs()` give a new run's parts (croptrack.gaps.GapFill: short gaps
+    drawn across; croptrack.smoothing.Smoother: boxes smoothed with the frames after them; None:
+    that part is off; croptrack.crossings: ids two crossing tracks swapped given back, a track
+    found again on another object given a new id), and `filter_states` the last update's Kalman
+    states, which the smoother reads."""
 
     def gap_fill(self) -> GapFill | None: ...
 
     def smoother(self) -> Smoother | None: ...
 
-    def crossing_repair(self) -> CrossingRepair | None: ...
+    def id_repairs(self) -> tuple[HeldHistory, ...]: ...
 
     @property
     def filter_states(self) -> FilterStates: ...
@@ -254,7 +255,7 @@ def _backfill(tracker: FrameTracker, on: bool) -> Backfill[np.ndarray | bytes | 
         return None
     if not isinstance(tracker, RefinesHeld):
         return Backfill(window)
-    return Backfill(window, tracker.gap_fill(), tracker.smoother(), tracker.crossing_repair())
+    return Backfill(window, tracker.gap_fill(), tracker.smoother(), tracker.id_repairs())
 
 
 def _embedder_ahead(tracker: FrameTracker) -> Embedder | None:

@@ -19,7 +19,7 @@ from croptrack.association import grow, iou_distance, within_gate
 from croptrack.cmc import as_homography
 from croptrack.cmc.compensation import CameraCompensation
 from croptrack.config import TrackerConfig
-from croptrack.crossings import MIN_ROWS, CrossingRepair, swapped_ids
+from croptrack.crossings import MIN_ROWS, CrossingRepair, HeldHistory, RefindSplit, relabeled
 from croptrack.gaps import GapFill
 from croptrack.inputs import NO_ROWS, InputCheck
 from croptrack.lifecycle import TrackLifecycle
@@ -111,19 +111,30 @@ class CropTrack:
             return None
         return Smoother(cfg.smoothing.lag)
 
-    def crossing_repair(self) -> CrossingRepair | None:
-        """A run's repair of the ids two crossing tracks swapped (croptrack.crossings), telling
-        this tracker of each pair (`exchange_ids`); None with `crossings` off."""
-        cfg = self.config
-        if cfg.crossings is None:
-            return None
-        c = cfg.crossings
-        before = max(MIN_ROWS, cfg.frames(c.before))
-        return CrossingRepair(before, c.threshold, c.overlap, relabel=self.exchange_ids)
+    def id_repairs(self) -> tuple[HeldHistory, ...]:
+        """A run's repairs of ids in the frames it holds back (croptrack.crossings): two crossing
+        tracks' swapped ids (`crossings`), a track found again on another object (`refinds`);
+        each tells this tracker (`exchange_ids`, `split_id`). None of those sections: none."""
+        cfg, out = self.config, []
+        if (c := cfg.crossings) is not None:
+            before = max(MIN_ROWS, cfg.frames(c.before))
+            out.append(CrossingRepair(before, c.threshold, c.overlap, exchange=self.exchange_ids))
+        if (r := cfg.refinds) is not None:
+            forget = cfg.frames(cfg.lifecycle.track_buffer) + 1  # a track lost longer is gone
+            after = max(1, cfg.frames(r.after))
+            out.append(RefindSplit(after, r.size, r.scale, forget, new_id=self.split_id))
+        return tuple(out)
 
     def exchange_ids(self, i: int, j: int) -> None:
         """Tracks i and j go on under each other's id (a crossing repaired behind the loop)."""
-        self.tracks.ids[:] = swapped_ids(self.tracks.ids, i, j)
+        self.tracks.ids[:] = relabeled(self.tracks.ids, {i: j, j: i})
+
+    def split_id(self, i: int) -> int:
+        """Track i goes on under a new id (found again on another object, behind the loop)."""
+        new = self._next_id
+        self._next_id += 1
+        self.tracks.ids[:] = relabeled(self.tracks.ids, {i: new})
+        return new
 
     @property
     def filter_states(self) -> FilterStates:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from croptrack.crossings import CrossingRepair
+from croptrack.crossings import HeldHistory
 from croptrack.gaps import GapFill
 from croptrack.loop import NO_TRACKS, FrameTracker, HoldsBack, RefinesHeld
 from croptrack.smoothing import NO_STATES, FilterStates, Smoother
@@ -69,8 +69,8 @@ class TimedTracker:
     def smoother(self) -> Smoother | None:
         return self.tracker.smoother() if self._refines else None
 
-    def crossing_repair(self) -> CrossingRepair | None:
-        return self.tracker.crossing_repair() if self._refines else None
+    def id_repairs(self) -> tuple[HeldHistory, ...]:
+        return self.tracker.id_repairs() if self._refines else ()
 
     @property
     def filter_states(self) -> FilterStates:

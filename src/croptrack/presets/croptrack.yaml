@@ -37,6 +37,7 @@ motion_reid: null  # the paper re-identifies by appearance alone
 gaps: null  # the paper writes a track's matched frames only
 smoothing: null  # and each box as the filter had it then
 crossings: null  # and the ids as the frame-by-frame association left them
+refinds: null
 lifecycle:
   track_buffer: {default: 30, type: randint, range: [10, 90]}
   min_hits: {default: 2}

@@ -41,6 +41,10 @@ crossings:
   threshold: {type: uniform, range: [0.2, 0.8]}
   overlap: {type: uniform, range: [0.1, 0.6]}
   before: {type: randint, range: [6, 30]}
+refinds:
+  size: {type: uniform, range: [0.3, 1.0]}
+  scale: {type: uniform, range: [0.0, 0.4]}
+  after: {type: randint, range: [10, 90]}
 motion:
   camera: {type: choice, options: ["none", detections, auto]}
   output_box: {type: choice, options: [detection, kalman]}
