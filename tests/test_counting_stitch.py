@@ -776,3 +776,25 @@ def test_from_one_frame_to_the_next_the_camera_path_alone_may_join_a_walker() ->
     # sqrt(30^2 + 30^2) px): another person
     rows[rows[:, 1] == 2, 3] += 30.0
     assert link_tracklets(rows, frame_rate=30) == {}
+
+
+def test_a_track_seen_again_after_a_second_at_another_scale_is_another_object() -> None:
+    """Hidden frames 31-70 (40 frames, over a second at 30 fps): id 2 where id 1 was, 1.3 times
+    its side both ways (log 1.3 = 0.262 each: 0.525 >= `rescaled` 0.5, the smaller 0.262 >=
+    0.15), within the size gate (1.3 < 1.5): another object, the tracker's re-find test."""
+
+    def wide(tid: int, frames: range, w: float, h: float) -> list:
+        return [
+            [t, tid, 200 + PAN * (t - 1) - w / 2, 300 - h / 2, w, h, 0.9, -1, -1, -1]
+            for t in frames
+        ]
+
+    scaled = _scene(_track(1, range(1, 31), 200.0), wide(2, range(71, 101), 52.0, 52.0))
+    assert link_tracklets(scaled, frame_rate=30) == {}
+    assert link_tracklets(scaled, frame_rate=30, config=CountingConfig(rescaled=0)) == {2.0: 1.0}
+    # one side only (a leaf or the frame's edge cut the box before): the same object
+    one_side = _scene(_track(1, range(1, 31), 200.0), wide(2, range(71, 101), 40.0, 60.0))
+    assert link_tracklets(one_side, frame_rate=30) == {2.0: 1.0}
+    # hidden under a second (frames 31-50, 20 frames): the same object
+    soon = _scene(_track(1, range(1, 31), 200.0), wide(2, range(51, 101), 52.0, 52.0))
+    assert link_tracklets(soon, frame_rate=30) == {2.0: 1.0}

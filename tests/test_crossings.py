@@ -197,7 +197,7 @@ def test_the_paper_has_no_repair_and_the_default_both():
     assert CropTrack(off).id_repairs() == ()
     crossing, refind = CropTrack(TrackerConfig(frame_rate=10)).id_repairs()
     assert crossing.before == 4 and refind.after == 10  # 12 and 30 frames at 30 fps
-    assert refind.forget == 21  # the track buffer, 60 frames at 30 fps, and one
+    assert refind.forget == 200  # 10 track buffers (60 frames at 30 fps)
     assert CropTrack(TrackerConfig(frame_rate=5)).id_repairs()[0].before == 3  # at least 3
 
 

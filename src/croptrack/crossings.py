@@ -142,8 +142,8 @@ class RefindSplit(HeldHistory):
 
     `judge()` gives the renamings (the track's id to a new one, from `new_id`: the tracker's,
     which renames its track too) to apply from the oldest held frame on. Released frames are
-    kept `forget` frames (a track lost longer is gone): memory grows with the boxes in that
-    time, not with the video.
+    kept `forget` frames (the tracker's: 10 track buffers, since a revival restarts a lost
+    track's wait): memory grows with the boxes in that time, not with the video.
     """
 
     def __init__(

@@ -120,7 +120,8 @@ class CropTrack:
             before = max(MIN_ROWS, cfg.frames(c.before))
             out.append(CrossingRepair(before, c.threshold, c.overlap, exchange=self.exchange_ids))
         if (r := cfg.refinds) is not None:
-            forget = cfg.frames(cfg.lifecycle.track_buffer) + 1  # a track lost longer is gone
+            # a track lost this long is gone: its buffer, each revival restarting it (10 times)
+            forget = 10 * cfg.max_time_lost
             after = max(1, cfg.frames(r.after))
             out.append(RefindSplit(after, r.size, r.scale, forget, new_id=self.split_id))
         return tuple(out)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields
 from functools import partial
 from typing import Any
 
-from croptrack.config import Detections
+from croptrack.config import Detections, Refinds
 from croptrack.config_files import set_item, set_value, show
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
@@ -36,6 +36,11 @@ class CountingConfig:
     link within the gates costs: no such bound). Their sizes and motion are medians, where the
     gates are as wide as one box's noise needs: a walker gone and another 1.4 times its size
     where it was 49 frames later pass each gate, not all of them at once."""
+    rescaled: float = Refinds.size
+    """No link across a second or more hidden (`Refinds.after` frames at 30 fps) where the box
+    changed scale, both sides the same way, by this much in the sum of the log changes (and
+    `Refinds.scale` in the smaller): another object, which the tracker's re-find check split
+    (`refinds`); 0: no such test."""
     min_frames: int = DEFAULT_MIN_TRACK_LENGTH
     """Frames from which a track counts on its length (with a mean score >= min_score)."""
     min_score: float = 0.3
@@ -91,6 +96,7 @@ _RANGES = {
     "position_growth": (0.0, True, 10.0),
     "size_ratio": (1.0, False, 100.0),
     "measured_cost": (0.0, False, 3.0),
+    "rescaled": (0.0, True, 10.0),
     "min_frames": (1, True, 100_000),
     "min_score": (0.0, True, 1.0),
     "strong_score": (0.0, True, 1.0),

@@ -14,6 +14,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
+from croptrack.config import Refinds
 from croptrack.counting.config import CountingConfig
 from croptrack.counting.looks import link_evidence
 from croptrack.counting.tracklets import Positions, Tracklets, camera_path, layout_error, tracklets
@@ -95,8 +96,28 @@ def _gated(
     camera path's position gate (with the slack the layout may take back)."""
     a, b = _candidates(t, path, config, max_gap)
     gap, gate, size, position = _measure(t, path, config, a, b)
-    keep = (size <= 1) & (position <= _CAMERA_SLACK)
+    keep = (size <= 1) & (position <= _CAMERA_SLACK) & ~_rescaled(t, config, a, b, gap, max_gap)
     return tuple(x[keep] for x in (a, b, gap, gate, size, position))
+
+
+def _rescaled(
+    t: Tracklets,
+    config: CountingConfig,
+    a: np.ndarray,
+    b: np.ndarray,
+    gap: np.ndarray,
+    max_gap: int,
+) -> np.ndarray:
+    """Links a -> b across a second or more hidden whose box changed scale: both sides the same
+    way, by `rescaled` together and `Refinds.scale` the smaller (the tracker's re-find test)."""
+    if not config.rescaled:
+        return np.zeros(len(a), bool)
+    change = t.start_shape[b] - t.end_shape[a]
+    same_way = change[:, 0] * change[:, 1] > 0
+    scaled = same_way & (np.abs(change).min(axis=1) >= Refinds.scale)
+    fps = max_gap / config.max_gap  # max_gap is config.max_gap seconds in frames
+    second = gap >= fps * Refinds.after / 30
+    return scaled & (np.abs(change).sum(axis=1) >= config.rescaled) & second
 
 
 def _link_costs(

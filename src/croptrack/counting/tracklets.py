@@ -50,6 +50,8 @@ class Tracklets:
     end_span: np.ndarray  # frames from the first row of the end's rows to the last
     end_from: np.ndarray  # (T, 2) centre at that first row
     measured: np.ndarray  # whether its ends are medians of _MEASURED rows or more
+    start_shape: np.ndarray  # (T, 2) median log width and height of its first _MEASURED rows
+    end_shape: np.ndarray  # (T, 2) those of its last _MEASURED rows
 
 
 @dataclass(frozen=True)
@@ -182,7 +184,14 @@ def tracklets(rows: np.ndarray, path: np.ndarray) -> Tracklets:
         end_span=rows[ends, 0].astype(np.int64) - rows[tail[:, 0], 0].astype(np.int64),
         end_from=box_centres(rows[tail[:, 0]]),
         measured=lengths >= _MEASURED,
+        start_shape=_shape(rows, head[:, :_MEASURED]),
+        end_shape=_shape(rows, tail[:, -_MEASURED:]),
     )
+
+
+def _shape(rows: np.ndarray, pick: np.ndarray) -> np.ndarray:
+    """Median log width and height over the rows `pick` (T, k) of each tracklet's end."""
+    return np.median(np.log(np.maximum(rows[pick][..., 4:6], 1e-6)), axis=1)
 
 
 class Positions:
