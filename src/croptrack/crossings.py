@@ -181,9 +181,8 @@ class RefindSplit(HeldHistory):
             if len(before) < MIN_ROWS:
                 continue
             after = np.concatenate([h[1][h[1][:, 1] == i] for h in list(self._held)[:MIN_ROWS]])
-            change = _size(before) - _size(after)
-            scaled = change[0] * change[1] > 0 and np.abs(change).min() >= self.scale
-            if scaled and np.abs(change).sum() >= self.size:
+            change = median_log_size(before[:, 4:6]) - median_log_size(after[:, 4:6])
+            if rescaled(change[None], self.size, self.scale)[0]:
                 out.append({i: self.new_id(i)})
         return out
 
@@ -197,6 +196,21 @@ class RefindSplit(HeldHistory):
                 if sum(len(f) for f in found) >= MIN_ROWS:
                     break
         return np.concatenate(found)[:MIN_ROWS] if found else np.empty((0, 6))
+
+
+def rescaled(change: np.ndarray, size: float, scale: float) -> np.ndarray:
+    """Whether each (N, 2) change of log width and height is another object's scale: both
+    sides the same way, the smaller by at least `scale`, the two by at least `size`."""
+    same_way = change[:, 0] * change[:, 1] > 0
+    return same_way & (np.abs(change).min(axis=1) >= scale) & (np.abs(change).sum(axis=1) >= size)
+
+
+def median_log_size(wh: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Median log width and height of boxes' (..., 2) widths and heights along `axis` (a sort:
+    np.median's own overhead is most of its time on a few rows)."""
+    size = np.sort(np.log(np.maximum(wh, 1e-6)), axis=axis)
+    n = size.shape[axis]
+    return (np.take(size, (n - 1) // 2, axis=axis) + np.take(size, n // 2, axis=axis)) / 2
 
 
 def relabeled(ids: np.ndarray, mapping: Relabel) -> np.ndarray:
@@ -242,10 +256,8 @@ def _track(rows: np.ndarray) -> tuple[Line, np.ndarray]:
 
 
 def _size(rows: np.ndarray) -> np.ndarray:
-    """Median log width and height (a sort: np.median's own overhead is most of its time here)."""
-    size = np.sort(np.log(np.maximum(rows[:, 4:6], 1e-6)), axis=0)
-    n = len(size)
-    return (size[(n - 1) // 2] + size[n // 2]) / 2
+    """Median log width and height of stacked rows (frame, id, cx, cy, w, h)."""
+    return median_log_size(rows[:, 4:6])
 
 
 Line = tuple[float, np.ndarray, np.ndarray]

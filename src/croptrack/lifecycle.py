@@ -18,7 +18,7 @@ import numpy as np
 from croptrack.association import diou_distance, iou_distance, near_edges
 from croptrack.config import TrackerConfig
 from croptrack.gaps import Coasting
-from croptrack.kalman import xyah_to_xyxy
+from croptrack.kalman import project, xyah_to_xyxy
 from croptrack.notices import Notices
 from croptrack.occlusion import OcclusionRestoration
 from croptrack.tracks import Tracks, TrackState
@@ -108,9 +108,9 @@ class TrackLifecycle:
             overlap = 1.0 - iou_distance(boxes[:, :4], xyah_to_xyxy(t.mean[unmatched]))
             shown &= ~(overlap > 0.0).any(axis=1)
         if warp is not None and np.isfinite(self.reach).all():
-            centre = np.c_[(boxes[:, :2] + boxes[:, 2:4]) / 2, np.ones(len(boxes))]
-            moved = centre @ np.asarray(warp, dtype=np.float64).T
-            step = moved[:, :2] / moved[:, 2:3] - centre[:, :2]
+            centre = (boxes[:, :2] + boxes[:, 2:4]) / 2
+            moved, _, folded = project(centre, np.asarray(warp, dtype=np.float64))
+            step = np.where(folded[:, None], 0.0, moved - centre)
             at_low, at_high = near_edges(boxes, self.reach[:2], self.reach[2:])
             leaving = (at_low & (step < 0)) | (at_high & (step > 0))
             shown &= ~leaving.any(axis=1)

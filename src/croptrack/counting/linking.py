@@ -18,6 +18,7 @@ from croptrack.config import Refinds
 from croptrack.counting.config import CountingConfig
 from croptrack.counting.looks import link_evidence
 from croptrack.counting.tracklets import Positions, Tracklets, camera_path, layout_error, tracklets
+from croptrack.crossings import rescaled
 
 __all__ = [
     "bridged",
@@ -90,13 +91,14 @@ def _measure(
 
 
 def _gated(
-    t: Tracklets, path: np.ndarray, config: CountingConfig, max_gap: int
+    t: Tracklets, path: np.ndarray, config: CountingConfig, max_gap: int, frame_rate: float
 ) -> tuple[np.ndarray, ...]:
     """(a, b, gap, gate, size, position) of the candidate links that pass the size gate and the
     camera path's position gate (with the slack the layout may take back)."""
     a, b = _candidates(t, path, config, max_gap)
     gap, gate, size, position = _measure(t, path, config, a, b)
-    keep = (size <= 1) & (position <= _CAMERA_SLACK) & ~_rescaled(t, config, a, b, gap, max_gap)
+    keep = (size <= 1) & (position <= _CAMERA_SLACK)
+    keep &= ~_rescaled(t, config, a, b, gap, frame_rate)
     return tuple(x[keep] for x in (a, b, gap, gate, size, position))
 
 
@@ -106,18 +108,15 @@ def _rescaled(
     a: np.ndarray,
     b: np.ndarray,
     gap: np.ndarray,
-    max_gap: int,
+    frame_rate: float,
 ) -> np.ndarray:
-    """Links a -> b across a second or more hidden whose box changed scale: both sides the same
-    way, by `rescaled` together and `Refinds.scale` the smaller (the tracker's re-find test)."""
+    """Links a -> b across a second or more hidden (`Refinds.after` frames at 30 fps) whose box
+    changed scale by `rescaled` (`crossings.rescaled`, the tracker's re-find test)."""
     if not config.rescaled:
         return np.zeros(len(a), bool)
     change = t.start_shape[b] - t.end_shape[a]
-    same_way = change[:, 0] * change[:, 1] > 0
-    scaled = same_way & (np.abs(change).min(axis=1) >= Refinds.scale)
-    fps = max_gap / config.max_gap  # max_gap is config.max_gap seconds in frames
-    second = gap >= fps * Refinds.after / 30
-    return scaled & (np.abs(change).sum(axis=1) >= config.rescaled) & second
+    second = gap >= frame_rate * Refinds.after / 30
+    return second & rescaled(change, config.rescaled, Refinds.scale)
 
 
 def _link_costs(
@@ -126,6 +125,7 @@ def _link_costs(
     path: np.ndarray,
     config: CountingConfig,
     max_gap: int,
+    frame_rate: float,
     touching: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, cost) of the links that pass every gate: size, then position (camera path and
@@ -133,7 +133,7 @@ def _link_costs(
     frame to the next, the better of the two), and between two measured tracklets
     `measured_cost`; with `touching` (ends, starts), only the links out of those ends or into
     those starts."""
-    a, b, gap, gate, size, position = _gated(t, path, config, max_gap)
+    a, b, gap, gate, size, position = _gated(t, path, config, max_gap, frame_rate)
     nearest = np.lexsort((position, a))  # per end, its candidates nearest first
     rank = np.arange(len(a)) - np.searchsorted(a[nearest], a[nearest])
     keep = np.sort(nearest[rank < _LINKS_PER_END])
@@ -197,7 +197,7 @@ def link_tracklets(
         return {}
     path = camera_path(rows) if path is None else path
     t = tracklets(rows, path)
-    links = _link_costs(rows, t, path, config, gap_frames(config, frame_rate))
+    links = _link_costs(rows, t, path, config, gap_frames(config, frame_rate), frame_rate)
     a, b, cost = _weigh_by_looks(rows, t, config, links, looks)
     return _chains(t, *_assign(a, b, cost, len(t.ids)))
 
@@ -294,7 +294,7 @@ def relink_losses(
     t = tracklets(rows, path)
     max_gap = gap_frames(config, frame_rate)
     ka, kb = (np.searchsorted(t.ids, kept[:, k]) for k in range(2))
-    a, b, cost = _link_costs(rows, t, path, config, max_gap, touching=(ka, kb))
+    a, b, cost = _link_costs(rows, t, path, config, max_gap, frame_rate, touching=(ka, kb))
     gap, _, size, position = _measure(t, path, config, ka, kb)
     own = np.minimum(position**2 + size**2 + gap / max_gap, _KEPT_COST)
     a, b, cost = np.r_[a, ka], np.r_[b, kb], np.r_[cost, own]

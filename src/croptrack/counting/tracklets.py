@@ -16,6 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from croptrack.association import near_edges
+from croptrack.crossings import median_log_size
 
 __all__ = [
     "FrameEdges",
@@ -191,7 +192,7 @@ def tracklets(rows: np.ndarray, path: np.ndarray) -> Tracklets:
 
 def _shape(rows: np.ndarray, pick: np.ndarray) -> np.ndarray:
     """Median log width and height over the rows `pick` (T, k) of each tracklet's end."""
-    return np.median(np.log(np.maximum(rows[pick][..., 4:6], 1e-6)), axis=1)
+    return median_log_size(rows[pick][..., 4:6], axis=1)
 
 
 class Positions:
