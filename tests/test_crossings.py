@@ -278,3 +278,38 @@ def test_backfill_writes_the_found_again_track_under_its_new_id():
         **{f: [99] for f in range(46, 54)},  # from frame 46 on (no tracker: each frame it
         # still writes as id 1 is judged found again, and given the new id too)
     }
+
+
+def live_ids(w, h, lost_until=45, held=False, refinds=True):
+    """Ids `update` gives a 40 x 100 box (frames 1-10, centre 120, 150) found again, w x h on the
+    same centre, after `lost_until` (8 frames), at 30 fps."""
+    config = TrackerConfig(camera_motion="none", appearance_metric="none")
+    tracker = CropTrack(config if refinds else config.replace(refinds=None))
+    tracker.hold_back(held)
+    out = []
+    for f in range(1, lost_until + 9):
+        if f <= 10:
+            dets = np.array([[100.0, 100, 140, 200, 0.9, 0]])
+        elif f > lost_until:
+            dets = np.array([[120 - w / 2, 150 - h / 2, 120 + w / 2, 150 + h / 2, 0.9, 0]])
+        else:
+            dets = np.empty((0, 6))
+        ids = tracker.update(dets)[:, 4].tolist()
+        if f > lost_until:
+            out += ids
+    return out
+
+
+def test_your_own_loop_gives_a_track_found_again_at_another_scale_a_new_id():
+    """Judged at the match, on one box each side: 40 x 100 before, 50 x 125 after (log 0.223
+    each side: 0.446 < 0.5) keeps its id, 52 x 130 (0.262 each: 0.525) is another object from
+    its first frame; cut on one side (40 x 70), or found again within a second (25 frames
+    lost), it is not."""
+    assert live_ids(52, 130, refinds=False) == [1] * 8  # the lost track takes it
+    assert live_ids(52, 130) == [2] * 8
+    assert live_ids(50, 125) == [1] * 8
+    assert live_ids(40, 70) == [1] * 8
+    assert live_ids(52, 130, lost_until=35) == [1] * 8
+    # a loop that holds results back judges it in the held frames (RefindSplit), not in update
+    assert live_ids(52, 130, held=True) == [1] * 8
+    assert CropTrack(TrackerConfig.preset("croptrack")).refind_check is None

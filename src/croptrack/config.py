@@ -319,10 +319,11 @@ class Crossings(Section):
 
 @dataclass(frozen=True)
 class Refinds(Section):
-    """Re-find check (crossings.RefindSplit; not in the paper: `refinds: null`): a run that
-    holds results back gives a new id from there to a track found again after at least `after`
-    frames at 30 fps lost on a box of another scale: both sides changed the same way, by at
-    least `size` in the sum of their log changes and `scale` in the smaller."""
+    """Re-find check (not in the paper: `refinds: null`): a track found again after at least
+    `after` frames at 30 fps lost on a box of another scale (both sides changed the same way, by
+    at least `size` in the sum of their log changes and `scale` in the smaller) gets a new id
+    from there: in a run that holds results back on the rows held after (crossings.RefindSplit),
+    in your own loop at the match (crossings.RefindCheck)."""
 
     name = "refinds"
     size: Annotated[float, Range(0.0, 10.0)] = 0.5

@@ -15,7 +15,9 @@ rate (walkers, animals under a drone) many of the switches that remain are one o
 
 Each renames ids in the held frames (the backfill does) and in the tracker (through its
 callback). A crop's switch is rarely either (a track takes the neighbour of a hidden fruit):
-of the field benchmark's 18 sets, 15 have no file changed.
+of the field benchmark's 18 sets, 15 have no file changed. A loop that writes each frame at once
+(`update` alone) cannot see a crossing's frames after; it judges a re-find at the match itself,
+on one box each side (`RefindCheck`).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from collections.abc import Callable
 import numpy as np
 
 from croptrack.association import iou_distance
+from croptrack.tracks import Tracks
 
 MIN_ROWS = 3  # a track's rows each side of a crossing to judge it by: a line needs more than 2
 
@@ -196,6 +199,32 @@ class RefindSplit(HeldHistory):
                 if sum(len(f) for f in found) >= MIN_ROWS:
                     break
         return np.concatenate(found)[:MIN_ROWS] if found else np.empty((0, 6))
+
+
+class RefindCheck:
+    """The re-find check of a loop that writes each frame as `update` returns it: judged at the
+    match, on the last box a track had before at least `after` frames lost against the box that
+    found it (one each side; a run that holds frames back has up to `MIN_ROWS`: RefindSplit)."""
+
+    def __init__(self, after: int, size: float, scale: float) -> None:
+        self.after, self.size, self.scale = after, size, scale
+
+    def found_elsewhere(
+        self, tracks: Tracks, rows: np.ndarray, boxes: np.ndarray, frame: int
+    ) -> np.ndarray:
+        """The rows of `tracks` among `rows`, matched at `frame` to `boxes` ((K, 4) x1y1x2y2)
+        and not yet updated, that were found again there on another object's box."""
+        gone = frame - tracks.last_frame[rows] - 1 >= self.after
+        if not gone.any():
+            return rows[:0]
+        rows, boxes = rows[gone], boxes[gone]
+        change = _log_size(tracks.box[rows]) - _log_size(boxes)
+        return rows[rescaled(change, self.size, self.scale)]
+
+
+def _log_size(boxes: np.ndarray) -> np.ndarray:
+    """Log width and height of (K, 4) x1y1x2y2 boxes."""
+    return np.log(np.maximum(boxes[:, 2:4] - boxes[:, :2], 1e-6))
 
 
 def rescaled(change: np.ndarray, size: float, scale: float) -> np.ndarray:

@@ -19,7 +19,14 @@ from croptrack.association import grow, iou_distance, within_gate
 from croptrack.cmc import as_homography
 from croptrack.cmc.compensation import CameraCompensation
 from croptrack.config import TrackerConfig
-from croptrack.crossings import MIN_ROWS, CrossingRepair, HeldHistory, RefindSplit, relabeled
+from croptrack.crossings import (
+    MIN_ROWS,
+    CrossingRepair,
+    HeldHistory,
+    RefindCheck,
+    RefindSplit,
+    relabeled,
+)
 from croptrack.gaps import GapFill
 from croptrack.inputs import NO_ROWS, InputCheck
 from croptrack.lifecycle import TrackLifecycle
@@ -72,6 +79,7 @@ class CropTrack:
         self._next_id = 1
         self.notices.reset()
         self.life.hold_back(False)
+        self.refind_check = self._refind_check(held=False)
         # Per-frame state, set again by every update: the input row of each detection tracked
         # (None: all), the IoU distance of each predicted track box to each detection, which
         # detections carry a feature (not an all-zero row) and the camera motion applied.
@@ -126,6 +134,15 @@ class CropTrack:
             out.append(RefindSplit(after, r.size, r.scale, forget, new_id=self.split_id))
         return tuple(out)
 
+    def _refind_check(self, held: bool) -> RefindCheck | None:
+        """The re-find check of a loop that writes each frame at once (`refinds`); None where
+        `refinds` is off, or a loop that holds results back judges it with the frames after
+        (`id_repairs`: RefindSplit)."""
+        r = self.config.refinds
+        if r is None or held:
+            return None
+        return RefindCheck(max(1, self.config.frames(r.after)), r.size, r.scale)
+
     def exchange_ids(self, i: int, j: int) -> None:
         """Tracks i and j go on under each other's id (a crossing repaired behind the loop)."""
         self.tracks.ids[:] = relabeled(self.tracks.ids, {i: j, j: i})
@@ -149,6 +166,7 @@ class CropTrack:
         (`backfill_window` frames late); else, as `update` alone, at `live_min_hits` (later
         as more of the video's births die short)."""
         self.life.hold_back(on)
+        self.refind_check = self._refind_check(held=on)
         self._smoothed = on and self.smoother() is not None  # else no states are kept
         if not self._smoothed:
             self._states = NO_STATES  # none left from a run that held results back
@@ -221,6 +239,12 @@ class CropTrack:
             self.last_warp,
         )
         matched_t, matched_d = associate(self.stages, state)
+        # Not in the paper: a track found again on another object's box goes on under a new id
+        # (croptrack.crossings; a loop that holds results back judges it later, with more rows).
+        if self.refind_check is not None:
+            found = self.refind_check.found_elsewhere(t, matched_t, dets[matched_d], self.frame_id)
+            for i in t.ids[found].tolist():
+                self.split_id(i)
         # Track management: update matched tracks (motion model, appearance prototypes).
         self._update_matched(matched_t, matched_d, dets, feats)
 
