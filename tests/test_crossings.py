@@ -312,4 +312,10 @@ def test_your_own_loop_gives_a_track_found_again_at_another_scale_a_new_id():
     assert live_ids(52, 130, lost_until=35) == [1] * 8
     # a loop that holds results back judges it in the held frames (RefindSplit), not in update
     assert live_ids(52, 130, held=True) == [1] * 8
+    # told to hold back with nothing to hold (no backfill, gaps or smoothing): judged in update
+    bare = TrackerConfig(camera_motion="none", appearance_metric="none").replace(
+        **{"lifecycle.backfill": False}, gaps=None, smoothing=None
+    )
+    bare_tracker = CropTrack(bare)
+    assert bare_tracker.hold_back(True) == 0 and bare_tracker.refind_check is not None
     assert CropTrack(TrackerConfig.preset("croptrack")).refind_check is None

@@ -166,11 +166,12 @@ class CropTrack:
         (`backfill_window` frames late); else, as `update` alone, at `live_min_hits` (later
         as more of the video's births die short)."""
         self.life.hold_back(on)
-        self.refind_check = self._refind_check(held=on)
+        window = self.backfill_window if on else 0
+        self.refind_check = self._refind_check(held=window > 0)  # no window: nothing held
         self._smoothed = on and self.smoother() is not None  # else no states are kept
         if not self._smoothed:
             self._states = NO_STATES  # none left from a run that held results back
-        return self.backfill_window if on else 0
+        return window
 
     @property
     def tentative(self) -> np.ndarray:
