@@ -526,9 +526,9 @@ calls = 0
 def detect(frame):
     global calls
     calls += 1
-    if calls == 3:
-        Path("started").write_text("3")
-    time.sleep(0.3)
+    if calls == 4:  # frames 1-3 had time to be tracked; the rest cannot end before the signal
+        Path("started").write_text("4")
+    time.sleep(0.3 if calls < 4 else 2.0)
     return np.array([[10, 10, 50, 60, 0.9, 0]])
 """
 
