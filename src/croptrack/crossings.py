@@ -217,14 +217,10 @@ class RefindCheck:
         gone = frame - tracks.last_frame[rows] - 1 >= self.after
         if not gone.any():
             return rows[:0]
-        rows, boxes = rows[gone], boxes[gone]
-        change = _log_size(tracks.box[rows]) - _log_size(boxes)
+        rows = rows[gone]
+        before, after = tracks.box[rows], boxes[gone]
+        change = log_size(before[:, 2:4] - before[:, :2]) - log_size(after[:, 2:4] - after[:, :2])
         return rows[rescaled(change, self.size, self.scale)]
-
-
-def _log_size(boxes: np.ndarray) -> np.ndarray:
-    """Log width and height of (K, 4) x1y1x2y2 boxes."""
-    return np.log(np.maximum(boxes[:, 2:4] - boxes[:, :2], 1e-6))
 
 
 def rescaled(change: np.ndarray, size: float, scale: float) -> np.ndarray:
@@ -234,10 +230,15 @@ def rescaled(change: np.ndarray, size: float, scale: float) -> np.ndarray:
     return same_way & (np.abs(change).min(axis=1) >= scale) & (np.abs(change).sum(axis=1) >= size)
 
 
+def log_size(wh: np.ndarray) -> np.ndarray:
+    """Log of boxes' widths and heights (a degenerate side: as 1e-6)."""
+    return np.log(np.maximum(wh, 1e-6))
+
+
 def median_log_size(wh: np.ndarray, axis: int = 0) -> np.ndarray:
     """Median log width and height of boxes' (..., 2) widths and heights along `axis` (a sort:
     np.median's own overhead is most of its time on a few rows)."""
-    size = np.sort(np.log(np.maximum(wh, 1e-6)), axis=axis)
+    size = np.sort(log_size(wh), axis=axis)
     n = size.shape[axis]
     return (np.take(size, (n - 1) // 2, axis=axis) + np.take(size, n // 2, axis=axis)) / 2
 

@@ -242,8 +242,8 @@ class CropTrack:
         matched_t, matched_d = associate(self.stages, state)
         # Not in the paper: a track found again on another object's box goes on under a new id
         # (croptrack.crossings; a loop that holds results back judges it later, with more rows).
-        if self.refind_check is not None:
-            found = self.refind_check.found_elsewhere(t, matched_t, dets[matched_d], self.frame_id)
+        if (check := self.refind_check) is not None:
+            found = check.found_elsewhere(t, matched_t, dets[matched_d, :4], self.frame_id)
             for i in t.ids[found].tolist():
                 self.split_id(i)
         # Track management: update matched tracks (motion model, appearance prototypes).
