@@ -1,12 +1,23 @@
 """Crossing repair: two tracks that crossed with their ids swapped get them back in a run that
 holds frames back; scripted walkers checked by hand."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
-from croptrack import CropTrack, TrackerConfig
+from croptrack import CropTrack, TrackerConfig, kalman
 from croptrack.backfill import Backfill
-from croptrack.crossings import CrossingRepair, RefindSplit, _departs, _size, _swap_ratio, _track
+from croptrack.crossings import (
+    CrossingCheck,
+    CrossingRepair,
+    RefindSplit,
+    _boxes,
+    _departs,
+    _size,
+    _swap_ratio,
+    _track,
+)
 from croptrack.gaps import GapFill
 from croptrack.loop import track_stream
 from croptrack.smoothing import NO_STATES
@@ -319,3 +330,42 @@ def test_your_own_loop_gives_a_track_found_again_at_another_scale_a_new_id():
     bare_tracker = CropTrack(bare)
     assert bare_tracker.hold_back(True) == 0 and bare_tracker.refind_check is not None
     assert CropTrack(TrackerConfig.preset("croptrack")).refind_check is None
+
+
+def live_exchange(dets, activated=(True, True)):
+    """What your own loop's crossing check makes of the walkers' boxes `dets` at frame 10, the
+    association having matched row 0 to id 1 (A) and row 1 to id 2 (B), after frames 1-9."""
+    check = CrossingCheck(before=12, threshold=0.45, overlap=0.3)
+    for f in range(1, 10):
+        check.remember(f, rows(f))
+    predicted = np.array([walker_a(10), walker_b(10)])  # each one's filter, on its own line
+    tracks = SimpleNamespace(
+        ids=np.array([1, 2]),
+        activated=np.array(activated),
+        mean=np.c_[kalman.xyxy_to_xyah(predicted), np.zeros((2, 4))],
+    )
+    return check.exchanged(tracks, np.array([0, 1]), np.array([0, 1]), np.asarray(dets), 10)
+
+
+def test_your_own_loop_gives_two_crossing_tracks_their_own_boxes():
+    """At frame 10 the predictions overlap (IoU 2400 / 4000 = 0.6). Matched the other way round
+    (A to B's 30 x 80 box at 215, 150; B to A's 40 x 100 at 210, 150), the kept reading costs
+    A (5 + 0 + 20) / 3 / 80 + log(40 / 30) + log(100 / 80) = 0.6150 and B 0.5942, the
+    exchanged one 0: the two take each other's boxes."""
+    box_a, box_b = [*walker_a(10), 0.9, 0], [*walker_b(10), 0.9, 0]
+    before = np.concatenate([_boxes(f, rows(f)) for f in range(1, 10)])
+    seen = _boxes(10, rows(10))  # A's box, then B's
+    line_a, size_a = _track(before[before[:, 1] == 1])
+    line_b, size_b = _track(before[before[:, 1] == 2])
+    assert _departs(line_a, size_a, seen[1:], _size(seen[1:])) == pytest.approx(0.6150, abs=1e-4)
+    assert _departs(line_b, size_b, seen[:1], _size(seen[:1])) == pytest.approx(0.5942, abs=1e-4)
+    assert _departs(line_a, size_a, seen[:1], _size(seen[:1])) == pytest.approx(0.0, abs=1e-9)
+    assert live_exchange([box_b, box_a]).tolist() == [1, 0]
+    # matched as they go (3 px off A's line): the exchange costs more than the match
+    shifted = [box_a[0] + 3, box_a[1], box_a[2] + 3, *box_a[3:]]
+    assert live_exchange([shifted, box_b]).tolist() == [0, 1]
+    assert live_exchange([box_b, box_a], activated=(True, False)).tolist() == [0, 1]
+    tracker = CropTrack(TrackerConfig())
+    assert tracker.crossing_check is not None and tracker.crossing_check.before == 12
+    assert tracker.hold_back(True) > 0 and tracker.crossing_check is None  # held: repaired later
+    assert CropTrack(TrackerConfig.preset("croptrack")).crossing_check is None

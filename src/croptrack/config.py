@@ -305,16 +305,19 @@ class Smoothing(Section):
 
 @dataclass(frozen=True)
 class Crossings(Section):
-    """Crossing repair (crossings.CrossingRepair; not in the paper: `crossings: null`): a run
-    that holds results back gives two tracks whose boxes overlapped (IoU above `overlap`) their
-    ids back where each one's motion before (a line through `before` frames at 30 fps of its
-    centres and heights) and size continue in the other's rows after, at a cost under
-    `threshold` of reading them as their own."""
+    """Crossing repair (not in the paper: `crossings: null`): a run that holds results back
+    gives two tracks whose boxes overlapped (IoU above `overlap`) their ids back where each
+    one's motion before (a line through `before` frames at 30 fps of its centres and heights)
+    and size continue in the other's rows after, at a cost under `threshold` of reading them as
+    their own (crossings.CrossingRepair); your own loop exchanges two such tracks' boxes at the
+    match, each read by its line through `live_before` frames (crossings.CrossingCheck)."""
 
     name = "crossings"
     threshold: Unit = 0.45
     overlap: Unit = 0.3
     before: Annotated[int, Range(3, 3000)] = 12  # frames at 30 fps (at least 3 at any rate)
+    # frames of the video, not scaled: one box after needs a line through more rows before
+    live_before: Annotated[int, Range(3, 3000)] = 12
 
 
 @dataclass(frozen=True)

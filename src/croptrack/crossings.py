@@ -27,6 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from croptrack import kalman
 from croptrack.association import iou_distance
 from croptrack.tracks import Tracks
 
@@ -201,6 +202,112 @@ class RefindSplit(HeldHistory):
         return np.concatenate(found)[:MIN_ROWS] if found else np.empty((0, 6))
 
 
+class CrossingCheck:
+    """The crossing check of a loop that writes each frame as `update` returns it: judged at
+    the match, on each track's line through its rows of the last `before` frames (as written)
+    and its median size, against the two boxes two overlapping tracks were matched to, as its
+    own and as the other's. Where the exchanged reading costs under `threshold` of the kept
+    one, the tracks take each other's boxes (one box each side; a run that holds frames back
+    reads up to its window's rows after: CrossingRepair). `remember` keeps each frame's rows:
+    memory grows with the tracks in `before` frames, not with the video."""
+
+    def __init__(self, before: int, threshold: float, overlap: float) -> None:
+        if before < MIN_ROWS:
+            raise ValueError(f"before must be >= {MIN_ROWS} frames, got {before}")
+        self.before, self.threshold, self.overlap = before, threshold, overlap
+        self._recent: deque[np.ndarray] = deque(maxlen=before)  # (frame, id, cx, cy, w, h)
+
+    def remember(self, frame: int, tracks: np.ndarray) -> None:
+        """A frame's (M, 8) rows as `update` returns them: those a detection updated."""
+        self._recent.append(_boxes(frame, tracks[tracks[:, 7] >= 0]))
+
+    def exchanged(
+        self, tracks: Tracks, rows: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, frame: int
+    ) -> np.ndarray:
+        """`det_idx` (the detections matched to the rows `rows` of `tracks`, at `frame`, before
+        the update) with the detections of each pair of confirmed tracks that crossed with
+        their boxes swapped exchanged: a pair whose swap reads best for both tracks (as
+        CrossingRepair's). All pairs at once: work grows with the overlapping pairs."""
+        confirmed = np.flatnonzero(tracks.activated[rows])
+        if len(confirmed) < 2 or not self._recent:
+            return det_idx
+        pred = kalman.xyah_to_xyxy(tracks.mean[rows[confirmed]])
+        a, b = np.nonzero(np.triu(1.0 - iou_distance(pred, pred) > self.overlap, k=1))
+        if len(a) == 0:
+            return det_idx
+        x, y = confirmed[a], confirmed[b]  # each pair's two positions in `rows`
+        involved, pair = np.unique(np.r_[x, y], return_inverse=True)
+        px, py = pair[: len(x)], pair[len(x) :]  # positions in `involved`
+        line, size, enough = _lines(np.concatenate(self._recent), tracks.ids[rows[involved]])
+        seen = _boxes(frame, np.c_[dets[det_idx[involved], :4], np.zeros((len(involved), 4))])
+        n = len(px)
+        cost = _cost(line, size, seen, np.r_[px, py, px, py], np.r_[px, py, py, px])
+        keep, swap = cost[:n] + cost[n : 2 * n], cost[2 * n : 3 * n] + cost[3 * n :]
+        valid = enough[px] & enough[py] & (keep > 0)
+        q = np.where(valid, swap / np.where(keep > 0, keep, 1.0), np.inf)
+        # each track's best pair (lowest ratio); a pair both tracks choose, under the threshold
+        track, of = np.r_[px, py], np.r_[np.arange(len(q)), np.arange(len(q))]
+        order = np.lexsort((q[of], track))
+        first = np.r_[True, track[order][1:] != track[order][:-1]]
+        best = np.full(len(involved), -1)
+        best[track[order][first]] = of[order][first]
+        chosen = np.flatnonzero((q < self.threshold) & (best[px] == np.arange(len(q))))
+        chosen = chosen[best[py[chosen]] == chosen]
+        out = det_idx.copy()
+        out[x[chosen]], out[y[chosen]] = det_idx[y[chosen]], det_idx[x[chosen]]
+        return out
+
+
+def _lines(before: np.ndarray, ids: np.ndarray) -> tuple[Line, np.ndarray, np.ndarray]:
+    """Per id of `ids`, its line in time through its centres and heights in the rows `before`
+    ((frame, id, cx, cy, w, h); as `_track`: mean time, mean, slope) and its median log width
+    and height, all ids at once; and whether it has `MIN_ROWS` rows there."""
+    ordered = np.argsort(ids, kind="stable")
+    at = np.searchsorted(ids[ordered], before[:, 1])
+    at = np.minimum(at, len(ids) - 1)
+    mine = ids[ordered][at] == before[:, 1]
+    rows, label = before[mine], ordered[at[mine]]
+    n = np.bincount(label, minlength=len(ids)).astype(np.float64)
+    count = np.maximum(n, 1.0)
+    t, features = rows[:, 0], rows[:, (2, 3, 5)]
+    t_mean = np.bincount(label, t, len(ids)) / count
+    mean = np.stack([np.bincount(label, f, len(ids)) for f in features.T], axis=1) / count[:, None]
+    dt = t - t_mean[label]
+    spread = np.bincount(label, dt * dt, len(ids))
+    cov = np.stack(
+        [np.bincount(label, dt * (f - mean[label, k]), len(ids)) for k, f in enumerate(features.T)],
+        axis=1,
+    )
+    slope = np.where(spread[:, None] > 0, cov / np.where(spread > 0, spread, 1.0)[:, None], 0.0)
+    size = np.stack([_group_median(log_size(rows[:, k]), label, len(ids)) for k in (4, 5)], 1)
+    return (t_mean, mean, slope), size, n >= MIN_ROWS
+
+
+def _group_median(values: np.ndarray, label: np.ndarray, groups: int) -> np.ndarray:
+    """The median of `values` per `label` (0..groups-1; as `median_log_size`: the mean of the
+    two middle values); 0 for a group without values."""
+    order = np.lexsort((values, label))
+    n = np.bincount(label, minlength=groups)
+    start = np.r_[0, np.cumsum(n)[:-1]]
+    out = np.zeros(groups)
+    has = n > 0
+    lo, hi = start[has] + (n[has] - 1) // 2, start[has] + n[has] // 2
+    out[has] = (values[order][lo] + values[order][hi]) / 2
+    return out
+
+
+def _cost(
+    line: Line, size: np.ndarray, seen: np.ndarray, u: np.ndarray, v: np.ndarray
+) -> np.ndarray:
+    """`_departs` of track u's line and size from track v's box `seen` ((frame, id, cx, cy, w,
+    h) rows), per pair, all at once."""
+    t_mean, mean, slope = line
+    features = seen[v][:, (2, 3, 5)]
+    predicted = mean[u] + (seen[v, :1] - t_mean[u, None]) * slope[u]
+    moved = np.mean(np.abs(predicted - features) / features[:, 2:3], axis=1)
+    return moved + np.abs(size[u] - log_size(seen[v, 4:6])).sum(axis=1)
+
+
 class RefindCheck:
     """The re-find check of a loop that writes each frame as `update` returns it: judged at the
     match, on the last box a track had before at least `after` frames lost against the box that
@@ -260,11 +367,13 @@ def _boxes(frame: int, rows: np.ndarray) -> np.ndarray:
     return out
 
 
-def _swap_ratio(before: np.ndarray, after: np.ndarray, i: int, j: int) -> float | None:
+def _swap_ratio(
+    before: np.ndarray, after: np.ndarray, i: int, j: int, after_rows: int = MIN_ROWS
+) -> float | None:
     """Cost of reading i's and j's rows after as each other's over the cost of reading them as
-    their own; None without `MIN_ROWS` rows of each in each window."""
+    their own; None without `MIN_ROWS` rows of each before and `after_rows` after."""
     windows = [w[w[:, 1] == k] for w in (before, after) for k in (i, j)]
-    if min(len(w) for w in windows) < MIN_ROWS:
+    if min(len(w) for w in windows[:2]) < MIN_ROWS or min(len(w) for w in windows[2:]) < after_rows:
         return None
     (line_i, size_i), (line_j, size_j) = _track(windows[0]), _track(windows[1])
     ai, aj = windows[2], windows[3]

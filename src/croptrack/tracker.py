@@ -21,6 +21,7 @@ from croptrack.cmc.compensation import CameraCompensation
 from croptrack.config import TrackerConfig
 from croptrack.crossings import (
     MIN_ROWS,
+    CrossingCheck,
     CrossingRepair,
     HeldHistory,
     RefindCheck,
@@ -79,7 +80,7 @@ class CropTrack:
         self._next_id = 1
         self.notices.reset()
         self.life.hold_back(False)
-        self.refind_check = self._refind_check(held=False)
+        self.crossing_check, self.refind_check = self._live_checks(held=False)
         # Per-frame state, set again by every update: the input row of each detection tracked
         # (None: all), the IoU distance of each predicted track box to each detection, which
         # detections carry a feature (not an all-zero row) and the camera motion applied.
@@ -134,14 +135,19 @@ class CropTrack:
             out.append(RefindSplit(after, r.size, r.scale, forget, new_id=self.split_id))
         return tuple(out)
 
-    def _refind_check(self, held: bool) -> RefindCheck | None:
-        """The re-find check of a loop that writes each frame at once (`refinds`); None where
-        `refinds` is off, or a loop that holds results back judges it with the frames after
-        (`id_repairs`: RefindSplit)."""
-        r = self.config.refinds
-        if r is None or held:
-            return None
-        return RefindCheck(max(1, self.config.frames(r.after)), r.size, r.scale)
+    def _live_checks(self, held: bool) -> tuple[CrossingCheck | None, RefindCheck | None]:
+        """The identity checks of a loop that writes each frame at once, judged at the match
+        (`crossings`, `refinds`); each None where its section is off, or where a loop that holds
+        results back repairs it with the frames after (`id_repairs`)."""
+        cfg = self.config
+        c, r = cfg.crossings, cfg.refinds
+        if held:
+            return None, None
+        crossing = None
+        if c is not None:
+            crossing = CrossingCheck(c.live_before, c.threshold, c.overlap)
+        refind = RefindCheck(max(1, cfg.frames(r.after)), r.size, r.scale) if r else None
+        return crossing, refind
 
     def exchange_ids(self, i: int, j: int) -> None:
         """Tracks i and j go on under each other's id (a crossing repaired behind the loop)."""
@@ -167,7 +173,8 @@ class CropTrack:
         as more of the video's births die short)."""
         self.life.hold_back(on)
         window = self.backfill_window if on else 0
-        self.refind_check = self._refind_check(held=window > 0)  # no window: nothing held
+        # no window: nothing held, the checks judge at the match
+        self.crossing_check, self.refind_check = self._live_checks(held=window > 0)
         self._smoothed = on and self.smoother() is not None  # else no states are kept
         if not self._smoothed:
             self._states = NO_STATES  # none left from a run that held results back
@@ -240,10 +247,14 @@ class CropTrack:
             self.last_warp,
         )
         matched_t, matched_d = associate(self.stages, state)
-        # Not in the paper: a track found again on another object's box goes on under a new id
-        # (croptrack.crossings; a loop that holds results back judges it later, with more rows).
-        if (check := self.refind_check) is not None:
-            found = check.found_elsewhere(t, matched_t, dets[matched_d, :4], self.frame_id)
+        # Not in the paper, your own loop only (a loop that holds results back repairs both in
+        # the frames it holds; croptrack.crossings): two crossing tracks whose motion before
+        # reads their boxes the other way round take each other's, and a track found again on
+        # another object's box goes on under a new id.
+        if (crossing := self.crossing_check) is not None:
+            matched_d = crossing.exchanged(t, matched_t, matched_d, dets, self.frame_id)
+        if (refind := self.refind_check) is not None:
+            found = refind.found_elsewhere(t, matched_t, dets[matched_d, :4], self.frame_id)
             for i in t.ids[found].tolist():
                 self.split_id(i)
         # Track management: update matched tracks (motion model, appearance prototypes).
@@ -265,7 +276,10 @@ class CropTrack:
         alive = self.tracks.state != REMOVED
         if not alive.all():
             self.tracks = self.tracks.take(alive)
-        return self._output()
+        out = self._output()
+        if crossing is not None:
+            crossing.remember(self.frame_id, out)
+        return out
 
     def _checked(
         self,

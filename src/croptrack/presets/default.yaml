@@ -41,6 +41,7 @@ crossings:
   threshold: {type: uniform, range: [0.2, 0.8]}
   overlap: {type: uniform, range: [0.1, 0.6]}
   before: {type: randint, range: [6, 30]}
+  live_before: {type: randint, range: [4, 30]}
 refinds:
   size: {type: uniform, range: [0.3, 1.0]}
   scale: {type: uniform, range: [0.0, 0.4]}
