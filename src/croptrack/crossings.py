@@ -215,11 +215,12 @@ class CrossingCheck:
         if before < MIN_ROWS:
             raise ValueError(f"before must be >= {MIN_ROWS} frames, got {before}")
         self.before, self.threshold, self.overlap = before, threshold, overlap
-        self._recent: deque[np.ndarray] = deque(maxlen=before)  # (frame, id, cx, cy, w, h)
+        self._recent: deque[tuple[int, np.ndarray]] = deque(maxlen=before)
 
     def remember(self, frame: int, tracks: np.ndarray) -> None:
-        """A frame's (M, 8) rows as `update` returns them: those a detection updated."""
-        self._recent.append(_boxes(frame, tracks[tracks[:, 7] >= 0]))
+        """A frame's (M, 8) rows as `update` returns them: those a detection updated (read as
+        (frame, id, cx, cy, w, h) only on a frame with a pair to judge)."""
+        self._recent.append((frame, tracks[tracks[:, 7] >= 0]))
 
     def exchanged(
         self, tracks: Tracks, rows: np.ndarray, det_idx: np.ndarray, dets: np.ndarray, frame: int
@@ -238,7 +239,8 @@ class CrossingCheck:
         x, y = confirmed[a], confirmed[b]  # each pair's two positions in `rows`
         involved, pair = np.unique(np.r_[x, y], return_inverse=True)
         px, py = pair[: len(x)], pair[len(x) :]  # positions in `involved`
-        line, size, enough = _lines(np.concatenate(self._recent), tracks.ids[rows[involved]])
+        before = np.concatenate([_boxes(f, r) for f, r in self._recent])
+        line, size, enough = _lines(before, tracks.ids[rows[involved]])
         seen = _boxes(frame, np.c_[dets[det_idx[involved], :4], np.zeros((len(involved), 4))])
         n = len(px)
         cost = _cost(line, size, seen, np.r_[px, py, px, py], np.r_[px, py, py, px])
