@@ -147,6 +147,10 @@ def test_empty_rows_and_bad_thresholds() -> None:
         ConfigError, match="counting.measured_cost must be a number > 0 and <= 3, got 3.5"
     ):
         CountingConfig(measured_cost=3.5)
+    with pytest.raises(
+        ConfigError, match="counting.unmeasured_gate must be a number >= 0 and <= 1, got 1.5"
+    ):
+        CountingConfig(unmeasured_gate=1.5)
     # a number far past a field's bound (or not finite) is refused, not overflowed later
     with pytest.raises(ConfigError, match="counting.relink_after must be a number >= 0 and <= "):
         CountingConfig(relink_after=10**30)
@@ -798,3 +802,29 @@ def test_a_track_seen_again_after_a_second_at_another_scale_is_another_object() 
     # hidden under a second (frames 31-50, 20 frames): the same object
     soon = _scene(_track(1, range(1, 31), 200.0), wide(2, range(51, 101), 52.0, 52.0))
     assert link_tracklets(soon, frame_rate=30) == {2.0: 1.0}
+
+
+def test_out_of_an_end_of_one_row_the_camera_path_passes_what_the_layout_refuses() -> None:
+    # a still camera (five people standing, ids 10-14, set the median step: 0) and three
+    # walkers (ids 20-22) crossing at 10 px a frame, nearest to a fruit seen once (frame 30,
+    # id 1) and from frame 34 on (id 2) where it was. A one-row end has no motion by which to
+    # choose the neighbours at its depth: the layout takes the nearest, the walkers, whose
+    # offsets change by 40 px, 1.52 of the position gate (40 * (0.6 + 0.015 * 4) = 26.4 px);
+    # the camera's path puts the start where it is (0 gates off): under `unmeasured_gate` 0.7
+    standing = [
+        _moving(10 + k, range(1, 61), x, 0.0, 900.0) for k, x in enumerate(range(100, 1100, 200))
+    ]
+    walkers = [_moving(20 + k, range(1, 61), x, 10.0, 380.0) for k, x in enumerate((0, 80, 160))]
+    fruit = _moving(1, range(30, 31), 500.0, 0.0, 300.0) + _moving(
+        2, range(34, 61), 500.0, 0.0, 300.0
+    )
+    rows = np.array([r for t in (*standing, *walkers, fruit) for r in t], dtype=np.float64)
+    assert link_tracklets(rows, frame_rate=30) == {2.0: 1.0}
+    assert link_tracklets(rows, frame_rate=30, config=CountingConfig(unmeasured_gate=0)) == {}
+    # 0.8 gates (21.1 px, against the walkers' way: their offsets change by 61.1 px, 2.31
+    # gates) off where the path puts it: the layout alone judges, and refuses
+    rows[rows[:, 1] == 2, 2] -= 21.1
+    assert link_tracklets(rows, frame_rate=30) == {}
+    assert link_tracklets(rows, frame_rate=30, config=CountingConfig(unmeasured_gate=0.85)) == {
+        2.0: 1.0
+    }

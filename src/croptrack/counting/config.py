@@ -30,6 +30,11 @@ class CountingConfig:
     """Box sides the position gate widens per hidden frame (parallax, own motion)."""
     size_ratio: float = 1.5
     """Largest ratio of the box sides at either side of a gap."""
+    unmeasured_gate: float = 0.7
+    """Position gates under which the camera's path alone passes a link out of a track end of
+    fewer than 3 rows, whatever the neighbours' layout says: the layout judges by the tracks
+    that moved as the end did before it (those at its depth), and such an end has no motion to
+    choose them by (0: the layout alone judges there too)."""
     measured_cost: float = 1.7
     """The most a link between two tracklets of 3 rows or more may cost: its position and size
     errors squared, in units of their gates, and the time hidden over `max_gap` (3, the most a
@@ -95,6 +100,7 @@ _RANGES = {
     "position_gate": (0.0, False, 100.0),
     "position_growth": (0.0, True, 10.0),
     "size_ratio": (1.0, False, 100.0),
+    "unmeasured_gate": (0.0, True, 1.0),
     "measured_cost": (0.0, False, 3.0),
     "rescaled": (0.0, True, 10.0),
     "min_frames": (1, True, 100_000),

@@ -141,14 +141,17 @@ def _link_costs(
         keep = keep[np.isin(a[keep], touching[0]) | np.isin(b[keep], touching[1])]
     a, b, gap, gate, size, position = (x[keep] for x in (a, b, gap, gate, size, position))
     positions = Positions(rows)
+    # from one frame to the next the camera's path is measured (the median step of the tracks
+    # in both), not carried across a gap; out of an end of fewer than 3 rows, the layout's
+    # neighbours are chosen without a motion to choose them by: there either judge may pass a
+    # link, the camera's path under `unmeasured_gate` where the end is such an end
+    either = np.where(gap <= 1, np.inf, np.where(t.measured[a], 0.0, config.unmeasured_gate))
     for i in range(len(a)):
         layout = layout_error(positions, t, int(a[i]), int(b[i]))
         if layout is None:
             continue
-        # from one frame to the next the camera's path is measured (the median step of the
-        # tracks in both), not carried across a gap: there either judge may pass a link
         judged = layout / gate[i]
-        position[i] = judged if gap[i] > 1 else min(position[i], judged)
+        position[i] = min(position[i], judged) if position[i] < either[i] else judged
     cost = position**2 + size**2 + gap / max_gap
     keep = (position <= 1) & ~(t.measured[a] & t.measured[b] & (cost > config.measured_cost))
     return a[keep], b[keep], cost[keep]
