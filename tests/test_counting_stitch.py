@@ -214,7 +214,8 @@ def test_detections_bridge_a_gap_no_longer_than_an_object_may_hide() -> None:
     # fruit 1 tracked in frames 1-20, id 2 at its place from frame 140: lone detections there
     # every 30 frames link each step within max_gap (2 s, 60 frames), but the tracker saw the
     # object nowhere for 119 frames: another object. With one detection between frames 20
-    # and 75 (54 frames unseen by the tracker) the two are one.
+    # and 75 (54 frames unseen by the tracker) the two are one, that detection its box there
+    # (a clean detector's: no lone box).
     rows = _scene(_track(1, range(1, 21), 200.0))
     rows = np.vstack([rows, np.array(_track(10, range(101, 171), 100.0))])  # the path goes on
     far = np.vstack([rows, np.array(_track(2, range(140, 171), 200.0))])
@@ -224,15 +225,27 @@ def test_detections_bridge_a_gap_no_longer_than_an_object_may_hide() -> None:
     near = np.vstack([rows, np.array(_track(2, range(75, 101), 200.0))])
     step = np.array(_track(-1, range(48, 49), 200.0))
     out = count_objects(near, frame_rate=30, detections=step)
-    assert 2 not in out[:, 1] and (out[:, 1] == 1).sum() == 20 + 26
+    assert 2 not in out[:, 1] and (out[:, 1] == 1).sum() == 20 + 1 + 26
+    assert out[(out[:, 1] == 1) & (out[:, 0] == 48), 2:6].tolist() == step[:, 2:6].tolist()
 
 
-def test_a_detection_that_joins_a_track_links_it_but_leaves_it_its_own_boxes() -> None:
+def test_a_detection_that_joins_a_track_links_it_and_with_a_clean_detector_is_its_box() -> None:
     # fruit 1 frames 1-30 and, as id 2, frames 46-100; detections only in frames 36-40 (the
-    # tracker coasted) bridge the gap. One object; its rows are the tracks' rows, no others.
+    # tracker coasted) bridge the gap. One object. The detector is clean (no lone box): the
+    # detections are the fruit's boxes in frames 36-40, written as detected
     rows = _scene(_track(1, range(1, 31), 200.0), _track(2, range(46, 101), 200.0))
     dets = np.array(_track(-1, range(36, 41), 200.0))
     out = count_objects(rows, frame_rate=30, detections=dets)
+    fruit = out[out[:, 1] == 1]
+    assert np.unique(out[:, 1]).tolist() == [1, 10, 11, 12]
+    assert len(fruit) == 30 + 5 + 55 and not np.isin(fruit[:, 0], range(31, 36)).any()
+    np.testing.assert_allclose(fruit[np.isin(fruit[:, 0], range(36, 41)), 2:7], dets[:, 2:7])
+    # 3 lone boxes far from everything and from each other (the camera's pan taken out), each
+    # in one frame (3 > 0.3 a tracked object, too few to judge by their scores): a noisy
+    # detector, whose joined detections are mostly false boxes beside an object; the track's
+    # own rows are its boxes, no others
+    lone = [[f, -1, x, 900, 40, 40, 0.2, -1, -1, -1] for f, x in ((60, 100), (70, 700), (80, 1300))]
+    out = count_objects(rows, frame_rate=30, detections=np.vstack([dets, lone]))
     fruit = out[out[:, 1] == 1]
     assert np.unique(out[:, 1]).tolist() == [1, 10, 11, 12]
     assert len(fruit) == 30 + 55 and not np.isin(fruit[:, 0], range(31, 46)).any()

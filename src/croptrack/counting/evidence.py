@@ -74,8 +74,9 @@ def counts_by_evidence(
     last_frame: float,
     window: int,
     looks: np.ndarray | None = None,
-) -> np.ndarray:
-    """Per id of `rows` (sorted), whether it counts: `tracked` rows (the tracker's) in at least
+) -> tuple[np.ndarray, bool]:
+    """(per id of `rows` (sorted) whether it counts, whether the detector is clean (`_clean`)).
+    An id counts from `tracked` rows (the tracker's) in at least
     min_frames frames with a score above the floor, or else a strong mean score and a steady
     camera-compensated motion. Detections the tracker left add no length (false boxes a few
     seconds apart chain up as easily as a hidden object's); an id with only those counts by
@@ -112,7 +113,7 @@ def counts_by_evidence(
     if not clean:  # a track that scores as this detector's false boxes do is one of them
         likeness = None if looks is None else _likeness(looks[order], sure[label])
         counts &= sure | ~_scored_as_false(rows[:, 6], label, sure, once, likeness)
-    return counts
+    return counts, clean
 
 
 def _likeness(looks: np.ndarray, sure_rows: np.ndarray) -> np.ndarray | None:

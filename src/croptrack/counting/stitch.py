@@ -62,12 +62,14 @@ def count_objects(
     as one-row tracklets, and those that end up in no track count by the short tracks' rule,
     from two frames on (from one in the video's `last_frame`, at least the last frame of
     `rows` and `detections`: an object that came into view there had no second); those that
-    joined a track link it but leave it its own (filtered) boxes. Rows are sorted by frame,
-    then id. `drawn` marks rows no detection is behind (a track drawn across a detector's
-    miss, croptrack.gaps): they weigh nothing here and follow their track's id. `looks`, one
-    row per detection (an appearance feature from its frame; NaN where there is none), weigh
-    each link by how its two ends look (`looks.link_evidence`) and let a noisy detector's false
-    boxes be told from its objects by how they look as well (`evidence._scored_as_false`).
+    joined a track link it and, where the detector is clean (judged by its lone boxes), are
+    its boxes in their frames (a noisy detector's leave the track its own filtered boxes).
+    Rows are sorted by frame, then id. `drawn` marks rows no detection is behind (a track
+    drawn across a detector's miss, croptrack.gaps): they weigh nothing here and follow their
+    track's id. `looks`, one row per detection (an appearance feature from its frame; NaN where
+    there is none), weigh each link by how its two ends look (`looks.link_evidence`) and let a
+    noisy detector's false boxes be told from its objects by how they look as well
+    (`evidence._scored_as_false`).
     `det_index`, one per row, is the row's detection among its frame's `detections` (in their
     order; -1: none, a drawn row), as the tracker's update names it: a detection the tracker
     matched is its track's, whatever the written box (filtered, smoothed) overlaps; it also
@@ -121,11 +123,13 @@ def count_objects(
     window = gap_frames(config, frame_rate)
     merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path, looks=row_looks)
     _relabel(rows, bridged(rows, tracked, merged, window))
-    counts = counts_by_evidence(rows, tracked, path, config, video_end, window, row_looks)
+    counts, clean = counts_by_evidence(rows, tracked, path, config, video_end, window, row_looks)
     _, label = np.unique(rows[:, 1], return_inverse=True)
-    # a detection that joined a track linked it, but the track's own rows are its boxes (the
-    # tracker's, filtered); an object only detections saw keeps theirs
-    kept = counts[label] & (tracked | (np.bincount(label, weights=tracked) == 0)[label])
+    # a detection that joined a track linked it; a clean detector's is the object's box in a
+    # frame the tracker did not give it one (before it confirmed the object, after it lost it),
+    # a noisy one's mostly a false box beside it: there the track's own rows (the tracker's,
+    # filtered) are its boxes. An object only detections saw keeps theirs
+    kept = counts[label] & (tracked | clean | (np.bincount(label, weights=tracked) == 0)[label])
     own = kept[: len(ids)]  # the tracker's rows, in their order: its id -> its object's
     objects = dict(zip(ids[own].tolist(), rows[: len(ids)][own, 1].tolist(), strict=True))
     rows[:, 2:6] = written[:, 2:6]
