@@ -841,3 +841,26 @@ def test_out_of_an_end_of_one_row_the_camera_path_passes_what_the_layout_refuses
     assert link_tracklets(rows, frame_rate=30, config=CountingConfig(unmeasured_gate=0.85)) == {
         2.0: 1.0
     }
+
+
+def test_with_a_clean_detector_a_glimpse_the_frames_edge_cuts_is_alone_within_2_box_sides():
+    # a still camera: five people standing at y 300 (x 100-900, 40 px boxes) and one at the
+    # bottom (the frame reaches 920 x 580), each detected in frames 1-60. In frame 30 a 15 px
+    # sliver at the left edge, 92.5 px from the first person (3.78 of its 24.5 px sides):
+    # within `alone`'s 6 box sides, beyond `edge_alone`'s 2: an object glimpsed as it came in
+    people = [
+        _moving(10 + k, range(1, 61), x, 0.0, 300.0) for k, x in enumerate(range(100, 1000, 200))
+    ]
+    people.append(_moving(15, range(1, 61), 880.0, 0.0, 560.0))
+    rows = np.array([r for t in people for r in t], dtype=np.float64)
+    dets, _ = _as_detections(rows)
+
+    def new_ids(x: float, **kw: object) -> list:
+        glimpse = [30, -1, x, 280.0, 15.0, 40.0, 0.9, -1, -1, -1]
+        out = count_objects(rows, frame_rate=30, detections=np.vstack([dets, glimpse]), **kw)
+        return sorted(set(np.unique(out[:, 1]).tolist()) - set(range(10, 16)))
+
+    assert new_ids(0.0) == [16]
+    assert new_ids(0.0, config=CountingConfig(edge_alone=4.0)) == []  # within 4 sides
+    # the same box 92.5 px right of that person, inside the frame: `alone` judges it (6 sides)
+    assert new_ids(185.0) == []

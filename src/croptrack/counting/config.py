@@ -65,6 +65,12 @@ class CountingConfig:
     alone: float = 6.0
     """Box sides (camera-compensated) from every tracked object's rows within `max_gap`, for
     a one-frame detection to be alone in its place."""
+    edge_alone: float = 2.0
+    """Box sides, as `alone`, for a one-frame detection that the frame's edge cuts (along the
+    way objects cross the view): an object glimpsed as it enters or leaves. A tracked
+    object's own such box lies where its track enters or leaves the view (within 1.2 box sides
+    on a herd seen from a drone at 7.5 fps), where at `alone` the neighbours coming in beside
+    it would hide a glimpsed one."""
     max_jitter: float = 1.0
     """Box sides per frame a short track's camera-compensated velocity may change."""
     relink_after: int = 3
@@ -110,6 +116,7 @@ _RANGES = {
     "clean_singles": (0.0, True, 1000.0),
     "low_singles": (0.0, True, 1.0),
     "alone": (0.0, True, 1000.0),
+    "edge_alone": (0.0, True, 1000.0),
     "max_jitter": (0.0, True, 1000.0),
     "relink_after": (0, True, 100_000),
     "look_weight": (0.0, True, 100.0),

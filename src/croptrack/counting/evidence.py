@@ -74,6 +74,7 @@ def counts_by_evidence(
     last_frame: float,
     window: int,
     looks: np.ndarray | None = None,
+    at_edge: np.ndarray | None = None,
 ) -> tuple[np.ndarray, bool]:
     """(per id of `rows` (sorted) whether it counts, whether the detector is clean (`_clean`)).
     An id counts from `tracked` rows (the tracker's) in at least
@@ -82,7 +83,8 @@ def counts_by_evidence(
     seconds apart chain up as easily as a hidden object's); an id with only those counts by
     the second rule alone, with new_score, from two frames on, or from one in `last_frame`
     (the video's end cut short what would have been its second) or, with a clean detector
-    (`_clean`), where `_alone`. With a noisy one, a track not surely an object counts
+    (`_clean`), where `_alone` (within `edge_alone` box sides where the row is `at_edge`: the
+    frame's edge cuts it). With a noisy one, a track not surely an object counts
     only if its scores (and, with `looks`, each row's appearance where there are frames) are
     not `_scored_as_false`."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
@@ -109,6 +111,10 @@ def counts_by_evidence(
     cut = rows[np.r_[label[1:] != label[:-1], True], 0] >= last_frame  # its last row, last
     if clean:
         cut |= _alone(rows, label, own, once, place, config.alone, window)
+        if at_edge is not None:  # glimpsed as it entered or left the view
+            edge = np.zeros(len(ids), dtype=bool)
+            edge[label[at_edge[order]]] = True
+            cut |= edge & _alone(rows, label, own, once, place, config.edge_alone, window)
     counts = long | strong & (own | (frames >= 2) | cut)
     if not clean:  # a track that scores as this detector's false boxes do is one of them
         likeness = None if looks is None else _likeness(looks[order], sure[label])

@@ -123,7 +123,10 @@ def count_objects(
     window = gap_frames(config, frame_rate)
     merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path, looks=row_looks)
     _relabel(rows, bridged(rows, tracked, merged, window))
-    counts, clean = counts_by_evidence(rows, tracked, path, config, video_end, window, row_looks)
+    at_edge = edges.cut(written[:, 2:6])  # the boxes as detected
+    counts, clean = counts_by_evidence(
+        rows, tracked, path, config, video_end, window, row_looks, at_edge
+    )
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it; a clean detector's is the object's box in a
     # frame the tracker did not give it one (before it confirmed the object, after it lost it),

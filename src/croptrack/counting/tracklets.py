@@ -88,14 +88,20 @@ class FrameEdges:
         axis = int(steps[same, 1].mean() > steps[same, 0].mean()) if same.any() else 0
         return cls(reach=reach, aspect=max(aspect, 1e-6), axis=axis)
 
-    def whole(self, boxes: np.ndarray) -> np.ndarray:
-        """`boxes` (tlwh, a copy) with each box that one edge across the axis cuts (and no
-        other) widened to the aspect, its inner edge kept."""
-        boxes = np.array(boxes, dtype=np.float64)
-        at_low, at_high = _near_edges(boxes, self.reach)
+    def cut(self, boxes: np.ndarray) -> np.ndarray:
+        """Per box (tlwh), whether one edge across the axis cuts it (and no other): an object
+        entering or leaving the view."""
+        at_low, at_high = _near_edges(np.asarray(boxes, dtype=np.float64), self.reach)
         k = self.axis
-        low, high = at_low[:, k], at_high[:, k]
-        one = (low ^ high) & ~at_low[:, 1 - k] & ~at_high[:, 1 - k]
+        return (at_low[:, k] ^ at_high[:, k]) & ~at_low[:, 1 - k] & ~at_high[:, 1 - k]
+
+    def whole(self, boxes: np.ndarray) -> np.ndarray:
+        """`boxes` (tlwh, a copy) with each box that `cut` finds widened to the aspect, its
+        inner edge kept."""
+        boxes = np.array(boxes, dtype=np.float64)
+        k = self.axis
+        one = self.cut(boxes)
+        low = _near_edges(boxes, self.reach)[0][:, k]
         ratio = self.aspect if k == 0 else 1.0 / self.aspect
         side = np.where(one, np.maximum(boxes[:, 2 + k], boxes[:, 3 - k] * ratio), boxes[:, 2 + k])
         boxes[:, k] = np.where(one & low, boxes[:, k] + boxes[:, 2 + k] - side, boxes[:, k])
