@@ -864,3 +864,28 @@ def test_with_a_clean_detector_a_glimpse_the_frames_edge_cuts_is_alone_within_2_
     assert new_ids(0.0, config=CountingConfig(edge_alone=4.0)) == []  # within 4 sides
     # the same box 92.5 px right of that person, inside the frame: `alone` judges it (6 sides)
     assert new_ids(185.0) == []
+
+
+def test_a_noisy_detectors_joined_detection_is_written_where_it_scores_as_its_objects_do():
+    # ten more objects tracked 100 frames at score 0.9 below the scene (13 sure tracks) and 12
+    # lone boxes at 0.3 far from everything, each in one frame: every lone box scores below
+    # the objects' 5 % quantile, a noisy detector whose false boxes score 0.3. Fruit 1 (frames
+    # 1-30) and, as id 2, frames 46-100; detections in frames 36-40 bridge the gap
+    sure = []
+    for k in range(10):
+        rows_k = _track(20 + k, range(1, 101), 100.0 + 150.0 * k)
+        for r in rows_k:
+            r[3] = 700.0
+        sure.append(rows_k)
+    rows = _scene(_track(1, range(1, 31), 200.0), _track(2, range(46, 101), 200.0), *sure)
+    lone = [[5 + 8 * k, -1, 3000.0 + 200.0 * k, 1500, 40, 40, 0.3, -1, -1, -1] for k in range(12)]
+
+    def fruit(score: float) -> np.ndarray:
+        dets = np.array(_track(-1, range(36, 41), 200.0, score=score))
+        out = count_objects(rows, frame_rate=30, detections=np.vstack([dets, lone]))
+        return out[out[:, 1] == 1]
+
+    # at 0.9 they score as the objects do: the fruit's boxes in frames 36-40
+    assert len(fruit(0.9)) == 30 + 5 + 55
+    # at 0.35 as the false boxes do: they link the two, and the track's own rows are its boxes
+    assert len(fruit(0.35)) == 30 + 55

@@ -75,8 +75,11 @@ def counts_by_evidence(
     window: int,
     looks: np.ndarray | None = None,
     at_edge: np.ndarray | None = None,
-) -> tuple[np.ndarray, bool]:
-    """(per id of `rows` (sorted) whether it counts, whether the detector is clean (`_clean`)).
+) -> tuple[np.ndarray, np.ndarray]:
+    """(per id of `rows` (sorted) whether it counts, per row (in the given order) whether its
+    box is its object's by its evidence: every row with a clean detector (`_clean`), with a
+    noisy one those whose score is likelier an object's than a false box's (`_scored_as_false`'s
+    histograms; none where there are too few to learn from)).
     An id counts from `tracked` rows (the tracker's) in at least
     min_frames frames with a score above the floor, or else a strong mean score and a steady
     camera-compensated motion. Detections the tracker left add no length (false boxes a few
@@ -116,10 +119,13 @@ def counts_by_evidence(
             edge[label[at_edge[order]]] = True
             cut |= edge & _alone(rows, label, own, once, place, config.edge_alone, window)
     counts = long | strong & (own | (frames >= 2) | cut)
+    likely = np.full(len(rows), clean)
     if not clean:  # a track that scores as this detector's false boxes do is one of them
         likeness = None if looks is None else _likeness(looks[order], sure[label])
         counts &= sure | ~_scored_as_false(rows[:, 6], label, sure, once, likeness)
-    return counts, clean
+        if sure.sum() >= _SCORE_SAMPLES and once.sum() >= _SCORE_SAMPLES:
+            likely[order] = log_ratio(rows[:, 6], sure[label], once[label]) >= 0
+    return counts, likely
 
 
 def _likeness(looks: np.ndarray, sure_rows: np.ndarray) -> np.ndarray | None:

@@ -62,8 +62,9 @@ def count_objects(
     as one-row tracklets, and those that end up in no track count by the short tracks' rule,
     from two frames on (from one in the video's `last_frame`, at least the last frame of
     `rows` and `detections`: an object that came into view there had no second); those that
-    joined a track link it and, where the detector is clean (judged by its lone boxes), are
-    its boxes in their frames (a noisy detector's leave the track its own filtered boxes).
+    joined a track link it and are its boxes in their frames where the detector is clean
+    (judged by its lone boxes), or where they score as its objects do (a noisy detector's
+    other boxes leave the track its own filtered boxes).
     Rows are sorted by frame, then id. `drawn` marks rows no detection is behind (a track
     drawn across a detector's miss, croptrack.gaps): they weigh nothing here and follow their
     track's id. `looks`, one row per detection (an appearance feature from its frame; NaN where
@@ -124,15 +125,16 @@ def count_objects(
     merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path, looks=row_looks)
     _relabel(rows, bridged(rows, tracked, merged, window))
     at_edge = edges.cut(written[:, 2:6])  # the boxes as detected
-    counts, clean = counts_by_evidence(
+    counts, likely = counts_by_evidence(
         rows, tracked, path, config, video_end, window, row_looks, at_edge
     )
     _, label = np.unique(rows[:, 1], return_inverse=True)
-    # a detection that joined a track linked it; a clean detector's is the object's box in a
-    # frame the tracker did not give it one (before it confirmed the object, after it lost it),
-    # a noisy one's mostly a false box beside it: there the track's own rows (the tracker's,
-    # filtered) are its boxes. An object only detections saw keeps theirs
-    kept = counts[label] & (tracked | clean | (np.bincount(label, weights=tracked) == 0)[label])
+    # a detection that joined a track linked it, and is the object's box in a frame the tracker
+    # did not give it one (before it confirmed the object, after it lost it) where its evidence
+    # says so: a clean detector's, or a noisy one's that scores as its objects do (else mostly
+    # a false box beside the object, and the track's own rows, filtered, are its boxes). An
+    # object only detections saw keeps theirs
+    kept = counts[label] & (tracked | likely | (np.bincount(label, weights=tracked) == 0)[label])
     own = kept[: len(ids)]  # the tracker's rows, in their order: its id -> its object's
     objects = dict(zip(ids[own].tolist(), rows[: len(ids)][own, 1].tolist(), strict=True))
     rows[:, 2:6] = written[:, 2:6]
