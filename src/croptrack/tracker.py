@@ -139,13 +139,10 @@ class CropTrack:
         """The identity checks of a loop that writes each frame at once, judged at the match
         (`crossings`, `refinds`); each None where its section is off, or where a loop that holds
         results back repairs it with the frames after (`id_repairs`)."""
-        cfg = self.config
-        c, r = cfg.crossings, cfg.refinds
         if held:
             return None, None
-        crossing = None
-        if c is not None:
-            crossing = CrossingCheck(c.live_before, c.threshold, c.overlap)
+        cfg, c, r = self.config, self.config.crossings, self.config.refinds
+        crossing = CrossingCheck(c.live_before, c.threshold, c.overlap) if c is not None else None
         refind = RefindCheck(max(1, cfg.frames(r.after)), r.size, r.scale) if r else None
         return crossing, refind
 

@@ -117,14 +117,16 @@ def counts_by_evidence(
         if at_edge is not None:  # glimpsed as it entered or left the view
             edge = np.zeros(len(ids), dtype=bool)
             edge[label[at_edge[order]]] = True
-            cut |= edge & _alone(rows, label, own, once, place, config.edge_alone, window)
+            cut |= _alone(rows, label, own, once & edge, place, config.edge_alone, window)
     counts = long | strong & (own | (frames >= 2) | cut)
     likely = np.full(len(rows), clean)
-    if not clean:  # a track that scores as this detector's false boxes do is one of them
+    if not clean and min(sure.sum(), once.sum()) >= _SCORE_SAMPLES:  # enough to learn from
+        # per row, whether its score is likelier an object's (> 0) or a false box's; a track
+        # that scores as this detector's false boxes do is one of them
+        scored = log_ratio(rows[:, 6], sure[label], once[label])
         likeness = None if looks is None else _likeness(looks[order], sure[label])
-        counts &= sure | ~_scored_as_false(rows[:, 6], label, sure, once, likeness)
-        if sure.sum() >= _SCORE_SAMPLES and once.sum() >= _SCORE_SAMPLES:
-            likely[order] = log_ratio(rows[:, 6], sure[label], once[label]) >= 0
+        counts &= sure | ~_scored_as_false(scored, label, sure, once, likeness)
+        likely[order] = scored >= 0
     return counts, likely
 
 
@@ -187,7 +189,7 @@ def _score_density(bins: np.ndarray) -> np.ndarray:
 
 
 def _scored_as_false(
-    scores: np.ndarray,
+    scored: np.ndarray,
     label: np.ndarray,
     sure: np.ndarray,
     once: np.ndarray,
@@ -196,8 +198,8 @@ def _scored_as_false(
     """Per id, whether its rows' detector scores are likelier under the scores of the
     video's one-frame detections (`once`: a noisy detector's false boxes, mostly) than under
     those of its `sure` tracks (objects): a naive Bayes on 20 score bins, each histogram
-    learnt from this video (`_score_density`), even odds. False for every id where either
-    has fewer than _SCORE_SAMPLES ids: nothing to learn from.
+    learnt from this video (`_score_density`), even odds; `scored` is each row's log ratio of
+    the two (`log_ratio`), learnt from at least _SCORE_SAMPLES ids of each.
 
     A real detector's persistent false boxes (level R: on a leaf, for 2-15 frames, moving with
     the camera as the crops do) are tracked like objects and pass every rule of length and
@@ -211,9 +213,7 @@ def _scored_as_false(
     (false objects, 2026-12-24): rendered cotton 18 -> 4, grapes 9 -> 7; held out, grapes at
     seed 8 18 -> 14 (double 7 -> 9), a denser cotton 31 -> 21 (double 10 -> 9, missed 4 -> 3),
     grapes at 10 fps 16 -> 16 (double 3 -> 4, missed 6 -> 8)."""
-    if sure.sum() < _SCORE_SAMPLES or once.sum() < _SCORE_SAMPLES:
-        return np.zeros(len(sure), dtype=bool)
-    evidence = log_ratio(scores, sure[label], once[label])
+    evidence = scored.copy()
     if likeness is not None:  # where there are frames: how much each box looks like the objects
         seen = ~np.isnan(likeness)
         objects, false = sure[label] & seen, once[label] & seen

@@ -91,7 +91,9 @@ class FrameEdges:
     def cut(self, boxes: np.ndarray) -> np.ndarray:
         """Per box (tlwh), whether one edge across the axis cuts it (and no other): an object
         entering or leaving the view."""
-        at_low, at_high = _near_edges(np.asarray(boxes, dtype=np.float64), self.reach)
+        return self._cut(*_near_edges(np.asarray(boxes, dtype=np.float64), self.reach))
+
+    def _cut(self, at_low: np.ndarray, at_high: np.ndarray) -> np.ndarray:
         k = self.axis
         return (at_low[:, k] ^ at_high[:, k]) & ~at_low[:, 1 - k] & ~at_high[:, 1 - k]
 
@@ -100,8 +102,8 @@ class FrameEdges:
         inner edge kept."""
         boxes = np.array(boxes, dtype=np.float64)
         k = self.axis
-        one = self.cut(boxes)
-        low = _near_edges(boxes, self.reach)[0][:, k]
+        at_low, at_high = _near_edges(boxes, self.reach)
+        one, low = self._cut(at_low, at_high), at_low[:, k]
         ratio = self.aspect if k == 0 else 1.0 / self.aspect
         side = np.where(one, np.maximum(boxes[:, 2 + k], boxes[:, 3 - k] * ratio), boxes[:, 2 + k])
         boxes[:, k] = np.where(one & low, boxes[:, k] + boxes[:, 2 + k] - side, boxes[:, k])
