@@ -251,6 +251,28 @@ def test_a_detection_that_joins_a_track_links_it_and_with_a_clean_detector_is_it
     assert len(fruit) == 30 + 55 and not np.isin(fruit[:, 0], range(31, 46)).any()
 
 
+def test_a_run_that_begins_beside_a_tracks_last_box_continues_that_track() -> None:
+    # fruit 1 is tracked in frames 1-40. Its own detections in frames 40-42 lie 15 px right of
+    # and below the track's boxes (IoU 0.24: not the track's; 0.53 box sides from its last
+    # box), a run of 3 that shares frame 40 with the track, so it cannot follow it. Its first
+    # box left aside, the rest continues the track: one object, one row a frame
+    rows = _scene(_track(1, range(1, 41), 200.0))
+    run = np.array(_track(-1, range(40, 43), 200.0))
+    run[:, 2:4] += 15.0
+    out = count_objects(rows, frame_rate=30, detections=run)
+    fruit = out[out[:, 1] == 1]
+    assert np.unique(out[:, 1]).tolist() == [1, 10, 11, 12]
+    assert fruit[:, 0].tolist() == list(range(1, 43))
+    np.testing.assert_allclose(fruit[fruit[:, 0] >= 41, 2:7], run[1:, 2:7])
+    # the same run moving 30 px a frame through the scene: from frame 41 on it is 1.9 gates
+    # from where the track's end puts it, another object, and it keeps its first box
+    run[:, 2] += 30.0 * np.arange(3)
+    out = count_objects(rows, frame_rate=30, detections=run)
+    assert np.unique(out[:, 1]).tolist() == [1, 10, 11, 12, 13]
+    assert out[out[:, 1] == 13][:, 0].tolist() == [40, 41, 42]
+    assert out[out[:, 1] == 1][:, 0].tolist() == list(range(1, 41))
+
+
 def test_two_detections_of_an_untracked_near_fruit_are_one_object_despite_parallax() -> None:
     # a near fruit moves 16 px a frame more than the camera's 10 (side 20: 0.8 box sides),
     # seen in frames 50 and 51 only, score 0.9: one object of two rows

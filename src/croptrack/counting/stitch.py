@@ -24,7 +24,7 @@ from croptrack.counting.linking import (
     relink_losses,
     split_at_losses,
 )
-from croptrack.counting.tracklets import FrameEdges, camera_path
+from croptrack.counting.tracklets import FrameEdges, box_centres, box_sides, camera_path
 from croptrack.errors import ConfigError
 from croptrack.io.mot import find_duplicate_ids
 
@@ -32,6 +32,41 @@ __all__ = ["count_objects", "drawn_rows"]
 
 _RUN_GAP = 2  # frames between two detections the tracks left that may still be one run
 _RUN_GATE = 1.0  # box sides such a run may stray from the camera's path (parallax at 10 fps)
+_LEAVING_REACH = 1.0  # box sides from a track's last box within which a run may begin as it
+
+
+def _leaving(runs: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Per row of `runs` (detections no track holds, one id per run, in any order), whether it
+    is the first of a run of two or more that begins in the frame where a track of `rows` ends,
+    within `_LEAVING_REACH` of its last box's side: the object's own box as it leaves the view
+    or goes behind another (the tracker took a neighbour's box, or the frame's edge cut its
+    own), and the run its next boxes. Left out of the links, the rest of the run may continue
+    the track (the two share that frame); a run that continues none keeps it."""
+    first, length = _firsts(runs)
+    ended, _ = _firsts(rows, last=True)
+    first = first[length >= 2]
+    aside = np.zeros(len(runs), dtype=bool)
+    if len(first) == 0 or len(ended) == 0:
+        return aside
+    ends = rows[ended]
+    by_frame = np.argsort(ends[:, 0], kind="stable")
+    frames = ends[by_frame, 0]
+    lo = np.searchsorted(frames, runs[first, 0], side="left")
+    hi = np.searchsorted(frames, runs[first, 0], side="right")
+    centre, end_centre = box_centres(runs[first]), box_centres(ends[by_frame])
+    reach = _LEAVING_REACH * box_sides(ends[by_frame])
+    for k in np.flatnonzero(hi > lo):  # the few runs that start where some track ends
+        near = np.hypot(*(end_centre[lo[k] : hi[k]] - centre[k]).T) <= reach[lo[k] : hi[k]]
+        aside[first[k]] = near.any()
+    return aside
+
+
+def _firsts(rows: np.ndarray, last: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(index, length): per id of `rows`, the row of its first frame (its last with `last`)
+    and its number of rows."""
+    order = np.lexsort((-rows[:, 0] if last else rows[:, 0], rows[:, 1]))
+    _, start, length = np.unique(rows[order, 1], return_index=True, return_counts=True)
+    return order[start], length
 
 
 def _relabel(rows: np.ndarray, merged: dict[float, float]) -> None:
@@ -119,11 +154,21 @@ def count_objects(
         # runs of them first (a detection missed now and then), then with the tracks
         runs = replace(config, max_gap=_RUN_GAP / frame_rate, position_gate=_RUN_GATE)
         _relabel(left, link_tracklets(left, frame_rate=frame_rate, config=runs, path=path))
+        aside = np.r_[np.zeros(len(rows), dtype=bool), _leaving(left, rows)]
         rows = np.vstack([rows[:, :10], left])
         tracked = np.r_[tracked, np.zeros(len(left), dtype=bool)]
+    else:
+        aside = np.zeros(len(rows), dtype=bool)
     window = gap_frames(config, frame_rate)
-    merged = link_tracklets(rows, frame_rate=frame_rate, config=config, path=path, looks=row_looks)
-    _relabel(rows, bridged(rows, tracked, merged, window))
+    # the first box of a run beside a track's last one is left out of the links (below)
+    judged, judged_looks = rows[~aside], None if row_looks is None else row_looks[~aside]
+    merged = link_tracklets(
+        judged, frame_rate=frame_rate, config=config, path=path, looks=judged_looks
+    )
+    _relabel(rows, bridged(judged, tracked[~aside], merged, window))
+    gone = aside & np.isin(rows[:, 1], rows[tracked, 1])  # the run continued that track
+    rows, tracked, written = rows[~gone], tracked[~gone], written[~gone]
+    row_looks = None if row_looks is None else row_looks[~gone]
     at_edge = edges.cut(written[:, 2:6])  # the boxes as detected
     counts, likely = counts_by_evidence(
         rows, tracked, path, config, video_end, window, row_looks, at_edge
