@@ -48,16 +48,14 @@ def _leaving(runs: np.ndarray, rows: np.ndarray) -> np.ndarray:
     aside = np.zeros(len(runs), dtype=bool)
     if len(first) == 0 or len(ended) == 0:
         return aside
-    ends = rows[ended]
-    by_frame = np.argsort(ends[:, 0], kind="stable")
-    frames = ends[by_frame, 0]
-    lo = np.searchsorted(frames, runs[first, 0], side="left")
-    hi = np.searchsorted(frames, runs[first, 0], side="right")
-    centre, end_centre = box_centres(runs[first]), box_centres(ends[by_frame])
-    reach = _LEAVING_REACH * box_sides(ends[by_frame])
-    for k in np.flatnonzero(hi > lo):  # the few runs that start where some track ends
-        near = np.hypot(*(end_centre[lo[k] : hi[k]] - centre[k]).T) <= reach[lo[k] : hi[k]]
-        aside[first[k]] = near.any()
+    ends = rows[ended[np.argsort(rows[ended, 0], kind="stable")]]  # by frame
+    lo = np.searchsorted(ends[:, 0], runs[first, 0], side="left")
+    many = np.searchsorted(ends[:, 0], runs[first, 0], side="right") - lo
+    # each run's first box against every track end of its frame
+    run = np.repeat(np.arange(len(first)), many)
+    end = np.repeat(lo - np.cumsum(many) + many, many) + np.arange(many.sum())
+    away = np.hypot(*(box_centres(ends[end]) - box_centres(runs[first[run]])).T)
+    aside[first[run[away <= _LEAVING_REACH * box_sides(ends[end])]]] = True
     return aside
 
 
