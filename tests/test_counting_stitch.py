@@ -350,6 +350,29 @@ def test_with_a_clean_detector_a_one_frame_detection_alone_in_its_place_counts()
         CountingConfig(clean_singles=-1.0)
 
 
+def test_a_one_frame_detection_is_judged_against_the_tracked_rows_near_it_in_time():
+    # object 4 is tracked in frames 1-30 at y 700 (box side 40). A strong detection 3 box
+    # sides beside its place (too far to continue it) 1 s after it was last seen is alone:
+    # no tracked row within 0.2 s (6 frames) is within 6 box sides. 0.1 s after, it could be
+    # object 4's own stray box; with `alone_within` 2 s, so could the first
+    gone = _track(4, range(1, 31), 200.0)
+    for row in gone:
+        row[3] += 400.0
+    scene = _scene(*[_track(k, range(1, 101), x) for k, x in ((1, 700.0), (2, 900.0))], gone)
+
+    def new_ids(frame: int, **kw: object) -> list:
+        det = _track(-1, range(frame, frame + 1), 320.0)
+        det[0][3] += 400.0
+        out = count_objects(scene, frame_rate=30, detections=np.array(det), **kw)
+        return sorted(set(np.unique(out[:, 1]).tolist()) - {1, 2, 4, 10, 11, 12})
+
+    assert new_ids(60) == [13]
+    assert new_ids(33) == []
+    assert new_ids(60, config=CountingConfig(alone_within=2.0)) == []
+    with pytest.raises(ConfigError, match="counting.alone_within must be a number > 0"):
+        CountingConfig(alone_within=0.0)
+
+
 def test_with_a_noisy_detector_a_track_that_scores_as_its_false_boxes_is_not_counted():
     # 12 objects tracked 100 frames at score 0.9, and 40 lone detections at score 0.4 (more
     # than 0.3 per object: a noisy detector, whose false boxes score 0.4). An 8-frame track

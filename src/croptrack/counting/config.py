@@ -63,8 +63,13 @@ class CountingConfig:
     the sure tracks' scores above which the detector is taken to be noisy (its false boxes
     score low), however many there are per tracked object."""
     alone: float = 6.0
-    """Box sides (camera-compensated) from every tracked object's rows within `max_gap`, for
-    a one-frame detection to be alone in its place."""
+    """Box sides (camera-compensated) from every tracked object's rows within `alone_within`,
+    for a one-frame detection to be alone in its place."""
+    alone_within: float = 0.2
+    """Seconds either side of a one-frame detection in which a tracked object's rows may say it
+    is that object's box (`alone`, `edge_alone`): a tracked object's stray box lies beside its
+    track in time, and over seconds every place has had a neighbour near it (the camera's
+    parallax, objects that move on their own)."""
     edge_alone: float = 2.0
     """Box sides, as `alone`, for a one-frame detection that the frame's edge cuts (along the
     way objects cross the view): an object glimpsed as it enters or leaves. A tracked
@@ -116,6 +121,7 @@ _RANGES = {
     "clean_singles": (0.0, True, 1000.0),
     "low_singles": (0.0, True, 1.0),
     "alone": (0.0, True, 1000.0),
+    "alone_within": (0.0, False, 3600.0),
     "edge_alone": (0.0, True, 1000.0),
     "max_jitter": (0.0, True, 1000.0),
     "relink_after": (0, True, 100_000),

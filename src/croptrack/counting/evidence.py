@@ -72,7 +72,7 @@ def counts_by_evidence(
     path: np.ndarray,
     config: CountingConfig,
     last_frame: float,
-    window: int,
+    frame_rate: float,
     looks: np.ndarray | None = None,
     at_edge: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -86,10 +86,10 @@ def counts_by_evidence(
     seconds apart chain up as easily as a hidden object's); an id with only those counts by
     the second rule alone, with new_score, from two frames on, or from one in `last_frame`
     (the video's end cut short what would have been its second) or, with a clean detector
-    (`_clean`), where `_alone` (within `edge_alone` box sides where the row is `at_edge`: the
-    frame's edge cuts it). With a noisy one, a track not surely an object counts
-    only if its scores (and, with `looks`, each row's appearance where there are frames) are
-    not `_scored_as_false`."""
+    (`_clean`), where `_alone` among the tracked rows within `alone_within` seconds (within
+    `edge_alone` box sides where the row is `at_edge`: the frame's edge cuts it). With a noisy
+    one, a track not surely an object counts only if its scores (and, with `looks`, each row's
+    appearance where there are frames) are not `_scored_as_false`."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
     rows = rows[order]
     ids, label, frames = np.unique(rows[:, 1], return_inverse=True, return_counts=True)
@@ -113,11 +113,12 @@ def counts_by_evidence(
     clean = _clean(rows[:, 6], label, own, sure, once, config)  # the detector, by its lone boxes
     cut = rows[np.r_[label[1:] != label[:-1], True], 0] >= last_frame  # its last row, last
     if clean:
-        cut |= _alone(rows, label, own, once, place, config.alone, window)
+        near = max(1, round(config.alone_within * frame_rate))  # frames
+        cut |= _alone(rows, label, own, once, place, config.alone, near)
         if at_edge is not None:  # glimpsed as it entered or left the view
             edge = np.zeros(len(ids), dtype=bool)
             edge[label[at_edge[order]]] = True
-            cut |= _alone(rows, label, own, once & edge, place, config.edge_alone, window)
+            cut |= _alone(rows, label, own, once & edge, place, config.edge_alone, near)
     counts = long | strong & (own | (frames >= 2) | cut)
     likely = np.full(len(rows), clean)
     if not clean and min(sure.sum(), once.sum()) >= _SCORE_SAMPLES:  # enough to learn from

@@ -169,7 +169,7 @@ def count_objects(
     row_looks = None if row_looks is None else row_looks[~gone]
     at_edge = edges.cut(written[:, 2:6])  # the boxes as detected
     counts, likely = counts_by_evidence(
-        rows, tracked, path, config, video_end, window, row_looks, at_edge
+        rows, tracked, path, config, video_end, frame_rate, row_looks, at_edge
     )
     _, label = np.unique(rows[:, 1], return_inverse=True)
     # a detection that joined a track linked it, and is the object's box in a frame the tracker
