@@ -393,6 +393,32 @@ def test_with_a_noisy_detector_a_track_that_scores_as_its_false_boxes_is_not_cou
     assert {1, 2} <= set(np.unique(count_objects(rows, frame_rate=30, detections=few)[:, 1]))
 
 
+def test_with_a_noisy_detector_a_lone_box_counts_where_its_score_says_object_plainly():
+    # 12 objects tracked 100 frames at score 0.9 and 40 lone detections at 0.4, each alone: a
+    # noisy detector whose false boxes score 0.4. One more lone box, alone at y 1500 in frame
+    # 50: at 0.9 its score is likelier an object's by 3.23 nats (bin 18: 1200 of 1200 object
+    # rows against 1 of 41 lone ones, each histogram smoothed) and it counts; at 0.4 it is one
+    # of the false boxes; at 0.9 beside a tracked object it could be that object's; and with
+    # `lone_evidence` above what its score says it does not count
+    rows = _scene(*[_track(k, range(1, 101), 100.0 + 150 * k) for k in range(20, 29)])
+    lone = [_track(-1, range(f, f + 1), 40.0 * (f % 20), score=0.4)[0] for f in range(1, 81, 2)]
+    for row in lone:
+        row[3] = 900.0 + 3 * row[0]
+
+    def new_ids(x0: float, y: float, score: float, **kw: object) -> list:
+        seen = _track(-1, range(50, 51), x0, score=score)
+        seen[0][3] = y - 20
+        dets = np.array(lone + seen)
+        out = count_objects(rows, frame_rate=30, detections=dets, **kw)
+        return sorted(set(np.unique(out[:, 1]).tolist()) - {10, 11, 12, *range(20, 29)})
+
+    assert len(new_ids(1800.0, 1500.0, 0.9)) == 1
+    assert new_ids(1800.0, 1500.0, 0.4) == []
+    assert new_ids(300.0, 360.0, 0.9) == []  # 1.5 box sides below neighbour 11
+    assert len(new_ids(1800.0, 1500.0, 0.9, config=CountingConfig(lone_evidence=3.2))) == 1
+    assert new_ids(1800.0, 1500.0, 0.9, config=CountingConfig(lone_evidence=3.3)) == []
+
+
 def test_few_lone_boxes_that_score_low_still_make_the_detector_noisy() -> None:
     # 40 objects tracked 100 frames at score 0.9 and 10 lone detections: 0.25 per tracked
     # object, few enough for a clean detector (clean_singles 0.3). Scoring 0.4, all of them

@@ -76,6 +76,11 @@ class CountingConfig:
     object's own such box lies where its track enters or leaves the view (within 1.2 box sides
     on a herd seen from a drone at 7.5 fps), where at `alone` the neighbours coming in beside
     it would hide a glimpsed one."""
+    lone_evidence: float = 1.0
+    """Nats by which a noisy detector's one-frame detection, alone in its place, must score
+    likelier an object's than its lone boxes' (mostly false) to count as an object seen once:
+    the scores must say so plainly (at 0 nats, a real detector's false boxes, which score as
+    its objects do, counted too)."""
     max_jitter: float = 1.0
     """Box sides per frame a short track's camera-compensated velocity may change."""
     relink_after: int = 3
@@ -123,6 +128,7 @@ _RANGES = {
     "alone": (0.0, True, 1000.0),
     "alone_within": (0.0, False, 3600.0),
     "edge_alone": (0.0, True, 1000.0),
+    "lone_evidence": (0.0, True, 100.0),
     "max_jitter": (0.0, True, 1000.0),
     "relink_after": (0, True, 100_000),
     "look_weight": (0.0, True, 100.0),

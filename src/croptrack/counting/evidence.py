@@ -87,9 +87,10 @@ def counts_by_evidence(
     the second rule alone, with new_score, from two frames on, or from one in `last_frame`
     (the video's end cut short what would have been its second) or, with a clean detector
     (`_clean`), where `_alone` among the tracked rows within `alone_within` seconds (within
-    `edge_alone` box sides where the row is `at_edge`: the frame's edge cuts it). With a noisy
-    one, a track not surely an object counts only if its scores (and, with `looks`, each row's
-    appearance where there are frames) are not `_scored_as_false`."""
+    `edge_alone` box sides where the row is `at_edge`: the frame's edge cuts it); with a noisy
+    one, where alone and its score `lone_evidence` nats likelier an object's than a false
+    box's. With a noisy one, a track not surely an object counts only if its scores (and, with
+    `looks`, each row's appearance where there are frames) are not `_scored_as_false`."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
     rows = rows[order]
     ids, label, frames = np.unique(rows[:, 1], return_inverse=True, return_counts=True)
@@ -112,19 +113,22 @@ def counts_by_evidence(
     sure = own & (held >= _SURE_FRAMES)
     clean = _clean(rows[:, 6], label, own, sure, once, config)  # the detector, by its lone boxes
     cut = rows[np.r_[label[1:] != label[:-1], True], 0] >= last_frame  # its last row, last
-    if clean:
-        near = max(1, round(config.alone_within * frame_rate))  # frames
-        cut |= _alone(rows, label, own, once, place, config.alone, near)
-        if at_edge is not None:  # glimpsed as it entered or left the view
-            edge = np.zeros(len(ids), dtype=bool)
-            edge[label[at_edge[order]]] = True
-            cut |= _alone(rows, label, own, once & edge, place, config.edge_alone, near)
-    counts = long | strong & (own | (frames >= 2) | cut)
+    near = max(1, round(config.alone_within * frame_rate))  # frames
+    alone = _alone(rows, label, own, once, place, config.alone, near)
+    if at_edge is not None:  # glimpsed as it entered or left the view
+        edge = np.zeros(len(ids), dtype=bool)
+        edge[label[at_edge[order]]] = True
+        alone |= _alone(rows, label, own, once & edge, place, config.edge_alone, near)
+    counts = long | strong & (own | (frames >= 2) | cut | clean & alone)
     likely = np.full(len(rows), clean)
     if not clean and min(sure.sum(), once.sum()) >= _SCORE_SAMPLES:  # enough to learn from
         # per row, whether its score is likelier an object's (> 0) or a false box's; a track
         # that scores as this detector's false boxes do is one of them
         scored = log_ratio(rows[:, 6], sure[label], once[label])
+        # its lone boxes are mostly false: one alone in its place is an object where its
+        # score says so plainly
+        plain = np.bincount(label, weights=scored, minlength=len(ids)) >= config.lone_evidence
+        counts |= strong & alone & plain
         likeness = None if looks is None else _likeness(looks[order], sure[label])
         counts &= sure | ~_scored_as_false(scored, label, sure, once, likeness)
         likely[order] = scored >= 0
