@@ -32,7 +32,7 @@ __all__ = ["count_objects", "drawn_rows"]
 
 _RUN_GAP = 2  # frames between two detections the tracks left that may still be one run
 _RUN_GATE = 1.0  # box sides such a run may stray from the camera's path (parallax at 10 fps)
-_LEAVING_REACH = 1.0  # box sides from a track's last box within which a run may begin as it
+_LEAVING_REACH = 1.0  # box sides from a track's last box for a run begun there to continue it
 
 
 def _leaving(runs: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -97,7 +97,8 @@ def count_objects(
     `rows` and `detections`: an object that came into view there had no second); those that
     joined a track link it and are its boxes in their frames where the detector is clean
     (judged by its lone boxes), or where they score as its objects do (a noisy detector's
-    other boxes leave the track its own filtered boxes).
+    other boxes leave the track its own filtered boxes); a run that begins beside a track's
+    last box, in its frame, may continue it (`_leaving`).
     Rows are sorted by frame, then id. `drawn` marks rows no detection is behind (a track
     drawn across a detector's miss, croptrack.gaps): they weigh nothing here and follow their
     track's id. `looks`, one row per detection (an appearance feature from its frame; NaN where
