@@ -26,6 +26,7 @@ from collections import deque
 from collections.abc import Callable
 
 import numpy as np
+from scipy import ndimage
 
 from croptrack import kalman
 from croptrack.association import iou_distance
@@ -281,21 +282,11 @@ def _lines(before: np.ndarray, ids: np.ndarray) -> tuple[Line, np.ndarray, np.nd
         axis=1,
     )
     slope = np.where(spread[:, None] > 0, cov / np.where(spread > 0, spread, 1.0)[:, None], 0.0)
-    size = np.stack([_group_median(log_size(rows[:, k]), label, len(ids)) for k in (4, 5)], 1)
+    # per id, the median (as `median_log_size`'s: the mean of the two middle values); an id
+    # without rows gets some value, and no pair of it is judged (`enough`)
+    groups = np.arange(len(ids))
+    size = np.stack([ndimage.median(log_size(rows[:, k]), label, groups) for k in (4, 5)], 1)
     return (t_mean, mean, slope), size, n >= MIN_ROWS
-
-
-def _group_median(values: np.ndarray, label: np.ndarray, groups: int) -> np.ndarray:
-    """The median of `values` per `label` (0..groups-1; as `median_log_size`: the mean of the
-    two middle values); 0 for a group without values."""
-    order = np.lexsort((values, label))
-    n = np.bincount(label, minlength=groups)
-    start = np.r_[0, np.cumsum(n)[:-1]]
-    out = np.zeros(groups)
-    has = n > 0
-    lo, hi = start[has] + (n[has] - 1) // 2, start[has] + n[has] // 2
-    out[has] = (values[order][lo] + values[order][hi]) / 2
-    return out
 
 
 def _cost(
@@ -369,13 +360,11 @@ def _boxes(frame: int, rows: np.ndarray) -> np.ndarray:
     return out
 
 
-def _swap_ratio(
-    before: np.ndarray, after: np.ndarray, i: int, j: int, after_rows: int = MIN_ROWS
-) -> float | None:
+def _swap_ratio(before: np.ndarray, after: np.ndarray, i: int, j: int) -> float | None:
     """Cost of reading i's and j's rows after as each other's over the cost of reading them as
-    their own; None without `MIN_ROWS` rows of each before and `after_rows` after."""
+    their own; None without `MIN_ROWS` rows of each in each window."""
     windows = [w[w[:, 1] == k] for w in (before, after) for k in (i, j)]
-    if min(len(w) for w in windows[:2]) < MIN_ROWS or min(len(w) for w in windows[2:]) < after_rows:
+    if min(len(w) for w in windows) < MIN_ROWS:
         return None
     (line_i, size_i), (line_j, size_j) = _track(windows[0]), _track(windows[1])
     ai, aj = windows[2], windows[3]
