@@ -21,7 +21,7 @@ from croptrack.counting.tables import (
     season_csv,
 )
 from croptrack.errors import ConfigError, InputError
-from croptrack.sinks import mot_rows
+from croptrack.io.mot import mot_rows
 from croptrack.sinks.counts import CountsSink
 from croptrack.sinks.video import VideoSink
 

@@ -24,8 +24,7 @@ from croptrack.crossings import HeldHistory
 from croptrack.detectors import Detector
 from croptrack.gaps import GapFill
 from croptrack.inputs import checked_dets
-from croptrack.io.mot import frame_index, tlwh_to_xyxy
-from croptrack.sinks import mot_rows
+from croptrack.io.mot import frame_index, mot_rows, tlwh_to_xyxy
 from croptrack.smoothing import NO_STATES, FilterStates, Smoother
 from croptrack.threads import ReadAhead
 

@@ -43,6 +43,7 @@ __all__ = [
     "find_duplicate_ids",
     "tlwh_to_xyxy",
     "xyxy_to_tlwh",
+    "mot_rows",
     "clip_boxes",
     "frame_index",
 ]
@@ -689,6 +690,19 @@ def xyxy_to_tlwh(b: np.ndarray) -> np.ndarray:
     out = b.copy()
     out[..., 2:4] = b[..., 2:4] - b[..., 0:2]
     return out
+
+
+def mot_rows(frame: int, tracks: np.ndarray) -> np.ndarray:
+    """One frame's tracks (M, 8) -> MOTChallenge rows (frame, id, x, y, w, h, score, -1, -1, -1)."""
+    return np.column_stack(
+        [
+            np.full(len(tracks), frame),
+            tracks[:, 4],
+            xyxy_to_tlwh(tracks[:, :4]),
+            tracks[:, 5],
+            -np.ones((len(tracks), 3)),
+        ]
+    )
 
 
 def clip_boxes(xyxy: np.ndarray, width: int, height: int) -> np.ndarray:

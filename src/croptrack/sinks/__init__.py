@@ -21,7 +21,7 @@ from croptrack.outputs import check_name, claim, read_record, remove
 from croptrack.report.output import REPORT
 from croptrack.sinks.counted import CountedSink
 from croptrack.sinks.counts import CountsSink
-from croptrack.sinks.mot import MotSink, mot_rows
+from croptrack.sinks.mot import MotSink
 from croptrack.sinks.show import ShowSink
 from croptrack.sinks.summary import SummarySink
 from croptrack.sinks.video import VideoSink
@@ -34,7 +34,6 @@ __all__ = [
     "SummarySink",
     "VideoSink",
     "feed",
-    "mot_rows",
     "output_sinks",
 ]
 

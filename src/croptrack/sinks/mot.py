@@ -6,20 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from croptrack.io.mot import write_results, xyxy_to_tlwh
-
-
-def mot_rows(frame: int, tracks: np.ndarray) -> np.ndarray:
-    """One frame's tracks (M, 8) -> MOTChallenge rows (frame, id, x, y, w, h, score, -1, -1, -1)."""
-    return np.column_stack(
-        [
-            np.full(len(tracks), frame),
-            tracks[:, 4],
-            xyxy_to_tlwh(tracks[:, :4]),
-            tracks[:, 5],
-            -np.ones((len(tracks), 3)),
-        ]
-    )
+from croptrack.io.mot import mot_rows, write_results
 
 
 class MotSink:
