@@ -1,6 +1,7 @@
 """Counting objects over a whole sequence: one count per object, not per track."""
 
 from croptrack.counting.config import CountingConfig
+from croptrack.counting.counter import ObjectCounter
 from croptrack.counting.linking import link_tracklets
 from croptrack.counting.stitch import count_objects
 from croptrack.counting.tables import ClassCounter, SequenceCounts, count_rows, write_counts
@@ -10,6 +11,7 @@ __all__ = [
     "ClassCounter",
     "CountingConfig",
     "LineZone",
+    "ObjectCounter",
     "PolygonZone",
     "SequenceCounts",
     "ZoneSpec",
