@@ -419,6 +419,29 @@ def test_with_a_noisy_detector_a_lone_box_counts_where_its_score_says_object_pla
     assert new_ids(1800.0, 1500.0, 0.9, config=CountingConfig(lone_evidence=3.3)) == []
 
 
+def test_with_a_noisy_detector_a_track_shorter_than_the_trackers_confirmation_is_a_lone_box():
+    # your own loop shows a track from its first match: a noisy detector's 40 false boxes (at
+    # 0.6, below every object's 0.9) come as 40 one-row tracks of the tracker. Judged on the
+    # tracks it confirmed (3 matches, `confirmed`), the detector is noisy and they are its lone
+    # boxes, which score as false: 12 objects. Taken as the tracker's objects (`confirmed` 1),
+    # each is a short track with a strong score: 52. Where they score 0.9, as the objects do,
+    # the detector is clean and each, alone in its place, is an object glimpsed: 52 either way.
+    def counted(score: float, **kw: int) -> int:
+        rows = _scene(*[_track(k, range(1, 101), 100.0 + 150 * k) for k in range(20, 29)])
+        false = [_track(100 + f, range(f, f + 1), 40.0 * (f % 20), score=score)[0]
+                 for f in range(1, 81, 2)]  # fmt: skip
+        for row in false:
+            row[3] = 900.0 + 3 * row[0]  # each alone, away from every track and each other
+        rows = np.vstack([rows, false])
+        out = count_objects(rows, frame_rate=30, config=CountingConfig(**kw))
+        return len(np.unique(out[:, 1]))
+
+    assert counted(0.6) == 12
+    assert counted(0.6, confirmed=1) == 52
+    assert counted(0.9) == 52
+    assert counted(0.9, confirmed=1) == 52
+
+
 def test_few_lone_boxes_that_score_low_still_make_the_detector_noisy() -> None:
     # 40 objects tracked 100 frames at score 0.9 and 10 lone detections: 0.25 per tracked
     # object, few enough for a clean detector (clean_singles 0.3). Scoring 0.4, all of them

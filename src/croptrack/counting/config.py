@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields
 from functools import partial
 from typing import Any
 
-from croptrack.config import Detections, Refinds
+from croptrack.config import Detections, Lifecycle, Refinds
 from croptrack.config_files import set_item, set_value, show
 from croptrack.errors import ConfigError
 from croptrack.names import DEFAULT_MIN_TRACK_LENGTH
@@ -81,6 +81,11 @@ class CountingConfig:
     likelier an object's than its lone boxes' (mostly false) to count as an object seen once:
     the scores must say so plainly (at 0 nats, a real detector's false boxes, which score as
     its objects do, counted too)."""
+    confirmed: int = Lifecycle.min_hits
+    """Tracker rows from which a track is the tracker's object where the detector is noisy
+    (judged by its lone boxes): a shorter one (your own loop shows a track from its first match,
+    `lifecycle.live_min_hits`) is judged as the detections no track holds, and the detector is
+    judged on the longer ones."""
     max_jitter: float = 1.0
     """Box sides per frame a short track's camera-compensated velocity may change."""
     relink_after: int = 3
@@ -103,7 +108,7 @@ class CountingConfig:
             if not (above and value <= high):  # NaN fails both; a huge int, the second
                 bound = f"{'>=' if inclusive else '>'} {low:g} and <= {high:g}"
                 raise ConfigError(f"counting.{f.name} must be a number {bound}, got {show(value)}")
-        for name in ("min_frames", "max_per_frame", "relink_after"):
+        for name in ("min_frames", "max_per_frame", "relink_after", "confirmed"):
             if not isinstance(getattr(self, name), int):
                 raise ConfigError(f"counting.{name} must be whole, got {show(getattr(self, name))}")
 
@@ -129,6 +134,7 @@ _RANGES = {
     "alone_within": (0.0, False, 3600.0),
     "edge_alone": (0.0, True, 1000.0),
     "lone_evidence": (0.0, True, 100.0),
+    "confirmed": (1, True, 1000),
     "max_jitter": (0.0, True, 1000.0),
     "relink_after": (0, True, 100_000),
     "look_weight": (0.0, True, 100.0),

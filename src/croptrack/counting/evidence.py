@@ -90,12 +90,20 @@ def counts_by_evidence(
     `edge_alone` box sides where the row is `at_edge`: the frame's edge cuts it); with a noisy
     one, where alone and its score `lone_evidence` nats likelier an object's than a false
     box's. With a noisy one, a track not surely an object counts only if its scores (and, with
-    `looks`, each row's appearance where there are frames) are not `_scored_as_false`."""
+    `looks`, each row's appearance where there are frames) are not `_scored_as_false`, and one
+    with fewer than `confirmed` tracked rows is judged as the detections the tracker left (the
+    detector itself is judged on the longer ones)."""
     order = np.lexsort((rows[:, 0], rows[:, 1]))
     rows = rows[order]
     ids, label, frames = np.unique(rows[:, 1], return_inverse=True, return_counts=True)
     held = np.bincount(label, weights=tracked[order])  # rows the tracker held
-    own = held > 0
+    # the detector is judged on the tracks the tracker confirmed; with a noisy one, a shorter
+    # track (a live loop shows one from its first match) is judged as the boxes no track holds
+    own = held >= config.confirmed
+    sure = held >= _SURE_FRAMES
+    clean = _clean(rows[:, 6], label, own, sure, ~own & (frames == 1), config)
+    if clean:  # its short tracks are objects the tracker glimpsed
+        own = held > 0
     score = np.bincount(label, weights=rows[:, 6]) / frames
     place = box_centres(rows) - path[rows[:, 0].astype(np.int64)]
     dt = np.maximum(np.diff(rows[:, 0]), 1)[:, None]
@@ -110,8 +118,6 @@ def counts_by_evidence(
     steady = jitter <= config.max_jitter
     strong = steady & np.where(own, score >= config.strong_score, score >= config.new_score)
     once = ~own & (frames == 1)
-    sure = own & (held >= _SURE_FRAMES)
-    clean = _clean(rows[:, 6], label, own, sure, once, config)  # the detector, by its lone boxes
     cut = rows[np.r_[label[1:] != label[:-1], True], 0] >= last_frame  # its last row, last
     near = max(1, round(config.alone_within * frame_rate))  # frames
     alone = _alone(rows, label, own, once, place, config.alone, near)
