@@ -314,7 +314,9 @@ class ExperimentRun:
 
 
 STAGE = ".counted"  # the row (and results folder) of a preset's tracks after the counting stage
-STAGED = ("default",)  # the preset `croptrack track` runs: a compare shows its counting stage
+# the preset `croptrack track` runs, and as your own loop runs it (`ObjectCounter` there): a
+# compare shows the counting stage on the tracks of each
+STAGED = ("default", f"default{LIVE}")
 COUNT_COLUMNS = ("CountErr", "double", "missed")  # the count's columns of every tracker
 
 
