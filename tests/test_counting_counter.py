@@ -3,6 +3,7 @@ by frame (hand-built here: a panning camera over fruit, one hidden by a leaf).""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -138,3 +139,38 @@ def test_bad_input_gets_a_clear_error() -> None:
     fresh.update(tracks)
     with pytest.raises(ValueError, match="frame 2: detections given now but not before"):
         fresh.update(tracks, dets)
+
+
+def test_with_the_frames_the_looks_decide_which_of_two_starts_continues_a_hidden_fruit() -> None:
+    # a red fruit (id 1) at x 200 in frames 1-30, hidden 31-70; at frame 71 two tracks start
+    # where it is expected: 2 exactly there but green, 3 8 px off (a fifth of a box) and red.
+    # Ten neighbours, each a colour of its own, seen throughout. By position alone 2 continues
+    # the fruit; given the frames, the counter sees that 3 looks like it and 2 does not.
+    hues = [0, 60] + [20, 40, 80, 100, 120, 140, 160, 10, 30, 50]  # OpenCV hue, 0-180
+    fruit = {10 + k: (100.0 + 200 * k, 2 + k, range(1, 101)) for k in range(10)}
+    fruit |= {1: (200.0, 0, range(1, 31)), 2: (200.0, 1, range(71, 101))}
+    fruit |= {3: (208.0, 0, range(71, 101))}
+    by_position, by_looks = ObjectCounter(frame_rate=30), ObjectCounter(frame_rate=30)
+    for frame in range(1, 101):
+        hsv = np.zeros((600, 3100, 3), np.uint8)
+        tracks, dets = [], []
+        for tid, (x0, colour, frames) in fruit.items():
+            if frame not in frames:
+                continue
+            x1, y1, x2, y2 = _box(frame, x0)
+            hsv[int(y1) : int(y2), int(x1) : int(x2)] = (hues[colour], 255, 255)
+            tracks.append([x1, y1, x2, y2, tid, 0.9, 0, len(dets)])
+            dets.append([x1, y1, x2, y2, 0.9, 0])
+        image = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
+        tracks, dets = np.array(tracks), np.array(dets)
+        by_position.update(tracks, dets, frame)
+        by_looks.update(tracks, dets, frame, image)
+    later = by_position.objects()[by_position.objects()[:, 0] >= 71]
+    assert set(np.unique(later[:, 1])) >= {1, 3}  # 2 continues 1, by position
+    seen = by_looks.objects()
+    assert 3 not in seen[:, 1] and 2 in seen[:, 1]  # 3 is fruit 1; 2 another object
+    ones = seen[(seen[:, 1] == 1) & (seen[:, 0] >= 71)]
+    assert len(ones) == 30 and np.allclose(ones[:, 2], 208.0 + PAN * (ones[:, 0] - 1) - SIDE / 2)
+    assert by_looks.total == by_position.total == 12
+    with pytest.raises(ValueError, match="frame 101: an image weighs the detections' looks"):
+        ObjectCounter(30).update(tracks, frame=101, image=image)

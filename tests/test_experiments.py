@@ -21,6 +21,7 @@ import croptrack.experiments
 from croptrack import TrackerConfig
 from croptrack.association import iou_distance
 from croptrack.cli import app
+from croptrack.counting import ObjectCounter
 from croptrack.data.synth import render_split
 from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate, evaluate_arrays
 from croptrack.eval.counting import count_sequences
@@ -242,24 +243,32 @@ def test_runner_and_track_sequence_are_one_loop(tmp_path: Path) -> None:
 def test_the_live_front_door_is_update_frame_by_frame(tmp_path: Path) -> None:
     """`default@live` in a compare run is `CropTrack.update` alone, frame by frame: its result
     file is byte for byte that of a hand-written loop of update() calls, and differs from the
-    held-back `default` (an id from its second match, no rows written back)."""
+    held-back `default` (an id from its second match, no rows written back); its counted file
+    is that loop's ObjectCounter, fed the detections and the frames."""
     (seq,) = render_split(
         "cotton", tmp_path / "d", n_sequences=1, seed=0, n_frames=30, width=320, height=180
     )
-    run_sequence(seq, ["default", "default@live"], "hsv", tmp_path / "c", tmp_path / "res")
+    both = ["default", "default@live"]
+    run_sequence(seq, both, "hsv", tmp_path / "c", tmp_path / "res", staged=both)
     features, _ = cached_features(seq, "hsv", tmp_path / "c")
     src = open_source(seq, images=True)
     tracker = CropTrack(TrackerConfig().replace(frame_rate=src.fps))
+    counter = ObjectCounter(frame_rate=src.fps)
     results = []
     with src.frames as frames:  # update() by hand, frame by frame
         steps = frame_detections(src.det, src.n_frames)
         for (f, image), (_, dets, rows) in zip(frames, steps, strict=True):
             out = tracker.update(dets, features=features[rows], frame=image)
             results.append(FrameResult(f, out))
+            counter.update(out, dets, f, image)
     write_results(tmp_path / "loop.txt", results_rows(results))
     live = (tmp_path / "res" / "default@live" / f"{seq.name}.txt").read_bytes()
     assert live == (tmp_path / "loop.txt").read_bytes()
     assert live != (tmp_path / "res" / "default" / f"{seq.name}.txt").read_bytes()
+    write_results(tmp_path / "counted.txt", counter.objects())
+    counted = (tmp_path / "res" / "default@live.counted" / f"{seq.name}.txt").read_bytes()
+    assert counted == (tmp_path / "counted.txt").read_bytes()
+    assert counter.total == len(np.unique(read_results(tmp_path / "counted.txt")[:, 1])) > 0
 
 
 class _Echo:

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from croptrack.counting.config import CountingConfig
+from croptrack.counting.looks import LOOK_DIM, looks_of
 from croptrack.counting.stitch import count_objects
 from croptrack.counting.tables import ClassCounter
 from croptrack.errors import ConfigError
@@ -30,6 +31,8 @@ class ObjectCounter:
     hidden). Give `update` each frame's detections too, as you gave them to the tracker, and the
     stage also counts the objects the tracker never confirmed (a fruit glimpsed in a few frames)
     and tells a noisy detector's false boxes by their scores; give them every frame or never.
+    With the frame's `image` as well, it weighs how each detection looks (a colour histogram,
+    about 1 ms a frame): a leaf does not look like a fruit, and two ends of one fruit look alike.
     """
 
     def __init__(self, frame_rate: float, config: CountingConfig | None = None) -> None:
@@ -46,6 +49,7 @@ class ObjectCounter:
         self._rows: list[np.ndarray] = []
         self._det_index: list[np.ndarray] = []
         self._dets: list[np.ndarray] | None = None  # None until the first frame says
+        self._looks: list[np.ndarray] = []  # per detection (NaN: no image)
         self._classes = ClassCounter()
         self._frame = 0
         self._objects: np.ndarray | None = None
@@ -56,12 +60,17 @@ class ObjectCounter:
         return self._frame
 
     def update(
-        self, tracks: np.ndarray, detections: np.ndarray | None = None, frame: int | None = None
+        self,
+        tracks: np.ndarray,
+        detections: np.ndarray | None = None,
+        frame: int | None = None,
+        image: np.ndarray | None = None,
     ) -> None:
         """Add one frame: `tracks` (M, 8) x1, y1, x2, y2, id, score, cls, det_index as
         `CropTrack.update` returns them; `detections` (N, 5|6) x1, y1, x2, y2, score[, cls], the
         rows that update was given (det_index names them); `frame` its number (default: the
-        one after the last, from 1). Frames come in order, each once."""
+        one after the last, from 1); `image` the BGR frame (with `detections`). Frames come in
+        order, each once."""
         frame = self._frame + 1 if frame is None else frame
         if (
             isinstance(frame, bool)
@@ -83,10 +92,18 @@ class ObjectCounter:
                 f"{'before' if given else 'now'}: give them every frame (np.empty((0, 6)) where "
                 "there are none) or never"
             )
-        if detections is not None:
+        if image is not None and detections is None:
+            raise ValueError(
+                f"frame {frame}: an image weighs the detections' looks: give those too"
+            )
+        if detections is not None:  # checked (and looked at) before anything is kept
             rows = _det_rows(int(frame), detections, tracks[:, 7])
+            looks = np.full((len(rows), LOOK_DIM), np.nan, np.float16)
+            if image is not None and len(rows):
+                looks = looks_of(image, rows)
             self._dets = self._dets if self._dets is not None else []
             self._dets.append(rows)
+            self._looks.append(looks)
         self._frame = int(frame)
         if len(tracks):
             self._rows.append(mot_rows(self._frame, tracks))
@@ -101,12 +118,14 @@ class ObjectCounter:
             rows = np.concatenate(self._rows) if self._rows else np.empty((0, 10))
             det_index = np.concatenate(self._det_index) if self._det_index else np.empty(0)
             dets = np.concatenate(self._dets) if self._dets else None
+            looks = np.concatenate(self._looks).astype(np.float32) if self._looks else None
             self._objects = count_objects(
                 rows,
                 frame_rate=self.frame_rate,
                 detections=dets,
                 config=self.config,
                 last_frame=self._frame or None,
+                looks=None if looks is None or np.isnan(looks).all() else looks,
                 det_index=det_index,
             )
         return self._objects

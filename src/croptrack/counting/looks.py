@@ -27,11 +27,24 @@ from croptrack.counting.evidence import log_ratio
 from croptrack.counting.tracklets import Tracklets, box_centres
 from croptrack.io.mot import frame_index, tlwh_to_xyxy
 
-__all__ = ["DetectionLooks", "link_evidence"]
+__all__ = ["LOOK_DIM", "DetectionLooks", "link_evidence", "looks_of"]
 
 _END_LOOKS = 5  # rows at each end of a tracklet whose looks make its end's look
 _NEIGHBOURS = 3  # tracklets beside one at its last frame, as two objects' samples
 _SAMPLES = 10  # of each kind, below which nothing is learnt
+
+
+def _histograms() -> HSVEmbedder:
+    return HSVEmbedder(stripes=1, crop_size="32x32")
+
+
+LOOK_DIM = _histograms().dim  # numbers in a detection's look
+
+
+def looks_of(image: np.ndarray, det: np.ndarray) -> np.ndarray:
+    """(len(det), LOOK_DIM) float16: how each detection of `det` (det.txt rows of this
+    `image`'s frame) looks, its colour histogram."""
+    return _histograms().embed(image, tlwh_to_xyxy(det[:, 2:6])).astype(np.float16)
 
 
 class DetectionLooks:
@@ -42,15 +55,13 @@ class DetectionLooks:
     def __init__(self, det: np.ndarray) -> None:
         self.det = det
         self._by_frame = frame_index(det[:, 0]) if len(det) else {}
-        self._embedder = HSVEmbedder(stripes=1, crop_size="32x32")
-        self._values = np.full((len(det), self._embedder.dim), np.nan, np.float16)
+        self._values = np.full((len(det), LOOK_DIM), np.nan, np.float16)
 
     def add(self, frame: int, image: np.ndarray | None, tracks: object = None) -> None:  # noqa: ARG002 (Sink protocol)
         rows = self._by_frame.get(frame)
         if image is None or rows is None:
             return
-        looks = self._embedder.embed(image, tlwh_to_xyxy(self.det[rows, 2:6]))
-        self._values[rows] = looks.astype(np.float16)
+        self._values[rows] = looks_of(image, self.det[rows])
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
         """Nothing to write: the counting stage reads `values`."""
