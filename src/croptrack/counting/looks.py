@@ -35,6 +35,8 @@ _SAMPLES = 10  # of each kind, below which nothing is learnt
 
 
 def _histograms() -> HSVEmbedder:
+    """The looks' embedder: the `hsv` one's histogram of one stripe of a 32 x 32 crop (it holds
+    no state, so one a call costs nothing and no run shares one)."""
     return HSVEmbedder(stripes=1, crop_size="32x32")
 
 
