@@ -474,6 +474,32 @@ def test_few_lone_boxes_that_score_low_still_make_the_detector_noisy() -> None:
         CountingConfig(low_singles=1.5)
 
 
+def test_fewer_lone_boxes_than_it_takes_to_learn_from_make_it_noisy_where_too_many_score_low():
+    # 40 objects tracked 100 frames at 0.9 and 9 lone detections, each alone: too few to learn
+    # their scores from, and few per tracked object (clean by their number). Those at 0.9 score
+    # as the objects do, those at 0.4 below the objects' 5 % quantile. With 3 of the 9 low (a
+    # clean detector, at most a quarter low, scores so 40 % of the time) it is clean and each
+    # lone box at 0.9 is an object glimpsed: 43 + 6; with 4 low (17 %) too. With 5 low (4.9 %,
+    # under 5 %) it is noisy, and a lone box at 0.9 is no object: 43; with 7 (0.13 %) too.
+    objects = [_track(k, range(1, 101), 100.0 + 150 * (k % 10)) for k in range(20, 60)]
+    rows = _scene(*objects)
+    for k in range(20, 60):
+        rows[rows[:, 1] == k, 3] = 400.0 + 100 * ((k - 20) // 10)  # four rows of ten
+
+    def objects_counted(low: int) -> int:
+        lone = np.array([_track(-1, range(f, f + 1), 0.0)[0] for f in range(5, 86, 10)])
+        lone[:, 2] = 160.0 * np.arange(len(lone))  # alone, 1.5 box sides apart in the scene
+        lone[:, 3] = 1500.0
+        lone[:low, 6] = 0.4
+        assert len(lone) == 9
+        return len(np.unique(count_objects(rows, frame_rate=30, detections=lone)[:, 1]))
+
+    assert objects_counted(3) == 43 + 6
+    assert objects_counted(4) == 43 + 5
+    assert objects_counted(5) == 43
+    assert objects_counted(7) == 43
+
+
 def test_a_track_with_two_scores_where_only_false_boxes_score_is_one_of_them() -> None:
     # 12 objects tracked 100 frames, scores spread over 0.6-0.95, and 12 lone detections at
     # 0.25-0.525 (a noisy detector's false boxes: 12 for 12 objects). A 6-frame track with

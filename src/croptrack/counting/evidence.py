@@ -10,7 +10,7 @@ false boxes than under its objects.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
+from scipy import ndimage, stats
 
 from croptrack.association import iou_distance
 from croptrack.counting.config import CountingConfig
@@ -24,6 +24,7 @@ _SURE_FRAMES = 15  # tracker rows from which a track is surely an object (its sc
 _SCORE_BINS = 20  # of the detector scores' histograms (`_scored_as_false`)
 _SCORE_SAMPLES = 10  # sure tracks and one-frame detections needed to learn the histograms
 _LOW_QUANTILE = 0.05  # of the sure tracks' scores, below which a one-frame detection scores low
+_NOISY_CHANCE = 0.05  # below which so many low-scoring lone boxes say the detector is noisy
 _BLOCK = 64  # lone boxes whose distances to the tracked rows near them in time are taken at once
 
 
@@ -175,11 +176,19 @@ def _clean(
     animals in view for a few frames) 0.4. Their scores do (measured on the 30 field and walker
     sets, 2026-12-24): below the sure tracks' 5 % quantile lie 0.00-0.10 of the lone boxes of
     every set without false boxes, 0.42-0.69 of those of every set with them (levels A and R).
+    Fewer than 10 lone boxes still make it noisy where a clean one's (at most `low_singles`
+    below) would score that low under 5 % of the time (a one-sided binomial test): your own
+    loop's tracks of rendered grapes at level R left 9, 6 of them below (1.0 %; 2026-12-25).
     """
-    if sure.sum() < _SCORE_SAMPLES or once.sum() < _SCORE_SAMPLES:
-        return bool(once.sum() <= config.clean_singles * own.sum())  # too few to judge scores
-    floor = np.quantile(scores[sure[label]], _LOW_QUANTILE)
-    return float(np.mean(scores[once[label]] < floor)) <= config.low_singles
+    few = bool(once.sum() <= config.clean_singles * own.sum())  # by how many there are
+    if sure.sum() < _SCORE_SAMPLES or not once.any():
+        return few
+    low = scores[once[label]] < np.quantile(scores[sure[label]], _LOW_QUANTILE)
+    if len(low) >= _SCORE_SAMPLES:
+        return float(np.mean(low)) <= config.low_singles
+    # too few to learn from, but so many low that a clean detector's would score so seldom
+    noisy = stats.binom.sf(low.sum() - 1, len(low), config.low_singles) < _NOISY_CHANCE
+    return few and not noisy
 
 
 def _score_density(bins: np.ndarray) -> np.ndarray:
