@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from croptrack.cli import app
 from croptrack.data.synth import render_sequence
 from croptrack.errors import ConfigError
-from croptrack.io import read_results
+from croptrack.io import read_det, read_results, write_det
 
 N_FRAMES, WIDTH, HEIGHT = 20, 320, 192
 CLOSEUP1 = (
@@ -165,6 +165,44 @@ def test_detector_plugin(seq: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPa
     assert summary["detections"] == spec
     counts = {r["class"]: int(r["objects"]) for r in csv.DictReader((out / "counts.csv").open())}
     assert counts == {"2": 1, "7": 1, "all": 2}
+
+
+REPLAY = """
+import numpy as np
+rows = np.loadtxt(DET, delimiter=",", ndmin=2)
+calls = 0
+
+def detect(frame):
+    global calls
+    calls += 1
+    mine = rows[rows[:, 0] == calls]
+    return np.column_stack([mine[:, 2:4], mine[:, 2:4] + mine[:, 4:6], mine[:, 6], 0 * mine[:, 6]])
+"""
+
+
+def test_a_detectors_boxes_reach_the_counting_stage_as_det_txt_ones_do(
+    seq: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the sequence's detections plus a fruit glimpsed in frames 10-11 (two boxes: too few for
+    # the tracker to confirm, an object to the counting stage), once from det.txt and once
+    # from a detector that gives the same boxes frame by frame: the same counted objects
+    det = read_det(seq / "det" / "det.txt")
+    glimpse = [[f, -1, 150, 170, 16, 16, 0.95, -1, -1, -1] for f in (10, 11)]
+    write_det(tmp_path / "det.txt", np.vstack([det, glimpse]))
+    (tmp_path / "replay.py").write_text(REPLAY.replace("DET", repr(str(tmp_path / "det.txt"))))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    files = _track(seq / "img1", "--dets", tmp_path / "det.txt", "--embedder", "hsv",
+                   "--no-video", "--out", tmp_path / "files")  # fmt: skip
+    found = _track(seq / "img1", "--detector", "replay:detect", "--embedder", "hsv",
+                   "--no-video", "--out", tmp_path / "found")  # fmt: skip
+    assert files.exit_code == 0 and found.exit_code == 0, files.output + found.output
+    name = f"{seq.name}.counted.txt"
+    a, b = read_results(tmp_path / "files" / name), read_results(tmp_path / "found" / name)
+    assert a.shape == b.shape and np.allclose(a, b)
+    tracks = read_results(tmp_path / "found" / f"{seq.name}.txt")
+    assert not ((tracks[:, 2] == 150) & (tracks[:, 3] == 170)).any()  # never a track
+    seen = b[(b[:, 2] == 150) & (b[:, 3] == 170)]
+    assert seen[:, 0].tolist() == [10, 11] and seen[0, 1] not in tracks[:, 1]  # one object
 
 
 def test_ctrl_c_keeps_partial_outputs(

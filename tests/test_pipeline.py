@@ -75,6 +75,25 @@ def test_track_stream_runs_a_detector_on_each_frame():
         next(track_stream(CropTrack(), detector))
 
 
+def test_each_result_holds_the_detections_its_frame_was_tracked_on():
+    # held back a few frames or not, each frame's result comes with the boxes update was given
+    # for that frame (the tracks' det_index name them): frame f's detector gives f boxes
+    frames = [(f, np.full((60, 200, 3), f, np.uint8)) for f in range(1, 9)]
+
+    def detector(image):
+        n = int(image[0, 0, 0])
+        return np.array([[10 + 20 * k, 10, 25 + 20 * k, 40, 0.9, 0] for k in range(n)])
+
+    for held in (True, False):
+        out = list(track_stream(CropTrack(), detector, frames, hold_back=held))
+        assert [r.frame for r in out] == list(range(1, 9))
+        assert [len(r.detections) for r in out] == list(range(1, 9))
+        for r in out:
+            np.testing.assert_array_equal(r.detections, detector(r.image))
+            named = r.tracks[:, 7][r.tracks[:, 7] >= 0].astype(int)
+            np.testing.assert_allclose(r.detections[named, 1], 10)  # each names a box of its frame
+
+
 def test_track_stream_stops_when_frames_run_out():
     det = np.array([[f, -1, 10, 10, 40, 40, 0.9, -1, -1, -1] for f in range(1, 6)])
     frames = [(f, np.zeros((60, 80, 3), np.uint8)) for f in (1, 2, 3)]

@@ -114,11 +114,14 @@ class RefinesHeld(Protocol):
 
 @dataclass(frozen=True)
 class FrameResult:
-    """One frame's tracks: `tracks` the tracker's (M, 8) output; `image` the frame, if any."""
+    """One frame's tracks: `tracks` the tracker's (M, 8) output; `image` the frame, if any;
+    `detections` the boxes `update` was given for it, which the tracks' det_index name (what
+    the counting stage weighs beside the tracks)."""
 
     frame: int
     tracks: np.ndarray
     image: np.ndarray | None = None
+    detections: np.ndarray | None = None
 
 
 def frame_detections(
@@ -218,30 +221,39 @@ def _tracked(
     """
     if backfill is None:
         for f, image, dets, feats in steps:
-            yield FrameResult(f, tracker.update(dets, features=feats, frame=image), image)
+            tracks = tracker.update(dets, features=feats, frame=image)
+            yield FrameResult(f, tracks, image, np.asarray(dets))
         return
     holder = cast(HoldsBack, tracker)  # `_backfill` makes one for a HoldsBack tracker only
     smoothed = cast(RefinesHeld, tracker) if backfill.smoother is not None else None
     held = HeldImages(backfill.window)  # its images, bounded
+    boxes: dict[int, np.ndarray] = {}  # the detections of the frames it holds
     try:
         for f, image, dets, feats in steps:
             tracks = tracker.update(dets, features=feats, frame=image)
+            boxes[f] = np.asarray(dets)
             states = smoothed.filter_states if smoothed is not None else NO_STATES
             released = backfill.push(f, held.hold(f, image), tracks, holder.tentative, states)
-            yield from _results(released, held)
+            yield from _results(released, held, boxes)
     except GeneratorExit:
         raise
     except BaseException:
-        yield from _results(backfill.flush(), held)
+        yield from _results(backfill.flush(), held, boxes)
         raise
-    yield from _results(backfill.flush(), held)
+    yield from _results(backfill.flush(), held, boxes)
 
 
 def _results(
-    released: Iterable[tuple[int, np.ndarray | bytes | None, np.ndarray]], held: HeldImages
+    released: Iterable[tuple[int, np.ndarray | bytes | None, np.ndarray]],
+    held: HeldImages,
+    boxes: dict[int, np.ndarray],
 ) -> Iterator[FrameResult]:
-    """The frames a backfill releases, (frame, held image, tracks), as the loop's results."""
-    return (FrameResult(f, tracks, held.release(image)) for f, image, tracks in released)
+    """The frames a backfill releases, (frame, held image, tracks), as the loop's results, with
+    the detections of each (`boxes`, let go as it is released)."""
+    return (
+        FrameResult(f, tracks, held.release(image), boxes.pop(f, None))
+        for f, image, tracks in released
+    )
 
 
 def _backfill(tracker: FrameTracker, on: bool) -> Backfill[np.ndarray | bytes | None] | None:

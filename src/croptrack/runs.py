@@ -164,7 +164,7 @@ def run_sinks(
     started = time.perf_counter()
     try:
         for r in results:
-            feed(sinks, r.frame, r.image, r.tracks)
+            feed(sinks, r.frame, r.image, r.tracks, r.detections)
             frames += 1
             bar.update()
         interrupted = False

@@ -44,7 +44,9 @@ class Sink(Protocol):
     """Receives a run frame by frame; `close` writes its file(s).
 
     A sink may also have `fail(reason)`, called before `close` when the run stopped on an
-    error (SummarySink records it as "failed").
+    error (SummarySink records it as "failed"), and `detected(frame, detections)`, called
+    before `add` with the boxes the tracker was given that frame (the counting stage's, where
+    a detector makes them as the run goes).
     """
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None: ...
@@ -125,12 +127,21 @@ def output_sinks(
     return sinks
 
 
-def feed(sinks: Sequence[Sink], frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
-    """Give one frame to every sink. A Ctrl-C between two sinks is held until the last has the
-    frame, so that the results, the video and the summary's frame count agree on a stop."""
+def feed(
+    sinks: Sequence[Sink],
+    frame: int,
+    image: np.ndarray | None,
+    tracks: np.ndarray,
+    detections: np.ndarray | None = None,
+) -> None:
+    """Give one frame to every sink (its `detections` first to a sink that takes them). A Ctrl-C
+    between two sinks is held until the last has the frame, so that the results, the video and
+    the summary's frame count agree on a stop."""
     stopped = False
     for sink in sinks:
         try:
+            if detections is not None and callable(detected := getattr(sink, "detected", None)):
+                detected(frame, detections)
             sink.add(frame, image, tracks)
         except KeyboardInterrupt:
             stopped = True

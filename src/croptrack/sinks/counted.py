@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from croptrack.counting.config import CountingConfig
+from croptrack.counting.counter import ObjectCounter
 from croptrack.counting.looks import DetectionLooks
 from croptrack.counting.stitch import count_objects
 from croptrack.io.mot import write_results
@@ -20,10 +21,11 @@ from croptrack.sinks.mot import MotSink
 class CountedSink:
     """Writes `count_objects` of the run's result rows (those its MotSink, `source`, collected)
     on close, also after a stop: the objects of the frames tracked so far. `detections` (the
-    run's det.txt rows, None with a detector) let the stage count objects the tracker never
-    confirmed, and, where the run has frames, weigh links and tell a noisy detector's false
-    boxes by how they look (`DetectionLooks`); `config` holds its thresholds (the defaults:
-    None)."""
+    run's det.txt rows) let the stage count objects the tracker never confirmed, and, where the
+    run has frames, weigh links and tell a noisy detector's false boxes by how they look
+    (`DetectionLooks`); with a detector, whose boxes come as the run goes, each frame's are
+    `detected` (an `ObjectCounter` keeps them, and their looks). `config` holds its thresholds
+    (the defaults: None)."""
 
     def __init__(
         self,
@@ -38,14 +40,28 @@ class CountedSink:
         self.detections = detections
         self.looks = DetectionLooks(detections) if detections is not None else None
         self._last = 0
+        self._boxes: np.ndarray | None = None  # a detector's boxes of the frame to come
+        self._live = ObjectCounter(frame_rate, config) if detections is None else None
         self.counted: np.ndarray | None = None  # the stage's rows, once closed
 
-    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:  # noqa: ARG002 (Sink protocol)
+    def detected(self, frame: int, detections: np.ndarray) -> None:  # noqa: ARG002 (`add` has it)
+        """The boxes the tracker was given in the frame `add` gets next (a detector's)."""
+        if self._live is not None:
+            self._boxes = detections
+
+    def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None:
         self._last = frame
         if self.looks is not None:
             self.looks.add(frame, image)
+        if self._live is not None and self._boxes is not None:
+            self._live.update(tracks, self._boxes, frame, image)
+            self._boxes = None
 
     def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
+        if self._live is not None and self._live.frame:  # a detector's run: its boxes kept
+            self.counted = self._live.objects()
+            write_results(self.path, self.counted)
+            return
         dets, looks = self.detections, None
         if dets is not None:  # those of the frames tracked (all but after a stop)
             seen = dets[:, 0] <= self._last
