@@ -197,8 +197,8 @@ def test_a_detectors_boxes_reach_the_counting_stage_as_det_txt_ones_do(
                    "--no-video", "--out", tmp_path / "found")  # fmt: skip
     assert files.exit_code == 0 and found.exit_code == 0, files.output + found.output
     name = f"{seq.name}.counted.txt"
-    a, b = read_results(tmp_path / "files" / name), read_results(tmp_path / "found" / name)
-    assert a.shape == b.shape and np.allclose(a, b)
+    b = read_results(tmp_path / "found" / name)
+    assert (tmp_path / "files" / name).read_bytes() == (tmp_path / "found" / name).read_bytes()
     tracks = read_results(tmp_path / "found" / f"{seq.name}.txt")
     assert not ((tracks[:, 2] == 150) & (tracks[:, 3] == 170)).any()  # never a track
     seen = b[(b[:, 2] == 150) & (b[:, 3] == 170)]

@@ -640,23 +640,19 @@ def test_with_frames_a_noisy_detectors_false_track_is_told_by_how_it_looks():
         count_objects(rows, frame_rate=30, detections=detections, looks=looks[:3])
 
 
-def test_detection_looks_are_colour_histograms_of_the_frames_seen():
-    from croptrack.counting.looks import DetectionLooks
+def test_detection_looks_are_colour_histograms_of_their_boxes():
+    from croptrack.counting.looks import LOOK_DIM, looks_of
 
-    # frame 1: a red box at x 0-10 and a green one at x 20-30; frame 2 is never seen
+    # a red box at x 0-10 and a green one at x 20-30
     det = np.array(
-        [[1, -1, 0, 0, 10, 10, 0.9, -1, -1, -1], [1, -1, 20, 0, 10, 10, 0.9, -1, -1, -1]]
-        + [[2, -1, 0, 0, 10, 10, 0.9, -1, -1, -1]],
+        [[1, -1, 0, 0, 10, 10, 0.9, -1, -1, -1], [1, -1, 20, 0, 10, 10, 0.9, -1, -1, -1]],
         dtype=np.float64,
     )
     image = np.zeros((10, 30, 3), np.uint8)
     image[:, :10] = (0, 0, 255)  # BGR red
     image[:, 20:] = (0, 255, 0)  # green
-    looks = DetectionLooks(det)
-    looks.add(1, image)
-    looks.add(3, image)  # no detection there: nothing to do
-    v = looks.values
-    assert v.shape == (3, 36) and np.isnan(v[2]).all() and not np.isnan(v[:2]).any()
+    v = looks_of(image, det).astype(np.float64)
+    assert v.shape == (2, LOOK_DIM) == (2, 36) and v.dtype == np.float64
     red, green = v[0] / np.linalg.norm(v[0]), v[1] / np.linalg.norm(v[1])
     # each: one hue x saturation bin and one value bin, 1/sqrt(2) each after normalising;
     # red and green share the value bin only (both bright): cosine 1/2

@@ -407,7 +407,6 @@ def track_to_folder(
         inputs=run_inputs(source, src, options),
         blank=None if src.images else src.size,
         zones=options.zones,
-        detections=src.det if detect is None else None,  # for the counting stage
         counting=options.counting,
     )
     if src.fps_from == NO_FRAME_RATE:

@@ -176,16 +176,14 @@ def demo_command(
     # the heavy parts: when the demo runs, not at import (fast --help)
     from croptrack.appearance import get_embedder
     from croptrack.config import TrackerConfig
-    from croptrack.counting import count_objects
-    from croptrack.counting.looks import DetectionLooks
     from croptrack.data.synth import render_sequence
     from croptrack.eval import count_scores, evaluate_arrays
     from croptrack.eval.keys import COUNTED
     from croptrack.files import atomic_write_bytes, atomic_write_text
-    from croptrack.io.mot import read_gt, write_results
+    from croptrack.io.mot import read_gt
     from croptrack.io.source import open_source
     from croptrack.runs import track_source
-    from croptrack.sinks import MotSink, Sink, VideoSink
+    from croptrack.sinks import CountedSink, MotSink, Sink, VideoSink
     from croptrack.tracker import CropTrack
 
     console = Console()
@@ -203,11 +201,10 @@ def demo_command(
         src = open_source(seq, images=use is not None or preset == VIDEO_PRESET)
         mot = MotSink(out / preset / f"{seq.name}.txt")
         sinks: list[Sink] = [mot]
-        looks = DetectionLooks(src.det) if preset == VIDEO_PRESET and src.det is not None else None
-        if preset == VIDEO_PRESET:
-            sinks.append(VideoSink(video, fps=src.fps, min_track_length=min_track_length))
-        if looks is not None:  # how each detection looks, for the counting stage
-            sinks.append(looks)
+        stage = None
+        if preset == VIDEO_PRESET:  # and the count to trust: its counting stage's
+            stage = CountedSink(out / preset / f"{seq.name}{COUNTED}", src.fps)
+            sinks += [stage, VideoSink(video, fps=src.fps, min_track_length=min_track_length)]
         tracker = CropTrack(config.replace(frame_rate=src.fps), embedder=use)
         update_seconds = _timed(tracker)
         stats = track_source(src, tracker, sinks, progress=True)
@@ -217,16 +214,8 @@ def demo_command(
         speed = {"tracker_ms": round(tracker_ms, 2), "pipeline_fps": round(stats.fps, 1)}
         rows[preset] = {**scores, **counts, **speed}
         counted[preset] = _counted_by_frame(mot.rows, frames, min_track_length)
-        if preset == VIDEO_PRESET:  # and the count to trust: its counting stage's
-            objects = count_objects(
-                mot.rows,
-                frame_rate=src.fps,
-                detections=src.det,
-                last_frame=frames,
-                looks=looks.values if looks is not None else None,
-                det_index=mot.det_index,
-            )
-            write_results(out / preset / f"{seq.name}{COUNTED}", objects)
+        if stage is not None and stage.counted is not None:
+            objects = stage.counted
             scores = evaluate_arrays(gt, objects, seq.name, num_frames=frames)[seq.name]
             rows[COUNTED_ROW] = {**scores, **count_scores(gt, objects, 1), **speed}
             counted[COUNTED_ROW] = _counted_by_frame(objects, frames, 1)

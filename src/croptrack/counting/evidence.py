@@ -228,7 +228,7 @@ def _scored_as_false(
     24 (seeds 1-3: 35-41 -> 8-16), rendered cotton 10 fps level R 62 -> 19.
 
     With `likeness` (per row, how much its box looks like the sure tracks' mean, from the
-    frames: `looks.DetectionLooks`; NaN: no frame), the same naive Bayes weighs it as a second
+    frames: `looks.looks_of`; NaN: no frame), the same naive Bayes weighs it as a second
     feature of each row, learnt the same way. Measured on the level R sets with frames
     (false objects, 2026-12-24): rendered cotton 18 -> 4, grapes 9 -> 7; held out, grapes at
     seed 8 18 -> 14 (double 7 -> 9), a denser cotton 31 -> 21 (double 10 -> 9, missed 4 -> 3),

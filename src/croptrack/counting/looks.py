@@ -25,9 +25,9 @@ import numpy as np
 from croptrack.appearance.hsv import HSVEmbedder
 from croptrack.counting.evidence import log_ratio
 from croptrack.counting.tracklets import Tracklets, box_centres
-from croptrack.io.mot import frame_index, tlwh_to_xyxy
+from croptrack.io.mot import tlwh_to_xyxy
 
-__all__ = ["LOOK_DIM", "DetectionLooks", "link_evidence", "looks_of"]
+__all__ = ["LOOK_DIM", "link_evidence", "looks_of"]
 
 _END_LOOKS = 5  # rows at each end of a tracklet whose looks make its end's look
 _NEIGHBOURS = 3  # tracklets beside one at its last frame, as two objects' samples
@@ -47,30 +47,6 @@ def looks_of(image: np.ndarray, det: np.ndarray) -> np.ndarray:
     """(len(det), LOOK_DIM) float16: how each detection of `det` (det.txt rows of this
     `image`'s frame) looks, its colour histogram."""
     return _histograms().embed(image, tlwh_to_xyxy(det[:, 2:6])).astype(np.float16)
-
-
-class DetectionLooks:
-    """Collects, frame by frame, the look of every detection of `det` (det.txt rows): `add`
-    each frame's image as the run reaches it (a sink: `add(frame, image, tracks)`); `values`
-    (len(det), 36), NaN for a detection whose frame was not seen."""
-
-    def __init__(self, det: np.ndarray) -> None:
-        self.det = det
-        self._by_frame = frame_index(det[:, 0]) if len(det) else {}
-        self._values = np.full((len(det), LOOK_DIM), np.nan, np.float16)
-
-    def add(self, frame: int, image: np.ndarray | None, tracks: object = None) -> None:  # noqa: ARG002 (Sink protocol)
-        rows = self._by_frame.get(frame)
-        if image is None or rows is None:
-            return
-        self._values[rows] = looks_of(image, self.det[rows])
-
-    def close(self, interrupted: bool = False) -> None:  # noqa: ARG002 (Sink protocol)
-        """Nothing to write: the counting stage reads `values`."""
-
-    @property
-    def values(self) -> np.ndarray:
-        return self._values.astype(np.float32)
 
 
 def _unit(x: np.ndarray) -> np.ndarray:

@@ -32,8 +32,7 @@ from croptrack.appearance import get_embedder
 from croptrack.appearance.cache import cache_features, features_cache_file
 from croptrack.config import PRESETS, TrackerConfig
 from croptrack.counting.config import CountingConfig
-from croptrack.counting.looks import DetectionLooks
-from croptrack.counting.stitch import count_objects
+from croptrack.counting.counter import ObjectCounter
 from croptrack.errors import InputError
 from croptrack.eval import COMBINED, DEFAULT_MIN_TRACK_LENGTH, evaluate
 from croptrack.eval.counting import count_sequences
@@ -246,26 +245,18 @@ def run_sequence(
             images = copies[i] if copies is not None else None
             held = not name.endswith(LIVE)
             streams.append(track_stream(tracker, dets, images, feat_stream, hold_back=held))
-        looks = DetectionLooks(src.det) if staged and src.images else None
+        # what `croptrack track` writes beside the tracks: the counting stage's objects
+        stages = {name: ObjectCounter(ctx.frame_rate, counting) for name in staged}
         for step in zip(*streams, strict=True):
-            if looks is not None:  # how each detection looks, for the counting stage
-                looks.add(step[0].frame, step[0].image)
-            for out, r in zip(collected, step, strict=True):
+            for name, out, r in zip(trackers, collected, step, strict=True):
                 out.append(FrameResult(r.frame, r.tracks))  # the tracks only: drop the image
+                if name in stages:
+                    stages[name].update(r.tracks, r.detections, r.frame, r.image)
     for name, out in zip(trackers, collected, strict=True):
         rows = results_rows(out)
         write_results(results / name.replace(":", "-") / f"{seq_dir.name}.txt", rows)
-        if name in staged:  # what `croptrack track` writes beside them
-            det_index = np.concatenate([np.empty(0), *(r.tracks[:, 7] for r in out)])
-            counted = count_objects(
-                rows,
-                frame_rate=ctx.frame_rate,
-                detections=src.det,
-                last_frame=src.seqinfo.seq_length if src.seqinfo is not None else None,
-                looks=looks.values if looks is not None else None,
-                config=counting,
-                det_index=det_index,
-            )
+        if name in stages:
+            counted = stages[name].objects()
             write_results(results / f"{name}{STAGE}" / f"{seq_dir.name}.txt", counted)
     seconds = {name: t.seconds for name, t in zip(trackers, timed, strict=True)}
     frames_run = len(collected[0]) if collected else 0

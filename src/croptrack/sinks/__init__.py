@@ -27,6 +27,7 @@ from croptrack.sinks.summary import SummarySink
 from croptrack.sinks.video import VideoSink
 
 __all__ = [
+    "CountedSink",
     "CountsSink",
     "MotSink",
     "ShowSink",
@@ -69,7 +70,6 @@ def output_sinks(
     inputs: Iterable[str | Path | None] = (),
     blank: tuple[int, int] | None = None,
     zones: Sequence[ZoneSpec] = (),
-    detections: np.ndarray | None = None,
     counting: CountingConfig | None = DEFAULT_COUNTING,
 ) -> list[Sink]:
     """The outputs of `croptrack track` in `out`: <name>.txt, <name>.mp4, counts.csv, summary.json.
@@ -82,7 +82,7 @@ def output_sinks(
     `blank` (width, height): the run has no images; the video draws on black of that size.
     `zones` (lines, polygons) add zones.csv; counts.png is the running count; `counting` (its
     thresholds; None: off) adds the counting stage (<name>.counted.txt, counts.csv's
-    `counted`), which also weighs the `detections` (det.txt rows) the tracks left unexplained.
+    `counted`), which also weighs the detections the tracks left unexplained (`feed`'s).
     `class_names` label the counts and the video's; `video_width` > 0 shrinks wider frames for
     the video; `show` adds a live window (ShowSink: call `display_problem` first).
     """
@@ -102,7 +102,7 @@ def output_sinks(
     )
     remove(out, earlier)
     mot = MotSink(out / outputs[0])
-    stage = CountedSink(out / counted, fps, mot, detections, counting) if stage_on else None
+    stage = CountedSink(out / counted, fps, counting) if stage_on else None
     sinks: list[Sink] = [mot, *([stage] if stage else [])]
     if video:
         sinks.append(
