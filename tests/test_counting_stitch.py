@@ -651,7 +651,7 @@ def test_detection_looks_are_colour_histograms_of_their_boxes():
     image = np.zeros((10, 30, 3), np.uint8)
     image[:, :10] = (0, 0, 255)  # BGR red
     image[:, 20:] = (0, 255, 0)  # green
-    v = looks_of(image, det).astype(np.float64)
+    v = looks_of(image, det[:, 2:6]).astype(np.float64)
     assert v.shape == (2, LOOK_DIM) == (2, 36) and v.dtype == np.float64
     red, green = v[0] / np.linalg.norm(v[0]), v[1] / np.linalg.norm(v[1])
     # each: one hue x saturation bin and one value bin, 1/sqrt(2) each after normalising;

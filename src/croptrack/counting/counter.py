@@ -49,7 +49,7 @@ class ObjectCounter:
         self._rows: list[np.ndarray] = []
         self._det_index: list[np.ndarray] = []
         self._dets: list[np.ndarray] | None = None  # None until the first frame says
-        self._looks: list[np.ndarray] = []  # per detection (NaN: no image)
+        self._looks: list[np.ndarray | None] = []  # each frame's detections' (None: no image)
         self._classes = ClassCounter()
         self._frame = 0
         self._objects: np.ndarray | None = None
@@ -98,9 +98,7 @@ class ObjectCounter:
             )
         if detections is not None:  # checked (and looked at) before anything is kept
             rows = _det_rows(int(frame), detections, tracks[:, 7])
-            looks = np.full((len(rows), LOOK_DIM), np.nan, np.float16)
-            if image is not None and len(rows):
-                looks = looks_of(image, rows)
+            looks = looks_of(image, rows[:, 1:5]) if image is not None and len(rows) else None
             self._dets = self._dets if self._dets is not None else []
             self._dets.append(rows)
             self._looks.append(looks)
@@ -117,18 +115,38 @@ class ObjectCounter:
         if self._objects is None:
             rows = np.concatenate(self._rows) if self._rows else np.empty((0, 10))
             det_index = np.concatenate(self._det_index) if self._det_index else np.empty(0)
-            dets = np.concatenate(self._dets) if self._dets else None
-            looks = np.concatenate(self._looks).astype(np.float32) if self._looks else None
             self._objects = count_objects(
                 rows,
                 frame_rate=self.frame_rate,
-                detections=dets,
+                detections=self._det_table(),
                 config=self.config,
                 last_frame=self._frame or None,
-                looks=None if looks is None or np.isnan(looks).all() else looks,
+                looks=self._look_table(),
                 det_index=det_index,
             )
         return self._objects
+
+    def _det_table(self) -> np.ndarray | None:
+        """The detections so far as det.txt rows (frame, -1, x, y, w, h, score, -1, -1, -1)."""
+        if not self._dets:
+            return None
+        kept = np.concatenate(self._dets)
+        table = np.full((len(kept), 10), -1.0)
+        table[:, [0, 2, 3, 4, 5, 6]] = kept
+        return table
+
+    def _look_table(self) -> np.ndarray | None:
+        """Each detection's look (NaN where its frame came without an image); None: none had
+        one."""
+        if all(looks is None for looks in self._looks):
+            return None
+        table = np.full((sum(len(d) for d in self._dets or []), LOOK_DIM), np.nan, np.float32)
+        at = 0
+        for dets, looks in zip(self._dets or [], self._looks, strict=True):
+            if looks is not None:
+                table[at : at + len(dets)] = looks
+            at += len(dets)
+        return table
 
     def counts(self) -> dict[int, int]:
         """{class: objects counted}, each object by its track's most common class."""
@@ -141,8 +159,9 @@ class ObjectCounter:
 
 
 def _det_rows(frame: int, detections: np.ndarray, named: np.ndarray) -> np.ndarray:
-    """One frame's (N, 5|6) detections as det.txt rows (frame, -1, x, y, w, h, score, -1, -1,
-    -1), checked against the det_index its tracks `named`."""
+    """One frame's (N, 5|6) detections as (N, 6) frame, x, y, w, h, score (det.txt's columns,
+    the rest kept out until the stage runs), checked against the det_index its tracks
+    `named`."""
     dets = np.asarray(detections, dtype=np.float64)
     if dets.size == 0:
         dets = dets.reshape(0, 6)
@@ -153,8 +172,4 @@ def _det_rows(frame: int, detections: np.ndarray, named: np.ndarray) -> np.ndarr
             f"frame {frame}: a track names detection {int(named.max())} of {len(dets)}: give "
             "the detections that update was given, in their order"
         )
-    rows = np.full((len(dets), 10), -1.0)
-    rows[:, 0] = frame
-    rows[:, 2:6] = xyxy_to_tlwh(dets[:, :4])
-    rows[:, 6] = dets[:, 4]
-    return rows
+    return np.column_stack([np.full(len(dets), frame), xyxy_to_tlwh(dets[:, :4]), dets[:, 4]])

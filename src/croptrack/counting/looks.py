@@ -43,10 +43,10 @@ def _histograms() -> HSVEmbedder:
 LOOK_DIM = _histograms().dim  # numbers in a detection's look
 
 
-def looks_of(image: np.ndarray, det: np.ndarray) -> np.ndarray:
-    """(len(det), LOOK_DIM) float16: how each detection of `det` (det.txt rows of this
-    `image`'s frame) looks, its colour histogram."""
-    return _histograms().embed(image, tlwh_to_xyxy(det[:, 2:6])).astype(np.float16)
+def looks_of(image: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """(len(boxes), LOOK_DIM) float16: how each detection of this `image`'s frame looks (its
+    colour histogram), from its (N, 4) x, y, w, h box."""
+    return _histograms().embed(image, tlwh_to_xyxy(boxes)).astype(np.float16)
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
