@@ -46,8 +46,8 @@ class Sink(Protocol):
 
     A sink may also have `fail(reason)`, called before `close` when the run stopped on an
     error (SummarySink records it as "failed"), and `detected(frame, detections)`, called
-    before `add` with the boxes the tracker was given that frame (the counting stage's, where
-    a detector makes them as the run goes).
+    before `add` with the boxes the tracker was given that frame (det.txt's or a detector's:
+    the counting stage weighs them).
     """
 
     def add(self, frame: int, image: np.ndarray | None, tracks: np.ndarray) -> None: ...
