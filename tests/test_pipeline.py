@@ -90,8 +90,10 @@ def test_each_result_holds_the_detections_its_frame_was_tracked_on():
         assert [len(r.detections) for r in out] == list(range(1, 9))
         for r in out:
             np.testing.assert_array_equal(r.detections, detector(r.image))
-            named = r.tracks[:, 7][r.tracks[:, 7] >= 0].astype(int)
-            np.testing.assert_allclose(r.detections[named, 1], 10)  # each names a box of its frame
+            matched = r.tracks[r.tracks[:, 7] >= 0]
+            named = r.detections[matched[:, 7].astype(int)]
+            # each names its own box of its frame (the boxes are 20 px apart)
+            assert len(matched) and (np.abs(matched[:, 0] - named[:, 0]) < 5).all()
 
 
 def test_track_stream_stops_when_frames_run_out():

@@ -46,11 +46,9 @@ class ObjectCounter:
 
     def reset(self) -> None:
         """Forget every frame: a new video."""
-        self._rows: list[np.ndarray] = []
-        self._det_index: list[np.ndarray] = []
+        self._tracks: list[tuple[int, np.ndarray]] = []  # (frame, its tracks as update gave them)
         self._dets: list[np.ndarray] | None = None  # None until the first frame says
         self._looks: list[np.ndarray | None] = []  # each frame's detections' (None: no image)
-        self._classes = ClassCounter()
         self._frame = 0
         self._objects: np.ndarray | None = None
 
@@ -78,7 +76,7 @@ class ObjectCounter:
             or frame <= self._frame
         ):
             raise ValueError(f"frame must be a whole number after {self._frame}, got {frame!r}")
-        tracks = np.asarray(tracks, dtype=np.float64)
+        tracks = np.array(tracks, dtype=np.float64)  # a copy: the caller may reuse its array
         if tracks.size == 0:
             tracks = tracks.reshape(0, 8)
         if tracks.ndim != 2 or tracks.shape[1] != 8:
@@ -104,17 +102,15 @@ class ObjectCounter:
             self._looks.append(looks)
         self._frame = int(frame)
         if len(tracks):
-            self._rows.append(mot_rows(self._frame, tracks))
-            self._det_index.append(tracks[:, 7])
-            self._classes.update(tracks)
+            self._tracks.append((self._frame, tracks))
         self._objects = None
 
     def objects(self) -> np.ndarray:
         """The counting stage's rows of the frames so far (K, 10) frame, id, x, y, w, h, score,
         -1, -1, -1, sorted by frame then id: every id one object, kept from its first track."""
         if self._objects is None:
-            rows = np.concatenate(self._rows) if self._rows else np.empty((0, 10))
-            det_index = np.concatenate(self._det_index) if self._det_index else np.empty(0)
+            rows = np.concatenate([np.empty((0, 10)), *(mot_rows(f, t) for f, t in self._tracks)])
+            det_index = np.concatenate([np.empty(0), *(t[:, 7] for _, t in self._tracks)])
             self._objects = count_objects(
                 rows,
                 frame_rate=self.frame_rate,
@@ -150,7 +146,10 @@ class ObjectCounter:
 
     def counts(self) -> dict[int, int]:
         """{class: objects counted}, each object by its track's most common class."""
-        return self._classes.classes_of(np.unique(self.objects()[:, 1]).tolist())
+        classes = ClassCounter()  # fed here, not per frame: a run's sink never asks
+        for _, tracks in self._tracks:
+            classes.update(tracks)
+        return classes.classes_of(np.unique(self.objects()[:, 1]).tolist())
 
     @property
     def total(self) -> int:
